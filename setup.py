@@ -1,0 +1,35 @@
+"""ament_python package definition: every executable lands in lib/rotpend_ros (ros2 run)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rotpend_ros'
+
+EXECUTABLES = {
+    'simulator_node': 'rotpend_ros.nodes.simulator_node:main',
+    'controller_node': 'rotpend_ros.nodes.controller_node:main',
+    'demo': 'rotpend_ros.tools.demo:main',
+    'analyze': 'rotpend_ros.tools.analyze:main',
+    'montecarlo': 'rotpend_ros.tools.montecarlo:main',
+}
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='rotpend_ros maintainers',
+    maintainer_email='maintainers@rotpend.invalid',
+    description='Rotary inverted pendulum simulator, driver and controller for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
+    },
+)

@@ -1,0 +1,309 @@
+"""Rig configuration: the parameter schema of every node, and builders of the core objects.
+
+One YAML per rig (``config/*.yaml``, ROS params-file format with ``/**:`` keys) configures every
+node.  The schema depends on ``plant.type`` and ``actuator.type``; each plant type registers its
+physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import yaml
+
+from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
+                                        DcMotor, DcMotorParams)
+from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
+from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
+from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
+from rotpend_ros.core.plants.base import Plant
+from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
+from rotpend_ros.core.sensing import SensingParams
+
+# ROS adds these to every node; they are not ours to validate.
+ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides', 'start_type_description_service')
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """Sample timing shared by simulator, driver and controller."""
+
+    sample_rate_hz: float = field(default=500.0, metadata=spec(
+        'sample rate of joint_states and of the control loop', 'Hz', 10.0, 10000.0))
+    command_delay_samples: int = field(default=1, metadata=spec(
+        'samples between a state and the application of its command (simulator applies it, '
+        'LQR compensates it)', 'samples', 0, 1))
+    substeps: int = field(default=4, metadata=spec(
+        'simulator RK4 sub-steps per sample', '', 1, 1000))
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Command limits common to every actuator."""
+
+    type: str = field(default='current_amplifier', metadata=spec(
+        'actuator model', choices=('current_amplifier', 'dc_motor')))
+    voltage_limit: float = field(default=10.0, metadata=spec(
+        'largest amplifier command magnitude; larger commands are clamped', 'V', 0.0, 1000.0))
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Balance design and node behaviour."""
+
+    q_weights: tuple[float, ...] = field(default=(), metadata=spec(
+        'LQR state weights, contract state order (empty: plant default)', '', 0.0, 1e9,
+        read_only=False))
+    r_weight: float = field(default=1.0, metadata=spec('LQR input weight', '1/V^2', 1e-12, 1e12,
+                                                       read_only=False))
+    target: tuple[float, ...] = field(default=(), metadata=spec(
+        'pendulum angles of the balance equilibrium (empty: plant default)', 'rad',
+        -10.0, 10.0))
+    autostart: bool = field(default=True, metadata=spec('enabled at start (else call enable)'))
+    executor: str = field(default='events', metadata=spec(
+        'rclpy executor', choices=('events', 'single_threaded')))
+
+
+@dataclass(frozen=True)
+class EnergySwingParams:
+    """Energy swing-up: paper 001 eq 22 in volts, or the same law on the arm acceleration."""
+
+    law: str = field(default='energy_pfl', metadata=spec(
+        "'energy_volts': V = K (E - E0) sign(a_dot cos a) (paper 001 eq 22); 'energy_pfl': "
+        'the same law as arm acceleration through partial feedback linearisation',
+        choices=('energy_pfl', 'energy_volts'), read_only=False))
+    gain: float = field(default=60.0, metadata=spec(
+        'energy_volts: swing-up gain K of eq 22', 'V/J', 0.0, 1e6, read_only=False))
+    accel_gain: float = field(default=200.0, metadata=spec(
+        'energy_pfl: arm acceleration per joule of energy error', 'rad/s^2/J', 0.0, 1e6,
+        read_only=False))
+    accel_limit: float = field(default=20.0, metadata=spec(
+        'energy_pfl: largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
+    arm_kp: float = field(default=4.0, metadata=spec(
+        'energy_pfl: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
+    arm_kd: float = field(default=2.0, metadata=spec(
+        'energy_pfl: arm damping', '1/s', 0.0, 1e4, read_only=False))
+    energy_offset: float = field(default=0.005, metadata=spec(
+        'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
+        read_only=False))
+
+
+def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
+    """The configured energy swing-up law for pendulum ``index``."""
+    if p.law == 'energy_volts':
+        return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
+    return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
+                            p.arm_kp, p.arm_kd)
+
+
+@dataclass(frozen=True)
+class SimulatorParams:
+    """simulator_node behaviour."""
+
+    initial_state: tuple[float, ...] = field(default=(), metadata=spec(
+        'initial state: positions then velocities, rad and rad/s (empty: hanging at rest)'))
+    lockstep: bool = field(default=False, metadata=spec(
+        'advance one sample per received command and publish /clock (deterministic tests)'))
+    lockstep_timeout: float = field(default=0.05, metadata=spec(
+        'lockstep: advance anyway after this wall time without a command', 's', 1e-4, 60.0))
+    realtime_factor: float = field(default=1.0, metadata=spec(
+        'real-time mode: simulated seconds per wall second', '', 0.01, 100.0))
+
+
+@dataclass(frozen=True)
+class PlantType:
+    """What a plant type contributes: physics, defaults and its swing-up law."""
+
+    params: type
+    make_plant: Callable[[Any], Plant]
+    default_target: tuple[float, ...]
+    default_q_weights: tuple[float, ...]
+    swing_params: type
+    make_swing_up: Callable[[Rig, Any], SwingUpLaw]
+    default_actuator: str = 'current_amplifier'
+
+
+PLANT_TYPES: dict[str, PlantType] = {
+    'furuta': PlantType(
+        params=FurutaParams, make_plant=FurutaPlant, default_target=(0.0,),
+        default_q_weights=(5.0, 50.0, 0.1, 0.5),
+        swing_params=EnergySwingParams,
+        make_swing_up=make_energy_swing_up),
+}
+
+ACTUATOR_TYPES: dict[str, tuple[type, Callable[[Any], Actuator]]] = {
+    'current_amplifier': (CurrentAmplifierParams, CurrentAmplifier),
+    'dc_motor': (DcMotorParams, DcMotor),
+}
+
+#: sections that other parts of the package add (e.g. ``driver``), name -> schema dataclass
+EXTRA_SECTIONS: dict[str, type] = {}
+
+
+def _choice(values: Mapping[str, Any], key: str, choices: Mapping[str, Any], default: str) -> str:
+    chosen = values.get(key, default)
+    if chosen not in choices:
+        raise ConfigError(f'parameter {key!r}: {chosen!r} is not one of '
+                          + ', '.join(repr(c) for c in choices))
+    return chosen
+
+
+def schema_for(values: Mapping[str, Any]) -> list[ParamSpec]:
+    """Every ParamSpec that applies given the plant and actuator types chosen in ``values``."""
+    plant_type = _choice(values, 'plant.type', PLANT_TYPES, 'furuta')
+    entry = PLANT_TYPES[plant_type]
+    actuator_type = _choice(values, 'actuator.type', ACTUATOR_TYPES, entry.default_actuator)
+    specs = [ParamSpec('plant.type', plant_type, 'rig model', choices=tuple(PLANT_TYPES))]
+    specs += specs_of(entry.params, 'plant')
+    specs += [s if s.name != 'actuator.type' else
+              ParamSpec('actuator.type', actuator_type, 'actuator model',
+                        choices=tuple(ACTUATOR_TYPES))
+              for s in specs_of(ActuatorLimits, 'actuator')]
+    specs += specs_of(ACTUATOR_TYPES[actuator_type][0], 'actuator')
+    specs += specs_of(TimingParams, 'timing') + specs_of(SensingParams, 'sensing')
+    specs += specs_of(ControllerParams, 'controller') + specs_of(SupervisorParams, 'controller')
+    specs += specs_of(entry.swing_params, 'swing_up') + specs_of(SimulatorParams, 'simulator')
+    for section, cls in EXTRA_SECTIONS.items():
+        specs += specs_of(cls, section)
+    return specs
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """Flat parameters of a ROS params file (every node section merged, ``/**`` first)."""
+    from rotpend_ros.core.schema import flatten
+    with open(path, encoding='utf-8') as stream:
+        tree = yaml.safe_load(stream) or {}
+    if not isinstance(tree, dict):
+        raise ConfigError(f'{path}: not a ROS parameters file')
+    flat: dict[str, Any] = {}
+    for node in sorted(tree, key=lambda k: k != '/**'):
+        section = tree[node]
+        if not isinstance(section, dict) or 'ros__parameters' not in section:
+            raise ConfigError(f'{path}: section {node!r} has no ros__parameters')
+        flat.update(flatten(section['ros__parameters']))
+    return flat
+
+
+class RigConfig:
+    """Validated configuration of one rig with builders for its core objects."""
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        self.specs = schema_for(values)
+        self.values = validate(values, self.specs, ROS_OWNED_PREFIXES)
+        self.plant_type = self.values['plant.type']
+        self.entry = PLANT_TYPES[self.plant_type]
+        self._check_lengths()
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides: Mapping[str, Any] | None = None
+                  ) -> 'RigConfig':
+        """Load a params file, optionally overriding flat keys."""
+        values = read_params_file(path)
+        values.update(overrides or {})
+        return cls(values)
+
+    def with_values(self, **changes: Any) -> 'RigConfig':
+        """A copy with flat keys replaced (dots as ``__``: ``plant__m2=0.2``)."""
+        values = dict(self.values)
+        values.update({k.replace('__', '.'): v for k, v in changes.items()})
+        return RigConfig(values)
+
+    def section(self, cls: type, name: str) -> Any:
+        """Instantiate a schema dataclass from this config's section ``name``."""
+        return build(cls, name, self.values)
+
+    # --- derived sizes and defaults ---------------------------------------------------------
+    @property
+    def n_dof(self) -> int:
+        """Joint count of the configured plant."""
+        return len(self.entry.default_target) + 1
+
+    def target(self) -> np.ndarray:
+        """Pendulum positions of the balance equilibrium, rad."""
+        t = self.values['controller.target'] or list(self.entry.default_target)
+        return np.asarray(t, dtype=float)
+
+    def q_weights(self) -> np.ndarray:
+        """LQR state weights."""
+        return np.asarray(self.values['controller.q_weights']
+                          or list(self.entry.default_q_weights), dtype=float)
+
+    def initial_state(self) -> np.ndarray:
+        """Simulator initial state (default hanging at rest)."""
+        x0 = self.values['simulator.initial_state']
+        if x0:
+            return np.asarray(x0, dtype=float)
+        return np.concatenate([[0.0], np.full(self.n_dof - 1, math.pi), np.zeros(self.n_dof)])
+
+    def resolved_values(self) -> dict[str, Any]:
+        """The values with every 'empty means plant default' list filled in."""
+        out = dict(self.values)
+        out['controller.target'] = [float(v) for v in self.target()]
+        out['controller.q_weights'] = [float(v) for v in self.q_weights()]
+        out['simulator.initial_state'] = [float(v) for v in self.initial_state()]
+        return out
+
+    def _check_lengths(self) -> None:
+        n = self.n_dof
+        for key, want in (('controller.target', n - 1), ('controller.q_weights', 2 * n),
+                          ('simulator.initial_state', 2 * n)):
+            got = len(self.values[key])
+            if got not in (0, want):
+                raise ConfigError(f'parameter {key!r}: needs {want} values for plant type '
+                                  f'{self.plant_type!r}, got {got}')
+
+    # --- builders ---------------------------------------------------------------------------
+    def plant(self) -> Plant:
+        """The configured plant model."""
+        return self.entry.make_plant(self.section(self.entry.params, 'plant'))
+
+    def actuator(self) -> Actuator:
+        """The configured actuator model."""
+        params_cls, make = ACTUATOR_TYPES[self.values['actuator.type']]
+        return make(self.section(params_cls, 'actuator'))
+
+    def rig(self) -> Rig:
+        """Plant + actuator + voltage limit."""
+        return Rig(self.plant(), self.actuator(), self.values['actuator.voltage_limit'])
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return 1.0 / self.values['timing.sample_rate_hz']
+
+    def timing(self) -> TimingParams:
+        """Sample timing."""
+        return self.section(TimingParams, 'timing')
+
+    def sensing(self) -> SensingParams:
+        """Encoder and estimator settings."""
+        return self.section(SensingParams, 'sensing')
+
+    def simulator(self) -> SimulatorParams:
+        """simulator_node settings."""
+        return self.section(SimulatorParams, 'simulator')
+
+    def controller(self) -> ControllerParams:
+        """controller_node settings."""
+        return self.section(ControllerParams, 'controller')
+
+    def design(self, rig: Rig | None = None) -> LqrDesign:
+        """Discrete LQR about the target, delay-compensated as the timing says."""
+        rig = rig or self.rig()
+        q_eq = np.concatenate([[0.0], self.target()])
+        return design_lqr(rig, q_eq, self.q_weights(), self.values['controller.r_weight'],
+                          self.dt, self.values['timing.command_delay_samples'])
+
+    def controller_core(self, rig: Rig | None = None) -> SwitchingController:
+        """The switching controller as configured (designed on the nominal model)."""
+        rig = rig or self.rig()
+        swing = self.entry.make_swing_up(rig, self.section(self.entry.swing_params,
+                                                                 'swing_up'))
+        friction_volts = rig.plant.friction.coulomb[0] / rig.actuator.gains()[0]
+        return SwitchingController(self.design(rig), swing, self.target(), rig.voltage_limit,
+                                   self.section(SupervisorParams, 'controller'), friction_volts)

@@ -1,0 +1,1 @@
+"""Controllers: discrete LQR balance, swing-up laws and the switching supervisor."""

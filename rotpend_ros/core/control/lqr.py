@@ -1,0 +1,102 @@
+"""Discrete LQR balance design (python-control) with optional one-sample delay compensation."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+from control.exception import ControlArgument
+import numpy as np
+
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.rig import Rig
+
+
+class LqrDesignError(ValueError):
+    """The weights or the plant do not admit an LQR design; the message says why."""
+
+
+@dataclass(frozen=True)
+class LqrDesign:
+    """A balance design u_k = -K_x (x_k - x_ref) - K_u u_(k-1).
+
+    Attributes
+    ----------
+    k_state : (2n,) array
+        State gain K_x, V per state unit (rad, rad/s), contract state order.
+    k_delay : float
+        Gain on the previous command (0 when the delay is not compensated).
+    a_d, b_d : arrays
+        ZOH discretisation of the volts-input linear model at the design period.
+    closed_loop : array
+        Closed-loop eigenvalues of the (augmented) discrete system.
+    dt : float
+        Design sample period, s.
+    """
+
+    k_state: Array
+    k_delay: float
+    a_d: Array
+    b_d: Array
+    closed_loop: Array
+    dt: float
+
+    def command(self, error: Array, previous_command: float) -> float:
+        """Balance command in volts for state error ``error`` (state units)."""
+        return float(-self.k_state @ error - self.k_delay * previous_command)
+
+
+def is_controllable(a: Array, b: Array, tol: float = 1e-9) -> bool:
+    """Kalman rank test on a column-scaled controllability matrix."""
+    c = np.asarray(control.ctrb(a, b))
+    c = c / np.maximum(np.linalg.norm(c, axis=0), 1e-300)
+    return bool(np.linalg.matrix_rank(c, tol=tol) == a.shape[0])
+
+
+def discretise(a: Array, b: Array, dt: float) -> tuple[Array, Array]:
+    """Zero-order-hold discretisation (python-control c2d)."""
+    n = a.shape[0]
+    sys_d = control.c2d(control.ss(a, b, np.eye(n), np.zeros((n, b.shape[1]))), dt, 'zoh')
+    return np.asarray(sys_d.A), np.asarray(sys_d.B)
+
+
+def design_lqr(rig: Rig, q_eq: Array, q_weights: Array, r_weight: float, dt: float,
+               delay_samples: int = 1) -> LqrDesign:
+    """Discrete LQR at the equilibrium ``q_eq`` for sample period ``dt`` (s).
+
+    With ``delay_samples == 1`` the design model is augmented with the previous command, which
+    is what a plant that applies each command one sample late (the simulator's and driver's
+    timing) actually is; the resulting law feeds back that previous command too.
+
+    Raises
+    ------
+    LqrDesignError
+        Bad weights, an uncontrollable linearisation, or a failing Riccati solve.
+    """
+    n2 = 2 * rig.n_dof
+    q_weights = np.asarray(q_weights, dtype=float)
+    if q_weights.shape != (n2,) or np.any(q_weights < 0) or not np.all(np.isfinite(q_weights)):
+        raise LqrDesignError(f'q_weights needs {n2} finite non-negative values, got {q_weights}')
+    if not (np.isfinite(r_weight) and r_weight > 0):
+        raise LqrDesignError(f'r_weight must be positive, got {r_weight}')
+    if delay_samples not in (0, 1):
+        raise LqrDesignError('delay_samples must be 0 or 1')
+    a, b = rig.linearise(q_eq)
+    if not is_controllable(a, b):
+        raise LqrDesignError(f'linearisation at {list(q_eq)} is not controllable')
+    a_d, b_d = discretise(a, b, dt)
+    q = np.diag(q_weights)
+    if delay_samples:
+        a_d_aug = np.block([[a_d, b_d], [np.zeros((1, n2)), np.zeros((1, 1))]])
+        b_d_aug = np.vstack([np.zeros((n2, 1)), np.ones((1, 1))])
+        q = np.block([[q, np.zeros((n2, 1))], [np.zeros((1, n2)), np.zeros((1, 1))]])
+    else:
+        a_d_aug, b_d_aug = a_d, b_d
+    try:
+        k, _, eig = control.dlqr(a_d_aug, b_d_aug, q, np.array([[r_weight]]))
+    except (ValueError, np.linalg.LinAlgError, ControlArgument) as err:
+        raise LqrDesignError(f'LQR design failed: {err}') from err
+    k = np.asarray(k).ravel()
+    if not np.all(np.abs(eig) < 1.0):
+        raise LqrDesignError('LQR design is not stabilising (check the weights)')
+    return LqrDesign(k_state=k[:n2], k_delay=float(k[n2]) if delay_samples else 0.0,
+                     a_d=a_d, b_d=b_d, closed_loop=np.asarray(eig), dt=dt)

@@ -1,0 +1,172 @@
+"""Mode supervisor: swing-up, coast, catch with LQR, fall detection, arm limits, faults.
+
+Modes follow the contract's controller/mode topic: idle, swing_up, balance, fault.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotpend_ros.core.control.lqr import LqrDesign
+from rotpend_ros.core.control.swing_up import SwingUpLaw
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.schema import spec
+
+
+class Mode(str, enum.Enum):
+    """controller/mode values."""
+
+    IDLE = 'idle'
+    SWING_UP = 'swing_up'
+    BALANCE = 'balance'
+    FAULT = 'fault'
+
+
+def wrap(angle: Array | float) -> Array:
+    """Angle wrapped to [-pi, pi) rad."""
+    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    """Switching thresholds and arm limits (paper 001: swing-up off at 25 deg, catch at 20)."""
+
+    swing_off_deg: float = field(default=25.0, metadata=spec(
+        'swing-up stops (coast) when every pendulum is this close to its target', 'deg',
+        0.0, 180.0, read_only=False))
+    catch_deg: float = field(default=20.0, metadata=spec(
+        'balance starts when every pendulum is this close to its target', 'deg', 0.0, 90.0,
+        read_only=False))
+    fall_deg: float = field(default=30.0, metadata=spec(
+        'balance gives up (back to swing-up) beyond this error', 'deg', 0.0, 180.0,
+        read_only=False))
+    catch_rate_limit: float = field(default=100.0, metadata=spec(
+        'balance starts only if every pendulum rate is below this', 'rad/s', 0.0, 1000.0,
+        read_only=False))
+    arm_soft_limit: float = field(default=3.0, metadata=spec(
+        'arm angle beyond which swing-up is pushed back toward zero', 'rad', 0.0, 100.0,
+        read_only=False))
+    arm_soft_gain: float = field(default=20.0, metadata=spec(
+        'swing-up push-back per radian beyond the soft limit', 'V/rad', 0.0, 1000.0,
+        read_only=False))
+    arm_hard_limit: float = field(default=12.0, metadata=spec(
+        'arm angle beyond which the controller faults (zero output, latched)', 'rad',
+        0.0, 1000.0, read_only=False))
+    arm_return_rate: float = field(default=0.5, metadata=spec(
+        'in balance the arm reference ramps back to 0 at this rate', 'rad/s', 0.0, 100.0,
+        read_only=False))
+    friction_compensation: float = field(default=1.0, metadata=spec(
+        'fraction of the model arm Coulomb friction fed forward in balance', '', 0.0, 2.0,
+        read_only=False))
+    friction_rate_scale: float = field(default=0.05, metadata=spec(
+        'arm rate at which friction compensation reaches 76 % (tanh scale)', 'rad/s',
+        1e-4, 100.0, read_only=False))
+
+
+class SwitchingController:
+    """Swing-up / balance switching for any rig, one call per sample.
+
+    Parameters
+    ----------
+    balance : LqrDesign
+        Balance gains about ``target`` (rad, pendulum positions).
+    swing_up : SwingUpLaw
+        Swing-up law used outside the coast region.
+    target : array
+        Pendulum positions of the balance equilibrium (rad), e.g. [0] or [0, pi].
+    voltage_limit : float
+        Output saturation, V.
+    arm_friction_volts : float
+        Command that balances the model's arm Coulomb friction, V.  Without this feed-forward
+        the LQR's arm stiffness cannot overcome stiction near the reference and the arm
+        settles into a stick-slip limit cycle.
+    """
+
+    def __init__(self, balance: LqrDesign, swing_up: SwingUpLaw, target: Array,
+                 voltage_limit: float, params: SupervisorParams,
+                 arm_friction_volts: float = 0.0) -> None:
+        self.balance = balance
+        self.arm_friction_volts = arm_friction_volts
+        self.swing_up = swing_up
+        self.target = np.asarray(target, dtype=float)
+        self.voltage_limit = voltage_limit
+        self.params = params
+        self.n = len(self.target) + 1
+        self.mode = Mode.IDLE
+        self.fault_reason = ''
+        self.arm_reference = 0.0
+        self.previous_command = 0.0
+        self.mode_changes = 0
+
+    # --- mode control -------------------------------------------------------------------
+    def enable(self, on: bool) -> None:
+        """Enable (start in swing-up; clears a fault) or disable (idle, zero output)."""
+        self._set_mode(Mode.SWING_UP if on else Mode.IDLE)
+        self.fault_reason = ''
+        self.previous_command = 0.0
+
+    def fault(self, reason: str) -> None:
+        """Latch a fault: zero output until re-enabled."""
+        self.fault_reason = reason
+        self._set_mode(Mode.FAULT)
+
+    def _set_mode(self, mode: Mode) -> None:
+        if mode != self.mode:
+            self.mode_changes += 1
+        self.mode = mode
+
+    # --- the per-sample law ----------------------------------------------------------------
+    def pendulum_errors(self, x: Array) -> Array:
+        """Wrapped pendulum angle errors from the target (rad)."""
+        return wrap(x[1:self.n] - self.target)
+
+    def update(self, x: Array, dt: float) -> float:
+        """Command (V, saturated) for measured state ``x``; ``dt`` is the sample period (s)."""
+        x = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            self.fault('non-finite state')
+        if self.mode in (Mode.IDLE, Mode.FAULT):
+            self.previous_command = 0.0
+            return 0.0
+        if abs(x[0]) > self.params.arm_hard_limit:
+            self.fault(f'arm angle {x[0]:.2f} rad beyond hard limit')
+            self.previous_command = 0.0
+            return 0.0
+        self._switch(x)
+        if self.mode == Mode.BALANCE:
+            volts = self._balance_command(x, dt)
+        else:
+            volts = self._swing_command(x)
+        volts = float(np.clip(volts, -self.voltage_limit, self.voltage_limit))
+        self.previous_command = volts
+        return volts
+
+    def _switch(self, x: Array) -> None:
+        worst = float(np.max(np.abs(self.pendulum_errors(x))))
+        rates = np.abs(x[self.n + 1:])
+        if self.mode == Mode.SWING_UP and worst < math.radians(self.params.catch_deg) and \
+                np.all(rates < self.params.catch_rate_limit):
+            self._set_mode(Mode.BALANCE)
+            self.arm_reference = float(x[0])
+        elif self.mode == Mode.BALANCE and worst > math.radians(self.params.fall_deg):
+            self._set_mode(Mode.SWING_UP)
+
+    def _balance_command(self, x: Array, dt: float) -> float:
+        step = self.params.arm_return_rate * dt
+        self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
+        error = x.copy()
+        error[0] = x[0] - self.arm_reference
+        error[1:self.n] = self.pendulum_errors(x)
+        friction = (self.params.friction_compensation * self.arm_friction_volts
+                    * math.tanh(x[self.n] / self.params.friction_rate_scale))
+        return self.balance.command(error, self.previous_command) + friction
+
+    def _swing_command(self, x: Array) -> float:
+        worst = float(np.max(np.abs(self.pendulum_errors(x))))
+        if worst < math.radians(self.params.swing_off_deg):
+            return 0.0  # coast into the catch region (paper 001's 5 deg dead band)
+        excess = x[0] - np.clip(x[0], -self.params.arm_soft_limit, self.params.arm_soft_limit)
+        return self.swing_up.command(x) - self.params.arm_soft_gain * excess

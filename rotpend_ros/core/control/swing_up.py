@@ -1,0 +1,97 @@
+"""Swing-up laws: bring a pendulum from hanging to the catch region of the balance controller."""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from rotpend_ros.core.plants.base import Array, Plant
+from rotpend_ros.core.rig import Rig
+
+
+def sign_nonzero(value: float) -> float:
+    """sign() that is +1 at 0, so swing-up starts from exact rest instead of waiting forever."""
+    return 1.0 if value >= 0.0 else -1.0
+
+
+class SwingUpLaw(ABC):
+    """A swing-up command (V) from the measured state."""
+
+    @abstractmethod
+    def command(self, x: Array) -> float:
+        """Unsaturated command in volts."""
+
+
+class EnergySwingUp(SwingUpLaw):
+    """Astrom-Furuta energy control, paper 001 eq 22: V = K (E - E0) sign(a_dot cos a).
+
+    E is the pendulum energy from the plant (zero upright at rest), so the law pumps energy
+    until the pendulum would coast to upright; a small positive E0 makes up for arm friction.
+    Near upright a positive arm torque accelerates the pendulum negatively (contract sign), so
+    dE/dt ~ -c2 cos(a) a_dot th_ddot and this sign choice drives E toward E0.
+    """
+
+    def __init__(self, plant: Plant, gain: float, energy_offset: float, index: int = 1) -> None:
+        self.plant = plant
+        self.gain = gain
+        self.energy_offset = energy_offset
+        self.index = index
+
+    def energy_error(self, x: Array) -> float:
+        """E - E0, J."""
+        return self.plant.pendulum_energy(x, self.index) - self.energy_offset
+
+    def command(self, x: Array) -> float:
+        n = self.plant.n_dof
+        angle, rate = x[self.index], x[n + self.index]
+        return self.gain * self.energy_error(x) * sign_nonzero(rate * np.cos(angle))
+
+
+class PflEnergySwingUp(SwingUpLaw):
+    """Energy pumping through collocated partial feedback linearisation (Spong 1995).
+
+    The desired arm acceleration is Astrom-Furuta's energy law plus a PD that keeps the arm
+    near zero:  th_dd* = sat(k (E - E0) sign(a_dot cos a), a_max) - kp th - kd th_dot.
+    The torque that realises th_dd* exactly follows from the manipulator equations: eliminate
+    the unactuated accelerations with rows 1..n-1 of M qdd = S tau - h, then read tau off row 0.
+    Regulating the arm's acceleration (not the voltage) keeps the arm from spinning up, whose
+    centrifugal push would otherwise keep the pendulum from reaching the top.
+    """
+
+    def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
+                 energy_offset: float, arm_kp: float, arm_kd: float) -> None:
+        self.rig = rig
+        self.index = index
+        self.accel_gain = accel_gain
+        self.accel_limit = accel_limit
+        self.energy_offset = energy_offset
+        self.arm_kp = arm_kp
+        self.arm_kd = arm_kd
+
+    def desired_arm_acceleration(self, x: Array) -> float:
+        """th_dd* in rad/s^2."""
+        plant = self.rig.plant
+        n = plant.n_dof
+        energy_error = plant.pendulum_energy(x, self.index) - self.energy_offset
+        direction = sign_nonzero(x[n + self.index] * np.cos(x[self.index]))
+        pump = np.clip(self.accel_gain * energy_error * direction,
+                       -self.accel_limit, self.accel_limit)
+        return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
+
+    def command(self, x: Array) -> float:
+        torque = arm_torque_for_acceleration(self.rig.plant, x, self.desired_arm_acceleration(x))
+        return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
+
+
+def arm_torque_for_acceleration(plant: Plant, x: Array, arm_acceleration: float) -> float:
+    """Arm torque (N m) that gives the arm ``arm_acceleration`` (rad/s^2) at state ``x``.
+
+    With h = c + dV/dq + f, rows 1.. give M_uu qdd_u = -M_u0 th_dd - h_u, and row 0 gives
+    tau = M_00 th_dd + M_0u qdd_u + h_0.
+    """
+    n = plant.n_dof
+    q, qd = x[:n], x[n:]
+    m = plant.mass_matrix(q)
+    h = plant.velocity_forces(q, qd) + plant.gravity_forces(q) + plant.friction.torques(qd)
+    unactuated = np.linalg.solve(m[1:, 1:], -m[1:, 0] * arm_acceleration - h[1:])
+    return float(m[0, 0] * arm_acceleration + m[0, 1:] @ unactuated + h[0])

@@ -1,0 +1,79 @@
+"""Robustness study: the nominal controller against plants whose parameters are off.
+
+Every physical parameter of the plant and the actuator's torque gains are scaled by an
+independent uniform factor in [1 - spread, 1 + spread]; the controller is still designed on the
+nominal model, as on a rig whose parameters were identified imperfectly.
+"""
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from rotpend_ros.core.config import ACTUATOR_TYPES, RigConfig
+from rotpend_ros.core.metrics import BalanceSummary, summarise
+from rotpend_ros.core.schema import specs_of
+from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+
+# Not physical properties of the rig: left at their nominal values.
+UNPERTURBED = {'plant.g', 'plant.coulomb_smoothing', 'plant.type', 'actuator.current_limit'}
+
+
+@dataclass(frozen=True)
+class Draw:
+    """One perturbed plant and its outcome."""
+
+    index: int
+    factors: dict[str, float]
+    summary: BalanceSummary
+
+
+def perturbed_values(cfg: RigConfig, rng: np.random.Generator, spread: float
+                     ) -> dict[str, float]:
+    """Random scale factors for every perturbable plant and actuator parameter."""
+    names = [s.name for s in specs_of(cfg.entry.params, 'plant')]
+    names += [s.name for s in specs_of(ACTUATOR_TYPES[cfg.values['actuator.type']][0],
+                                       'actuator')]
+    return {name: float(rng.uniform(1.0 - spread, 1.0 + spread))
+            for name in names if name not in UNPERTURBED}
+
+
+def simulate(cfg: RigConfig, plant_cfg: RigConfig, duration: float) -> BalanceSummary:
+    """Swing-up and balance of ``plant_cfg``'s plant by ``cfg``'s (nominal) controller."""
+    controller = cfg.controller_core()
+    controller.enable(True)
+    sim = PlantSimulator(plant_cfg.rig(), cfg.sensing(), cfg.dt, cfg.initial_state(),
+                         cfg.values['timing.command_delay_samples'],
+                         cfg.values['timing.substeps'])
+    a = run_closed_loop(sim, controller, duration).arrays()
+    return summarise(a['t'], a['x'][:, :cfg.n_dof], a['mode'], cfg.target(),
+                     hold_s=max(0.0, duration - 3.0))
+
+
+def _run_draw(args: tuple[Mapping[str, Any], int, dict[str, float], float]) -> Draw:
+    values, index, factors, duration = args
+    cfg = RigConfig(values)
+    changed = {k: cfg.values[k] * f for k, f in factors.items()}
+    return Draw(index, factors, simulate(cfg, cfg.with_values(
+        **{k.replace('.', '__'): v for k, v in changed.items()}), duration))
+
+
+def monte_carlo(cfg: RigConfig, draws: int = 50, spread: float = 0.2, seed: int = 0,
+                duration: float = 13.0, workers: int = 2) -> list[Draw]:
+    """Run ``draws`` perturbed plants (seeded); a draw succeeds when it is balanced within
+    3 s and stays within 2 deg until ``duration``."""
+    rng = np.random.default_rng(seed)
+    jobs = [(dict(cfg.values), i, perturbed_values(cfg, rng, spread), duration)
+            for i in range(draws)]
+    if workers <= 1:
+        return [_run_draw(job) for job in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_run_draw, jobs))
+
+
+def success_rate(results: list[Draw]) -> float:
+    """Fraction of draws balanced."""
+    return sum(d.summary.balanced for d in results) / max(1, len(results))
+

@@ -1,0 +1,189 @@
+"""Parameter schema: one declaration per parameter, shared by YAML loading and every node.
+
+Each configurable value is a dataclass field whose metadata (made by :func:`spec`) carries the
+description, unit and allowed range.  The same metadata drives three things: validation of a
+YAML file in core (tools and tests), ``ParameterDescriptor`` creation in the nodes, and the error
+text a user sees when a value is wrong.  Keys are flat, dot-separated ROS parameter names such as
+``plant.m2`` (a nested YAML mapping ``plant: {m2: ...}`` flattens to that).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+
+class ConfigError(ValueError):
+    """A parameter file or value is invalid; the message names the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Description of one parameter.
+
+    Attributes
+    ----------
+    name : str
+        Full dotted name (``section.field``).
+    default : Any
+        Value when the file does not set it.
+    description : str
+        One line for humans, shown in descriptors and errors.
+    unit : str
+        SI unit, or '' for dimensionless.
+    low, high : float or None
+        Inclusive numeric range (applies to every element of a list).
+    choices : tuple of str
+        Allowed values of a string parameter (empty: any).
+    length : int or None
+        Required length of a list parameter (None: any length).
+    read_only : bool
+        Physics and ports: fixed after start.
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+    read_only: bool = True
+
+    def range_text(self) -> str:
+        """Human-readable statement of what is allowed."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if isinstance(self.default, bool):
+            return 'true or false'
+        if self.low is None and self.high is None:
+            return f'a {type_name(self.default)}'
+        unit = f' {self.unit}' if self.unit else ''
+        return f'[{self.low}, {self.high}]{unit}'
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to the declared type, or raise ConfigError naming the key."""
+        value = self._coerce(value)
+        items = value if isinstance(value, list) else [value]
+        if self.length is not None and isinstance(value, list) and len(value) != self.length:
+            raise ConfigError(f'parameter {self.name!r}: needs {self.length} values, '
+                              f'got {len(value)} ({self.description})')
+        for item in items:
+            self._check_scalar(item)
+        return value
+
+    def _coerce(self, value: Any) -> Any:
+        want = self.default
+        bad = ConfigError(f'parameter {self.name!r}: {value!r} is not {self.range_text()} '
+                          f'({self.description})')
+        if isinstance(want, bool):
+            if not isinstance(value, bool):
+                raise bad
+            return value
+        if isinstance(want, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise bad
+            return value
+        if isinstance(want, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad
+            return float(value)
+        if isinstance(want, str):
+            if not isinstance(value, str):
+                raise bad
+            return value
+        if isinstance(want, list):
+            if not isinstance(value, (list, tuple)):
+                raise bad
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+                raise bad
+            return [float(v) for v in value]
+        raise TypeError(f'unsupported parameter type for {self.name}')
+
+    def _check_scalar(self, item: Any) -> None:
+        if isinstance(item, str):
+            if self.choices and item not in self.choices:
+                raise ConfigError(f'parameter {self.name!r}: {item!r} is not '
+                                  f'{self.range_text()} ({self.description})')
+            return
+        if isinstance(item, bool):
+            return
+        if not math.isfinite(item):
+            raise ConfigError(f'parameter {self.name!r}: {item!r} is not finite')
+        if (self.low is not None and item < self.low) or (
+                self.high is not None and item > self.high):
+            raise ConfigError(f'parameter {self.name!r}: {item!r} is out of range '
+                              f'{self.range_text()} ({self.description})')
+
+
+def type_name(value: Any) -> str:
+    """Name of a parameter's type as a YAML user would say it."""
+    return {bool: 'boolean', int: 'integer', float: 'number', str: 'string',
+            list: 'list of numbers'}[type(value)]
+
+
+def spec(description: str, unit: str = '', low: float | None = None,
+         high: float | None = None, choices: Sequence[str] = (), length: int | None = None,
+         read_only: bool = True) -> dict[str, Any]:
+    """Field metadata for a schema dataclass (see module docstring)."""
+    return {'schema': dict(description=description, unit=unit, low=low, high=high,
+                           choices=tuple(choices), length=length, read_only=read_only)}
+
+
+def specs_of(cls: type, section: str) -> list[ParamSpec]:
+    """The ParamSpecs of a schema dataclass, names prefixed with ``section.``."""
+    out = []
+    for f in dataclasses.fields(cls):
+        if 'schema' not in f.metadata:
+            continue
+        default = list(f.default) if isinstance(f.default, tuple) else f.default
+        out.append(ParamSpec(name=f'{section}.{f.name}', default=default, **f.metadata['schema']))
+    return out
+
+
+def build(cls: type, section: str, values: Mapping[str, Any]) -> Any:
+    """Instantiate a schema dataclass from flat validated values (missing keys: defaults)."""
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        name = f'{section}.{f.name}'
+        if 'schema' in f.metadata and name in values:
+            value = values[name]
+            kwargs[f.name] = tuple(value) if isinstance(f.default, tuple) else value
+    return cls(**kwargs)
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Flatten a nested mapping to dotted keys, the way ROS params files are read."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def validate(values: Mapping[str, Any], specs: Iterable[ParamSpec],
+             ignored_prefixes: Sequence[str] = ()) -> dict[str, Any]:
+    """Check every key and value; return a complete flat dict (defaults filled in).
+
+    Raises
+    ------
+    ConfigError
+        For the first unknown key (with the closest known names) or invalid value.
+    """
+    by_name = {s.name: s for s in specs}
+    out = {name: s.default for name, s in by_name.items()}
+    for key in sorted(values):
+        if any(key == p or key.startswith(p + '.') for p in ignored_prefixes):
+            continue
+        if key not in by_name:
+            section = key.split('.')[0] + '.'
+            near = sorted(n for n in by_name if n.startswith(section))
+            hint = f'; known keys in {section[:-1]!r}: ' + ', '.join(near) if near else ''
+            raise ConfigError(f'unknown parameter {key!r}{hint}')
+        out[key] = by_name[key].check(values[key])
+    return out

@@ -1,0 +1,122 @@
+"""The simulator's core: true plant state, command delay line, encoder sensing.
+
+simulator_node wraps :class:`PlantSimulator`; :func:`run_closed_loop` couples it to a controller
+in-process for tests, Monte-Carlo studies and paper reproductions.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotpend_ros.core.control.supervisor import Mode, SwitchingController
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.sensing import JointEstimator, SensingParams
+
+
+@dataclass
+class Sample:
+    """One published measurement: what joint_states carries."""
+
+    t: float
+    position: Array
+    velocity: Array
+    effort: Array
+
+
+class PlantSimulator:
+    """Fixed-rate plant simulation with sensing as a rig delivers it.
+
+    Each :meth:`advance` call takes the command computed from the latest sample; with
+    ``delay_samples = 1`` that command is applied over the *next* interval (the timing of a
+    driver that writes each set-point at the following sample instant).
+    """
+
+    def __init__(self, rig: Rig, sensing: SensingParams, dt: float, x0: Array,
+                 delay_samples: int = 1, substeps: int = 4) -> None:
+        self.rig = rig
+        self.sensing_params = sensing
+        self.dt = dt
+        self.delay_samples = delay_samples
+        self.substeps = substeps
+        self.commands_rejected = 0
+        self.commands_clamped = 0
+        self.reset(x0)
+
+    def reset(self, x0: Array) -> None:
+        """Back to ``x0`` at t = 0 with zero commands queued."""
+        n = self.rig.n_dof
+        self.x = np.array(x0, dtype=float)
+        self.t = 0.0
+        self.steps = 0
+        self.applied = 0.0
+        self._queue: deque[float] = deque([0.0] * self.delay_samples)
+        # The encoders are zeroed at start-up: arm at 0, pendulums hanging at pi.
+        reference = np.concatenate([[0.0], np.full(n - 1, math.pi)])
+        self.estimator = JointEstimator(n, self.sensing_params, reference)
+        self.estimator.velocity.reset(self.estimator.measure(self.x[:n]), self.t, self.x[n:])
+
+    def accept(self, volts: float) -> float:
+        """Validate a received command: NaN/inf refused (0 V, counted), others clamped."""
+        if not math.isfinite(volts):
+            self.commands_rejected += 1
+            return 0.0
+        clamped = self.rig.clamp(volts)
+        if clamped != volts:
+            self.commands_clamped += 1
+        return clamped
+
+    def sample(self) -> Sample:
+        """Measurement at the current time."""
+        n = self.rig.n_dof
+        position, velocity = self.estimator.sample(self.x[:n], self.t)
+        effort = np.zeros(n)
+        effort[0] = self.rig.torque(self.x, self.applied)
+        return Sample(self.t, position, velocity, effort)
+
+    def advance(self, volts: float) -> None:
+        """Queue the (accepted) command for the latest sample and integrate one sample."""
+        self._queue.append(self.rig.clamp(volts) if np.isfinite(volts) else 0.0)
+        self.applied = self._queue.popleft()
+        self.x = self.rig.step(self.x, self.applied, self.dt, self.substeps)
+        self.steps += 1
+        self.t = self.steps * self.dt
+
+
+@dataclass
+class Trace:
+    """Time series of a closed-loop run (one row per sample)."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[Array] = field(default_factory=list)
+    measured: list[Array] = field(default_factory=list)
+    volts: list[float] = field(default_factory=list)
+    mode: list[str] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The trace as numpy arrays."""
+        return {'t': np.asarray(self.t), 'x': np.asarray(self.x),
+                'measured': np.asarray(self.measured), 'volts': np.asarray(self.volts),
+                'mode': np.asarray(self.mode)}
+
+
+def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
+                    duration: float) -> Trace:
+    """Sample, control and advance for ``duration`` seconds; returns the trace."""
+    trace = Trace()
+    for _ in range(int(round(duration / sim.dt))):
+        s = sim.sample()
+        measured = np.concatenate([s.position, s.velocity])
+        volts = controller.update(measured, sim.dt)
+        trace.t.append(s.t)
+        trace.x.append(sim.x.copy())
+        trace.measured.append(measured)
+        trace.volts.append(volts)
+        trace.mode.append(controller.mode.value)
+        sim.advance(sim.accept(volts))
+        if controller.mode == Mode.FAULT:
+            break
+    return trace

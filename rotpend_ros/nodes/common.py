@@ -1,0 +1,128 @@
+"""What every node shares: parameters from the core schema, QoS, diagnostics, main()."""
+from __future__ import annotations
+
+import array
+import sys
+from typing import Any, Callable, Iterable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.schema import ConfigError, ParamSpec
+
+#: joint_states and motor_command: best effort, depth 1 (the contract)
+SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE,
+                        history=qos_profile_sensor_data.history)
+#: controller/mode: reliable + transient local, so a late subscriber sees the current mode
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+          list: ParameterType.PARAMETER_DOUBLE_ARRAY}
+
+
+def override_values(node: Node) -> dict[str, Any]:
+    """The parameter overrides given to ``node`` (params files, -p), as plain values.
+
+    rclpy keeps them in ``Node._parameter_overrides``; reading them lets the core schema
+    reject unknown keys, which rclpy itself silently ignores.
+    """
+    out = {}
+    for name, param in node._parameter_overrides.items():  # noqa: SLF001 (see docstring)
+        value = param.value
+        out[name] = list(value) if isinstance(value, (array.array, tuple)) else value
+    return out
+
+
+def descriptor(s: ParamSpec) -> ParameterDescriptor:
+    """ROS descriptor with description, unit, range and read-only flag of a schema entry."""
+    text = s.description + (f' [{s.unit}]' if s.unit else '')
+    if s.choices:
+        text += ' (' + ', '.join(s.choices) + ')'
+    d = ParameterDescriptor(description=text, read_only=s.read_only,
+                            type=_TYPES[type(s.default)])
+    if isinstance(s.default, float) and (s.low is not None or s.high is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(s.low if s.low is not None else -1e300),
+            to_value=float(s.high if s.high is not None else 1e300), step=0.0)]
+    elif isinstance(s.default, int) and not isinstance(s.default, bool) and s.low is not None:
+        d.integer_range = [IntegerRange(from_value=int(s.low), to_value=int(s.high), step=1)]
+    return d
+
+
+def declare_config(node: Node, sections: Sequence[str]) -> RigConfig:
+    """Validate all overrides against the schema and declare this node's sections.
+
+    Raises
+    ------
+    ConfigError
+        Unknown key or invalid value (the message names the key and the allowed range).
+    """
+    cfg = RigConfig(override_values(node))
+    resolved = cfg.resolved_values()
+    for s in cfg.specs:
+        if s.name.split('.')[0] in sections:
+            node.declare_parameter(s.name, resolved[s.name], descriptor(s), ignore_override=True)
+    return cfg
+
+
+def diagnostic(node: Node, level: int, message: str, values: dict[str, Any]) -> DiagnosticArray:
+    """One-status DiagnosticArray named after the node."""
+    status = DiagnosticStatus(level=level, name=node.get_fully_qualified_name(),
+                              message=message, hardware_id=node.get_name())
+    status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.status = [status]
+    return msg
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def make_executor(kind: str) -> Any:
+    """EventsExecutor (default: lowest latency here) or the single-threaded executor."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
+        executor_kind: Callable[[Node], str] = lambda node: 'events') -> int:
+    """Jazzy main(): init, spin, clean shutdown; exit code 1 on invalid configuration.
+
+    The node's ``safe_stop()`` (zero output) runs on every exit path.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        executor = make_executor(executor_kind(node))
+        executor.add_node(node)
+        executor.spin()
+    except ConfigError as err:
+        print(f'[{sys.argv[0]}] invalid parameters: {err}', file=sys.stderr, flush=True)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            safe_stop = getattr(node, 'safe_stop', None)
+            if safe_stop is not None:
+                safe_stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,138 @@
+"""controller_node: swing-up / LQR switching on every joint_states sample."""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from std_srvs.srv import SetBool
+
+from rotpend_ros.core.control.lqr import LqrDesignError
+from rotpend_ros.core.control.supervisor import Mode
+from rotpend_ros.core.joint_map import JointMap
+from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.core.stats import percentile_ms
+from rotpend_ros.nodes.common import (LATCHED_QOS, SENSOR_QOS, declare_config, diagnostic,
+                                      override_values, run)
+
+SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
+
+
+class ControllerNode(Node):
+    """Event-driven: one motor_command per joint_states message."""
+
+    def __init__(self) -> None:
+        super().__init__('controller_node')
+        self.cfg = declare_config(self, SECTIONS)
+        self.core = self.cfg.controller_core()
+        self.joints = JointMap(self.cfg.plant().joint_names)
+        self.samples = 0
+        self.bad_samples = 0
+        self.compute_times: deque[float] = deque(maxlen=20000)
+        self.last_stamp: float | None = None
+        self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+        self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS)
+        self.create_service(SetBool, 'enable', self.on_enable)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.create_timer(1.0, self.publish_diagnostics,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.published_mode: Mode | None = None
+        self.core.enable(self.cfg.controller().autostart)
+        self.publish_mode()
+
+    # --- the control loop --------------------------------------------------------------
+    def on_state(self, msg: JointState) -> None:
+        """Compute and publish the command for this sample."""
+        start = time.perf_counter()
+        x = self.joints.state(msg)
+        if x is None:
+            self.bad_samples += 1
+            volts = 0.0
+        else:
+            self.samples += 1
+            volts = self.core.update(x, self.cfg.dt)
+        self.command_pub.publish(Float64(data=volts))
+        self.compute_times.append(time.perf_counter() - start)
+        if self.core.mode != self.published_mode:
+            self.publish_mode()
+
+    def publish_mode(self) -> None:
+        """controller/mode (latched)."""
+        self.published_mode = self.core.mode
+        self.mode_pub.publish(String(data=self.core.mode.value))
+
+    # --- services and parameters -----------------------------------------------------------
+    def on_enable(self, request: SetBool.Request, response: SetBool.Response
+                  ) -> SetBool.Response:
+        """Enable (swing-up; clears a fault) or disable (idle, zero output)."""
+        self.core.enable(request.data)
+        self.publish_mode()
+        response.success = True
+        response.message = f'mode {self.core.mode.value}'
+        return response
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Rebuild the controller with new gains; reject values the design cannot take."""
+        values = dict(self.cfg.values)
+        values.update(override_values(self))
+        values.update({p.name: (list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY
+                                else p.value) for p in params})
+        try:
+            cfg = type(self.cfg)(values)
+            core = cfg.controller_core()
+        except (ConfigError, LqrDesignError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        core.mode, core.arm_reference = self.core.mode, self.core.arm_reference
+        core.previous_command = self.core.previous_command
+        self.cfg, self.core = cfg, core
+        return SetParametersResult(successful=True)
+
+    def publish_diagnostics(self) -> None:
+        """About 1 Hz: mode, counters, loop timing, gains."""
+        level = DiagnosticStatus.ERROR if self.core.mode == Mode.FAULT else DiagnosticStatus.OK
+        k = self.core.balance
+        self.diag_pub.publish(diagnostic(self, level, self.core.mode.value, {
+            'mode': self.core.mode.value,
+            'fault_reason': self.core.fault_reason,
+            'samples': self.samples,
+            'bad_samples': self.bad_samples,
+            'mode_changes': self.core.mode_changes,
+            'compute_p50_ms': percentile_ms(self.compute_times, 50),
+            'compute_p99_ms': percentile_ms(self.compute_times, 99),
+            'lqr_gain': np.array2string(k.k_state, precision=4),
+            'lqr_delay_gain': k.k_delay,
+            'closed_loop_max_abs_eig': float(np.max(np.abs(k.closed_loop))),
+            'sample_period_s': self.cfg.dt,
+            'catch_deg': self.core.params.catch_deg,
+            'pendulum_error_deg': (math.degrees(float(np.max(np.abs(
+                self.core.pendulum_errors(self.joints.last))))) if self.joints.last is not None
+                else float('nan')),
+        }))
+
+    def safe_stop(self) -> None:
+        """Last word on the bus is zero volts."""
+        self.core.enable(False)
+        try:
+            self.command_pub.publish(Float64(data=0.0))
+        except Exception:  # noqa: BLE001  (context may already be shut down)
+            pass
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (ros2 run rotpend_ros controller_node)."""
+    return run(ControllerNode, args,
+               executor_kind=lambda node: node.cfg.controller().executor)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,101 @@
+"""Wire protocol between a pendulum rig's device (firmware) and the host driver, version 1.
+
+All multi-byte integers are little-endian. ``uN`` is unsigned, ``iN`` two's-complement signed.
+Configuration both ends must agree on (:class:`WireConfig`): ``N`` = number of encoder channels
+(2: arm, pendulum; 3: arm, pendulum1, pendulum2) and ``W`` = counter width in bits (8..32).
+Counter values are packed into ``B = ceil(W / 8)`` bytes each.
+
+Messages
+--------
+**Feedback** (device to host), exactly one per sample, sent right after sampling:
+
+==============  =====  ==========================================================================
+field           type   meaning
+==============  =====  ==========================================================================
+seq             u16    sample number, +1 per sample, wraps (CAN carries only its low 8 bits)
+status          u8     bit 0 ENABLED: output stage armed and driving the set-point;
+                       bit 1 AMP_FAULT: amplifier reports a fault;
+                       bit 2 OVER_CURRENT: current limit tripped;
+                       bit 3 WATCHDOG: device watchdog tripped (no Command or Heartbeat within
+                       its timeout), output forced to zero;
+                       bit 4 CURRENT_VALID: ``current_ma`` holds a measurement (else it is 0);
+                       bits 5-7 reserved, 0 (a frame with any of them set is refused)
+current_ma      i16    measured motor current, mA; positive drives the arm counter-clockwise
+timestamp_us    u32    device clock at the sampling instant, microseconds, wraps at 2**32
+counts[N]       B each raw hardware counter register of each channel, modulo 2**W, unsigned;
+                       a value >= 2**W is refused. The host unwraps (core/encoder.py)
+==============  =====  ==========================================================================
+
+**Command** (host to device): ``seq`` u16 (+1 per command, wraps), ``flags`` u8 (bit 0 ENABLE:
+1 = drive the set-point, 0 = output off; bit 1 MODE: 0 = current, 1 = PWM duty; bits 2-7
+reserved, 0), ``setpoint`` i16: MODE 0 motor current in mA; MODE 1 duty in Q15 full scale,
+duty = setpoint / 32767, so -32767..32767 is -100 %..+100 % (-32768 is refused).
+
+**Heartbeat** (host to device): ``seq`` only. The host sends one whenever it has sent no Command
+for a while, so the device watchdog can tell a live host from a dead one; the device resets its
+watchdog on every valid Command or Heartbeat.
+
+Serial framing
+--------------
+::
+
+    offset  size  field
+    0       2     sync 0xA5 0x5A
+    2       1     version = 1
+    3       1     type: 0x01 Feedback, 0x02 Command, 0x03 Heartbeat
+    4       1     L = payload length in bytes, 0..48
+    5       2     seq u16
+    7       L     payload
+    7+L     2     CRC-16/CCITT-FALSE of bytes 2 .. 6+L (version through payload), u16
+
+CRC-16/CCITT-FALSE: polynomial 0x1021, initial value 0xFFFF, not reflected, no final XOR
+(check value of b'123456789' is 0x29B1). Payloads: Feedback ``status u8 | current_ma i16 |
+timestamp_us u32 | counts N x B`` (L = 7 + N * B); Command ``flags u8 | setpoint i16`` (L = 3);
+Heartbeat empty (L = 0). The receiver hunts for sync; a header with L > 48 or a CRC mismatch
+makes it skip one byte and hunt again, so it resynchronises after any garbage. A frame with a
+good CRC but an unknown version or type, or the wrong L for its type, is skipped whole.
+At 1 kHz a 2-channel 16-bit Feedback (20 bytes) needs at least 230400 baud; USB CDC ports
+ignore the baud rate.
+
+CAN encoding
+------------
+Classic CAN, 11-bit identifiers from :class:`CanIds`, data 0..8 bytes, ``seq`` is u8 (the low
+8 bits). Extended-identifier, remote, error and FD frames are refused, as is a frame whose DLC
+does not match its identifier's layout.
+
+=============  ===========  ======================================================================
+identifier     DLC          data
+=============  ===========  ======================================================================
+feedback       8            seq u8 | status u8 | current_ma i16 | timestamp_us u32
+feedback_ext   2 + k * B    seq u8 | first u8 | counts[first .. first + k - 1], B bytes each
+command        4            seq u8 | flags u8 | setpoint i16
+heartbeat      1            seq u8
+=============  ===========  ======================================================================
+
+A Feedback sample is one ``feedback`` frame plus ``ceil(N / P)`` ``feedback_ext`` frames, where
+``P = floor(6 / B)`` counters fit in one frame: ``first`` = 0, P, 2P, ... and ``k = min(P, N -
+first)``. So W <= 16 gives 2 frames per sample, W <= 24 gives 2 (N = 2) or 3 (N = 3), W <= 32
+gives 3 or 4. All frames of one sample carry the same ``seq``, may arrive in any order, and are
+sent before any frame of the next sample; the host emits the sample once all its frames arrived
+and drops (and counts) a sample left incomplete when a frame of another sample arrives.
+A 2-frame sample is about 230 bits on the bus: 23 % load at 1 kHz and 1 Mbit/s.
+
+Module layout: ``messages`` (dataclasses, configuration, counters), ``payload`` (byte layouts
+shared by both encodings), ``serial_codec``, ``can_codec``, ``seq``; all re-exported here.
+"""
+from rotpend_ros.core.wire.can_codec import CAN_SEQ_BITS, CanFrame, CanFrameDecoder, encode_can
+from rotpend_ros.core.wire.messages import (
+    CanIds, Command, DecodeStats, DUTY_FULL_SCALE, Feedback, Heartbeat, Message,
+    PROTOCOL_VERSION, SetpointMode, Status, WireConfig)
+from rotpend_ros.core.wire.seq import seq_delta, SeqTracker, SeqVerdict
+from rotpend_ros.core.wire.serial_codec import (
+    crc16_ccitt_false, encode_serial, MAX_PAYLOAD, SERIAL_OVERHEAD, SERIAL_SEQ_BITS,
+    SerialFrameDecoder, SYNC, TYPE_COMMAND, TYPE_FEEDBACK, TYPE_HEARTBEAT)
+
+__all__ = [
+    'CAN_SEQ_BITS', 'CanFrame', 'CanFrameDecoder', 'CanIds', 'Command', 'DUTY_FULL_SCALE',
+    'DecodeStats', 'Feedback', 'Heartbeat', 'MAX_PAYLOAD', 'Message', 'PROTOCOL_VERSION',
+    'SERIAL_OVERHEAD', 'SERIAL_SEQ_BITS', 'SYNC', 'SeqTracker', 'SeqVerdict', 'SerialFrameDecoder',
+    'SetpointMode', 'Status', 'TYPE_COMMAND', 'TYPE_FEEDBACK', 'TYPE_HEARTBEAT', 'WireConfig',
+    'crc16_ccitt_false', 'encode_can', 'encode_serial', 'seq_delta',
+]

@@ -316,15 +316,16 @@ def test_fuzz_serial_resynchronises_every_valid_frame_between_garbage():
         if rng.random() < 0.1:  # garbage that looks like the start of a frame
             parts.append(SYNC + bytes([1, 1, rng.randrange(MAX_PAYLOAD)]))
         parts.append(encode_serial(msg, wire))
-    stream = b''.join(parts) + bytes(MAX_PAYLOAD + 16)  # trailing idle line flushes the tail
+    stream = b''.join(parts)
     decoder = SerialFrameDecoder(wire)
     received, pos = [], 0
     while pos < len(stream):  # reads of random size, as from a serial port
         size = rng.randrange(1, 200)
         received += decoder.feed(stream[pos:pos + size])
         pos += size
-    assert received == sent
+    assert received == sent  # the last one too: a false header before it does not hold it back
     assert decoder.stats.bytes_discarded > 0 and decoder.stats.crc_errors > 0
+    assert decoder.stats.truncated > 0
 
 
 @pytest.mark.timeout(60)

@@ -50,7 +50,9 @@ class SerialFrameDecoder:
     """Streaming decoder of serial frames: feed it bytes as they arrive.
 
     It never raises on any bytes: garbage is skipped and counted in :attr:`stats`, and it
-    resynchronises on the next sync pattern after any corruption. Every byte fed ends up in
+    resynchronises on the next sync pattern after any corruption. A frame cut short is dropped
+    (``truncated``) as soon as a complete good frame starts inside its claimed span, so the next
+    frame is not held back until more bytes arrive. Every byte fed ends up in
     ``bytes_accepted`` (frames with a good CRC), ``bytes_discarded`` or :attr:`pending`. A run
     of discarded bytes that no CRC or length error explains (such as a frame whose sync was
     corrupted) counts one ``sync_errors``.
@@ -102,7 +104,14 @@ class SerialFrameDecoder:
                 pos += 1
                 continue
             if end > len(buf):
-                break
+                later = _complete_frame_after(buf, pos)
+                if later is None:
+                    break  # wait for the rest of the frame
+                # A whole good frame starts inside this one's span: this one was cut short.
+                self.stats.truncated += 1
+                self.stats.bytes_discarded += later - pos
+                pos = later
+                continue
             self._in_sync = True
             self.stats.bytes_accepted += end - pos
             msg = self._parse(bytes(buf[pos:end - 2]))
@@ -160,3 +169,14 @@ class SerialFrameDecoder:
 
 def _crc_ok(buf: bytearray, pos: int, end: int) -> bool:
     return crc16_ccitt_false(buf[pos + 2:end - 2]) == buf[end - 2] | buf[end - 1] << 8
+
+
+def _complete_frame_after(buf: bytearray, pos: int) -> int | None:
+    """Start of the first complete frame with a good CRC after ``pos`` in ``buf``, if any."""
+    start = buf.find(SYNC, pos + 1)
+    while 0 <= start <= len(buf) - SERIAL_OVERHEAD:
+        end = start + SERIAL_OVERHEAD + buf[start + 4]
+        if buf[start + 4] <= MAX_PAYLOAD and end <= len(buf) and _crc_ok(buf, start, end):
+            return start
+        start = buf.find(SYNC, start + 1)
+    return None

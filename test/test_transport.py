@@ -15,6 +15,7 @@ from rotpend_ros.core.transport import (
     CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
+from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
 pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60)]
 
@@ -246,28 +247,34 @@ def test_can_udp_multicast_across_processes_in_private_netns(tmp_path):
 
 # --- across processes over a pty bridge ----------------------------------------------------------
 
-@pytest.mark.parametrize('link', ['serial', 'slcan'])
-def test_echo_device_in_another_process(link):
+@pytest.mark.parametrize('kind', ['serial', 'slcan'])
+def test_echo_device_in_another_process(kind):
     with PtyBridge() as bridge:
-        if link == 'serial':
-            args, host = ['--serial', bridge.paths[1]], SerialTransport(bridge.paths[0])
+        if kind == 'serial':
+            host = SerialTransport(bridge.paths[0])
         else:
-            args = ['--can-interface', 'slcan', '--can-bitrate', '500000', '--can-option',
-                    'sleep_after_open=0', '--can-channel', bridge.paths[1]]
             host = CanTransport(channel=bridge.paths[0], **SLCAN)
-        device = subprocess.Popen(
-            [sys.executable, '-m', 'rotpend_ros.tools.wire_echo', 'echo', '--count', '100',
-             '--timeout', '5', *args], stdout=subprocess.PIPE, text=True, cwd=REPO,
-            env={**os.environ, 'PYTHONPATH': REPO})
-        try:
-            from rotpend_ros.tools.wire_echo import ping
-            with host:
-                times = ping(host, 100, 2.0)
+        with host, echo_process(link_args(kind, bridge.paths[1]), count=100) as device:
+            times = ping(host, 100, 2.0)
             out, _ = device.communicate(timeout=10)
-        finally:
-            if device.poll() is None:
-                device.kill()
-                device.wait()
-            device.stdout.close()
     assert None not in times
     assert json.loads(out)['answered'] == 100
+
+
+def test_bench_wire_prints_figures_and_a_json_line(capsys):
+    from rotpend_ros.tools import bench_wire
+    assert bench_wire.main(['--frames', '300', '--pings', '20']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    figures = json.loads(lines[-1])
+    assert figures['serial_decode_3ch32_garbage']['decoded'] == 300
+    assert figures['can_decode_3ch32']['decoded'] == 300
+    assert figures['rtt_serial']['lost'] == figures['rtt_slcan']['lost'] == 0
+    assert any(line.startswith('rtt_slcan') and 'p50' in line for line in lines)
+
+
+def test_core_modules_never_import_rclpy():
+    code = ('import sys; import rotpend_ros.core.wire, rotpend_ros.core.encoder, '
+            'rotpend_ros.core.transport, rotpend_ros.core.ptybridge; '
+            "sys.exit('rclpy' in sys.modules)")
+    assert subprocess.run([sys.executable, '-c', code], cwd=REPO,
+                          env={**os.environ, 'PYTHONPATH': REPO}).returncode == 0

@@ -207,6 +207,13 @@ class CanTransport(_TransportBase):
         If ``interface`` is unknown to python-can (the message names it).
     TransportError
         If the bus cannot be opened.
+
+    Notes
+    -----
+    ``udp_multicast`` delivers a bus's own frames back to it (multicast loopback), so a host
+    sees its own Commands among the received messages; receivers act on the types they expect.
+    For ``slcan`` over a pty, the device side is another slcan bus or firmware that ignores or
+    acknowledges the host's set-up lines (see core.ptybridge).
     """
 
     seq_bits = CAN_SEQ_BITS

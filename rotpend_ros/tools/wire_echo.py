@@ -6,15 +6,49 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import statistics
+import subprocess
 import sys
 import time
+from typing import Iterator
 
 from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, WireConfig
 
 WARMUP_SEQ = 0x8000
+_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def link_args(kind: str, device: str, bitrate: int = 500000) -> list[str]:
+    """Command-line options naming a serial (``kind='serial'``) or slcan link on ``device``."""
+    if kind == 'serial':
+        return ['--serial', device]
+    if kind == 'slcan':
+        return ['--can-interface', 'slcan', '--can-bitrate', str(bitrate), '--can-option',
+                'sleep_after_open=0', '--can-channel', device]
+    raise ValueError(f'unknown link kind {kind!r}; use serial or slcan')
+
+
+@contextlib.contextmanager
+def echo_process(link: list[str], count: int,
+                 timeout_s: float = 5.0) -> Iterator[subprocess.Popen[str]]:
+    """Run an echo device in a child process for the ``with`` block; it is killed if still
+    running at the end. Its stdout (one JSON line when it finishes) is a pipe."""
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+        p for p in (_PACKAGE_ROOT, os.environ.get('PYTHONPATH')) if p)}
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'rotpend_ros.tools.wire_echo', 'echo', '--count', str(count),
+         '--timeout', str(timeout_s), *link], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        proc.stdout.close()
 
 
 def reply_to(msg: Command | Heartbeat, wire: WireConfig) -> Feedback:

@@ -420,3 +420,8 @@ def test_decode_stats_lists_every_error_counter():
         stats.count(name)
     assert stats.errors == len(DecodeStats.ERRORS)
     assert list(itertools.chain(DecodeStats.ERRORS)) == list(dict.fromkeys(DecodeStats.ERRORS))
+
+
+def test_seq_tracker_refuses_numbers_wider_than_its_bits():
+    with pytest.raises(ValueError):
+        SeqTracker(8).update(256)

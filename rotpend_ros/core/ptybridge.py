@@ -16,6 +16,7 @@ well-formed line such as ``t1018...\\r``.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import select
@@ -32,12 +33,16 @@ class _Side:
 
     def __init__(self, link: str) -> None:
         self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)  # no echo or line editing before a program configures the port
-        os.set_blocking(self.master, False)
-        self.device = os.ttyname(self.slave)
-        tmp = link + '.new'
-        os.symlink(self.device, tmp)
-        os.replace(tmp, link)  # atomic: a program never sees the link missing or half made
+        try:
+            tty.setraw(self.slave)  # no echo or line editing before a program sets the port up
+            os.set_blocking(self.master, False)
+            self.device = os.ttyname(self.slave)
+            tmp = link + '.new'
+            os.symlink(self.device, tmp)
+            os.replace(tmp, link)  # atomic: a program never sees the link missing or half made
+        except OSError:
+            self.close()
+            raise
         self.pending = bytearray()  # bytes for this side's reader not yet written to its master
 
     def close(self) -> None:
@@ -111,7 +116,8 @@ class PtyBridge:
             if current is not None:
                 self._sides[side] = None
                 current.close()
-                os.unlink(self.paths[side])
+                with contextlib.suppress(FileNotFoundError):  # removed by someone else
+                    os.unlink(self.paths[side])
         self._wake()
 
     def reconnect(self, side: int) -> None:

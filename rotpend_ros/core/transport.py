@@ -111,7 +111,13 @@ class SerialTransport(_TransportBase):
             self._fd = None  # URL handlers such as loop:// have no descriptor to select on
 
     def send(self, msg: Message) -> None:
-        """Send one message as a serial frame."""
+        """Send one message as a serial frame.
+
+        Raises
+        ------
+        TransportError
+            If the port failed or the write timed out.
+        """
         self._check_open()
         frame = encode_serial(msg, self.wire)
         try:
@@ -236,7 +242,13 @@ class CanTransport(_TransportBase):
             raise TransportError(f'cannot open CAN bus {self.name}: {exc}') from exc
 
     def send(self, msg: Message) -> None:
-        """Send one message as its CAN frames."""
+        """Send one message as its CAN frames.
+
+        Raises
+        ------
+        TransportError
+            If the bus failed or its transmit queue stayed full.
+        """
         self._check_open()
         for frame in encode_can(msg, self.ids, self.wire):
             out = can.Message(arbitration_id=frame.can_id, data=frame.data, is_extended_id=False)

@@ -33,7 +33,9 @@ duty = setpoint / 32767, so -32767..32767 is -100 %..+100 % (-32768 is refused).
 
 **Heartbeat** (host to device): ``seq`` only. The host sends one whenever it has sent no Command
 for a while, so the device watchdog can tell a live host from a dead one; the device resets its
-watchdog on every valid Command or Heartbeat.
+watchdog on every valid Command or Heartbeat. Recommended device behaviour: on a watchdog trip,
+zero the output and report WATCHDOG until the next valid Command or Heartbeat; drive again only
+on a Command with ENABLE set (the host decides when to re-arm).
 
 Serial framing
 --------------
@@ -52,8 +54,10 @@ CRC-16/CCITT-FALSE: polynomial 0x1021, initial value 0xFFFF, not reflected, no f
 (check value of b'123456789' is 0x29B1). Payloads: Feedback ``status u8 | current_ma i16 |
 timestamp_us u32 | counts N x B`` (L = 7 + N * B); Command ``flags u8 | setpoint i16`` (L = 3);
 Heartbeat empty (L = 0). The receiver hunts for sync; a header with L > 48 or a CRC mismatch
-makes it skip one byte and hunt again, so it resynchronises after any garbage. A frame with a
-good CRC but an unknown version or type, or the wrong L for its type, is skipped whole.
+makes it skip one byte and hunt again, so it resynchronises after any garbage. While a frame
+is incomplete, a complete frame with a good CRC starting inside its span means it was cut
+short: it is dropped and decoding goes on there. A frame with a good CRC but an unknown
+version or type, or the wrong L for its type, is skipped whole.
 At 1 kHz a 2-channel 16-bit Feedback (20 bytes) needs at least 230400 baud; USB CDC ports
 ignore the baud rate.
 
@@ -79,6 +83,9 @@ gives 3 or 4. All frames of one sample carry the same ``seq``, may arrive in any
 sent before any frame of the next sample; the host emits the sample once all its frames arrived
 and drops (and counts) a sample left incomplete when a frame of another sample arrives.
 A 2-frame sample is about 230 bits on the bus: 23 % load at 1 kHz and 1 Mbit/s.
+
+Test vectors (exact bytes of each message on both encodings) are in test/test_wire.py,
+``test_golden_serial_frames`` and ``test_golden_can_frames``.
 
 Module layout: ``messages`` (dataclasses, configuration, counters), ``payload`` (byte layouts
 shared by both encodings), ``serial_codec``, ``can_codec``, ``seq``; all re-exported here.

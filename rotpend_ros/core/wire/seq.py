@@ -50,7 +50,14 @@ class SeqTracker:
         self.resyncs = 0
 
     def update(self, seq: int) -> SeqVerdict:
-        """Take the next received sequence number and classify it."""
+        """Take the next received sequence number and classify it.
+
+        Raises
+        ------
+        ValueError
+            If ``seq`` is not in [0, 2**bits).
+        """
+        check_int('seq', seq, 0, (1 << self.bits) - 1)
         self.received += 1
         if self.last is None:
             self.last = seq

@@ -38,7 +38,7 @@
       seed: 1
     controller:
       q_weights: [5.0, 50.0, 0.1, 0.5]
-      r_weight: 1.0
+      r_weight: 5.0
       swing_off_deg: 25.0       # paper 001: swing-up off inside +-25 deg
       catch_deg: 20.0           # paper 001: balance on inside +-20 deg
       fall_deg: 30.0
@@ -46,16 +46,18 @@
       arm_soft_gain: 20.0
       arm_hard_limit: 12.0
       arm_return_rate: 0.5
+      observer: false           # Kalman-filtered balance states (see README)
+      friction_compensation: 1.0
       autostart: true
       executor: events
     swing_up:
       law: energy_pfl           # or energy_volts: paper 001 eq 22 as printed
       gain: 60.0                # V/J, energy_volts (the swing-up "K_A" of eq 22, not the amplifier)
       accel_gain: 200.0         # rad/s^2 per J, energy_pfl
-      accel_limit: 20.0         # rad/s^2
+      accel_limit: 30.0         # rad/s^2
       arm_kp: 4.0               # 1/s^2
       arm_kd: 2.0               # 1/s
-      energy_offset: 0.005      # J
+      energy_offset: 0.02       # J
     simulator:
       lockstep: false
       lockstep_timeout: 0.05

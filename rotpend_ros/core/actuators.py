@@ -8,8 +8,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from rotpend_ros.core.schema import spec
 
 
@@ -57,7 +55,7 @@ class CurrentAmplifier(Actuator):
 
     def current(self, volts: float, arm_rate: float) -> float:
         limit = self.params.current_limit
-        return float(np.clip(self.params.k_a * volts, -limit, limit))
+        return max(-limit, min(limit, self.params.k_a * volts))
 
     def torque(self, volts: float, arm_rate: float) -> float:
         return self.params.k_t * self.current(volts, arm_rate)

@@ -17,6 +17,7 @@ import yaml
 from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
                                         DcMotor, DcMotorParams)
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
+from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
 from rotpend_ros.core.plants.base import Plant
@@ -302,8 +303,14 @@ class RigConfig:
     def controller_core(self, rig: Rig | None = None) -> SwitchingController:
         """The switching controller as configured (designed on the nominal model)."""
         rig = rig or self.rig()
-        swing = self.entry.make_swing_up(rig, self.section(self.entry.swing_params,
-                                                                 'swing_up'))
+        swing = self.entry.make_swing_up(rig, self.section(self.entry.swing_params, 'swing_up'))
         friction_volts = rig.plant.friction.coulomb[0] / rig.actuator.gains()[0]
-        return SwitchingController(self.design(rig), swing, self.target(), rig.voltage_limit,
-                                   self.section(SupervisorParams, 'controller'), friction_volts)
+        supervisor = self.section(SupervisorParams, 'controller')
+        design = self.design(rig)
+        observer = None
+        if supervisor.observer:
+            step = 2.0 * math.pi / self.values['sensing.counts_per_rev']
+            observer = BalanceObserver(design, step, supervisor.observer_input_noise,
+                                       self.values['timing.command_delay_samples'])
+        return SwitchingController(design, swing, self.target(), rig.voltage_limit,
+                                   supervisor, friction_volts, observer)

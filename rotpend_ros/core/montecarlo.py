@@ -48,8 +48,7 @@ def simulate(cfg: RigConfig, plant_cfg: RigConfig, duration: float) -> BalanceSu
                          cfg.values['timing.command_delay_samples'],
                          cfg.values['timing.substeps'])
     a = run_closed_loop(sim, controller, duration).arrays()
-    return summarise(a['t'], a['x'][:, :cfg.n_dof], a['mode'], cfg.target(),
-                     hold_s=max(0.0, duration - 3.0))
+    return summarise(a['t'], a['x'][:, :cfg.n_dof], a['mode'], cfg.target(), hold_s=0.0)
 
 
 def _run_draw(args: tuple[Mapping[str, Any], int, dict[str, float], float]) -> Draw:
@@ -62,8 +61,7 @@ def _run_draw(args: tuple[Mapping[str, Any], int, dict[str, float], float]) -> D
 
 def monte_carlo(cfg: RigConfig, draws: int = 50, spread: float = 0.2, seed: int = 0,
                 duration: float = 13.0, workers: int = 2) -> list[Draw]:
-    """Run ``draws`` perturbed plants (seeded); a draw succeeds when it is balanced within
-    3 s and stays within 2 deg until ``duration``."""
+    """Swing-up and balance of ``draws`` perturbed plants (seeded), ``duration`` s each."""
     rng = np.random.default_rng(seed)
     jobs = [(dict(cfg.values), i, perturbed_values(cfg, rng, spread), duration)
             for i in range(draws)]
@@ -73,7 +71,13 @@ def monte_carlo(cfg: RigConfig, draws: int = 50, spread: float = 0.2, seed: int 
         return list(pool.map(_run_draw, jobs))
 
 
-def success_rate(results: list[Draw]) -> float:
-    """Fraction of draws balanced."""
-    return sum(d.summary.balanced for d in results) / max(1, len(results))
+def succeeded(draw: Draw, settle_by_s: float, duration: float) -> bool:
+    """Within 2 deg of the target from ``settle_by_s`` at the latest until the end."""
+    s = draw.summary
+    return (s.time_to_settle_s is not None and s.time_to_settle_s <= settle_by_s
+            and s.held_s >= duration - settle_by_s - 0.01)
 
+
+def success_rate(results: list[Draw], settle_by_s: float, duration: float) -> float:
+    """Fraction of draws that settled by ``settle_by_s`` and stayed (see :func:`succeeded`)."""
+    return sum(succeeded(d, settle_by_s, duration) for d in results) / max(1, len(results))

@@ -35,7 +35,8 @@ class Rig:
 
     def clamp(self, volts: float) -> float:
         """Command clamped to the voltage limit (V)."""
-        return float(np.clip(volts, -self.voltage_limit, self.voltage_limit))
+        # min/max, not np.clip: this runs four times per RK4 step on a scalar.
+        return max(-self.voltage_limit, min(self.voltage_limit, float(volts)))
 
     def torque(self, x: Array, volts: float) -> float:
         """Arm torque (N m) for command ``volts`` at state ``x`` (clamped first)."""

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import array
+import signal
 import sys
 from typing import Any, Callable, Iterable, Sequence
 
@@ -11,6 +12,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
@@ -100,19 +102,48 @@ def make_executor(kind: str) -> Any:
     return SingleThreadedExecutor()
 
 
+class StopRequest:
+    """SIGINT/SIGTERM as a flag the spin loop polls.
+
+    rclpy's own handlers shut the context down from a signal, which deadlocks the rclpy 7.1
+    EventsExecutor (its wake() waits on the spinning thread); polling a flag between
+    ``spin_once`` calls stops both executors promptly and lets ``safe_stop`` run.
+    """
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.signal = signum
+
+    @property
+    def requested(self) -> bool:
+        """True once a stop signal arrived."""
+        return self.signal is not None
+
+
+def spin_until_stopped(executor: Any, node: Node, stop: StopRequest) -> None:
+    """Spin until a stop signal arrives or the context shuts down."""
+    while not stop.requested and node.context.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         executor_kind: Callable[[Node], str] = lambda node: 'events') -> int:
     """Jazzy main(): init, spin, clean shutdown; exit code 1 on invalid configuration.
 
     The node's ``safe_stop()`` (zero output) runs on every exit path.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
     node = None
     try:
         node = make_node()
         executor = make_executor(executor_kind(node))
         executor.add_node(node)
-        executor.spin()
+        spin_until_stopped(executor, node, stop)
     except ConfigError as err:
         print(f'[{sys.argv[0]}] invalid parameters: {err}', file=sys.stderr, flush=True)
         return 1

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rotpend_ros.core.control.lqr import LqrDesign
+from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.swing_up import SwingUpLaw
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
@@ -61,6 +62,12 @@ class SupervisorParams:
     friction_compensation: float = field(default=1.0, metadata=spec(
         'fraction of the model arm Coulomb friction fed forward in balance', '', 0.0, 2.0,
         read_only=False))
+    observer: bool = field(default=False, metadata=spec(
+        'balance on Kalman-filtered states instead of the published velocities',
+        read_only=False))
+    observer_input_noise: float = field(default=0.5, metadata=spec(
+        'Kalman filter: assumed input disturbance (higher trusts the encoders more)', 'V',
+        1e-6, 1e3, read_only=False))
     friction_rate_scale: float = field(default=0.05, metadata=spec(
         'arm rate at which friction compensation reaches 76 % (tanh scale)', 'rad/s',
         1e-4, 100.0, read_only=False))
@@ -87,8 +94,10 @@ class SwitchingController:
 
     def __init__(self, balance: LqrDesign, swing_up: SwingUpLaw, target: Array,
                  voltage_limit: float, params: SupervisorParams,
-                 arm_friction_volts: float = 0.0) -> None:
+                 arm_friction_volts: float = 0.0,
+                 observer: BalanceObserver | None = None) -> None:
         self.balance = balance
+        self.observer = observer
         self.arm_friction_volts = arm_friction_volts
         self.swing_up = swing_up
         self.target = np.asarray(target, dtype=float)
@@ -99,6 +108,7 @@ class SwitchingController:
         self.fault_reason = ''
         self.arm_reference = 0.0
         self.previous_command = 0.0
+        self.previous_lqr = 0.0
         self.mode_changes = 0
 
     # --- mode control -------------------------------------------------------------------
@@ -151,18 +161,34 @@ class SwitchingController:
                 np.all(rates < self.params.catch_rate_limit):
             self._set_mode(Mode.BALANCE)
             self.arm_reference = float(x[0])
+            # The last swing-up command is still in force over the next interval.
+            self.previous_lqr = self.previous_command
+            if self.observer is not None:
+                self.observer.reset(self._error(x), self.previous_command)
         elif self.mode == Mode.BALANCE and worst > math.radians(self.params.fall_deg):
             self._set_mode(Mode.SWING_UP)
+
+    def _error(self, x: Array) -> Array:
+        error = x.copy()
+        error[0] = x[0] - self.arm_reference
+        error[1:self.n] = self.pendulum_errors(x)
+        return error
 
     def _balance_command(self, x: Array, dt: float) -> float:
         step = self.params.arm_return_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
-        error = x.copy()
-        error[0] = x[0] - self.arm_reference
-        error[1:self.n] = self.pendulum_errors(x)
-        friction = (self.params.friction_compensation * self.arm_friction_volts
-                    * math.tanh(x[self.n] / self.params.friction_rate_scale))
-        return self.balance.command(error, self.previous_command) + friction
+        error = self._error(x)
+        if self.observer is not None:
+            error = self.observer.correct(error[:self.n])
+        volts = self.balance.command(error, self.previous_lqr)
+        self.previous_lqr = volts
+        if self.observer is not None:
+            self.observer.predict(error, volts)
+        # Friction feed-forward cancels friction, so the observer's linear model sees
+        # only the LQR part of the command.
+        arm_rate = error[self.n]
+        return volts + (self.params.friction_compensation * self.arm_friction_volts
+                        * math.tanh(arm_rate / self.params.friction_rate_scale))
 
     def _swing_command(self, x: Array) -> float:
         worst = float(np.max(np.abs(self.pendulum_errors(x))))

@@ -32,10 +32,23 @@ class JointFriction:
     coulomb: tuple[float, ...]
     smoothing: float = 0.01
 
+    def __post_init__(self) -> None:
+        # Arrays made once: torques() runs four times per integration step.
+        object.__setattr__(self, '_viscous', np.asarray(self.viscous, dtype=float))
+        object.__setattr__(self, '_coulomb', np.asarray(self.coulomb, dtype=float))
+
     def torques(self, qd: Array) -> Array:
         """Friction torque opposing motion at joint rates ``qd`` (rad/s), N m."""
-        return (np.asarray(self.viscous) * qd
-                + np.asarray(self.coulomb) * np.tanh(qd / self.smoothing))
+        return self._viscous * qd + self._coulomb * np.tanh(qd / self.smoothing)
+
+
+def solve_small(m: Array, rhs: Array) -> Array:
+    """Solve M x = rhs; closed form for 2x2 (np.linalg.solve's overhead dominates there)."""
+    if m.shape == (2, 2):
+        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+        return np.array([m[1, 1] * rhs[0] - m[0, 1] * rhs[1],
+                         m[0, 0] * rhs[1] - m[1, 0] * rhs[0]]) / det
+    return np.linalg.solve(m, rhs)
 
 
 class Plant(ABC):
@@ -91,10 +104,11 @@ class Plant(ABC):
     def accelerations(self, q: Array, qd: Array, torque: float,
                       friction: bool = True) -> Array:
         """Joint accelerations qdd (rad/s^2) for arm torque ``torque`` (N m)."""
-        rhs = self.input_map() * torque - self.velocity_forces(q, qd) - self.gravity_forces(q)
+        rhs = -self.velocity_forces(q, qd) - self.gravity_forces(q)
+        rhs[0] += torque
         if friction:
             rhs = rhs - self.friction.torques(qd)
-        return np.linalg.solve(self.mass_matrix(q), rhs)
+        return solve_small(self.mass_matrix(q), rhs)
 
     def derivative(self, x: Array, torque: float, friction: bool = True) -> Array:
         """State derivative dx/dt for arm torque ``torque`` (N m)."""

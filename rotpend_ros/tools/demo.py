@@ -1,0 +1,228 @@
+"""`make demo`: simulator and controller as separate processes, swing-up and balance over DDS.
+
+Starts the installed executables (what `ros2 run rotpend_ros ...` starts) with the plant's
+YAML, waits until the pendulum has been balanced for a while, stops both cleanly, prints a
+summary and writes a plot.  The last printed line is one JSON object for scripts.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.metrics import summarise
+from rotpend_ros.tools.launch import (NodeProcess, default_domain_id, executable,
+                                      installed_config, ros_env)
+
+
+@dataclass
+class DemoOptions:
+    """What the command line chose."""
+
+    install: Path
+    config: Path
+    via: str
+    lockstep: bool
+    rate_hz: float | None
+    settle_hold_s: float
+    timeout_s: float
+    plot: Path | None
+    log_dir: Path
+    extra: list[str]
+
+
+def parse(argv: list[str] | None) -> DemoOptions:
+    """Command-line options."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--install', type=Path, default=Path('.ws/install'),
+                    help='colcon install base containing rotpend_ros')
+    ap.add_argument('--plant', default='furuta', help='config/<plant>.yaml to use')
+    ap.add_argument('--config', type=Path, help='explicit params file (overrides --plant)')
+    ap.add_argument('--via', default='sim', choices=['sim'],
+                    help='sim: simulator_node + controller_node')
+    ap.add_argument('--lockstep', action='store_true', help='simulator in lockstep mode')
+    ap.add_argument('--rate', type=float, help='sample rate override, Hz')
+    ap.add_argument('--hold', type=float, default=5.0,
+                    help='seconds to stay balanced before stopping')
+    ap.add_argument('--timeout', type=float, default=40.0, help='give up after, s')
+    ap.add_argument('--plot', type=Path, help='PNG path for the plot')
+    ap.add_argument('--log-dir', type=Path, default=Path('out/logs'))
+    ap.add_argument('-p', '--param', action='append', default=[],
+                    help='extra ROS parameter for both nodes, key:=value')
+    a = ap.parse_args(argv)
+    install = a.install.resolve()
+    config = a.config.resolve() if a.config else installed_config(install, a.plant)
+    return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
+                       a.plot, a.log_dir, a.param)
+
+
+def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
+    """--ros-args shared by the nodes."""
+    args = ['--ros-args', '--params-file', str(opts.config)]
+    params = list(opts.extra)
+    if opts.lockstep:
+        params.append('simulator.lockstep:=true')
+    if opts.rate_hz:
+        params.append(f'timing.sample_rate_hz:={opts.rate_hz}')
+    params.append(f'controller.autostart:={str(autostart).lower()}')
+    for p in params:
+        args += ['-p', p]
+    return args
+
+
+def start_nodes(opts: DemoOptions, env: dict[str, str]) -> list[NodeProcess]:
+    """The processes of the chosen path, controller disabled until the run starts."""
+    procs = []
+    for name in ('simulator_node', 'controller_node'):
+        procs.append(NodeProcess([str(executable(opts.install, name))]
+                                 + node_args(opts, autostart=False), env,
+                                 opts.log_dir / f'{name}.log'))
+    return procs
+
+
+def run_demo(opts: DemoOptions) -> dict:
+    """Run the whole demo; returns the summary dict (also printed)."""
+    import os
+    domain = default_domain_id()
+    env = ros_env(opts.install, domain)
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    from rotpend_ros.tools.recorder import Recorder  # after the environment is set
+
+    overrides = {}
+    if opts.rate_hz:
+        overrides['timing.sample_rate_hz'] = opts.rate_hz
+    cfg = RigConfig.from_file(opts.config, overrides)
+    target = cfg.target()
+    procs = start_nodes(opts, env)
+    rec = Recorder()
+    codes: list[int] = []
+    try:
+        rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
+        rec.reset_simulator()
+        rec.enable_controller(True)
+        start = time.monotonic()
+        rec.wait_for(lambda r: balanced_for(r, target, opts.settle_hold_s, start),
+                     opts.timeout_s, 'balance')
+    except TimeoutError as err:
+        print(f'demo: {err}', file=sys.stderr)
+    finally:
+        with rec.lock:
+            diagnostics = dict(rec.data.diagnostics)
+        for p in procs:
+            codes.append(p.stop())
+        data = rec.data
+        rec.close()
+    summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
+    summary['exit_codes'] = codes
+    report(summary, data, start, opts, cfg)
+    return summary
+
+
+def balanced_for(rec: object, target: np.ndarray, hold_s: float, start: float) -> bool:
+    """The pendulums have been within 2 deg for ``hold_s`` seconds of samples."""
+    d = rec.data
+    if not d.state_rx or d.state_rx[-1] < start:
+        return False
+    k = len(d.state_t) - 1
+    t_end = d.state_t[k]
+    while k >= 0 and d.state_rx[k] >= start:
+        err = np.abs(wrap(np.asarray(d.position[k][1:]) - target))
+        if np.degrees(err.max()) > 2.0:
+            return False
+        if t_end - d.state_t[k] >= hold_s:
+            return True
+        k -= 1
+    return False
+
+
+def summarise_recording(d: object, start: float, target: np.ndarray, opts: DemoOptions,
+                        diagnostics: dict, cfg: RigConfig) -> dict:
+    """The summary figures from the recorded topics and the simulator's diagnostics."""
+    rx = np.asarray(d.state_rx)
+    keep = rx >= start
+    t = np.asarray(d.state_t)[keep]
+    pos = np.asarray(d.position)[keep]
+    modes = np.asarray(d.mode_at_state)[keep]
+    t = t - t[0] if len(t) else t
+    s = summarise(t, pos, modes, target, hold_s=opts.settle_hold_s)
+    sim = next((v for k, v in diagnostics.items() if 'round_trip_p50_ms' in v), {})
+    rate = float(sim.get('sample_rate_hz', 'nan'))
+    return {
+        'plant': cfg.plant_type, 'via': opts.via, 'lockstep': opts.lockstep,
+        'balanced': s.balanced,
+        'time_to_balance_s': s.time_to_balance_s,
+        'time_to_settle_s': s.time_to_settle_s,
+        'max_abs_arm_deg': round(s.max_abs_arm_deg, 2),
+        'rms_pendulum_deg': None if s.rms_pendulum_deg is None else round(s.rms_pendulum_deg, 4),
+        'sample_rate_hz': round(rate, 1),
+        'configured_rate_hz': cfg.values['timing.sample_rate_hz'],
+        'round_trip_p50_ms': _float(sim.get('round_trip_p50_ms')),
+        'round_trip_p99_ms': _float(sim.get('round_trip_p99_ms')),
+        'commands_rejected': int(float(sim.get('commands_rejected', 'nan')))
+        if sim.get('commands_rejected') else 0,
+        'samples': int(len(t)),
+        'duration_s': round(float(t[-1]), 3) if len(t) else 0.0,
+    }
+
+
+def _float(text: str | None) -> float | None:
+    if text is None:
+        return None
+    value = float(text)
+    return None if math.isnan(value) else round(value, 4)
+
+
+def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigConfig) -> None:
+    """Print the human summary, write the plot, print the JSON line last."""
+    rows = [('balanced', summary['balanced']),
+            ('time to enter balance (s)', summary['time_to_balance_s']),
+            ('time until it stays within 2 deg (s)', summary['time_to_settle_s']),
+            ('max |arm angle| (deg)', summary['max_abs_arm_deg']),
+            ('RMS pendulum error while balanced (deg)', summary['rms_pendulum_deg']),
+            ('achieved sample rate (Hz)', summary['sample_rate_hz']),
+            ('state-to-command round trip p50 / p99 (ms)',
+             f"{summary['round_trip_p50_ms']} / {summary['round_trip_p99_ms']}")]
+    print(f"rotpend_ros demo: {summary['plant']} via {summary['via']}"
+          f"{' (lockstep)' if summary['lockstep'] else ''}")
+    for name, value in rows:
+        print(f'  {name:44s} {value}')
+    if opts.plot:
+        from rotpend_ros.tools.plots import plot_run
+        rx = np.asarray(d.state_rx)
+        keep = rx >= start
+        if keep.any():
+            t = np.asarray(d.state_t)[keep]
+            t0 = t[0]
+            crx = np.asarray(d.command_rx)
+            ckeep = crx >= start
+            # Commands carry no stamp: place them on the sample time axis by receive time.
+            ct = np.interp(crx[ckeep], rx[keep], t - t0)
+            positions = np.asarray(d.position)[keep]
+            # Pendulums wrapped to +-180 deg: the continuous topic angle is unreadable after
+            # a few swings over the top.
+            positions[:, 1:] = wrap(positions[:, 1:])
+            plot_run(opts.plot, t - t0, positions,
+                     np.asarray(d.command)[ckeep], list(np.asarray(d.mode_at_state)[keep]),
+                     list(d.names), title=f"{summary['plant']} via {summary['via']}",
+                     command_t=ct)
+            print(f'  plot written to {opts.plot}')
+    print(json.dumps(summary))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; exit 0 when balanced."""
+    summary = run_demo(parse(argv))
+    return 0 if summary['balanced'] else 2
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,154 @@
+"""An observer node for demos and tests: records the contract topics, calls the services.
+
+It runs in its own rclpy Context and spins in a background thread, so a test or tool can wait
+on conditions (never on sleeps) while the nodes under test run in other processes.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from std_srvs.srv import SetBool, Trigger
+
+from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
+
+
+@dataclass
+class Recording:
+    """Everything seen, with receive times (time.monotonic, s)."""
+
+    state_t: list[float] = field(default_factory=list)      # header stamps, s
+    state_rx: list[float] = field(default_factory=list)
+    position: list[list[float]] = field(default_factory=list)
+    velocity: list[list[float]] = field(default_factory=list)
+    mode_at_state: list[str] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    command_rx: list[float] = field(default_factory=list)
+    command: list[float] = field(default_factory=list)
+    modes: list[tuple[float, str]] = field(default_factory=list)
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+class Recorder:
+    """Subscribes joint_states, motor_command, controller/mode and diagnostics."""
+
+    def __init__(self, namespace: str = '/') -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('rotpend_recorder', namespace=namespace, context=self.context)
+        self.lock = threading.Lock()
+        self.data = Recording()
+        self.mode = ''
+        n = self.node
+        n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
+        n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
+        n.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
+        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(n)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except (rclpy.executors.ExternalShutdownException, KeyboardInterrupt):
+                return
+
+    # --- callbacks -----------------------------------------------------------------------
+    def _on_state(self, msg: JointState) -> None:
+        with self.lock:
+            d = self.data
+            d.state_t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+            d.state_rx.append(time.monotonic())
+            d.position.append(list(msg.position))
+            d.velocity.append(list(msg.velocity))
+            d.mode_at_state.append(self.mode)
+            d.names = list(msg.name)
+
+    def _on_command(self, msg: Float64) -> None:
+        with self.lock:
+            self.data.command_rx.append(time.monotonic())
+            self.data.command.append(msg.data)
+
+    def _on_mode(self, msg: String) -> None:
+        with self.lock:
+            self.mode = msg.data
+            self.data.modes.append((time.monotonic(), msg.data))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        with self.lock:
+            for status in msg.status:
+                self.data.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    # --- helpers for callers -------------------------------------------------------------
+    def wait_for(self, predicate: Callable[['Recorder'], bool], timeout: float,
+                 what: str = 'condition') -> None:
+        """Poll ``predicate`` until true; TimeoutError naming ``what`` otherwise."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate(self):
+                    return
+            time.sleep(0.01)
+        raise TimeoutError(f'timed out after {timeout} s waiting for {what}')
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call a service and wait for the response."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'service {name} not available')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'service {name} did not answer')
+                time.sleep(0.005)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def enable_controller(self, on: bool) -> Any:
+        """controller_node's enable service."""
+        return self.call(SetBool, 'enable', SetBool.Request(data=on))
+
+    def reset_simulator(self) -> Any:
+        """simulator_node's reset service."""
+        return self.call(Trigger, 'reset', Trigger.Request())
+
+    def publish_command(self, volts: float) -> None:
+        """Publish one motor_command (tests of bad input)."""
+        if not hasattr(self, '_cmd_pub'):
+            self._cmd_pub = self.node.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+        self._cmd_pub.publish(Float64(data=volts))
+
+    def diagnostics_of(self, name_part: str) -> dict[str, str]:
+        """Latest diagnostics key-values of the node whose status name contains ``name_part``."""
+        with self.lock:
+            for name, values in self.data.diagnostics.items():
+                if name_part in name:
+                    return dict(values)
+        return {}
+
+    def close(self) -> None:
+        """Stop spinning and shut the context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5.0)
+
+    def __enter__(self) -> 'Recorder':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

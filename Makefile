@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test lint bench clean
+.PHONY: venv build demo test lint bench clean montecarlo
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -44,3 +44,6 @@ bench: venv
 
 clean:
 	rm -rf $(WS) out
+
+montecarlo: venv
+	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50

@@ -20,3 +20,36 @@ def no_leaks():
         time.sleep(0.01)
     assert set(threading.enumerate()) - threads == set(), 'threads left running'
     assert _open_fds() - fds == set(), 'file descriptors left open'
+
+
+# --- ROS process tests: one colcon build per session, one DDS domain per test ---------------
+import itertools  # noqa: E402
+import pathlib  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+_DOMAINS = itertools.count()
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='session')
+def installed(tmp_path_factory):
+    """colcon build of this checkout in a temporary workspace; returns the install base."""
+    ws = tmp_path_factory.mktemp('colcon_ws')
+    bindir = pathlib.Path(sys.executable).parent
+    env = dict(os.environ, PATH=f'{bindir}{os.pathsep}{os.environ.get("PATH", "")}')
+    out = subprocess.run(
+        [str(bindir / 'colcon'), '--log-base', str(ws / 'log'), 'build', '--base-paths',
+         str(REPO), '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install')],
+        cwd=ws, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return ws / 'install'
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A DDS domain of this test's own, localhost discovery only (also for in-test nodes)."""
+    domain = 1 + (os.getpid() * 7 + next(_DOMAINS)) % 200
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain

@@ -44,7 +44,7 @@ class Recorder:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node('rotpend_recorder', namespace=namespace, context=self.context)
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()
         self.data = Recording()
         self.mode = ''
         n = self.node

@@ -1,0 +1,148 @@
+"""Controller core without ROS: LQR design, supervisor, sensing and the closed loop."""
+import math
+
+import numpy as np
+import pytest
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.lqr import LqrDesignError, design_lqr
+from rotpend_ros.core.control.supervisor import Mode
+from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
+from rotpend_ros.core.metrics import summarise
+from rotpend_ros.core.sensing import VelocityEstimator, quantise
+from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+
+CONFIG = 'config/furuta.yaml'
+
+
+@pytest.fixture(scope='module')
+def cfg_1khz():
+    return RigConfig.from_file(CONFIG, {'timing.sample_rate_hz': 1000.0})
+
+
+def closed_loop(cfg, duration, x0=None):
+    ctl = cfg.controller_core()
+    ctl.enable(True)
+    sim = PlantSimulator(cfg.rig(), cfg.sensing(), cfg.dt,
+                         cfg.initial_state() if x0 is None else x0,
+                         cfg.values['timing.command_delay_samples'],
+                         cfg.values['timing.substeps'])
+    return ctl, sim, run_closed_loop(sim, ctl, duration).arrays()
+
+
+def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
+    """1 kHz, +-10 V, 2048-count encoders, one sample of command delay, hanging at rest."""
+    assert cfg_1khz.values['actuator.voltage_limit'] == 10.0
+    assert cfg_1khz.values['sensing.counts_per_rev'] == 2048
+    assert cfg_1khz.values['timing.command_delay_samples'] == 1
+    _, _, a = closed_loop(cfg_1khz, 13.0)
+    s = summarise(a['t'], a['x'][:, :2], a['mode'], cfg_1khz.target(), 2.0, 10.0)
+    assert s.time_to_settle_s is not None and s.time_to_settle_s < 3.0, s
+    assert s.balanced and s.held_s >= 10.0, s
+    assert np.max(np.abs(a['volts'])) <= 10.0
+
+
+def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
+    x0 = np.array([0.2, math.radians(8.0), 0.0, 0.0])
+    ctl, _, a = closed_loop(cfg_1khz, 6.0, x0)
+    assert set(a['mode']) == {'balance'}
+    assert np.degrees(np.abs(a['x'][-1000:, 1])).max() < 1.0
+    assert abs(a['x'][-1, 0]) < 0.1  # the arm reference ramps back toward 0
+
+
+def test_swing_up_law_from_paper_eq22_also_swings_up():
+    cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
+    _, _, a = closed_loop(cfg, 8.0)
+    errors = np.degrees(np.abs((a['x'][:, 1] + math.pi) % (2 * math.pi) - math.pi))
+    assert 'balance' in set(a['mode']) and errors[-500:].max() < 2.0
+
+
+def test_pfl_torque_produces_the_requested_arm_acceleration(cfg_1khz):
+    plant = cfg_1khz.plant()
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = rng.uniform(-3, 3, 4)
+        torque = arm_torque_for_acceleration(plant, x, 7.5)
+        assert plant.accelerations(x[:2], x[2:], torque)[0] == pytest.approx(7.5, rel=1e-9)
+
+
+@pytest.mark.parametrize('change, reason', [
+    ({'controller.r_weight': -1.0}, 'r_weight'),
+    ({'controller.q_weights': [1.0, -2.0, 0.0, 0.0]}, 'q_weights'),
+    ({'controller.q_weights': [1.0, 1.0]}, 'q_weights'),
+])
+def test_lqr_design_rejects_bad_weights(cfg_1khz, change, reason):
+    rig = cfg_1khz.rig()
+    q = change.get('controller.q_weights', cfg_1khz.q_weights())
+    r = change.get('controller.r_weight', 1.0)
+    with pytest.raises(LqrDesignError, match=reason):
+        design_lqr(rig, np.zeros(2), q, r, 1e-3)
+
+
+def test_lqr_design_rejects_an_uncontrollable_plant(cfg_1khz):
+    rig = cfg_1khz.with_values(plant__l1=1e-3, plant__m2=1e-4).rig()
+    rig.plant.c2 = 0.0  # no coupling: the pendulum cannot be moved by the arm
+    with pytest.raises(LqrDesignError, match='not controllable'):
+        design_lqr(rig, np.zeros(2), [1, 1, 1, 1], 1.0, 1e-3)
+
+
+def test_supervisor_faults_beyond_the_arm_hard_limit_and_on_nan(cfg_1khz):
+    ctl = cfg_1khz.controller_core()
+    ctl.enable(True)
+    limit = ctl.params.arm_hard_limit
+    assert ctl.update(np.array([limit + 0.1, math.pi, 0, 0]), 1e-3) == 0.0
+    assert ctl.mode == Mode.FAULT and 'hard limit' in ctl.fault_reason
+    assert ctl.update(np.array([0.0, 0.1, 0, 0]), 1e-3) == 0.0  # latched
+    ctl.enable(True)
+    assert ctl.mode == Mode.SWING_UP
+    assert ctl.update(np.array([0.0, math.nan, 0, 0]), 1e-3) == 0.0
+    assert ctl.mode == Mode.FAULT
+
+
+def test_supervisor_switching_thresholds(cfg_1khz):
+    ctl = cfg_1khz.controller_core()
+    ctl.enable(True)
+    ctl.update(np.array([0.0, math.radians(22.0), 0.0, 0.5]), 1e-3)
+    assert ctl.mode == Mode.SWING_UP  # inside 25 deg: coasting, not yet balancing
+    assert ctl.update(np.array([0.0, math.radians(22.0), 0.0, 0.5]), 1e-3) == 0.0
+    ctl.update(np.array([0.0, math.radians(19.0) + 2 * math.pi, 0.0, 0.5]), 1e-3)
+    assert ctl.mode == Mode.BALANCE  # continuous angle: wrapped before comparing
+    ctl.update(np.array([0.0, math.radians(31.0), 0.0, 0.0]), 1e-3)
+    assert ctl.mode == Mode.SWING_UP  # fell: back to swing-up
+    ctl.enable(False)
+    assert ctl.update(np.array([0.0, 0.0, 0, 0]), 1e-3) == 0.0 and ctl.mode == Mode.IDLE
+
+
+def test_quantise_is_whole_counts_from_the_reference():
+    step = 2 * math.pi / 2048
+    got = quantise(np.array([0.0, 1.234, math.pi + 0.6 * step]), 2048, math.pi)
+    counts = (got - math.pi) / step
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+    assert got[2] == pytest.approx(math.pi + step)
+
+
+def test_velocity_estimator_tracks_a_ramp_with_the_filter_lag():
+    est = VelocityEstimator(1, cutoff_hz=50.0)
+    est.reset(np.zeros(1), 0.0)
+    for k in range(1, 1000):
+        v = est.update(np.array([2.0 * k * 1e-3]), k * 1e-3)
+    assert v[0] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_simulator_refuses_nan_and_inf_and_counts_them(cfg_1khz):
+    sim = PlantSimulator(cfg_1khz.rig(), cfg_1khz.sensing(), 1e-3, cfg_1khz.initial_state())
+    assert sim.accept(math.nan) == 0.0 and sim.accept(math.inf) == 0.0
+    assert sim.accept(25.0) == 10.0 and sim.accept(-3.0) == -3.0
+    assert sim.commands_rejected == 2 and sim.commands_clamped == 1
+    for _ in range(100):
+        sim.advance(sim.accept(math.nan))
+    assert np.allclose(sim.x, cfg_1khz.initial_state())  # 0 V: hanging rest stays put
+
+
+def test_command_delay_is_one_sample(cfg_1khz):
+    sim = PlantSimulator(cfg_1khz.rig(), cfg_1khz.sensing(), 1e-3, cfg_1khz.initial_state(),
+                         delay_samples=1)
+    sim.advance(5.0)
+    assert sim.applied == 0.0
+    sim.advance(0.0)
+    assert sim.applied == 5.0

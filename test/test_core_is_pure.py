@@ -1,0 +1,31 @@
+"""rotpend_ros.core never imports rclpy (it must run and be tested without ROS)."""
+import ast
+import pathlib
+import subprocess
+import sys
+
+CORE = pathlib.Path('rotpend_ros/core')
+
+
+def test_no_core_module_names_rclpy_or_ros_messages():
+    offenders = []
+    for path in CORE.rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            offenders += [f'{path}: {n}' for n in names
+                          if n.split('.')[0] in {'rclpy', 'std_msgs', 'sensor_msgs',
+                                                 'diagnostic_msgs', 'rosgraph_msgs'}]
+    assert offenders == []
+
+
+def test_importing_every_core_module_loads_no_rclpy():
+    modules = sorted('.'.join(p.with_suffix('').parts) for p in CORE.rglob('*.py'))
+    code = ('import sys\n' + ''.join(f'import {m}\n' for m in modules)
+            + "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == '[]', out.stdout

@@ -1,0 +1,152 @@
+"""The installed executables as separate processes over DDS (what `ros2 run` starts)."""
+import itertools
+import math
+
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
+from rotpend_ros.tools.recorder import Recorder
+
+pytestmark = pytest.mark.timeout(180)
+
+EXECUTABLES = ('simulator_node', 'controller_node', 'analyze', 'demo', 'montecarlo')
+
+
+def start(installed, domain, name, tmp_path, *params, config=None):
+    config = config or installed_config(installed, 'furuta')
+    args = ['--ros-args', '--params-file', str(config)]
+    for p in params:
+        args += ['-p', p]
+    return NodeProcess([str(executable(installed, name))] + args,
+                       ros_env(installed, domain), tmp_path / f'{name}.log')
+
+
+def balanced_for(rec, seconds):
+    """Last ``seconds`` of samples all within 2 deg of upright (and in balance mode)."""
+    d = rec.data
+    if len(d.state_t) < 10 or d.mode_at_state[-1] != 'balance':
+        return False
+    t_end = d.state_t[-1]
+    for t, pos in zip(reversed(d.state_t), reversed(d.position)):
+        if abs(math.degrees(float(wrap(pos[1])))) > 2.0:
+            return False
+        if t_end - t >= seconds:
+            return True
+    return False
+
+
+def swing_up_over_dds(installed, domain, tmp_path, *params):
+    """Start both nodes, reset, enable, and wait for 3 s of balance; returns the recording."""
+    procs = [start(installed, domain, 'simulator_node', tmp_path, *params),
+             start(installed, domain, 'controller_node', tmp_path,
+                   'controller.autostart:=false', *params)]
+    try:
+        with Recorder() as rec:
+            rec.wait_for(lambda r: len(r.data.command) > 20, 60, 'commands flowing')
+            assert rec.data.modes[-1][1] == 'idle'
+            assert rec.reset_simulator().success
+            assert rec.enable_controller(True).success
+            rec.wait_for(lambda r: balanced_for(r, 3.0), 60, 'swing-up and 3 s of balance')
+            data = rec.data
+            sim_diag = rec.diagnostics_of('simulator_node')
+    finally:
+        codes = [p.stop() for p in procs]
+    assert codes == [0, 0], [p.output() for p in procs]
+    return data, sim_diag
+
+
+def test_every_executable_is_installed_where_ros2_run_looks(installed):
+    for name in EXECUTABLES:
+        assert executable(installed, name).is_file()
+    assert installed_config(installed, 'furuta').is_file()
+
+
+def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
+    data, diag = swing_up_over_dds(installed, ros_domain, tmp_path)
+    assert data.names == ['arm', 'pendulum']
+    stamps = np.diff(data.state_t)
+    assert np.all(stamps > 0)  # header.stamp = sample instant, increasing
+    assert [m for _, m in data.modes][-3:] == ['idle', 'swing_up', 'balance'] or \
+        'balance' in [m for _, m in data.modes]
+    assert float(diag['round_trip_p50_ms']) > 0 and int(diag['round_trip_count']) > 100
+    assert int(diag['commands_rejected']) == 0
+
+
+def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
+        installed, ros_domain, tmp_path):
+    data, diag = swing_up_over_dds(installed, ros_domain, tmp_path,
+                                   'simulator.lockstep:=true',
+                                   'controller.executor:=single_threaded')
+    assert diag['lockstep'] == 'True'
+    # Lockstep stamps are simulated time: whole sample periods apart (a best-effort observer
+    # may miss a sample, the controller waits for none).
+    periods = np.diff(np.asarray(data.state_t[-500:])) * 500.0
+    np.testing.assert_allclose(periods, np.round(periods), atol=1e-6)
+    assert np.median(periods) == pytest.approx(1.0)
+
+
+def test_nan_command_is_refused_counted_and_the_plant_sees_zero(
+        installed, ros_domain, tmp_path):
+    sim = start(installed, ros_domain, 'simulator_node', tmp_path)
+    try:
+        with Recorder() as rec:
+            rec.wait_for(lambda r: len(r.data.state_t) > 10, 60, 'joint_states')
+            start_count = len(rec.data.state_t)
+            bad_values = itertools.cycle((math.nan, math.inf, -math.inf))
+
+            def rejected_after_publishing(r):
+                # Publish until discovery has matched us and the counter shows the refusals.
+                r.publish_command(next(bad_values))
+                return int(r.diagnostics_of('simulator_node').get('commands_rejected', 0)) >= 3
+
+            rec.wait_for(rejected_after_publishing, 30, 'rejections in diagnostics')
+            rec.wait_for(lambda r: len(r.data.state_t) > start_count + 200, 30, 'samples')
+            diag = rec.diagnostics_of('simulator_node')
+            positions = np.asarray(rec.data.position[start_count:])
+    finally:
+        assert sim.stop() == 0
+    assert float(diag['applied_command_v']) == 0.0
+    np.testing.assert_allclose(positions[:, 1], math.pi)  # still hanging at rest
+    np.testing.assert_allclose(positions[:, 0], 0.0)
+
+
+def test_gains_change_at_run_time_and_bad_gains_are_rejected(installed, ros_domain, tmp_path):
+    ctl = start(installed, ros_domain, 'controller_node', tmp_path)
+    try:
+        with Recorder() as rec:
+            rec.wait_for(lambda r: bool(r.data.modes), 60, 'controller/mode')
+
+            def set_param(name, value):
+                v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+                req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+                return rec.call(SetParameters, '/controller_node/set_parameters', req).results[0]
+
+            good = set_param('controller.r_weight', 2.0)
+            bad = set_param('controller.r_weight', 0.0)
+            physics = set_param('plant.m2', 0.5)
+    finally:
+        assert ctl.stop() == 0
+    assert good.successful
+    assert not bad.successful and 'r_weight' in bad.reason
+    assert not physics.successful  # physics is read-only
+
+
+@pytest.mark.parametrize('node', ['simulator_node', 'controller_node'])
+@pytest.mark.parametrize('yaml_line, expected', [
+    ('    plant: {m22: 0.1}', "unknown parameter 'plant.m22'"),
+    ('    plant: {m2: -0.1}', "'plant.m2': -0.1 is out of range [0.0001, 100.0] kg"),
+    ('    timing: {sample_rate_hz: 1.0e6}', "'timing.sample_rate_hz'"),
+])
+def test_bad_yaml_stops_the_node_with_exit_1_naming_the_key(
+        installed, ros_domain, tmp_path, node, yaml_line, expected):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n' + yaml_line + '\n')
+    proc = start(installed, ros_domain, node, tmp_path, config=bad)
+    code = proc.popen.wait(120)
+    proc.stop()
+    assert code == 1
+    assert expected in proc.output()

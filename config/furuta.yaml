@@ -58,6 +58,8 @@
       arm_kp: 4.0               # 1/s^2
       arm_kd: 2.0               # 1/s
       energy_offset: 0.02       # J
+      adapt_step: 0.01          # J: E0 += this after a swing peaking short of the top
+      adapt_max: 0.06           # J
     simulator:
       lockstep: false
       lockstep_timeout: 0.05

@@ -146,3 +146,22 @@ def test_command_delay_is_one_sample(cfg_1khz):
     assert sim.applied == 0.0
     sim.advance(0.0)
     assert sim.applied == 5.0
+
+
+def test_energy_target_adapts_only_after_a_swing_that_stops_short_of_the_top(cfg_1khz):
+    from rotpend_ros.core.control.swing_up import PflEnergySwingUp
+    law = PflEnergySwingUp(cfg_1khz.rig(), 1, 200.0, 30.0, 0.02, 4.0, 2.0,
+                           adapt_step=0.01, adapt_max=0.03)
+
+    def turn_at(deg):
+        law.command(np.array([0.0, math.radians(deg), 0.0, 0.5]))
+        law.command(np.array([0.0, math.radians(deg), 0.0, -0.5]))
+
+    turn_at(120.0)  # lower half: still pumping, no verdict
+    turn_at(10.0)   # reached the coast zone
+    assert law.energy_offset == pytest.approx(0.02)
+    for _ in range(5):
+        turn_at(-40.0)  # short of the top, upper half
+    assert law.energy_offset == pytest.approx(0.05)  # capped at +adapt_max
+    law.reset()
+    assert law.energy_offset == pytest.approx(0.02)

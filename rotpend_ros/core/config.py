@@ -60,7 +60,7 @@ class ControllerParams:
     q_weights: tuple[float, ...] = field(default=(), metadata=spec(
         'LQR state weights, contract state order (empty: plant default)', '', 0.0, 1e9,
         read_only=False))
-    r_weight: float = field(default=1.0, metadata=spec('LQR input weight', '1/V^2', 1e-12, 1e12,
+    r_weight: float = field(default=5.0, metadata=spec('LQR input weight', '1/V^2', 1e-12, 1e12,
                                                        read_only=False))
     target: tuple[float, ...] = field(default=(), metadata=spec(
         'pendulum angles of the balance equilibrium (empty: plant default)', 'rad',
@@ -83,15 +83,20 @@ class EnergySwingParams:
     accel_gain: float = field(default=200.0, metadata=spec(
         'energy_pfl: arm acceleration per joule of energy error', 'rad/s^2/J', 0.0, 1e6,
         read_only=False))
-    accel_limit: float = field(default=20.0, metadata=spec(
+    accel_limit: float = field(default=30.0, metadata=spec(
         'energy_pfl: largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
     arm_kp: float = field(default=4.0, metadata=spec(
         'energy_pfl: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
     arm_kd: float = field(default=2.0, metadata=spec(
         'energy_pfl: arm damping', '1/s', 0.0, 1e4, read_only=False))
-    energy_offset: float = field(default=0.005, metadata=spec(
+    energy_offset: float = field(default=0.02, metadata=spec(
         'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
         read_only=False))
+    adapt_step: float = field(default=0.0, metadata=spec(
+        'energy_pfl: E0 increase after a swing that peaks in the upper half short of the '
+        'coast zone (0: off)', 'J', 0.0, 10.0, read_only=False))
+    adapt_max: float = field(default=0.0, metadata=spec(
+        'energy_pfl: largest total E0 increase', 'J', 0.0, 10.0, read_only=False))
 
 
 def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
@@ -99,7 +104,7 @@ def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> Swin
     if p.law == 'energy_volts':
         return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
     return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
-                            p.arm_kp, p.arm_kd)
+                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max)
 
 
 @dataclass(frozen=True)

@@ -115,6 +115,7 @@ class SwitchingController:
     def enable(self, on: bool) -> None:
         """Enable (start in swing-up; clears a fault) or disable (idle, zero output)."""
         self._set_mode(Mode.SWING_UP if on else Mode.IDLE)
+        self.swing_up.reset()
         self.fault_reason = ''
         self.previous_command = 0.0
 

@@ -1,6 +1,7 @@
 """Swing-up laws: bring a pendulum from hanging to the catch region of the balance controller."""
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -20,6 +21,9 @@ class SwingUpLaw(ABC):
     @abstractmethod
     def command(self, x: Array) -> float:
         """Unsaturated command in volts."""
+
+    def reset(self) -> None:
+        """Forget what was learnt during an earlier swing-up (called on enable)."""
 
 
 class EnergySwingUp(SwingUpLaw):
@@ -56,17 +60,42 @@ class PflEnergySwingUp(SwingUpLaw):
     the unactuated accelerations with rows 1..n-1 of M qdd = S tau - h, then read tau off row 0.
     Regulating the arm's acceleration (not the voltage) keeps the arm from spinning up, whose
     centrifugal push would otherwise keep the pendulum from reaching the top.
+
+    With a model whose pendulum mass or length is off, the energy estimate is biased along the
+    swing and the law can settle on a swing that stops short of the top.  A turning point in
+    the upper half but outside ``miss_angle`` of upright shows exactly that, so each such
+    swing raises E0 by ``adapt_step`` (up to ``adapt_max``); a nominal plant never triggers it.
     """
 
     def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
-                 energy_offset: float, arm_kp: float, arm_kd: float) -> None:
+                 energy_offset: float, arm_kp: float, arm_kd: float,
+                 adapt_step: float = 0.0, adapt_max: float = 0.0,
+                 miss_angle: float = 0.44) -> None:
         self.rig = rig
         self.index = index
         self.accel_gain = accel_gain
         self.accel_limit = accel_limit
+        self.nominal_offset = energy_offset
         self.energy_offset = energy_offset
         self.arm_kp = arm_kp
         self.arm_kd = arm_kd
+        self.adapt_step = adapt_step
+        self.adapt_max = adapt_max
+        self.miss_angle = miss_angle
+        self._last_rate = 0.0
+
+    def reset(self) -> None:
+        self.energy_offset = self.nominal_offset
+        self._last_rate = 0.0
+
+    def _adapt(self, x: Array) -> None:
+        rate = float(x[self.rig.n_dof + self.index])
+        if rate * self._last_rate < 0.0:  # turning point of the pendulum
+            peak = abs(math.remainder(float(x[self.index]), 2.0 * math.pi))
+            if self.miss_angle < peak < 0.5 * math.pi:
+                self.energy_offset = min(self.energy_offset + self.adapt_step,
+                                         self.nominal_offset + self.adapt_max)
+        self._last_rate = rate
 
     def desired_arm_acceleration(self, x: Array) -> float:
         """th_dd* in rad/s^2."""
@@ -79,6 +108,7 @@ class PflEnergySwingUp(SwingUpLaw):
         return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
 
     def command(self, x: Array) -> float:
+        self._adapt(x)
         torque = arm_torque_for_acceleration(self.rig.plant, x, self.desired_arm_acceleration(x))
         return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
 

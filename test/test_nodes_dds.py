@@ -25,32 +25,33 @@ def start(installed, domain, name, tmp_path, *params, config=None):
                        ros_env(installed, domain), tmp_path / f'{name}.log')
 
 
-def balanced_for(rec, seconds):
-    """Last ``seconds`` of samples all within 2 deg of upright (and in balance mode)."""
+def balanced_for(rec, seconds, target=(0.0,)):
+    """Last ``seconds`` of samples all within 2 deg of the target (and in balance mode)."""
     d = rec.data
     if len(d.state_t) < 10 or d.mode_at_state[-1] != 'balance':
         return False
     t_end = d.state_t[-1]
     for t, pos in zip(reversed(d.state_t), reversed(d.position)):
-        if abs(math.degrees(float(wrap(pos[1])))) > 2.0:
+        if np.degrees(np.abs(wrap(np.asarray(pos[1:]) - target))).max() > 2.0:
             return False
         if t_end - t >= seconds:
             return True
     return False
 
 
-def swing_up_over_dds(installed, domain, tmp_path, *params):
+def swing_up_over_dds(installed, domain, tmp_path, *params, config=None, target=(0.0,)):
     """Start both nodes, reset, enable, and wait for 3 s of balance; returns the recording."""
-    procs = [start(installed, domain, 'simulator_node', tmp_path, *params),
+    procs = [start(installed, domain, 'simulator_node', tmp_path, *params, config=config),
              start(installed, domain, 'controller_node', tmp_path,
-                   'controller.autostart:=false', *params)]
+                   'controller.autostart:=false', *params, config=config)]
     try:
         with Recorder() as rec:
             rec.wait_for(lambda r: len(r.data.command) > 20, 60, 'commands flowing')
             assert rec.data.modes[-1][1] == 'idle'
             assert rec.reset_simulator().success
             assert rec.enable_controller(True).success
-            rec.wait_for(lambda r: balanced_for(r, 3.0), 60, 'swing-up and 3 s of balance')
+            rec.wait_for(lambda r: balanced_for(r, 3.0, target), 90,
+                         'swing-up and 3 s of balance')
             data = rec.data
             sim_diag = rec.diagnostics_of('simulator_node')
     finally:

@@ -17,9 +17,13 @@ import yaml
 from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
                                         DcMotor, DcMotorParams)
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
+from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
+from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
 from rotpend_ros.core.plants.base import Plant
+from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
+from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
@@ -134,6 +138,17 @@ PLANT_TYPES: dict[str, PlantType] = {
         default_q_weights=(5.0, 50.0, 0.1, 0.5),
         swing_params=EnergySwingParams,
         make_swing_up=make_energy_swing_up),
+    # Paper 000: pendulum 1 up, pendulum 2 hanging at rest (the paper's objective).
+    'double_parallel': PlantType(
+        params=DoubleParallelParams, make_plant=DoubleParallelPlant,
+        default_target=(0.0, math.pi), default_q_weights=(5.0, 100.0, 500.0, 0.5, 1.0, 20.0),
+        swing_params=ParallelSwingParams, make_swing_up=make_parallel_swing_up,
+        default_actuator='dc_motor'),
+    # Paper 002: both rods up.
+    'double_serial': PlantType(
+        params=DoubleSerialParams, make_plant=DoubleSerialPlant,
+        default_target=(0.0, 0.0), default_q_weights=(5.0, 100.0, 100.0, 0.1, 1.0, 1.0),
+        swing_params=SerialSwingParams, make_swing_up=make_serial_swing_up),
 }
 
 ACTUATOR_TYPES: dict[str, tuple[type, Callable[[Any], Actuator]]] = {

@@ -37,6 +37,10 @@ class JointFriction:
         return (np.asarray(self.viscous) * qd
                 + np.asarray(self.coulomb) * np.tanh(qd / self.smoothing))
 
+    def damping_matrix(self) -> Array:
+        """Viscous part of d(torques)/d(qd) at rest, N m s/rad (what the linear model keeps)."""
+        return np.diag(self.viscous)
+
 
 class Plant(ABC):
     """A rotary pendulum rig without its actuator; input is arm joint torque (N m).
@@ -135,7 +139,7 @@ class Plant(ABC):
         a = np.zeros((2 * n, 2 * n))
         a[:n, n:] = np.eye(n)
         a[n:, :n] = -m_inv @ self.gravity_stiffness(q_eq)
-        a[n:, n:] = -m_inv @ np.diag(self.friction.viscous)
+        a[n:, n:] = -m_inv @ self.friction.damping_matrix()
         b = np.zeros((2 * n, 1))
         b[n:, 0] = m_inv @ self.input_map()
         return a, b

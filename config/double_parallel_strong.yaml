@@ -1,0 +1,66 @@
+# STRONG-MOTOR variant of config/double_parallel.yaml: rotary double pendulum, two pendulums
+# in PARALLEL on one disc, paper 000 (Pakdeepattarakorn et al.), Table 1 in SI units with
+# seeds/ERRATA.md applied.  Objective: pendulum 1 upright, pendulum 2 hanging at rest.
+#
+# The mechanics are Table 1 unchanged; the MOTOR IS NOT THE PAPER'S: a stronger, SI-consistent
+# DC motor (K_m = K_b = 0.1, R = 1 ohm: 0.1 N m/V, 40x the paper's) on a 24 V supply, ASSUMED so
+# that the rig balances and swings up within its voltage limit.
+/**:
+  ros__parameters:
+    plant:
+      type: double_parallel
+      g: 9.8
+      j0: 0.06                  # disc, kg m^2
+      j1: 0.008                 # pendulum 1 about its centre of mass, kg m^2
+      j2: 0.002
+      c0: 0.004                 # N m s/rad
+      c1: 0.0031
+      c2: 0.00088
+      m1: 0.25
+      m2: 0.13
+      l1: 0.24
+      l2: 0.13
+      disc_radius: 0.172        # L
+      disc_coulomb: 0.0         # the paper models viscous friction only
+      pendulum_coulomb: 0.0
+      paper_inertia_terms: false  # true: the paper's eq 2 without the rods' J sin^2 term
+    actuator:
+      type: dc_motor            # paper eq 20: tau = K_m (V - K_b a_dot) / R
+      k_m: 0.1                  # N m/A: STRONGER MOTOR (assumed, not Table 1)
+      k_b: 0.1                  # V s/rad: = K_m, as SI motor constants are
+      resistance: 1.0           # ohm (assumed)
+      gear_ratio: 1.0           # direct drive (paper: disc attached directly to the motor)
+      voltage_limit: 24.0       # V: ASSUMED supply
+    timing:
+      sample_rate_hz: 500.0
+      command_delay_samples: 1
+      substeps: 4
+    sensing:
+      counts_per_rev: 2048
+      velocity_cutoff_hz: 50.0
+      noise_std_rad: 0.0
+      seed: 1
+    controller:
+      q_weights: [5.0, 100.0, 500.0, 0.5, 1.0, 20.0]
+      r_weight: 1.0
+      target: [0.0, 3.141592653589793]
+      swing_off_deg: 0.0        # no coast: pendulum 2 must stay damped until the catch
+      catch_deg: 15.0
+      fall_deg: 30.0
+      catch_rate_limit: 3.0
+      arm_soft_limit: 3.0
+      arm_soft_gain: 1.0
+      arm_hard_limit: 12.0
+      arm_return_rate: 0.5
+      autostart: true
+      executor: events
+    swing_up:
+      accel_gain: 400.0
+      accel_limit: 15.0
+      arm_kp: 2.0
+      arm_kd: 2.0
+      energy_offset: 0.01
+      damping_weight: 4.0
+    simulator:
+      lockstep: false
+      lockstep_timeout: 0.05

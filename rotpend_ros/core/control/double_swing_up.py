@@ -1,0 +1,99 @@
+"""Swing-up laws for the rotary double pendulums.
+
+:class:`EnergyShapingSwingUp` drives several pendulum energies to their targets at once through
+the arm acceleration (collocated partial feedback linearisation realises it as a torque).  With
+V = 1/2 sum_j w_j (E_j - E_j*)^2 and dE_j/dt = g_j(x) th0_dd + (terms free of th0_dd), where
+g_j is the plant's ``energy_input_gain``, the choice
+
+    th0_dd* = sat(-k sum_j w_j (E_j - E_j*) g_j(x), a_max) - kp th0 - kd th0_dot
+
+gives dV/dt = -k (sum_j w_j (E_j - E_j*) g_j)^2 <= 0 for the pumping part, so the same law
+pumps one pendulum toward upright while it damps another toward hanging rest (paper 000's
+objective: pendulum 1 up, pendulum 2 at rest below).  Two pendulums of different natural
+frequency drift in and out of phase, which is what lets one law serve both targets.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.schema import spec
+
+
+@dataclass(frozen=True)
+class EnergyTerm:
+    """One regulated energy: pendulum ``index`` toward ``target`` (J) with weight ``weight``."""
+
+    index: int
+    target: float
+    weight: float = 1.0
+
+
+class EnergyShapingSwingUp(SwingUpLaw):
+    """Multi-pendulum energy shaping through the arm acceleration (see module docstring)."""
+
+    def __init__(self, rig: Rig, terms: Sequence[EnergyTerm], accel_gain: float,
+                 accel_limit: float, arm_kp: float, arm_kd: float) -> None:
+        self.rig = rig
+        self.terms = tuple(terms)
+        self.accel_gain = accel_gain
+        self.accel_limit = accel_limit
+        self.arm_kp = arm_kp
+        self.arm_kd = arm_kd
+
+    def shaping_signal(self, x: Array) -> float:
+        """sum_j w_j (E_j - E_j*) g_j(x), J kg m^2 rad/s (d V/d th0_dd)."""
+        plant = self.rig.plant
+        return float(sum(t.weight * (plant.pendulum_energy(x, t.index) - t.target)
+                         * plant.energy_input_gain(x, t.index) for t in self.terms))
+
+    def desired_arm_acceleration(self, x: Array) -> float:
+        """th0_dd* in rad/s^2."""
+        n = self.rig.n_dof
+        pump = np.clip(-self.accel_gain * self.shaping_signal(x),
+                       -self.accel_limit, self.accel_limit)
+        return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
+
+    def command(self, x: Array) -> float:
+        torque = arm_torque_for_acceleration(self.rig.plant, x, self.desired_arm_acceleration(x))
+        return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
+
+
+def hanging_energy(rig: Rig, index: int) -> float:
+    """Energy of pendulum ``index`` hanging at rest, J (the plant's own zero is upright)."""
+    n = rig.n_dof
+    x = np.concatenate([[0.0], np.full(n - 1, np.pi), np.zeros(n)])
+    return rig.plant.pendulum_energy(x, index)
+
+
+@dataclass(frozen=True)
+class ParallelSwingParams:
+    """Parallel double pendulum: pump pendulum 1 to upright, damp pendulum 2 to hanging."""
+
+    accel_gain: float = field(default=400.0, metadata=spec(
+        'arm acceleration per unit of the shaping signal', 'rad/s^2 per J kg m^2 rad/s',
+        0.0, 1e8, read_only=False))
+    accel_limit: float = field(default=15.0, metadata=spec(
+        'largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
+    arm_kp: float = field(default=2.0, metadata=spec(
+        'arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
+    arm_kd: float = field(default=2.0, metadata=spec('arm damping', '1/s', 0.0, 1e4,
+                                                     read_only=False))
+    energy_offset: float = field(default=0.01, metadata=spec(
+        'pendulum 1 target energy E0 above upright rest (small positive beats friction)', 'J',
+        -10.0, 10.0, read_only=False))
+    damping_weight: float = field(default=4.0, metadata=spec(
+        "weight of pendulum 2's energy (toward hanging rest) against pendulum 1's", '',
+        0.0, 1e4, read_only=False))
+
+
+def make_parallel_swing_up(rig: Rig, p: ParallelSwingParams) -> SwingUpLaw:
+    """Energy shaping: pendulum 1 to E0 (upright), pendulum 2 to its hanging-rest energy."""
+    terms = (EnergyTerm(1, p.energy_offset, 1.0),
+             EnergyTerm(2, hanging_energy(rig, 2), p.damping_weight))
+    return EnergyShapingSwingUp(rig, terms, p.accel_gain, p.accel_limit, p.arm_kp, p.arm_kd)

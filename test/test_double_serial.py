@@ -1,0 +1,117 @@
+"""Serial double pendulum (paper 002): model against the paper's rows, linearisation, energy,
+K_u2, balance and swing-up in the core simulation."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, energy_drift
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.lqr import is_controllable
+from rotpend_ros.core.metrics import summarise
+from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+
+SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
+
+
+@pytest.fixture(scope='module')
+def cfg():
+    return RigConfig.from_file(SERIAL)
+
+
+@pytest.fixture(scope='module')
+def rig(cfg):
+    return cfg.rig()
+
+
+def paper_rows(p, q, qd):
+    """Rows 2-3 of paper 002 eq 1 as printed: M, C qd + G (with its friction terms)."""
+    k1 = (p.m1 * p.l1 + p.m2 * p.link1 + p.mb * p.link1) * p.l0
+    k2 = p.j1 + p.m1 * p.l1 ** 2 + p.m2 * p.link1 ** 2 + p.mb * p.link1 ** 2
+    k3, k4, k5 = p.m2 * p.l2 * p.l0, p.m2 * p.l2 * p.link1, p.j2 + p.m2 * p.l2 ** 2
+    t1, t2 = q[1], q[2]
+    d0, d1, d2 = qd
+    m = np.array([[k1 * math.cos(t1), k2, k4 * math.cos(t1 - t2)],
+                  [k3 * math.cos(t2), k4 * math.cos(t1 - t2), k5]])
+    c21 = (-0.5 * (p.j1 + p.m1 * p.l1 ** 2 + p.m2 * p.link1 ** 2) * d0 * math.sin(2 * t1)
+           - k4 * d0 * math.cos(t1) * math.sin(t2) - 0.5 * p.mb * p.link1 ** 2 * d0
+           * math.sin(2 * t1))
+    c = np.array([[c21, p.c1 + p.c2, k4 * d2 * math.sin(t1 - t2) - p.c2],
+                  [-0.5 * k5 * d0 * math.sin(2 * t2) - k4 * d0 * math.sin(t1) * math.cos(t2),
+                   -k4 * d1 * math.sin(t1 - t2) - p.c2, p.c2]])
+    g = np.array([-(p.m1 * p.g * p.l1 + p.m2 * p.g * p.link1) * math.sin(t1)
+                  - p.mb * p.g * p.link1 * math.sin(t1), -p.m2 * p.g * p.l2 * math.sin(t2)])
+    return m, c @ qd + g
+
+
+def test_rod_rows_match_paper(rig):
+    plant = rig.plant
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q, qd = rng.uniform(-4, 4, 3), rng.uniform(-5, 5, 3)
+        m_paper, h_paper = paper_rows(plant.params, q, qd)
+        np.testing.assert_allclose(plant.mass_matrix(q)[1:], m_paper, rtol=1e-12, atol=1e-15)
+        h = plant.velocity_forces(q, qd) + plant.gravity_forces(q) + plant.friction.torques(qd)
+        np.testing.assert_allclose(h[1:], h_paper, rtol=1e-10, atol=1e-12)
+
+
+def test_arm_row_is_errata_m00(rig):
+    p, plant = rig.plant.params, rig.plant
+    q = np.array([0.2, 0.7, -1.1])
+    s1, s2 = math.sin(q[1]), math.sin(q[2])
+    m00 = (p.j0 + p.l0 ** 2 * (p.m1 + p.m2 + p.mb)
+           + (p.j1 + p.m1 * p.l1 ** 2 + (p.m2 + p.mb) * p.link1 ** 2) * s1 ** 2
+           + (p.j2 + p.m2 * p.l2 ** 2) * s2 ** 2 + 2 * p.m2 * p.link1 * p.l2 * s1 * s2)
+    assert plant.mass_matrix(q)[0, 0] == pytest.approx(m00, rel=1e-12)
+
+
+def test_control_strength_is_outer_rod_response_to_arm_acceleration(rig):
+    plant = rig.plant
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, qd = rng.uniform(-4, 4, 3), rng.uniform(-3, 3, 3)
+        slope = (plant.rod_accelerations(q, qd, 1.0)[1]
+                 - plant.rod_accelerations(q, qd, -1.0)[1]) / 2.0
+        k_u2, k = plant.control_strength(q[1], q[2])
+        assert slope == pytest.approx(float(k * k_u2), rel=1e-9)
+
+
+def test_upright_linearisation_controllable_and_unstable(rig):
+    a, b = rig.linearise(np.zeros(3))
+    assert is_controllable(a, b)
+    assert np.sum(np.linalg.eigvals(a).real > 0.5) == 2  # two unstable modes upright
+
+
+@pytest.mark.parametrize('q_eq', [[0, 0, 0], [0.5, 0, math.pi], [0, math.pi, math.pi]])
+def test_linearisation_matches_finite_differences(rig, q_eq):
+    assert_linearisation_matches(rig, np.array(q_eq, dtype=float))
+
+
+def test_energy_conserved_without_friction(rig):
+    x0 = np.array([0.0, 2.5, -1.0, 2.0, 3.0, -4.0])
+    assert energy_drift(rig, x0, 3.0, dt=5e-4) < 1e-6
+
+
+def test_mass_matrix_symmetric_positive_definite(rig):
+    assert_mass_matrix_spd(rig)
+
+
+def run(cfg: RigConfig, x0: np.ndarray, duration: float):
+    rig = cfg.rig()
+    controller = cfg.controller_core(rig)
+    controller.enable(True)
+    sim = PlantSimulator(rig, cfg.sensing(), cfg.dt, x0, cfg.timing().command_delay_samples,
+                         cfg.timing().substeps)
+    return run_closed_loop(sim, controller, duration).arrays()
+
+
+def test_balance_from_tilt_holds_within_one_degree(cfg):
+    x0 = np.array([0.0, math.radians(3.0), math.radians(3.0), 0.0, 0.0, 0.0])
+    trace = run(cfg, x0, 11.5)
+    summary = summarise(trace['t'], trace['x'][:, :3], trace['mode'], cfg.target(),
+                        tolerance_deg=1.0, hold_s=10.0)
+    assert summary.balanced, summary
+    assert set(trace['mode']) == {'balance'}

@@ -1,4 +1,4 @@
-"""Parallel double pendulum (paper 000): model against the paper, linearisation, energy, control."""
+"""Parallel double pendulum (paper 000): the model against the paper, energy and control."""
 from __future__ import annotations
 
 import math

@@ -45,9 +45,9 @@
       r_weight: 1.0
       target: [0.0, 3.141592653589793]
       swing_off_deg: 0.0        # no coast: pendulum 2 must stay damped until the catch
-      catch_deg: 15.0
+      catch_deg: 25.0
       fall_deg: 30.0
-      catch_rate_limit: 3.0
+      catch_rate_limit: 6.0
       arm_soft_limit: 3.0
       arm_soft_gain: 1.0
       arm_hard_limit: 12.0
@@ -55,12 +55,12 @@
       autostart: true
       executor: events
     swing_up:
-      accel_gain: 400.0
+      accel_gain: 5000.0         # saturates: bang-bang pumping like paper 001
       accel_limit: 15.0
       arm_kp: 2.0
       arm_kd: 2.0
       energy_offset: 0.01
-      damping_weight: 4.0
+      damping_weight: 20.0
     simulator:
       lockstep: false
       lockstep_timeout: 0.05

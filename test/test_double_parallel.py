@@ -133,3 +133,15 @@ def test_balance_from_tilt_holds_within_one_degree():
     assert summary.balanced, summary
     assert set(trace['mode']) == {'balance'}
     assert np.max(np.abs(trace['volts'])) <= cfg.rig().voltage_limit
+
+
+def test_swing_up_from_hanging_rest_to_balance():
+    cfg = RigConfig.from_file(STRONG)
+    trace = run(cfg, cfg.initial_state(), 9.0)
+    modes = trace['mode']
+    assert modes[0] == 'swing_up' and 'balance' in modes
+    caught = int(np.flatnonzero(modes == 'balance')[0])
+    assert np.all(modes[caught:] == 'balance')  # caught once, never dropped
+    last = trace['t'] >= trace['t'][-1] - 1.0
+    errors = np.degrees(np.abs(trace['x'][last, 1:3] - cfg.target()))
+    assert errors[:, 0].max() < 2.0 and errors[:, 1].max() < 5.0

@@ -45,6 +45,12 @@ class EnergyShapingSwingUp(SwingUpLaw):
         self.accel_limit = accel_limit
         self.arm_kp = arm_kp
         self.arm_kd = arm_kd
+        #: pendulum rate below which the pendulums count as at rest, rad/s
+        self.kick_rate = 1e-3
+
+    def _far_from_targets(self, x: Array) -> bool:
+        plant = self.rig.plant
+        return any(abs(plant.pendulum_energy(x, t.index) - t.target) > 1e-3 for t in self.terms)
 
     def shaping_signal(self, x: Array) -> float:
         """sum_j w_j (E_j - E_j*) g_j(x), J kg m^2 rad/s (d V/d th0_dd)."""
@@ -57,6 +63,10 @@ class EnergyShapingSwingUp(SwingUpLaw):
         n = self.rig.n_dof
         pump = np.clip(-self.accel_gain * self.shaping_signal(x),
                        -self.accel_limit, self.accel_limit)
+        if np.all(np.abs(x[n + 1:]) < self.kick_rate) and self._far_from_targets(x):
+            # At exact rest the shaping signal is zero and would stay zero: kick, as the
+            # single-pendulum law's sign_nonzero does.
+            pump = self.accel_limit
         return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
 
     def command(self, x: Array) -> float:
@@ -75,7 +85,7 @@ def hanging_energy(rig: Rig, index: int) -> float:
 class ParallelSwingParams:
     """Parallel double pendulum: pump pendulum 1 to upright, damp pendulum 2 to hanging."""
 
-    accel_gain: float = field(default=400.0, metadata=spec(
+    accel_gain: float = field(default=5000.0, metadata=spec(
         'arm acceleration per unit of the shaping signal', 'rad/s^2 per J kg m^2 rad/s',
         0.0, 1e8, read_only=False))
     accel_limit: float = field(default=15.0, metadata=spec(
@@ -87,7 +97,7 @@ class ParallelSwingParams:
     energy_offset: float = field(default=0.01, metadata=spec(
         'pendulum 1 target energy E0 above upright rest (small positive beats friction)', 'J',
         -10.0, 10.0, read_only=False))
-    damping_weight: float = field(default=4.0, metadata=spec(
+    damping_weight: float = field(default=20.0, metadata=spec(
         "weight of pendulum 2's energy (toward hanging rest) against pendulum 1's", '',
         0.0, 1e4, read_only=False))
 

@@ -1,4 +1,4 @@
-"""analyze: linear model, controllability, LQR and voltage headroom, in-process and as a process."""
+"""analyze: linear model, controllability, LQR and voltage headroom (in-process, process)."""
 from __future__ import annotations
 
 import json

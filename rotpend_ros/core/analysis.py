@@ -72,10 +72,7 @@ class EquilibriumAnalysis:
             'K': d.k_state.tolist() if d else None,
             'k_delay': d.k_delay if d else None,
             'closed_loop_eigenvalues': pairs(d.closed_loop) if d else None,
-            # s = ln(z) / dt; the delay state's pole at z = 0 has no s-plane image: left out.
-            'closed_loop_eigenvalues_s': pairs(np.log(d.closed_loop[np.abs(d.closed_loop)
-                                                                   > 1e-9].astype(complex))
-                                               / d.dt) if d else None,
+            'closed_loop_eigenvalues_s': continuous_equivalent(d) if d else None,
             'voltage_limit': self.voltage_limit,
             'max_tilt_deg': {name: float(t) for name, t in
                              zip(self.joint_names[1:], self.max_tilt_deg())},
@@ -91,6 +88,13 @@ def pairs(values: Array) -> list[list[float]]:
     values = np.asarray(values, dtype=complex)
     values = values[np.lexsort((values.imag, values.real))]
     return [[float(v.real), float(v.imag)] for v in values]
+
+
+def continuous_equivalent(design: LqrDesign) -> list[list[float]]:
+    """Closed-loop poles as s = ln(z) / dt, 1/s; the delay state's pole at z = 0 has no
+    s-plane image and is left out."""
+    z = design.closed_loop[np.abs(design.closed_loop) > 1e-9].astype(complex)
+    return pairs(np.log(z) / design.dt)
 
 
 def peak_command(design: LqrDesign, x0: Array, duration: float) -> float:

@@ -115,3 +115,47 @@ def test_balance_from_tilt_holds_within_one_degree(cfg):
                         tolerance_deg=1.0, hold_s=10.0)
     assert summary.balanced, summary
     assert set(trace['mode']) == {'balance'}
+
+
+def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
+    from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, plan_swing_up
+    p = cfg.section(SerialSwingParams, 'swing_up')
+    plan = plan_swing_up(rig.plant.params, p.duration, p.intervals)
+    np.testing.assert_allclose(plan.x[0], [0, math.pi, math.pi, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(plan.x[-1], np.zeros(6), atol=1e-9)
+    assert plan.defect < 1e-6
+    # Independent check: RK4 of the acceleration model under the planned input stays close
+    # to the plan for the first half (the upright end is unstable open loop).  Trapezoidal
+    # collocation on 40 intervals is coarse: about 6 deg off at mid-swing (the tracking LQR
+    # absorbs it); 10 deg would flag a plan that does not follow the model.
+    from rotpend_ros.core.integrate import integrate
+    x, dt = plan.x[0].copy(), 1e-3
+    half = plan.duration / 2
+    for k in range(int(round(half / dt))):
+        u = float(np.interp((k + 0.5) * dt, plan.t, plan.u))
+        x = integrate(lambda s: rig.plant.acceleration_input_derivative(s, u), x, dt)
+    expected = np.array([np.interp(half, plan.t, plan.x[:, j]) for j in range(3)])
+    assert np.max(np.abs(x[:3] - expected)) < math.radians(10.0)
+
+
+def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
+    from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, TrajectorySwingUp
+    law = TrajectorySwingUp(rig, cfg.section(SerialSwingParams, 'swing_up'))
+    law.prepare(cfg.dt)
+    swinging = np.array([0.0, 2.5, 3.6, 0.0, 1.0, -2.0])
+    law.command(swinging)
+    assert law.phase == 'settle' and law.attempts == 0
+    law.command(cfg.initial_state())
+    assert law.phase == 'track' and law.attempts == 1
+
+
+def test_swing_up_from_hanging_rest_to_balance(cfg):
+    trace = run(cfg, cfg.initial_state(), 4.0)
+    modes = trace['mode']
+    assert modes[0] == 'swing_up' and 'balance' in modes
+    caught = int(np.flatnonzero(modes == 'balance')[0])
+    assert np.all(modes[caught:] == 'balance')
+    last = trace['t'] >= trace['t'][-1] - 0.5
+    errors = np.degrees(np.abs(trace['x'][last, 1:3]))
+    assert errors.max() < 2.0
+    assert np.max(np.abs(trace['volts'])) <= cfg.rig().voltage_limit

@@ -91,6 +91,7 @@ class SwitchingController:
         self.balance = balance
         self.arm_friction_volts = arm_friction_volts
         self.swing_up = swing_up
+        self.swing_up.prepare(balance.dt)
         self.target = np.asarray(target, dtype=float)
         self.voltage_limit = voltage_limit
         self.params = params
@@ -116,6 +117,8 @@ class SwitchingController:
     def _set_mode(self, mode: Mode) -> None:
         if mode != self.mode:
             self.mode_changes += 1
+            if mode == Mode.SWING_UP:
+                self.swing_up.reset()  # a law with a time base starts its attempt over
         self.mode = mode
 
     # --- the per-sample law ----------------------------------------------------------------

@@ -21,6 +21,15 @@ class SwingUpLaw(ABC):
     def command(self, x: Array) -> float:
         """Unsaturated command in volts."""
 
+    def prepare(self, dt: float) -> None:
+        """Called once by the supervisor with the control sample period (s) before use.
+
+        Laws with a time base (a planned trajectory) precompute here; memoryless laws ignore it.
+        """
+
+    def reset(self) -> None:
+        """Called by the supervisor each time swing-up (re)starts; stateless laws ignore it."""
+
 
 class EnergySwingUp(SwingUpLaw):
     """Astrom-Furuta energy control, paper 001 eq 22: V = K (E - E0) sign(a_dot cos a).

@@ -11,6 +11,8 @@ EXECUTABLES = {
     'demo': 'rotpend_ros.tools.demo:main',
     'analyze': 'rotpend_ros.tools.analyze:main',
     'montecarlo': 'rotpend_ros.tools.montecarlo:main',
+    'reproduce_000': 'rotpend_ros.tools.reproduce_000:main',
+    'reproduce_002': 'rotpend_ros.tools.reproduce_002:main',
 }
 
 setup(

@@ -17,6 +17,17 @@ from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
 SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
 
 
+@pytest.fixture(scope='module', autouse=True)
+def plan_cache(tmp_path_factory):
+    """Plans are cached on disk: keep this module's in a fresh directory of its own."""
+    from rotpend_ros.core.control.serial_swing_up import plan_swing_up
+    plan_swing_up.cache_clear()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv('ROTPEND_CACHE_DIR', str(tmp_path_factory.mktemp('plans')))
+        yield
+    plan_swing_up.cache_clear()
+
+
 @pytest.fixture(scope='module')
 def cfg():
     return RigConfig.from_file(SERIAL)
@@ -159,3 +170,27 @@ def test_swing_up_from_hanging_rest_to_balance(cfg):
     errors = np.degrees(np.abs(trace['x'][last, 1:3]))
     assert errors.max() < 2.0
     assert np.max(np.abs(trace['volts'])) <= cfg.rig().voltage_limit
+
+
+def test_plan_is_reloaded_from_disk(cfg, rig):
+    from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, cache_path,
+                                                          plan_swing_up)
+    p = cfg.section(SerialSwingParams, 'swing_up')
+    first = plan_swing_up(rig.plant.params, p.duration, p.intervals)
+    assert cache_path(rig.plant.params, p.duration, p.intervals).exists()
+    plan_swing_up.cache_clear()
+    again = plan_swing_up(rig.plant.params, p.duration, p.intervals)
+    np.testing.assert_array_equal(again.u, first.u)
+
+
+def test_supervisor_restarts_the_attempt_after_a_fall(cfg, rig):
+    controller = cfg.controller_core(rig)
+    controller.enable(True)
+    upright = np.zeros(6)
+    controller.update(upright, cfg.dt)
+    assert controller.mode.value == 'balance'
+    law = controller.swing_up
+    law.phase, law.step = 'track', 500  # as if an attempt had been under way
+    controller.update(np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0]), cfg.dt)  # 57 deg: fallen
+    assert controller.mode.value == 'swing_up'
+    assert law.phase == 'settle'

@@ -18,15 +18,20 @@ on a cart, the swing-up is planned:
    hanging rest it first removes energy (energy shaping toward hanging rest), and it returns to
    that if the tracking error grows beyond ``abort_deg``.
 
-The plan is the only expensive step (about 10 s for the default 40 intervals); it is cached per
-parameter set.
+The plan is the only expensive step (about 11 s for the default 40 intervals on these machines):
+it is made on the first tracking sample, not at construction, and cached per parameter set in
+memory and on disk (``ROTPEND_CACHE_DIR``, default ``~/.cache/rotpend_ros``).
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy import sparse
@@ -199,10 +204,48 @@ class _Collocation:
         return np.concatenate([x.ravel(), np.zeros(self.n + 1)])
 
 
+#: bump when the planning problem changes, so stale disk-cached plans are not reused
+PLAN_VERSION = 1
+
+
+def cache_path(params: DoubleSerialParams, duration: float, intervals: int) -> Path:
+    """Where the plan for these parameters is cached on disk."""
+    key = repr((PLAN_VERSION, dataclasses.astuple(params), duration, intervals))
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    root = Path(os.environ.get('ROTPEND_CACHE_DIR', Path.home() / '.cache' / 'rotpend_ros'))
+    return root / f'serial_swing_up_{digest}.npz'
+
+
+def _load_cached(path: Path, problem: '_Collocation') -> SwingUpTrajectory | None:
+    """A cached plan, if present and still meeting the model (guards against a stale file)."""
+    try:
+        with np.load(path) as data:
+            t, x, u = data['t'], data['x'], data['u']
+    except (OSError, KeyError, ValueError):
+        return None
+    if x.shape != (problem.n + 1, N_STATE) or u.shape != (problem.n + 1,):
+        return None
+    defect = float(np.abs(problem.constraints(np.concatenate([x.ravel(), u]))).max())
+    return SwingUpTrajectory(t, x, u, defect) if defect < 1e-6 else None
+
+
+def _store(path: Path, plan: SwingUpTrajectory) -> None:
+    """Write the plan atomically; a read-only cache directory only costs a replan later."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f'.{os.getpid()}.tmp.npz')
+        np.savez(tmp, t=plan.t, x=plan.x, u=plan.u)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
 @functools.lru_cache(maxsize=8)
 def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
                   ) -> SwingUpTrajectory:
-    """Minimum-effort swing-up of the acceleration-input model (cached per parameter set).
+    """Minimum-effort swing-up of the acceleration-input model.
+
+    Cached per parameter set in memory and on disk (see :func:`cache_path`).
 
     Raises
     ------
@@ -210,6 +253,10 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
         The solver found no trajectory meeting the dynamics (try a longer duration).
     """
     problem = _Collocation(DoubleSerialPlant(params), duration, intervals)
+    path = cache_path(params, duration, intervals)
+    cached = _load_cached(path, problem)
+    if cached is not None:
+        return cached
     con = NonlinearConstraint(problem.constraints, 0.0, 0.0,
                               jac=problem.constraint_jacobian, hess=SR1())
     with warnings.catch_warnings():
@@ -222,7 +269,9 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
     if defect > 1e-6:
         raise RuntimeError(f'swing-up planning failed (defect {defect:.3g}): {result.message}')
     x, u = problem.unpack(result.x)
-    return SwingUpTrajectory(np.linspace(0.0, duration, intervals + 1), x, u, defect)
+    plan = SwingUpTrajectory(np.linspace(0.0, duration, intervals + 1), x, u, defect)
+    _store(path, plan)
+    return plan
 
 
 def zoh(a: Array, b: Array, dt: float, terms: int = 12) -> tuple[Array, Array]:
@@ -282,21 +331,34 @@ class TrajectorySwingUp(SwingUpLaw):
             raise TypeError('TrajectorySwingUp needs the serial double pendulum')
         self.rig, self.params = rig, p
         self.dt: float | None = None
+        self.lqr: TimeVaryingLqr | None = None
         self.settle_law = EnergyShapingSwingUp(
             rig, (EnergyTerm(1, hanging_energy(rig, 1)),), p.settle_accel_gain,
             p.settle_accel_limit, p.arm_kp, p.arm_kd)
         self.reset()
 
     def prepare(self, dt: float) -> None:
-        """Plan (cached) and compute the tracking gains for sample period ``dt`` (s)."""
-        if self.dt == dt:
+        """Set the control sample period (s); the plan itself is made when first needed."""
+        if self.dt != dt:
+            self.dt = dt
+            self.lqr = None
+
+    def plan(self) -> None:
+        """Plan the swing-up and its tracking gains now (otherwise done lazily).
+
+        Lazily, because planning takes seconds: a controller that only balances (started
+        inside the catch region) never pays for it, and one that swings up pays once, at the
+        first tracking sample, while the rods hang at rest.
+        """
+        if self.dt is None:
+            raise RuntimeError('TrajectorySwingUp.prepare(dt) was not called')
+        if self.lqr is not None:
             return
         plant, p = self.rig.plant, self.params
         self.trajectory = plan_swing_up(plant.params, p.duration, p.intervals)
-        self.x_ref, self.u_ref = self.trajectory.sample(plant, dt)
-        self.lqr = TimeVaryingLqr(plant, self.x_ref, self.u_ref, dt, p.track_q_weights,
+        self.x_ref, self.u_ref = self.trajectory.sample(plant, self.dt)
+        self.lqr = TimeVaryingLqr(plant, self.x_ref, self.u_ref, self.dt, p.track_q_weights,
                                   p.track_r_weight)
-        self.dt = dt
 
     def reset(self) -> None:
         """Start over: settle (if needed), then track from the first sample."""
@@ -314,13 +376,12 @@ class TrajectorySwingUp(SwingUpLaw):
 
     def desired_arm_acceleration(self, x: Array) -> float:
         """Arm acceleration command, rad/s^2, advancing the phase machine one sample."""
-        if self.dt is None:
-            raise RuntimeError('TrajectorySwingUp.prepare(dt) was not called')
         if self.phase == 'settle':
             if not self.at_hanging_rest(x):
                 self.previous = self.settle_law.desired_arm_acceleration(x)
                 return self.previous
             # The plan is invariant to the arm angle: start it wherever the arm is.
+            self.plan()
             self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
             self.attempts += 1
         k = min(self.step, len(self.lqr.gains))

@@ -26,5 +26,7 @@ def velocity_forces_from_mass_derivatives(dm: Array, qd: Array) -> Array:
         Joint rates, rad/s.
     """
     qd = np.asarray(qd, dtype=float)
-    m_dot = np.tensordot(qd, dm, axes=(0, 0))  # dM/dt = sum_k dM/dq_k qd_k
-    return m_dot @ qd - 0.5 * np.einsum('ijk,j,k->i', dm, qd, qd)
+    # w[k, i] = sum_j dM_ij/dq_k qd_j: then (dM/dt) qd = qd @ w and the gradient term is
+    # w @ qd (one small matmul; this runs at every integrator stage).
+    w = dm @ qd
+    return qd @ w - 0.5 * (w @ qd)

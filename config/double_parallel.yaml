@@ -38,7 +38,8 @@
       substeps: 4
     sensing:
       counts_per_rev: 2048
-      velocity_cutoff_hz: 50.0
+      velocity_cutoff_hz: 20.0      # 50 Hz: count-quantisation noise x the pendulum-rate gain
+                                # saturated 12 % of balance samples (RMS 10.5 V); 20 Hz: none
       noise_std_rad: 0.0
       seed: 1
     controller:

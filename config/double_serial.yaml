@@ -41,7 +41,7 @@
       noise_std_rad: 0.0
       seed: 1
     controller:
-      q_weights: [5.0, 100.0, 100.0, 0.1, 1.0, 1.0]
+      q_weights: [2.0, 100.0, 300.0, 0.5, 2.0, 5.0]
       r_weight: 1.0
       target: [0.0, 0.0]
       swing_off_deg: 0.0        # never coast: the double pendulum needs control all the way
@@ -54,6 +54,24 @@
       arm_return_rate: 0.5
       autostart: true
       executor: events
+    swing_up:
+      # Planned minimum-effort swing-up of the paper's acceleration-input model (hanging rest
+      # to upright rest in `duration`), tracked by time-varying LQR through partial feedback
+      # linearisation.  Measured in the core simulation with these values: caught at 1.46 s,
+      # peak arm excursion 137 deg (the arm must turn freely by +-140 deg: slip ring or cable
+      # slack), commands saturate at the 12 V / 3 N m limit for short spells; tolerates
+      # +-5 % rod mass, +20 % arm inertia and added Coulomb friction, NOT 5x joint viscosity.
+      duration: 2.0             # s
+      intervals: 40             # collocation intervals (plan takes ~11 s once, then cached)
+      track_q_weights: [10.0, 100.0, 100.0, 1.0, 1.0, 1.0]
+      track_r_weight: 1.0       # per (rad/s^2)^2
+      abort_deg: 45.0           # tracking error that abandons an attempt (then settle, retry)
+      rest_deg: 3.0             # hanging-rest test before an attempt starts
+      rest_rate: 0.3            # rad/s
+      settle_accel_gain: 2000.0
+      settle_accel_limit: 10.0  # rad/s^2
+      arm_kp: 2.0
+      arm_kd: 2.0
     simulator:
       lockstep: false
       lockstep_timeout: 0.05

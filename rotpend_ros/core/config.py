@@ -147,7 +147,7 @@ PLANT_TYPES: dict[str, PlantType] = {
     # Paper 002: both rods up.
     'double_serial': PlantType(
         params=DoubleSerialParams, make_plant=DoubleSerialPlant,
-        default_target=(0.0, 0.0), default_q_weights=(5.0, 100.0, 100.0, 0.1, 1.0, 1.0),
+        default_target=(0.0, 0.0), default_q_weights=(2.0, 100.0, 300.0, 0.5, 2.0, 5.0),
         swing_params=SerialSwingParams, make_swing_up=make_serial_swing_up),
 }
 

@@ -21,6 +21,7 @@ equation), used by the K_u2 analysis and by the swing-up planner.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,12 +40,17 @@ class RelativeJointFriction(JointFriction):
 
     rate_map: tuple[tuple[float, ...], ...] = ()
 
+    @functools.cached_property
+    def _map(self) -> Array:
+        # Converted once: torques() runs at every integrator stage.
+        return np.asarray(self.rate_map, dtype=float)
+
     def torques(self, qd: Array) -> Array:
-        t = np.asarray(self.rate_map)
+        t = self._map
         return t.T @ super().torques(t @ np.asarray(qd, dtype=float))
 
     def damping_matrix(self) -> Array:
-        t = np.asarray(self.rate_map)
+        t = self._map
         return t.T @ np.diag(self.viscous) @ t
 
 

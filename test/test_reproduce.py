@@ -56,3 +56,7 @@ def test_reproduce_002_short(tmp_path, capsys):
     degenerate = checks['degenerate']
     assert degenerate['eq12_printed_line_k_u2'] == pytest.approx(degenerate['max']['paper'],
                                                                  rel=1e-9)
+    # ERRATA: eq 15 is K K_u2, and only for uniform rods with L1 = 2 l1 (the config's rods).
+    assert checks['config']['eq15']['uniform_rods']
+    assert checks['config']['eq15']['relative_gap_to_K_Ku2'] < 1e-12
+    assert checks['negative']['eq15']['relative_gap_to_K_Ku2'] > 0.1

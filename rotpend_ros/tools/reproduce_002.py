@@ -8,7 +8,8 @@ K_u2 = k1 k4 cos th1 cos(th1 - th2) - k2 k3 cos th2 (eq 3, from the plant) is ev
 inner rod), one with a heavy short-centred inner rod (< 0) and one tuned to the degenerate case
 (= 0).  For each, the grid extremum is refined with scipy and compared with the paper's values
 and locations; in the degenerate case the minimum lies on th1 = (n + 1/2) pi + th2/2 (ERRATA),
-not on eq 12's th1 = n pi + th2/2, where K_u2 is in fact maximal.
+not on eq 12's th1 = n pi + th2/2, where K_u2 is in fact maximal.  Eq 15 is compared with
+K K_u2: equal for uniform rods with L1 = 2 l1 (the config's), not otherwise (ERRATA).
 """
 from __future__ import annotations
 
@@ -81,6 +82,29 @@ def predictions(plant: DoubleSerialPlant) -> dict:
     return {'case': '2k2k3 - k1k4 < 0',
             'max': (k1k4 - k2k3, 'eq 9', on_lattice(0.0, 0.0)),
             'min': (k2k3 - k1k4, 'eq 14', on_lattice(0.0, math.pi))}
+
+
+def eq15(p: DoubleSerialParams, th1: Array, th2: Array) -> Array:
+    """Paper 002 eq 15 as printed (claimed to be K_u2; ERRATA: it is K K_u2, uniform rods)."""
+    c = np.cos(th1) * np.cos(th1 - th2)
+    top = 2 * p.m1 * (c - 2.0 / 3.0 * np.cos(th2)) + 4 * (p.m2 + p.mb) * (c - np.cos(th2))
+    bottom = (16.0 / 9.0 * p.m1 + 4 * p.m2 * (1.0 / 3.0 + np.sin(th1 - th2) ** 2)
+              + 16.0 / 3.0 * p.mb)
+    return top / bottom * p.l0 / p.l2
+
+
+def check_eq15(plant: DoubleSerialPlant, points: int) -> dict:
+    """Largest relative gap between eq 15 and K K_u2 on the grid, and whether the rods are
+    uniform with L1 = 2 l1 (the only case where eq 15 holds)."""
+    p = plant.params
+    th1, th2, _ = surface(plant, points)
+    k_u2, k = plant.control_strength(th1, th2)
+    exact = k * k_u2
+    gap = float(np.max(np.abs(eq15(p, th1, th2) - exact)) / np.max(np.abs(exact)))
+    uniform = (math.isclose(p.j1, p.m1 * p.link1 ** 2 / 12.0, rel_tol=1e-9)
+               and math.isclose(p.link1, 2.0 * p.l1, rel_tol=1e-9)
+               and math.isclose(p.j2, p.m2 * p.l2 ** 2 / 3.0, rel_tol=1e-9))
+    return {'uniform_rods': uniform, 'relative_gap_to_K_Ku2': gap}
 
 
 def surface(plant: DoubleSerialPlant, points: int) -> tuple[Array, Array, Array]:
@@ -184,6 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = plot_surface(*surface(plants['config'], points), args.out)
     paths.append(plot_cases(plants, points, args.out))
     checks = {name: check_extrema(plant, points) for name, plant in plants.items()}
+    for name, plant in plants.items():
+        checks[name]['eq15'] = check_eq15(plant, points)
     for name, c in checks.items():
         print(f"{name}: {c['case']} ({c['2k2k3-k1k4']:.3e})")
         for kind in ('max', 'min'):
@@ -193,6 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{e['location'][1]:.4f}) rad, off the predicted set by "
                   f"{e['location_residual']:.1e} rad; {e['grid_points_near']} grid points "
                   f"near it, worst {e['grid_worst_residual']:.3f} rad")
+        e15 = c['eq15']
+        print(f"  eq 15 vs K K_u2: largest relative gap {e15['relative_gap_to_K_Ku2']:.1e} "
+              f"(uniform rods, L1 = 2 l1: {e15['uniform_rods']})")
         if 'eq12_printed_line_k_u2' in c:
             print(f"  on eq 12's printed line th1 = n pi + th2/2, K_u2 = "
                   f"{c['eq12_printed_line_k_u2']:.6e} (the maximum, not the minimum)")

@@ -51,7 +51,8 @@ def test_reproduce_002_short(tmp_path, capsys):
             # every near-extremal grid point does too.
             assert e['numerical'] == pytest.approx(e['paper'], rel=1e-9)
             assert e['location_residual'] < 1e-6
-            assert e['grid_points_near'] > 0 and e['grid_worst_residual'] < e['grid_spacing']
+            assert e['grid_points_near'] > 0
+            assert e['grid_worst_residual'] < 3 * e['grid_spacing']
     # ERRATA: on eq 12's printed line K_u2 takes its maximum, not the minimum.
     degenerate = checks['degenerate']
     assert degenerate['eq12_printed_line_k_u2'] == pytest.approx(degenerate['max']['paper'],

@@ -129,7 +129,9 @@ def check_extrema(plant: DoubleSerialPlant, points: int) -> dict:
         refined = minimize(lambda v: sign * float(plant.control_strength(v[0], v[1])[0]),
                            start, method='Nelder-Mead',
                            options={'xatol': 1e-10, 'fatol': 1e-14 * scale})
-        near = np.abs(k_u2 - value) < 1e-3 * scale
+        # Grid points within what a smooth extremum varies over about one grid spacing: they
+        # must all sit within a few spacings of the predicted set (no extremum elsewhere).
+        near = np.abs(k_u2 - value) < scale * spacing ** 2
         worst = max(on_set(a, b) for a, b in zip(th1[near], th2[near])) if near.any() else None
         out[kind] = {'paper': value, 'source': source, 'numerical': sign * float(refined.fun),
                      'location': [float(v) for v in refined.x],

@@ -56,6 +56,11 @@
       autostart: true
       executor: events
     swing_up:
+      # Energy shaping: pendulum 1 to E0 above upright, pendulum 2 to hanging rest, through the
+      # arm acceleration (PFL).  Measured in the core simulation: caught at 4.7 s, balanced
+      # within 0.3 deg; also with -10 % pendulum-2 mass (after re-catches) and 0.01 N m disc
+      # Coulomb friction; NOT with +10 % pendulum-1 mass or doubled viscous friction (the
+      # approach to the top then never enters a catch the LQR holds within 24 V).
       accel_gain: 5000.0         # saturates: bang-bang pumping like paper 001
       accel_limit: 15.0
       arm_kp: 2.0

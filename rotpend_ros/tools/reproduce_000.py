@@ -24,9 +24,10 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.oscillation import measure
 from rotpend_ros.core.plants.base import Array
+from rotpend_ros.tools.paths import config_file
 from rotpend_ros.tools.plots import plt
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'double_parallel.yaml'
+DEFAULT_CONFIG = config_file('double_parallel.yaml')
 CASES = {'fig3': (68.0, 70.0), 'fig4': (175.0, 178.0)}
 
 

@@ -27,9 +27,10 @@ from scipy.optimize import minimize
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
+from rotpend_ros.tools.paths import config_file
 from rotpend_ros.tools.plots import plt
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'double_serial.yaml'
+DEFAULT_CONFIG = config_file('double_serial.yaml')
 SPAN = 2.0 * math.pi
 # Location predicates: residual (rad) of a point from the predicted set, per case and extremum.
 Predicate = Callable[[float, float], float]

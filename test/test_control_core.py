@@ -163,5 +163,7 @@ def test_energy_target_adapts_only_after_a_swing_that_stops_short_of_the_top(cfg
     for _ in range(5):
         turn_at(-40.0)  # short of the top, upper half
     assert law.energy_offset == pytest.approx(0.05)  # capped at +adapt_max
-    law.reset()
+    law.reset()  # a new attempt after a fall keeps what was learnt
+    assert law.energy_offset == pytest.approx(0.05)
+    law.forget()  # enable starts from the configured target again
     assert law.energy_offset == pytest.approx(0.02)

@@ -100,6 +100,7 @@ class SwitchingController:
         self.observer = observer
         self.arm_friction_volts = arm_friction_volts
         self.swing_up = swing_up
+        self.swing_up.prepare(balance.dt)
         self.target = np.asarray(target, dtype=float)
         self.voltage_limit = voltage_limit
         self.params = params
@@ -115,6 +116,7 @@ class SwitchingController:
     def enable(self, on: bool) -> None:
         """Enable (start in swing-up; clears a fault) or disable (idle, zero output)."""
         self._set_mode(Mode.SWING_UP if on else Mode.IDLE)
+        self.swing_up.forget()
         self.swing_up.reset()
         self.fault_reason = ''
         self.previous_command = 0.0
@@ -127,6 +129,8 @@ class SwitchingController:
     def _set_mode(self, mode: Mode) -> None:
         if mode != self.mode:
             self.mode_changes += 1
+            if mode == Mode.SWING_UP:
+                self.swing_up.reset()  # a law with a time base starts its attempt over
         self.mode = mode
 
     # --- the per-sample law ----------------------------------------------------------------

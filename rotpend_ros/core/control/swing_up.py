@@ -22,8 +22,17 @@ class SwingUpLaw(ABC):
     def command(self, x: Array) -> float:
         """Unsaturated command in volts."""
 
+    def prepare(self, dt: float) -> None:
+        """Called once by the supervisor with the control sample period (s) before use.
+
+        Laws with a time base (a planned trajectory) precompute here; memoryless laws ignore it.
+        """
+
     def reset(self) -> None:
-        """Forget what was learnt during an earlier swing-up (called on enable)."""
+        """Called by the supervisor each time swing-up (re)starts; stateless laws ignore it."""
+
+    def forget(self) -> None:
+        """Called on enable: drop what earlier attempts learnt (default: nothing to drop)."""
 
 
 class EnergySwingUp(SwingUpLaw):
@@ -85,8 +94,10 @@ class PflEnergySwingUp(SwingUpLaw):
         self._last_rate = 0.0
 
     def reset(self) -> None:
-        self.energy_offset = self.nominal_offset
         self._last_rate = 0.0
+
+    def forget(self) -> None:
+        self.energy_offset = self.nominal_offset
 
     def _adapt(self, x: Array) -> None:
         rate = float(x[self.rig.n_dof + self.index])

@@ -50,6 +50,10 @@ def solve_small(m: Array, rhs: Array) -> Array:
                          m[0, 0] * rhs[1] - m[1, 0] * rhs[0]]) / det
     return np.linalg.solve(m, rhs)
 
+    def damping_matrix(self) -> Array:
+        """Viscous part of d(torques)/d(qd) at rest, N m s/rad (what the linear model keeps)."""
+        return np.diag(self.viscous)
+
 
 class Plant(ABC):
     """A rotary pendulum rig without its actuator; input is arm joint torque (N m).
@@ -149,7 +153,7 @@ class Plant(ABC):
         a = np.zeros((2 * n, 2 * n))
         a[:n, n:] = np.eye(n)
         a[n:, :n] = -m_inv @ self.gravity_stiffness(q_eq)
-        a[n:, n:] = -m_inv @ np.diag(self.friction.viscous)
+        a[n:, n:] = -m_inv @ self.friction.damping_matrix()
         b = np.zeros((2 * n, 1))
         b[n:, 0] = m_inv @ self.input_map()
         return a, b

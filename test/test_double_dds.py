@@ -1,0 +1,51 @@
+"""Both double pendulums through the same nodes and topics as the Furuta pendulum."""
+import math
+
+import numpy as np
+import pytest
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.tools.launch import installed_config
+from rotpend_ros.tools.recorder import Recorder
+from test_nodes_dds import start, swing_up_over_dds
+
+pytestmark = pytest.mark.timeout(240)
+
+TILTS = {  # issue 3: parallel pendulum 1 at 5 deg with pendulum 2 hanging; serial both at 3 deg
+    'double_parallel': [0.0, math.radians(5.0), math.pi],
+    'double_serial': [0.0, math.radians(3.0), math.radians(3.0)],
+}
+
+
+@pytest.mark.parametrize('plant', sorted(TILTS))
+def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
+        installed, ros_domain, tmp_path, plant):
+    config = installed_config(installed, plant)
+    target = RigConfig.from_file(config).target()
+    x0 = ','.join(str(v) for v in TILTS[plant] + [0.0, 0.0, 0.0])
+    params = ('simulator.lockstep:=true', f'simulator.initial_state:=[{x0}]')
+    procs = [start(installed, ros_domain, 'simulator_node', tmp_path, *params, config=config),
+             start(installed, ros_domain, 'controller_node', tmp_path, *params, config=config)]
+    try:
+        with Recorder() as rec:
+            rec.wait_for(lambda r: len(r.data.state_t) > 0 and r.data.state_t[-1] > 10.5,
+                         180, '10.5 s of simulated balance')
+            data = rec.data
+    finally:
+        codes = [p.stop() for p in procs]
+    assert codes == [0, 0], [p.output() for p in procs]
+    assert data.names == ['arm', 'pendulum1', 'pendulum2']
+    t = np.asarray(data.state_t)
+    errors = np.degrees(np.abs(wrap(np.asarray(data.position)[:, 1:] - target)))
+    window = (t > 0.5) & (t <= 10.5)  # after the lockstep start-up, 10 s of samples
+    assert window.sum() > 1000
+    assert errors[window].max() < 1.0, errors[window].max()
+    assert set(data.mode_at_state[-100:]) == {'balance'}
+
+
+def test_parallel_swing_up_over_dds(installed, ros_domain, tmp_path):
+    config = installed_config(installed, 'double_parallel_strong')
+    data, _ = swing_up_over_dds(installed, ros_domain, tmp_path, 'simulator.lockstep:=true',
+                                config=config, target=RigConfig.from_file(config).target())
+    assert data.names == ['arm', 'pendulum1', 'pendulum2']

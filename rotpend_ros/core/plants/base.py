@@ -41,6 +41,10 @@ class JointFriction:
         """Friction torque opposing motion at joint rates ``qd`` (rad/s), N m."""
         return self._viscous * qd + self._coulomb * np.tanh(qd / self.smoothing)
 
+    def damping_matrix(self) -> Array:
+        """Viscous part of d(torques)/d(qd) at rest, N m s/rad (what the linear model keeps)."""
+        return np.diag(self.viscous)
+
 
 def solve_small(m: Array, rhs: Array) -> Array:
     """Solve M x = rhs; closed form for 2x2 (np.linalg.solve's overhead dominates there)."""
@@ -49,10 +53,6 @@ def solve_small(m: Array, rhs: Array) -> Array:
         return np.array([m[1, 1] * rhs[0] - m[0, 1] * rhs[1],
                          m[0, 0] * rhs[1] - m[1, 0] * rhs[0]]) / det
     return np.linalg.solve(m, rhs)
-
-    def damping_matrix(self) -> Array:
-        """Viscous part of d(torques)/d(qd) at rest, N m s/rad (what the linear model keeps)."""
-        return np.diag(self.viscous)
 
 
 class Plant(ABC):

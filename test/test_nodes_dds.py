@@ -46,7 +46,8 @@ def swing_up_over_dds(installed, domain, tmp_path, *params, config=None, target=
                    'controller.autostart:=false', *params, config=config)]
     try:
         with Recorder() as rec:
-            rec.wait_for(lambda r: len(r.data.command) > 20, 60, 'commands flowing')
+            rec.wait_for(lambda r: len(r.data.command) > 20 and r.data.modes, 60,
+                         'commands flowing and the latched controller/mode')
             assert rec.data.modes[-1][1] == 'idle'
             assert rec.reset_simulator().success
             assert rec.enable_controller(True).success

@@ -19,6 +19,8 @@ from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmpli
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
+from rotpend_ros.core.driver import DriverParams
+from rotpend_ros.core.emulator import EmulatorParams
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
 from rotpend_ros.core.rig import Rig
@@ -143,6 +145,8 @@ ACTUATOR_TYPES: dict[str, tuple[type, Callable[[Any], Actuator]]] = {
 
 #: sections that other parts of the package add (e.g. ``driver``), name -> schema dataclass
 EXTRA_SECTIONS: dict[str, type] = {}
+EXTRA_SECTIONS['driver'] = DriverParams
+EXTRA_SECTIONS['emulator'] = EmulatorParams
 
 
 def _choice(values: Mapping[str, Any], key: str, choices: Mapping[str, Any], default: str) -> str:

@@ -126,6 +126,20 @@ class SerialTransport(_TransportBase):
             raise TransportError(f'serial write to {self.port_name!r} failed: {exc}') from exc
         self.messages_sent += 1
 
+    def send_raw(self, data: bytes) -> None:
+        """Write bytes as they are (fault injection: corrupt frames, line noise).
+
+        Raises
+        ------
+        TransportError
+            If the port failed or the write timed out.
+        """
+        self._check_open()
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise TransportError(f'serial write to {self.port_name!r} failed: {exc}') from exc
+
     def poll(self, timeout_s: float) -> list[Message]:
         """Messages received, waiting up to ``timeout_s`` s for the first (all those complete)."""
         self._check_open()
@@ -251,12 +265,24 @@ class CanTransport(_TransportBase):
         """
         self._check_open()
         for frame in encode_can(msg, self.ids, self.wire):
-            out = can.Message(arbitration_id=frame.can_id, data=frame.data, is_extended_id=False)
-            try:
-                self._bus.send(out, timeout=self.send_timeout_s)
-            except (can.CanError, OSError, serial.SerialException) as exc:
-                raise TransportError(f'CAN send on {self.name} failed: {exc}') from exc
+            self.send_frame(frame)
         self.messages_sent += 1
+
+    def send_frame(self, frame: CanFrame) -> None:
+        """Send one CAN frame as it is (fault injection: wrong DLC, unknown id).
+
+        Raises
+        ------
+        TransportError
+            If the bus failed or its transmit queue stayed full.
+        """
+        self._check_open()
+        out = can.Message(arbitration_id=frame.can_id, data=frame.data,
+                          is_extended_id=frame.extended)
+        try:
+            self._bus.send(out, timeout=self.send_timeout_s)
+        except (can.CanError, OSError, serial.SerialException) as exc:
+            raise TransportError(f'CAN send on {self.name} failed: {exc}') from exc
 
     def poll(self, timeout_s: float) -> list[Message]:
         """The next message, waiting up to ``timeout_s`` s for it; [] on timeout.

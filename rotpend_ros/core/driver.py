@@ -1,0 +1,515 @@
+"""The hardware driver's logic without ROS: counts to angles, volts to set-points, safety.
+
+:class:`DriverCore` is what driver_node wraps.  It is fed device Feedback messages and
+motor_command volts with the host time of their arrival, and it answers with the Command the
+device must receive.  It never touches a transport (core/driver_loop.py does), so every rule
+below is tested with plain calls:
+
+* disarmed at start: the output is off until :meth:`DriverCore.enable` (True);
+* any fault forces the output to zero and disarms; faults are latched until
+  :meth:`DriverCore.clear_fault`, which also leaves the driver disarmed, so the amplifier drives
+  again only after ``clear_fault`` and then ``enable``;
+* faults: command watchdog (armed, no accepted motor_command within ``watchdog_timeout``),
+  stale encoder (no device Feedback within ``stale_timeout``), arm-angle limit, device-reported
+  amplifier fault or over-current, device watchdog while armed, link lost;
+* NaN/inf commands are refused (zero output for them, counted, they do not feed the watchdog);
+  commands beyond the voltage limit are clamped (counted).
+
+Angles follow the contract: arm 0 at the calibrated zero, pendulums pi hanging (the
+calibration at configure, when the pendulum hangs at rest), continuous, rad; velocities by the
+same filtered difference as the simulator (core/sensing.py), on the device's sample clock.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rotpend_ros.core.actuators import Actuator, CurrentAmplifier
+from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.schema import ConfigError, spec
+from rotpend_ros.core.sensing import VelocityEstimator
+from rotpend_ros.core.wire import (
+    CanIds, Command, DUTY_FULL_SCALE, Feedback, SeqTracker, SetpointMode, Status, WireConfig)
+from rotpend_ros.core.wrapping import wrap_delta
+
+if TYPE_CHECKING:  # config.py imports this module to register the driver section
+    from rotpend_ros.core.config import RigConfig
+
+I16_MAX = 32767
+
+
+@dataclass(frozen=True)
+class DriverParams:
+    """driver_node settings (section ``driver``); both ends of the link read the wire keys."""
+
+    autostart: bool = field(default=True, metadata=spec(
+        'configure and activate at start (no lifecycle manager needed)'))
+    transport: str = field(default='serial', metadata=spec(
+        'link to the device', choices=('serial', 'can')))
+    port: str = field(default='', metadata=spec(
+        'serial: device path (/dev/ttyUSB0, a pty) or pyserial URL (socket://host:port)'))
+    baud: int = field(default=1000000, metadata=spec('serial line rate', 'baud', 1200,
+                                                     100000000))
+    can_interface: str = field(default='slcan', metadata=spec(
+        'python-can interface (socketcan, slcan, pcan, kvaser, udp_multicast, virtual, ...)'))
+    can_channel: str = field(default='', metadata=spec(
+        'python-can channel: can0, a serial device for slcan, a multicast group, a name'))
+    can_bitrate: int = field(default=500000, metadata=spec(
+        'CAN bit rate (0: leave the interface default)', 'bit/s', 0, 8000000))
+    can_id_feedback: int = field(default=0x101, metadata=spec(
+        'CAN id of the feedback status frame', '', 0, 0x7FF))
+    can_id_feedback_ext: int = field(default=0x102, metadata=spec(
+        'CAN id of the feedback counter frames', '', 0, 0x7FF))
+    can_id_command: int = field(default=0x201, metadata=spec('CAN id of Commands', '', 0, 0x7FF))
+    can_id_heartbeat: int = field(default=0x202, metadata=spec(
+        'CAN id of Heartbeats', '', 0, 0x7FF))
+    counter_bits: int = field(default=16, metadata=spec(
+        'encoder counter register width of the device', 'bits', 8, 32))
+    signs: tuple[float, ...] = field(default=(), metadata=spec(
+        'per channel +1 or -1: counter direction for a positive angle (empty: all +1)', '',
+        -1.0, 1.0))
+    offsets: tuple[float, ...] = field(default=(), metadata=spec(
+        'per channel angle added at calibration: arm reads offset, pendulums pi + offset '
+        '(empty: zeros)', 'rad', -10.0, 10.0))
+    setpoint_mode: str = field(default='current', metadata=spec(
+        "amplifier set-point: 'current' (mA, i = actuator.k_a V) or 'duty' (PWM, V / "
+        'supply_voltage)', choices=('current', 'duty')))
+    supply_voltage: float = field(default=12.0, metadata=spec(
+        'duty mode: bridge supply voltage, duty = V / supply_voltage', 'V', 0.1, 1000.0))
+    watchdog_timeout: float = field(default=0.05, metadata=spec(
+        'armed: no motor_command for this long -> zero output and fault', 's', 0.001, 10.0))
+    stale_timeout: float = field(default=0.02, metadata=spec(
+        'no device frame for this long -> zero output and fault', 's', 0.001, 10.0))
+    arm_limit: float = field(default=15.0, metadata=spec(
+        'arm angle magnitude beyond which the driver faults (latched)', 'rad', 0.01, 1000.0))
+    heartbeat_period: float = field(default=0.02, metadata=spec(
+        'longest time without a message to the device (a Heartbeat fills the gap)', 's',
+        0.001, 10.0))
+    connect_timeout: float = field(default=5.0, metadata=spec(
+        'configure waits this long for the first device frame (calibration)', 's', 0.01, 600.0))
+    reconnect_period: float = field(default=0.25, metadata=spec(
+        'link lost: interval between attempts to reopen it', 's', 0.01, 60.0))
+    rt_priority: int = field(default=0, metadata=spec(
+        'SCHED_FIFO priority of the I/O thread (0: normal scheduling)', '', 0, 99))
+    lock_memory: bool = field(default=False, metadata=spec(
+        'mlockall(MCL_CURRENT | MCL_FUTURE) at activate, where the OS permits'))
+
+    def wire(self, n_channels: int) -> WireConfig:
+        """The link configuration for ``n_channels`` encoder channels."""
+        return WireConfig(n_channels, self.counter_bits)
+
+    def can_ids(self) -> CanIds:
+        """The configured CAN identifiers (ConfigError if they collide)."""
+        try:
+            return CanIds(self.can_id_feedback, self.can_id_feedback_ext, self.can_id_command,
+                          self.can_id_heartbeat)
+        except ValueError as err:
+            raise ConfigError(f"parameters 'driver.can_id_*': {err}") from err
+
+    def channel_signs(self, n: int) -> list[int]:
+        """Per-channel counter direction, +1 or -1 (ConfigError otherwise)."""
+        signs = list(self.signs) or [1.0] * n
+        _check_length('driver.signs', signs, n)
+        if any(s not in (1.0, -1.0) for s in signs):
+            raise ConfigError(f"parameter 'driver.signs': every entry must be +1 or -1, "
+                              f'got {signs}')
+        return [int(s) for s in signs]
+
+    def channel_offsets(self, n: int) -> list[float]:
+        """Per-channel calibration offset, rad."""
+        offsets = list(self.offsets) or [0.0] * n
+        _check_length('driver.offsets', offsets, n)
+        return offsets
+
+
+def _check_length(key: str, values: list[float], n: int) -> None:
+    if len(values) != n:
+        raise ConfigError(f'parameter {key!r}: needs {n} values (one per joint), '
+                          f'got {len(values)}')
+
+
+class SetpointConverter:
+    """Volts on the topic to the amplifier's set-point on the wire, and back.
+
+    Parameters
+    ----------
+    mode : SetpointMode
+        CURRENT_MA: set-point = k_a V in mA, clamped to the amplifier current limit; DUTY_Q15:
+        set-point = V / supply_voltage in Q15.
+    amps_per_volt : float
+        Amplifier transconductance k_a, A/V (current mode).
+    current_limit_a : float
+        Amplifier current limit, A (current mode).
+    supply_voltage : float
+        Bridge supply voltage, V (duty mode).
+    """
+
+    def __init__(self, mode: SetpointMode, amps_per_volt: float = 1.0,
+                 current_limit_a: float = 10.0, supply_voltage: float = 12.0) -> None:
+        self.mode = SetpointMode(mode)
+        self.amps_per_volt = amps_per_volt
+        self.current_limit_a = current_limit_a
+        self.supply_voltage = supply_voltage
+
+    @classmethod
+    def for_rig(cls, params: DriverParams, actuator: Actuator) -> SetpointConverter:
+        """The converter of the configured amplifier (ConfigError if they do not fit)."""
+        if params.setpoint_mode == 'duty':
+            return cls(SetpointMode.DUTY_Q15, supply_voltage=params.supply_voltage)
+        if not isinstance(actuator, CurrentAmplifier):
+            raise ConfigError("parameter 'driver.setpoint_mode': 'current' needs "
+                              "actuator.type 'current_amplifier'; use 'duty'")
+        return cls(SetpointMode.CURRENT_MA, actuator.params.k_a, actuator.params.current_limit)
+
+    @property
+    def limit(self) -> int:
+        """Largest set-point magnitude on the wire."""
+        if self.mode is SetpointMode.DUTY_Q15:
+            return DUTY_FULL_SCALE
+        return min(I16_MAX, int(math.floor(self.current_limit_a * 1000.0)))
+
+    def to_setpoint(self, volts: float) -> int:
+        """Set-point for a finite command ``volts`` (V), clamped to :attr:`limit`."""
+        if self.mode is SetpointMode.DUTY_Q15:
+            raw = volts / self.supply_voltage * DUTY_FULL_SCALE
+        else:
+            raw = volts * self.amps_per_volt * 1000.0
+        return int(max(-self.limit, min(self.limit, round(raw))))
+
+    def to_volts(self, setpoint: int) -> float:
+        """Command (V) that a set-point stands for."""
+        if self.mode is SetpointMode.DUTY_Q15:
+            return setpoint / DUTY_FULL_SCALE * self.supply_voltage
+        return setpoint / 1000.0 / self.amps_per_volt
+
+
+class DeviceClock:
+    """Device timestamps (u32 microseconds, wrapping) as continuous seconds."""
+
+    def __init__(self) -> None:
+        self._last: int | None = None
+        self._us = 0
+
+    def update(self, timestamp_us: int) -> float:
+        """Continuous device time in s of a new timestamp."""
+        if self._last is None:
+            self._us = timestamp_us
+        else:
+            self._us += wrap_delta(timestamp_us, self._last, 32)
+        self._last = timestamp_us
+        return self._us * 1e-6
+
+
+class Fault(str, enum.Enum):
+    """Why the driver forced zero output (latched until clear_fault)."""
+
+    COMMAND_WATCHDOG = 'command_watchdog'
+    STALE_ENCODER = 'stale_encoder'
+    ARM_LIMIT = 'arm_limit'
+    DEVICE_FAULT = 'device_fault'
+    DEVICE_WATCHDOG = 'device_watchdog'
+    LINK_LOST = 'link_lost'
+
+
+@dataclass
+class DriverSample:
+    """One joint_states sample as the driver publishes it.
+
+    Attributes
+    ----------
+    host_t : float
+        Host monotonic time at which the sample was taken (arrival minus nothing), s.
+    device_t : float
+        Device clock at the sampling instant, continuous, s.
+    position : array
+        Joint angles, rad (contract conventions).
+    velocity : array
+        Estimated joint rates, rad/s.
+    effort : array
+        Arm: estimated motor torque, N m; pendulums 0.
+    """
+
+    host_t: float
+    device_t: float
+    position: Array
+    velocity: Array
+    effort: Array
+
+
+@dataclass
+class DriverCounters:
+    """Monotonic counters of the driver, all in diagnostics."""
+
+    feedback_received: int = 0
+    feedback_stale_seq: int = 0
+    commands_received: int = 0
+    commands_rejected: int = 0
+    commands_clamped: int = 0
+    commands_sent: int = 0
+    heartbeats_sent: int = 0
+    faults: int = 0
+    watchdog_faults: int = 0
+    stale_faults: int = 0
+    arm_limit_faults: int = 0
+    device_faults: int = 0
+    device_watchdog_faults: int = 0
+    link_faults: int = 0
+    enables: int = 0
+    enables_refused: int = 0
+    clears: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """Counters by name."""
+        return dict(self.__dict__)
+
+
+_FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
+                  Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
+                  Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults'}
+
+
+class DriverCore:
+    """Safety state machine and signal conversions of the driver (see module docstring).
+
+    Parameters
+    ----------
+    params : DriverParams
+        Driver settings.
+    joint_names : sequence of str
+        Plant joints, arm first; one encoder channel each.
+    actuator : Actuator
+        Amplifier model: set-point conversion and the effort estimate.
+    voltage_limit : float
+        Largest command magnitude, V; larger commands are clamped.
+    counts_per_rev : int
+        Encoder counts per revolution after quadrature decoding.
+    velocity_cutoff_hz : float
+        Cut-off of the velocity estimator, Hz.
+    seq_bits : int
+        Sequence number width of the transport (16 serial, 8 CAN).
+    """
+
+    def __init__(self, params: DriverParams, joint_names: tuple[str, ...], actuator: Actuator,
+                 voltage_limit: float, counts_per_rev: int = 2048,
+                 velocity_cutoff_hz: float = 50.0, seq_bits: int = 16) -> None:
+        self.params = params
+        self.joint_names = tuple(joint_names)
+        n = len(self.joint_names)
+        self.n = n
+        self.wire = params.wire(n)
+        self.actuator = actuator
+        self.voltage_limit = voltage_limit
+        self.converter = SetpointConverter.for_rig(params, actuator)
+        signs = params.channel_signs(n)
+        self.offsets = params.channel_offsets(n)
+        self.unwrappers = [CounterUnwrapper(EncoderChannel(counts_per_rev, params.counter_bits,
+                                                           sign)) for sign in signs]
+        self.velocity = VelocityEstimator(n, velocity_cutoff_hz)
+        self.clock = DeviceClock()
+        self.seq = SeqTracker(seq_bits)
+        self.counters = DriverCounters()
+        self.calibrated = False
+        self.armed = False
+        self.faults: set[Fault] = set()
+        self.fault_reason = ''
+        self.volts = 0.0
+        self.last_command_t: float | None = None
+        self.last_feedback_t: float | None = None
+        self.armed_t = 0.0
+        self.link_up = True
+        self.device_status = Status(0)
+        self.last_sample: DriverSample | None = None
+        self.tx_seq = 0
+
+    @classmethod
+    def from_config(cls, cfg: RigConfig, seq_bits: int = 16) -> DriverCore:
+        """The driver of a configured rig."""
+        sensing = cfg.sensing()
+        return cls(cfg.section(DriverParams, 'driver'), cfg.plant().joint_names, cfg.actuator(),
+                   cfg.values['actuator.voltage_limit'], sensing.counts_per_rev,
+                   sensing.velocity_cutoff_hz, seq_bits)
+
+    # --- state ---------------------------------------------------------------------------
+    @property
+    def driving(self) -> bool:
+        """True while the set-point is passed to the amplifier (armed, no fault)."""
+        return self.armed and not self.faults
+
+    @property
+    def state(self) -> str:
+        """'fault', 'armed' or 'disarmed'."""
+        return 'fault' if self.faults else ('armed' if self.armed else 'disarmed')
+
+    def fault(self, kind: Fault, reason: str) -> None:
+        """Latch a fault: zero output, disarmed until clear_fault and enable."""
+        if kind not in self.faults:
+            self.faults.add(kind)
+            self.counters.faults += 1
+            name = _FAULT_COUNTER[kind]
+            setattr(self.counters, name, getattr(self.counters, name) + 1)
+            text = f'{kind.value}: {reason}'
+            self.fault_reason = f'{self.fault_reason}; {text}' if self.fault_reason else text
+        self.armed = False
+
+    def enable(self, on: bool, now: float) -> tuple[bool, str]:
+        """Arm (refused while a fault is latched) or disarm; returns (success, message)."""
+        if not on:
+            self.armed = False
+            return True, 'disarmed'
+        if self.faults:
+            self.counters.enables_refused += 1
+            return False, f'fault latched ({self.fault_reason}); call clear_fault first'
+        if not self.calibrated:
+            self.counters.enables_refused += 1
+            return False, 'not calibrated: no device frame yet'
+        self.armed = True
+        self.armed_t = now
+        self.counters.enables += 1
+        return True, 'armed'
+
+    def clear_fault(self, now: float) -> tuple[bool, str]:
+        """Clear latched faults; the driver stays disarmed. Refused while the link is down."""
+        if not self.link_up:
+            return False, 'link still down'
+        had = self.fault_reason or 'no fault'
+        self.faults.clear()
+        self.fault_reason = ''
+        self.armed = False
+        self.counters.clears += 1
+        if self.last_feedback_t is not None:
+            # The stale check restarts from now; it faults again if frames still do not come.
+            self.last_feedback_t = max(self.last_feedback_t, now)
+        return True, f'cleared: {had}; disarmed (call enable)'
+
+    # --- inputs ----------------------------------------------------------------------------
+    def calibrate(self, fb: Feedback, now: float) -> None:
+        """Map this Feedback's counts to arm 0 and pendulums pi (plus the offsets)."""
+        for i, (unwrapper, raw) in enumerate(zip(self.unwrappers, fb.counts)):
+            base = 0.0 if i == 0 else math.pi
+            unwrapper.calibrate(raw, base + self.offsets[i])
+        positions = np.array([u.angle for u in self.unwrappers])
+        device_t = self.clock.update(fb.timestamp_us)
+        self.velocity.reset(positions, device_t)
+        self.seq.update(fb.seq)
+        self.calibrated = True
+        self.last_feedback_t = now
+        self.counters.feedback_received += 1
+
+    def on_feedback(self, fb: Feedback, now: float) -> DriverSample | None:
+        """Take a device sample received at host time ``now`` (s); None if not publishable."""
+        if not self.calibrated:
+            self.calibrate(fb, now)
+            return self._sample(fb, now, self.clock.update(fb.timestamp_us))
+        if len(fb.counts) != self.n:
+            return None
+        if not self.seq.update(fb.seq).fresh:
+            self.counters.feedback_stale_seq += 1
+            return None
+        self.counters.feedback_received += 1
+        self.last_feedback_t = now
+        for unwrapper, raw in zip(self.unwrappers, fb.counts):
+            unwrapper.update(raw)
+        self._check_device(fb.status)
+        sample = self._sample(fb, now, self.clock.update(fb.timestamp_us))
+        if abs(sample.position[0]) > self.params.arm_limit:
+            self.fault(Fault.ARM_LIMIT, f'arm at {sample.position[0]:.3f} rad beyond '
+                                        f'{self.params.arm_limit} rad')
+        return sample
+
+    def on_command(self, volts: float, now: float) -> float:
+        """Take a motor_command (V) received at ``now``; returns the accepted volts."""
+        self.counters.commands_received += 1
+        if not math.isfinite(volts):
+            self.counters.commands_rejected += 1
+            self.volts = 0.0
+            return 0.0
+        clamped = max(-self.voltage_limit, min(self.voltage_limit, volts))
+        if clamped != volts:
+            self.counters.commands_clamped += 1
+        self.volts = clamped
+        self.last_command_t = now
+        return clamped
+
+    def on_link_lost(self, reason: str) -> None:
+        """The transport failed: fault with zero output until clear_fault."""
+        self.link_up = False
+        self.fault(Fault.LINK_LOST, reason)
+
+    def on_link_restored(self, now: float) -> None:
+        """The transport is open again (the fault stays latched)."""
+        self.link_up = True
+        self.last_feedback_t = now
+
+    def check(self, now: float) -> None:
+        """Time-based checks at host time ``now`` (s): command watchdog, stale encoder."""
+        p = self.params
+        if self.calibrated and self.link_up and self.last_feedback_t is not None \
+                and now - self.last_feedback_t > p.stale_timeout:
+            self.fault(Fault.STALE_ENCODER, f'no device frame for '
+                                            f'{now - self.last_feedback_t:.3f} s')
+        if self.armed:
+            last = max(self.armed_t, self.last_command_t or -math.inf)
+            if now - last > p.watchdog_timeout:
+                self.fault(Fault.COMMAND_WATCHDOG, f'no motor_command for {now - last:.3f} s')
+
+    # --- outputs ---------------------------------------------------------------------------
+    @property
+    def setpoint(self) -> int:
+        """Set-point on the wire now: zero unless driving."""
+        return self.converter.to_setpoint(self.volts) if self.driving else 0
+
+    def next_command(self) -> Command:
+        """The Command to send now (a new sequence number each call)."""
+        self.tx_seq = (self.tx_seq + 1) & 0xFFFF
+        self.counters.commands_sent += 1
+        return Command(self.tx_seq, self.driving, self.setpoint, self.converter.mode)
+
+    def next_heartbeat_seq(self) -> int:
+        """Sequence number of a Heartbeat sent now."""
+        self.tx_seq = (self.tx_seq + 1) & 0xFFFF
+        self.counters.heartbeats_sent += 1
+        return self.tx_seq
+
+    def report(self) -> dict[str, object]:
+        """Everything diagnostics shows: state, faults, counters, last sample."""
+        out: dict[str, object] = {
+            'state': self.state, 'fault_reason': self.fault_reason, 'armed': self.armed,
+            'calibrated': self.calibrated, 'link_up': self.link_up,
+            'device_status': int(self.device_status), 'command_v': self.volts,
+            'setpoint': self.setpoint, 'setpoint_mode': self.converter.mode.name.lower(),
+            **self.counters.as_dict(), **{f'seq_{k}': v for k, v in self.seq.as_dict().items()},
+            'max_count_step': max(u.max_step for u in self.unwrappers)}
+        if self.last_sample is not None:
+            for name, pos in zip(self.joint_names, self.last_sample.position):
+                out[f'{name}_rad'] = float(pos)
+        return out
+
+    # --- helpers -----------------------------------------------------------------------------
+    def _check_device(self, status: Status) -> None:
+        self.device_status = status
+        if status & (Status.AMP_FAULT | Status.OVER_CURRENT):
+            self.fault(Fault.DEVICE_FAULT, f'device reports {status!r}')
+        if status & Status.WATCHDOG and self.armed:
+            self.fault(Fault.DEVICE_WATCHDOG, 'device watchdog tripped while armed')
+
+    def _sample(self, fb: Feedback, now: float, device_t: float) -> DriverSample:
+        position = np.array([u.angle for u in self.unwrappers])
+        velocity = self.velocity.update(position, device_t).copy()
+        effort = np.zeros(self.n)
+        effort[0] = self._arm_torque(fb, float(velocity[0]))
+        sample = DriverSample(now, device_t, position, velocity, effort)
+        self.last_sample = sample
+        return sample
+
+    def _arm_torque(self, fb: Feedback, arm_rate: float) -> float:
+        """Measured current times k_t where the device measures it, else the model's torque
+        for the set-point being driven."""
+        if fb.current_ma is not None and isinstance(self.actuator, CurrentAmplifier):
+            return self.actuator.params.k_t * fb.current_ma / 1000.0
+        volts = self.converter.to_volts(self.setpoint) if fb.status & Status.ENABLED else 0.0
+        return self.actuator.torque(volts, arm_rate)

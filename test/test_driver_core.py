@@ -1,0 +1,446 @@
+"""Driver core, device emulator and driver I/O loop without ROS: conversions, calibration,
+the safety state machine, the emulator's encoders/amplifier/watchdog, fault injection, and
+swing-up + balance through emulator + driver + controller over python-can's virtual bus."""
+import math
+import os
+import threading
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from rotpend_ros.core.actuators import DcMotor, DcMotorParams
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.driver import DriverCore, DriverParams, Fault, SetpointConverter
+from rotpend_ros.core.driver_loop import DriverLoop, lock_memory, set_realtime
+from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.link import LinkSpec
+from rotpend_ros.core.ptybridge import PtyBridge
+from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.core.transport import CanTransport
+from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
+
+pytestmark = pytest.mark.timeout(60)
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
+DT = 0.002
+
+
+def config(**overrides):
+    return RigConfig.from_file(FURUTA, {k.replace('__', '.'): v for k, v in overrides.items()})
+
+
+def core(**overrides):
+    return DriverCore.from_config(config(**overrides))
+
+
+def feedback(seq, counts, t_us=None, status=Status(0)):
+    return Feedback(seq, tuple(counts), status, None, seq * 2000 if t_us is None else t_us)
+
+
+def armed_core(**overrides):
+    drv = core(**overrides)
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    assert drv.enable(True, 0.0) == (True, 'armed')
+    drv.on_command(1.0, 0.0)
+    return drv
+
+
+def wrapped_deg(angle):
+    return math.degrees((angle + math.pi) % (2 * math.pi) - math.pi)
+
+
+def wait_for(predicate, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.001)
+    return True
+
+
+# --- conversions and calibration --------------------------------------------------------------
+
+def test_setpoint_conversion_current_and_duty():
+    amp = SetpointConverter(SetpointMode.CURRENT_MA, amps_per_volt=0.5, current_limit_a=3.0)
+    assert amp.to_setpoint(2.0) == 1000 and amp.to_setpoint(-100.0) == -3000
+    assert amp.to_volts(1000) == pytest.approx(2.0)
+    duty = SetpointConverter(SetpointMode.DUTY_Q15, supply_voltage=12.0)
+    assert duty.to_setpoint(12.0) == 32767 and duty.to_setpoint(-50.0) == -32767
+    assert duty.to_volts(duty.to_setpoint(3.0)) == pytest.approx(3.0, abs=1e-3)
+
+
+def test_driver_reuses_actuator_gain_for_volts_to_milliamps():
+    drv = core(actuator__k_a=2.0, actuator__current_limit=5.0)
+    assert drv.converter.to_setpoint(1.0) == 2000 and drv.converter.limit == 5000
+
+
+def test_calibration_arm_zero_pendulum_pi_and_counter_wrap():
+    drv = core(driver__counter_bits=12)
+    drv.on_feedback(feedback(0, (4090, 4095)), 0.0)  # power-up registers near the wrap
+    assert drv.last_sample.position.tolist() == [0.0, pytest.approx(math.pi)]
+    step = 2 * math.pi / 2048
+    s = drv.on_feedback(feedback(1, (5, 3)), DT)  # both wrapped past 4095
+    assert s.position[0] == pytest.approx(11 * step) and s.position[1] == pytest.approx(
+        math.pi + 4 * step)
+    s = drv.on_feedback(feedback(2, (4000, 100)), 2 * DT)
+    assert s.position[0] == pytest.approx(-90 * step)
+
+
+def test_signs_and_offsets_per_channel():
+    drv = core(driver__signs=[-1.0, 1.0], driver__offsets=[0.5, 0.0])
+    drv.on_feedback(feedback(0, (100, 200)), 0.0)
+    s = drv.on_feedback(feedback(1, (90, 210)), DT)
+    step = 2 * math.pi / 2048
+    assert s.position[0] == pytest.approx(0.5 + 10 * step)
+    assert s.position[1] == pytest.approx(math.pi + 10 * step)
+    with pytest.raises(ConfigError, match='driver.signs'):
+        core(driver__signs=[0.5, 1.0])
+    with pytest.raises(ConfigError, match='driver.offsets'):
+        core(driver__offsets=[0.0])
+
+
+def test_velocity_uses_device_clock_and_effort_is_arm_torque():
+    drv = armed_core()
+    for k in range(1, 200):
+        s = drv.on_feedback(Feedback(k, (k, 0), Status.ENABLED, 500, k * 2000), k * DT)
+    assert s.velocity[0] == pytest.approx(2 * math.pi / 2048 / DT, rel=1e-3)
+    assert s.effort.tolist() == [pytest.approx(0.0833 * 0.5), 0.0]  # k_t * measured current
+
+
+def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
+    drv = core(driver__setpoint_mode='duty', driver__supply_voltage=24.0)
+    assert drv.converter.mode is SetpointMode.DUTY_Q15
+    with pytest.raises(ConfigError, match='setpoint_mode'):
+        DriverCore(DriverParams(), ('arm', 'pendulum'), DcMotor(DcMotorParams()), 10.0)
+    duty = DriverCore(DriverParams(setpoint_mode='duty'), ('arm', 'pendulum'),
+                      DcMotor(DcMotorParams()), 10.0)
+    duty.on_feedback(feedback(0, (0, 0)), 0.0)
+    duty.enable(True, 0.0)
+    duty.on_command(6.0, 0.0)
+    assert duty.next_command() == Command(1, True, 16384, SetpointMode.DUTY_Q15)
+
+
+# --- the safety state machine ----------------------------------------------------------------
+
+def test_disarmed_at_start_and_enable_refused_before_calibration():
+    drv = core()
+    assert drv.state == 'disarmed' and drv.setpoint == 0
+    assert drv.enable(True, 0.0)[0] is False
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    drv.on_command(2.0, 0.0)
+    assert drv.setpoint == 0 and drv.next_command().enable is False
+    assert drv.enable(True, 0.0)[0]
+    assert drv.setpoint == 2000 and drv.next_command() == Command(2, True, 2000)
+
+
+def test_nan_inf_refused_and_out_of_range_clamped_and_counted():
+    drv = armed_core()
+    for bad in (math.nan, math.inf, -math.inf):
+        assert drv.on_command(bad, 0.001) == 0.0
+    assert drv.setpoint == 0 and drv.counters.commands_rejected == 3
+    assert drv.on_command(50.0, 0.001) == 10.0 and drv.setpoint == 10000
+    assert drv.on_command(-50.0, 0.001) == -10.0 and drv.counters.commands_clamped == 2
+
+
+def test_command_watchdog_faults_and_needs_clear_then_enable():
+    drv = armed_core(driver__stale_timeout=10.0)
+    drv.check(0.049)
+    assert drv.driving
+    drv.check(0.051)
+    assert drv.faults == {Fault.COMMAND_WATCHDOG} and drv.setpoint == 0
+    drv.on_command(1.0, 0.06)
+    assert drv.setpoint == 0, 'a fresh command does not re-arm'
+    assert drv.enable(True, 0.06)[0] is False and drv.counters.enables_refused == 1
+    ok, text = drv.clear_fault(0.07)
+    assert ok and 'command_watchdog' in text and drv.state == 'disarmed'
+    assert drv.enable(True, 0.07)[0] and drv.setpoint == 1000
+    assert drv.counters.watchdog_faults == 1 and drv.counters.clears == 1
+
+
+def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
+    drv = core(driver__stale_timeout=10.0)
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    drv.check(5.0)
+    assert not drv.faults
+    drv = core()
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    drv.on_command(1.0, 0.0)
+    drv.on_feedback(feedback(1, (0, 0)), 1.0)
+    drv.enable(True, 1.0)
+    drv.check(1.019)
+    assert drv.driving
+
+
+def test_stale_encoder_faults_with_zero_output():
+    drv = armed_core()
+    drv.on_command(1.0, 0.015)
+    drv.check(0.019)
+    assert drv.driving
+    drv.check(0.021)
+    assert Fault.STALE_ENCODER in drv.faults and drv.setpoint == 0
+    assert 'no device frame' in drv.fault_reason
+
+
+def test_arm_limit_is_latched():
+    drv = armed_core(driver__arm_limit=1.0)
+    beyond = int(1.1 / (2 * math.pi / 2048))
+    drv.on_feedback(feedback(1, (beyond, 0)), DT)
+    assert drv.faults == {Fault.ARM_LIMIT} and drv.setpoint == 0
+    drv.on_feedback(feedback(2, (0, 0)), 2 * DT)
+    assert drv.faults == {Fault.ARM_LIMIT}, 'latched after the arm came back'
+    assert drv.clear_fault(2 * DT)[0] and drv.enable(True, 2 * DT)[0]
+
+
+def test_device_faults_and_device_watchdog_while_armed():
+    drv = armed_core()
+    drv.on_feedback(feedback(1, (0, 0), status=Status.OVER_CURRENT), DT)
+    assert drv.faults == {Fault.DEVICE_FAULT}
+    drv = armed_core()
+    drv.on_feedback(feedback(1, (0, 0), status=Status.WATCHDOG), DT)
+    assert drv.faults == {Fault.DEVICE_WATCHDOG}
+    drv = core()
+    drv.on_feedback(feedback(0, (0, 0), status=Status.WATCHDOG), 0.0)
+    drv.on_feedback(feedback(1, (0, 0), status=Status.WATCHDOG), DT)
+    assert not drv.faults, 'a device watchdog while disarmed is no fault'
+
+
+def test_link_lost_fault_refuses_clear_until_restored():
+    drv = armed_core()
+    drv.on_link_lost('EIO')
+    assert drv.faults == {Fault.LINK_LOST} and drv.setpoint == 0
+    assert drv.clear_fault(1.0)[0] is False
+    drv.on_link_restored(1.0)
+    assert drv.clear_fault(1.0)[0] and drv.state == 'disarmed'
+
+
+def test_duplicate_and_late_feedback_are_not_published():
+    drv = core()
+    drv.on_feedback(feedback(5, (0, 0)), 0.0)
+    assert drv.on_feedback(feedback(6, (1, 0)), DT) is not None
+    assert drv.on_feedback(feedback(6, (1, 0)), DT) is None
+    assert drv.on_feedback(feedback(4, (1, 0)), DT) is None
+    assert drv.counters.feedback_stale_seq == 2 and drv.report()['seq_duplicates'] == 1
+
+
+def test_report_has_every_counter():
+    report = armed_core().report()
+    for key in ('state', 'commands_rejected', 'commands_clamped', 'watchdog_faults',
+                'stale_faults', 'arm_limit_faults', 'device_faults', 'link_faults',
+                'seq_dropped', 'max_count_step', 'arm_rad', 'pendulum_rad'):
+        assert key in report
+
+
+# --- the emulator ------------------------------------------------------------------------------
+
+def emulator(faults=None, **overrides):
+    return DeviceEmulator.from_config(config(**overrides), faults)
+
+
+def test_emulator_encoders_quantise_and_wrap_at_counter_width():
+    emu = emulator(driver__counter_bits=10, emulator__counter_offsets=[1020.0, 0.0])
+    fb = emu.tick(0.0)
+    assert fb.counts == ((1020) % 1024, 1024 % 1024)  # pendulum at pi is half a turn
+    emu.sim.x[0] = 10 * 2 * math.pi / 2048 + 1e-9
+    assert emu.tick(DT).counts[0] == (1020 + 10) % 1024
+
+
+def test_emulator_clock_wraps_u32_and_driver_unwraps_it():
+    emu = emulator(emulator__clock_start_us=2**32 - 3000)
+    drv = core()
+    stamps = []
+    for k in range(4):
+        fb = emu.tick(k * DT)
+        stamps.append(fb.timestamp_us)
+        drv.on_feedback(fb, k * DT)
+    assert stamps[2] < stamps[1]
+    assert drv.last_sample.device_t == pytest.approx((2**32 - 3000) * 1e-6 + 3 * DT)
+
+
+def test_emulator_current_limit_and_watchdog():
+    emu = emulator(actuator__current_limit=2.0, emulator__watchdog_timeout=0.01)
+    emu.receive(Command(1, True, 5000), 0.0)
+    emu.tick(0.0)
+    fb = emu.tick(DT)
+    assert fb.status & Status.OVER_CURRENT and fb.status & Status.ENABLED
+    assert fb.current_ma == 2000
+    emu.tick(0.011)
+    fb = emu.tick(0.012)
+    assert emu.applied_setpoint == 0 and fb.current_ma == 0
+    assert fb.status & Status.WATCHDOG and not fb.status & Status.ENABLED
+    emu.receive(Heartbeat(2), 0.013)
+    assert not emu.tick(0.013).status & Status.WATCHDOG
+    assert emu.applied_setpoint == 0, 'drives again only on a Command with ENABLE'
+    assert emu.counters.watchdog_trips == 1
+
+
+def test_emulator_refuses_a_command_in_the_wrong_mode():
+    emu = emulator()
+    emu.receive(Command(1, True, 1000, SetpointMode.DUTY_Q15), 0.0)
+    emu.tick(0.0)
+    assert emu.applied_setpoint == 0 and emu.counters.mode_errors == 1
+
+
+def test_emulator_frozen_encoder_and_amp_fault():
+    faults = FaultInjection(frozen={0})
+    emu = emulator(faults)
+    first = emu.tick(0.0).counts[0]
+    emu.sim.x[0] = 1.0
+    assert emu.tick(DT).counts[0] == first
+    faults.frozen.clear()
+    assert emu.tick(2 * DT).counts[0] != first
+    faults.amp_fault = True
+    emu.receive(Command(1, True, 1000), 0.0)
+    fb = emu.tick(3 * DT)
+    assert fb.status & Status.AMP_FAULT and emu.applied_setpoint == 0
+
+
+# --- closed loop in-process over python-can's virtual bus ------------------------------------
+
+def test_swing_up_and_balance_over_virtual_can_bus(no_leaks):
+    cfg = config(emulator__counter_offsets=[65000.0, 123.0], driver__signs=[1.0, -1.0])
+    emu = DeviceEmulator.from_config(cfg)
+    drv = DriverCore.from_config(cfg, seq_bits=8)
+    ctl = cfg.controller_core()
+    ctl.enable(True)
+    spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
+    channel = f'rotpend-{uuid.uuid4().hex}'
+    spec = LinkSpec('can', interface='virtual', channel=channel, ids=spec.ids, wire=spec.wire)
+    errors = []
+    with spec.open() as device, spec.open() as host:
+        pend = []
+        for k in range(int(9.0 / DT)):
+            t = k * DT
+            sampled = emu.x.copy()
+            device.send(emu.tick(t))
+            msgs = host.poll(1.0)
+            assert len(msgs) == 1 and isinstance(msgs[0], Feedback)
+            s = drv.on_feedback(msgs[0], t)
+            if k == 0:
+                drv.enable(True, t)
+            volts = ctl.update(np.concatenate([s.position, s.velocity]), DT)
+            drv.on_command(volts, t)
+            drv.check(t)
+            host.send(drv.next_command())
+            for msg in device.poll(1.0):
+                emu.receive(msg, t)
+            pend.append(wrapped_deg(float(emu.x[1])))
+            errors.append(float(np.max(np.abs(s.position - sampled[:2]))))
+        assert host.decode_stats.errors == device.decode_stats.errors == 0
+    assert drv.state == 'armed' and drv.counters.faults == 0
+    last = np.abs(np.array(pend[-int(3.0 / DT):]))
+    assert last.max() < 2.0, f'pendulum not balanced: max {last.max():.2f} deg in the last 3 s'
+    assert max(errors) < 2 * 2 * math.pi / 2048, 'driver angle = true angle within 2 counts'
+
+
+# --- runner and driver loop over a pty bridge, real time ------------------------------------
+
+class Rig:
+    """Emulator runner thread + driver loop on the two ends of a pty bridge."""
+
+    def __init__(self, bridge, cfg, faults=None):
+        self.bridge = bridge
+        self.emu = DeviceEmulator.from_config(cfg, faults)
+        self.drv = DriverCore.from_config(cfg)
+        spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
+        self.runner = EmulatorRunner(self.emu, spec.with_endpoint(port=bridge.paths[1]).open,
+                                     WireLog(None))
+        self.loop = DriverLoop(self.drv, spec.with_endpoint(port=bridge.paths[0]).open, DT)
+        self.thread = threading.Thread(target=self.runner.run)
+
+    def __enter__(self):
+        self.thread.start()
+        self.loop.connect(5.0)
+        self.loop.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.loop.close()
+        self.runner.stop_event.set()
+        self.thread.join()
+
+    def commands_after(self, t):
+        return [c for c in self.runner.log.commands if c.t > t]
+
+
+def test_driver_loop_watchdog_zero_on_the_wire_and_rt_warnings(no_leaks):
+    cfg = config()
+    with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
+        assert rig.loop.enable(True)[0]
+        for _ in range(20):
+            rig.loop.command(1.0)
+        assert wait_for(lambda: any(c.setpoint == 1000 for c in rig.runner.log.commands))
+        t_last = time.monotonic()
+        rig.loop.command(1.0)
+        assert wait_for(lambda: rig.drv.faults)
+        assert wait_for(lambda: any(c.setpoint == 0 for c in rig.commands_after(t_last)))
+        zero = next(c for c in rig.commands_after(t_last) if c.setpoint == 0)
+        delay = zero.t - t_last
+        assert 0.05 <= delay <= 0.05 + 2 * DT, f'zero on the wire after {delay * 1e3:.1f} ms'
+        assert rig.drv.faults == {Fault.COMMAND_WATCHDOG}
+        later = rig.commands_after(zero.t)
+        assert all(c.setpoint == 0 and not c.enable for c in later)
+    # Where the OS refuses, these report why; here as root they may succeed.
+    assert isinstance(set_realtime(1), str) and isinstance(lock_memory(), str)
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):
+    cfg = config(driver__reconnect_period=0.05)
+    with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
+        rig.loop.enable(True)
+        bridge.disconnect(0)
+        assert wait_for(lambda: Fault.LINK_LOST in rig.drv.faults)
+        assert rig.drv.setpoint == 0 and not rig.drv.link_up
+        bridge.reconnect(0)
+        assert wait_for(lambda: rig.drv.link_up and rig.loop.stats.reconnects == 1)
+        t_back = time.monotonic()
+        n0 = rig.drv.counters.feedback_received
+        assert wait_for(lambda: rig.drv.counters.feedback_received > n0 + 10)
+        rig.loop.command(2.0)
+        assert not rig.drv.driving and rig.loop.enable(True)[0] is False
+        assert rig.loop.clear_fault()[0]
+        rig.loop.command(2.0)
+        assert not rig.drv.driving, 'clear_fault leaves the driver disarmed'
+        assert rig.loop.enable(True)[0]
+        rig.loop.command(2.0)
+        assert wait_for(lambda: any(c.setpoint == 2000 for c in rig.commands_after(t_back)))
+
+
+def test_runner_fault_injection_is_counted_by_the_host_decoder(no_leaks):
+    cfg = config()
+    faults = FaultInjection(drop_rate=0.1, corrupt_rate=0.1, bus_error_rate=0.1, seed=3)
+    with PtyBridge() as bridge:
+        spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
+        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, faults),
+                                spec.with_endpoint(port=bridge.paths[1]).open)
+        with spec.with_endpoint(port=bridge.paths[0]).open() as host:
+            thread = threading.Thread(target=runner.run, args=(0.6,))
+            thread.start()
+            got = []
+            while thread.is_alive() or got == []:
+                got += host.poll(0.05)
+            thread.join()
+            got += host.poll(0.05)
+        c = runner.emu.counters
+        assert c.feedback_dropped > 0 and c.feedback_corrupted > 0 and c.noise_injected > 0
+        assert len(got) == c.feedback_sent
+        assert host.decode_stats.crc_errors >= c.feedback_corrupted
+
+
+def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
+    cfg = config()
+    channel = f'rotpend-{uuid.uuid4().hex}'
+    with CanTransport('virtual', channel) as host:
+        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, FaultInjection(
+            corrupt_rate=0.3, bus_error_rate=0.3, seed=1)), lambda: CanTransport(
+            'virtual', channel))
+        thread = threading.Thread(target=runner.run, args=(0.3,))
+        thread.start()
+        thread.join()
+        got = []
+        while msgs := host.poll(0.01):
+            got += msgs
+    assert len(got) == runner.emu.counters.feedback_sent
+    assert host.decode_stats.dlc_errors > 0 and host.decode_stats.unknown_id > 0

@@ -40,7 +40,7 @@ lint: venv
 	$(BIN)/flake8 rotpend_ros test setup.py
 
 bench: venv
-	$(BIN)/python -m rotpend_ros.tools.bench
+	$(BIN)/python -m rotpend_ros.tools.bench_wire
 
 clean:
 	rm -rf $(WS) out

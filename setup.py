@@ -11,6 +11,10 @@ EXECUTABLES = {
     'demo': 'rotpend_ros.tools.demo:main',
     'analyze': 'rotpend_ros.tools.analyze:main',
     'montecarlo': 'rotpend_ros.tools.montecarlo:main',
+    'driver_node': 'rotpend_ros.nodes.driver_node:main',
+    'device_emulator': 'rotpend_ros.tools.device_emulator:main',
+    'wire_echo': 'rotpend_ros.tools.wire_echo:main',
+    'bench_wire': 'rotpend_ros.tools.bench_wire:main',
 }
 
 setup(

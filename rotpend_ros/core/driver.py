@@ -98,6 +98,9 @@ class DriverParams:
         'SCHED_FIFO priority of the I/O thread (0: normal scheduling)', '', 0, 99))
     lock_memory: bool = field(default=False, metadata=spec(
         'mlockall(MCL_CURRENT | MCL_FUTURE) at activate, where the OS permits'))
+    executor: str = field(default='single_threaded', metadata=spec(
+        'rclpy executor of the node (the I/O has its own thread)',
+        choices=('single_threaded', 'events')))
 
     def wire(self, n_channels: int) -> WireConfig:
         """The link configuration for ``n_channels`` encoder channels."""

@@ -1,0 +1,200 @@
+"""driver_node: a rig's encoders and amplifier over serial or CAN, as joint_states/motor_command.
+
+Lifecycle: configure opens the link and calibrates (arm 0, pendulums hanging pi); activate
+starts the I/O thread; deactivate commands zero; cleanup closes.  ``driver.autostart`` (default
+true) does configure + activate at start, since there is no lifecycle manager here.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.time import Duration
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool, Trigger
+
+from rotpend_ros.core.driver import DriverCore, DriverParams, DriverSample
+from rotpend_ros.core.driver_loop import DriverLoop
+from rotpend_ros.core.link import LinkSpec
+from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.core.transport import TransportError
+from rotpend_ros.nodes.common import SENSOR_QOS, declare_config, diagnostic, run
+
+SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
+
+
+class DriverNode(LifecycleNode):
+    """Publishes joint_states per device sample; forwards motor_command as set-points."""
+
+    def __init__(self) -> None:
+        super().__init__('driver_node')
+        self.cfg = declare_config(self, SECTIONS)
+        self.params: DriverParams = self.cfg.section(DriverParams, 'driver')
+        self.names = list(self.cfg.plant().joint_names)
+        self.link_spec = LinkSpec.from_params(self.params, len(self.names))
+        DriverCore.from_config(self.cfg)  # ConfigError now, not at configure
+        self.loop: DriverLoop | None = None
+        self.start_error = ''
+        self.commands_inactive = 0
+        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
+        self.create_service(SetBool, '~/enable', self.on_enable)
+        self.create_service(Trigger, '~/clear_fault', self.on_clear_fault)
+        self.create_timer(1.0, self.publish_diagnostics,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def autostart(self) -> DriverNode:
+        """configure + activate when driver.autostart; ConfigError if the link cannot start."""
+        if self.params.autostart:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ConfigError(f"parameter 'driver.port'/'driver.can_channel': cannot start "
+                                  f'the link {self.link_spec.name!r}: {self.start_error}')
+            self.trigger_activate()
+        return self
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Open the link and calibrate on the first device frame."""
+        seq_bits = 16 if self.link_spec.kind == 'serial' else 8
+        core = DriverCore.from_config(self.cfg, seq_bits)
+        loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
+                          warn=self.get_logger().warning)
+        try:
+            loop.connect(self.params.connect_timeout)
+        except TransportError as err:
+            self.start_error = str(err)
+            self.get_logger().error(f'configure failed: {err}')
+            return TransitionCallbackReturn.FAILURE
+        self.loop = loop
+        self.get_logger().info(f'calibrated on {self.link_spec.name}: {core.report()}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start the I/O thread (disarmed: call enable)."""
+        self.loop.start(self.params.rt_priority, self.params.lock_memory)
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Zero output, stop the I/O thread."""
+        self.loop.stop()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close the link."""
+        self.loop.close()
+        self.loop = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Zero output and close."""
+        self.safe_stop()
+        return TransitionCallbackReturn.SUCCESS
+
+    # --- topics and services ---------------------------------------------------------------
+    def _active(self) -> DriverLoop | None:
+        loop = self.loop
+        return loop if loop is not None and loop.running else None
+
+    def on_command(self, msg: Float64) -> None:
+        """Forward the command (validated and clamped by the core) to the device."""
+        loop = self._active()
+        if loop is None:
+            self.commands_inactive += 1
+            return
+        loop.command(msg.data)
+
+    def publish_sample(self, sample: DriverSample) -> None:
+        """joint_states of one device sample, stamped with its arrival instant."""
+        msg = JointState()
+        age = Duration(nanoseconds=int((time.monotonic() - sample.host_t) * 1e9))
+        msg.header.stamp = (self.get_clock().now() - age).to_msg()
+        msg.name = self.names
+        msg.position = sample.position.tolist()
+        msg.velocity = sample.velocity.tolist()
+        msg.effort = sample.effort.tolist()
+        try:
+            self.state_pub.publish(msg)
+        except RCLError:
+            pass  # the context is shutting down; the I/O thread is being stopped
+
+    def on_enable(self, request: SetBool.Request, response: SetBool.Response
+                  ) -> SetBool.Response:
+        """Arm (refused while a fault is latched or when not active) or disarm."""
+        loop = self._active()
+        if loop is None:
+            response.success, response.message = not request.data, 'driver not active'
+            return response
+        response.success, response.message = loop.enable(request.data)
+        return response
+
+    def on_clear_fault(self, request: Trigger.Request, response: Trigger.Response
+                       ) -> Trigger.Response:
+        """Clear latched faults; the driver stays disarmed until enable."""
+        loop = self._active()
+        if loop is None:
+            response.success, response.message = False, 'driver not active'
+            return response
+        response.success, response.message = loop.clear_fault()
+        return response
+
+    def publish_diagnostics(self) -> None:
+        """About 1 Hz: state, faults and every counter."""
+        loop = self.loop
+        if loop is None:
+            values: dict[str, object] = {'state': 'unconfigured'}
+            level = DiagnosticStatus.WARN
+        else:
+            values = loop.report()
+            level = (DiagnosticStatus.ERROR if values['state'] == 'fault' else
+                     DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
+            values['rt_warnings'] = '; '.join(loop.rt_warnings)
+        values['commands_while_inactive'] = self.commands_inactive
+        values['link'] = self.link_spec.name
+        self.diag_pub.publish(diagnostic(self, level, str(values['state']), values))
+
+    def safe_stop(self) -> None:
+        """Zero on the wire, stop the thread, close the link (every exit path)."""
+        loop = self.loop
+        if loop is not None:
+            loop.close()
+            print(f'[driver_node] stopped, output zero: {loop.report()}', file=sys.stderr,
+                  flush=True)
+
+
+def _zero_on_sigterm(node_box: list[DriverNode]) -> None:
+    """Wait for SIGTERM (blocked in every thread), zero the output, then stop like Ctrl-C."""
+    signal.sigwait({signal.SIGTERM})
+    if node_box:
+        node_box[0].safe_stop()
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (ros2 run rotpend_ros driver_node)."""
+    sys.setswitchinterval(0.0005)  # the I/O thread waits less for the GIL
+    # Block SIGTERM before any thread exists, so only the watcher thread receives it.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    box: list[DriverNode] = []
+    threading.Thread(target=_zero_on_sigterm, args=(box,), name='sigterm', daemon=True).start()
+
+    def make() -> DriverNode:
+        box.append(DriverNode())
+        try:
+            return box[0].autostart()
+        except ConfigError:
+            box[0].destroy_node()
+            raise
+    return run(make, args, executor_kind=lambda node: node.params.executor)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

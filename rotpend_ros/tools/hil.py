@@ -1,0 +1,366 @@
+"""Hardware-in-the-loop over emulated hardware: device_emulator + driver_node (+ controller_node)
+as processes on a pty null-modem (serial, or CAN through slcan) or on a CAN bus such as
+udp_multicast, and an observer node that records the topics and calls the services.
+
+Used by test/test_driver_hil.py and by ``demo --via serial|can``.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, IO, Sequence
+
+from rotpend_ros.core.emulator import CommandRecord, read_wire_log
+from rotpend_ros.core.ptybridge import PtyBridge
+
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
+DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')
+
+
+def child_env(domain_id: int) -> dict[str, str]:
+    """Environment of the child processes: this package importable, localhost-only DDS."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (_PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class Child:
+    """A child process with its output in a log file."""
+
+    def __init__(self, name: str, command: Sequence[str], env: dict[str, str], log_dir: Path,
+                 stdin: int | None = subprocess.DEVNULL) -> None:
+        self.name = name
+        self.log_path = log_dir / f'{name}.log'
+        self._log: IO[bytes] = open(self.log_path, 'wb')
+        self.popen = subprocess.Popen(list(command), env=env, stdout=self._log,
+                                      stderr=subprocess.STDOUT, stdin=stdin)
+
+    @property
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def send(self, line: str) -> None:
+        """Write a control line to the child's stdin."""
+        assert self.popen.stdin is not None
+        self.popen.stdin.write((line + '\n').encode())
+        self.popen.stdin.flush()
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 10.0) -> int:
+        """Signal, wait, then SIGKILL if it is still running; returns the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+        code = self.popen.wait()
+        if self.popen.stdin is not None:
+            self.popen.stdin.close()
+        self._log.close()
+        return code
+
+    def output(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+
+@dataclass
+class HilSetup:
+    """What to start.
+
+    Attributes
+    ----------
+    via : str
+        'serial' (pty pair), 'can' (slcan over a pty pair) or 'udp_multicast' (needs a private
+        network namespace, see DESIGN.md).
+    config : str
+        Rig params file.
+    params : dict
+        Extra ``-p key:=value`` for the driver and controller.
+    emulator_args : list of str
+        Extra device_emulator options (fault injection).
+    controller : bool
+        Start controller_node too.
+    rt_priority : int
+        SCHED_FIFO priority of the driver's I/O thread and the emulator's loop (0: off).
+    """
+
+    via: str = 'serial'
+    config: str = os.path.join(_PACKAGE_ROOT, 'config', 'furuta.yaml')
+    params: dict[str, Any] = field(default_factory=dict)
+    emulator_args: list[str] = field(default_factory=list)
+    controller: bool = True
+    rt_priority: int = 40
+    multicast_group: str = '239.74.163.9'
+    multicast_port: int = 43119
+
+
+def _ros_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    return str(value)
+
+
+class HilRig:
+    """Emulator, driver and controller processes on one link; a context manager.
+
+    Parameters
+    ----------
+    setup : HilSetup
+        What to start.
+    work_dir : Path
+        Logs and the wire log go here.
+    domain_id : int
+        ROS_DOMAIN_ID of the children.
+    """
+
+    def __init__(self, setup: HilSetup, work_dir: Path, domain_id: int) -> None:
+        self.setup = setup
+        self.work_dir = Path(work_dir)
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.env = child_env(domain_id)
+        self.wire_log = self.work_dir / 'wire.log'
+        self.bridge: PtyBridge | None = None
+        self.children: dict[str, Child] = {}
+
+    # --- links -------------------------------------------------------------------------------
+    def _link_params(self) -> tuple[dict[str, Any], list[str]]:
+        """Driver parameters and emulator options of the chosen link."""
+        via = self.setup.via
+        if via in ('serial', 'can'):
+            self.bridge = PtyBridge().start()
+            host, device = self.bridge.paths
+        if via == 'serial':
+            return ({'driver.transport': 'serial', 'driver.port': host},
+                    ['--transport', 'serial', '--port', device])
+        if via == 'can':
+            return ({'driver.transport': 'can', 'driver.can_interface': 'slcan',
+                     'driver.can_channel': host},
+                    ['--transport', 'can', '--interface', 'slcan', '--channel', device])
+        if via == 'udp_multicast':
+            group, port = self.setup.multicast_group, self.setup.multicast_port
+            return ({'driver.transport': 'can', 'driver.can_interface': 'udp_multicast',
+                     'driver.can_channel': group, 'driver.can_bitrate': 0},
+                    ['--transport', 'can', '--interface', 'udp_multicast', '--channel', group,
+                     '--bitrate', '0', '--can-option', f'port={port}'])
+        raise ValueError(f'unknown link {via!r}; use serial, can or udp_multicast')
+
+    def ros_args(self, params: dict[str, Any]) -> list[str]:
+        """``--ros-args --params-file CONFIG -p k:=v ...``"""
+        out = ['--ros-args', '--params-file', self.setup.config]
+        for key, value in params.items():
+            out += ['-p', f'{key}:={_ros_value(value)}']
+        return out
+
+    # --- processes ---------------------------------------------------------------------------
+    def start(self) -> HilRig:
+        """Start the emulator, then the driver (and the controller)."""
+        driver_params, emulator_link = self._link_params()
+        py = sys.executable
+        rt = self.setup.rt_priority
+        self.children['emulator'] = Child('emulator', [
+            py, '-m', 'rotpend_ros.tools.device_emulator', '--config', self.setup.config,
+            *emulator_link, '--log', str(self.wire_log), '--control-stdin',
+            '--rt-priority', str(rt), *self.setup.emulator_args], self.env, self.work_dir,
+            stdin=subprocess.PIPE)
+        params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
+        self.children['driver'] = Child('driver', [
+            py, '-m', 'rotpend_ros.nodes.driver_node', *self.ros_args(params)], self.env,
+            self.work_dir)
+        if self.setup.controller:
+            self.start_controller()
+        return self
+
+    def start_controller(self) -> Child:
+        """(Re)start controller_node."""
+        ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
+        child = Child('controller', [sys.executable, '-m', 'rotpend_ros.nodes.controller_node',
+                                     *self.ros_args(ctl)], self.env, self.work_dir)
+        self.children['controller'] = child
+        return child
+
+    def __enter__(self) -> HilRig:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> dict[str, int]:
+        """Stop every child (controller, driver, then emulator) and the bridge."""
+        codes = {}
+        for name in ('controller', 'driver', 'emulator'):
+            child = self.children.get(name)
+            if child is not None:
+                codes[name] = child.stop()
+        if self.bridge is not None:
+            self.bridge.close()
+            self.bridge = None
+        return codes
+
+    def commands(self) -> list[CommandRecord]:
+        """Commands the device received so far, with their arrival times."""
+        return read_wire_log(str(self.wire_log))[0] if self.wire_log.exists() else []
+
+    def events(self) -> list[tuple[float, str, str]]:
+        """Device events so far (watchdog trips, faults injected, port opened)."""
+        return read_wire_log(str(self.wire_log))[1] if self.wire_log.exists() else []
+
+
+# --- the observer -----------------------------------------------------------------------------
+
+@dataclass
+class StateRecord:
+    """One joint_states message as received (t: host monotonic, s)."""
+
+    t: float
+    position: list[float]
+    velocity: list[float]
+
+
+class Observer:
+    """An rclpy node in its own Context that records joint_states, motor_command and
+    diagnostics and calls the driver's services."""
+
+    def __init__(self, domain_id: int, name: str = 'hil_observer') -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64, String
+
+        from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
+        self.rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.lock = threading.Lock()
+        self.states: list[StateRecord] = []
+        self.commands: list[tuple[float, float]] = []
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.mode = ''
+        self.node.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
+        self.node.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        self.node.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='observer', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def _on_state(self, msg: Any) -> None:
+        with self.lock:
+            self.states.append(StateRecord(time.monotonic(), list(msg.position),
+                                           list(msg.velocity)))
+
+    def _on_command(self, msg: Any) -> None:
+        with self.lock:
+            self.commands.append((time.monotonic(), msg.data))
+
+    def _on_diag(self, msg: Any) -> None:
+        with self.lock:
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                values['_level'] = str(int.from_bytes(status.level, 'little')
+                                       if isinstance(status.level, bytes) else status.level)
+                values['_message'] = status.message
+                self.diagnostics[status.name.rsplit('/', 1)[-1]] = values
+
+    def _on_mode(self, msg: Any) -> None:
+        self.mode = msg.data
+
+    def driver_diag(self) -> dict[str, str]:
+        with self.lock:
+            return dict(self.diagnostics.get('driver_node', {}))
+
+    def call(self, service: str, data: bool | None = None, timeout_s: float = 10.0) -> Any:
+        """Call a SetBool (``data`` given) or Trigger service; returns the response."""
+        from std_srvs.srv import SetBool, Trigger
+        kind = Trigger if data is None else SetBool
+        client = self.node.create_client(kind, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise TimeoutError(f'service {service} not available')
+            request = kind.Request() if data is None else kind.Request(data=data)
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'no answer from {service}')
+                time.sleep(0.005)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def enable_driver(self, on: bool = True) -> Any:
+        return self.call(DRIVER_SERVICES[0], on)
+
+    def clear_fault(self) -> Any:
+        return self.call(DRIVER_SERVICES[1])
+
+    def pendulum_wrapped_deg(self, since: float = 0.0) -> list[tuple[float, float]]:
+        """(t, wrapped pendulum angle in degrees) of the states after ``since``."""
+        with self.lock:
+            return [(s.t, math.degrees((s.position[1] + math.pi) % (2 * math.pi) - math.pi))
+                    for s in self.states if s.t > since]
+
+    def balanced_since(self, limit_deg: float = 2.0) -> float | None:
+        """Start of the current run of samples with |wrapped pendulum| < limit (None if the
+        latest sample is outside)."""
+        with self.lock:
+            start = None
+            for s in reversed(self.states):
+                angle = math.degrees((s.position[1] + math.pi) % (2 * math.pi) - math.pi)
+                if abs(angle) >= limit_deg:
+                    break
+                start = s.t
+            return start
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+        self._thread.join(5.0)
+
+
+def wait_for(predicate: Callable[[], Any], timeout_s: float, poll_s: float = 0.01) -> Any:
+    """Wait until ``predicate()`` is truthy; returns its value, or None on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(poll_s)
+
+
+def wait_balanced(observer: Observer, hold_s: float, timeout_s: float,
+                  limit_deg: float = 2.0) -> float | None:
+    """Wait until the pendulum stayed within ``limit_deg`` for ``hold_s``; returns the time
+    the run began, None on timeout."""
+    def held() -> float | None:
+        since = observer.balanced_since(limit_deg)
+        return since if since is not None and time.monotonic() - since >= hold_s else None
+    return wait_for(held, timeout_s, 0.05)

@@ -460,6 +460,19 @@ class DriverCore:
             if now - last > p.watchdog_timeout:
                 self.fault(Fault.COMMAND_WATCHDOG, f'no motor_command for {now - last:.3f} s')
 
+    def next_expiry(self) -> float:
+        """Host time (s) at which :meth:`check` would next fault if nothing arrives (inf if
+        none), so the I/O thread can wake exactly then."""
+        p = self.params
+        times = [math.inf]
+        if self.calibrated and self.link_up and self.last_feedback_t is not None \
+                and Fault.STALE_ENCODER not in self.faults:
+            times.append(self.last_feedback_t + p.stale_timeout)
+        if self.armed:
+            times.append(max(self.armed_t, self.last_command_t or -math.inf)
+                         + p.watchdog_timeout)
+        return min(times)
+
     # --- outputs ---------------------------------------------------------------------------
     @property
     def setpoint(self) -> int:

@@ -219,9 +219,16 @@ class DriverLoop:
                     self.warn(problem)
 
     def _receive_until(self, deadline: float) -> None:
+        """Receive until ``deadline``; run the time checks the moment a timeout expires."""
         while not self._stop.is_set():
             link = self.link
-            remaining = deadline - time.monotonic()
+            with self.lock:
+                expiry = self.core.next_expiry() + 1e-5
+            now = time.monotonic()
+            if now >= expiry and not self._drain(link):
+                self._housekeeping(now)  # nothing was waiting either: a real timeout
+                continue
+            remaining = min(deadline, expiry) - now
             if link is None:
                 self._reconnect()
                 if remaining > 0:
@@ -236,8 +243,22 @@ class DriverLoop:
             for msg in msgs:
                 if isinstance(msg, Feedback):
                     self._feedback(msg)
-            if remaining <= 0:
+            if time.monotonic() >= deadline:
                 return
+
+    def _drain(self, link: Transport | None) -> bool:
+        """Take what already arrived (after a late wake-up); True if it held a Feedback."""
+        if link is None:
+            return False
+        try:
+            msgs = link.poll(0.0)
+        except TransportError as exc:
+            self._lost(exc)
+            return False
+        feedback = [m for m in msgs if isinstance(m, Feedback)]
+        for msg in feedback:
+            self._feedback(msg)
+        return bool(feedback)
 
     def _feedback(self, msg: Feedback) -> None:
         with self.lock:

@@ -22,7 +22,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.driver import DriverCore, DriverParams, DriverSample
-from rotpend_ros.core.driver_loop import DriverLoop
+from rotpend_ros.core.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import TransportError
@@ -81,6 +81,11 @@ class DriverNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start the I/O thread (disarmed: call enable)."""
         self.loop.start(self.params.rt_priority, self.params.lock_memory)
+        if self.params.rt_priority > 1:
+            # The executor thread too (it runs here): a preempted GIL holder delays the I/O.
+            problem = set_realtime(self.params.rt_priority - 1)
+            if problem:
+                self.get_logger().warning(problem)
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Callable, IO, Sequence
 
 from rotpend_ros.core.emulator import CommandRecord, read_wire_log
-from rotpend_ros.core.ptybridge import PtyBridge
+from rotpend_ros.tools.pty_bridge import BridgeProcess
 
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')
@@ -134,7 +134,7 @@ class HilRig:
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.env = child_env(domain_id)
         self.wire_log = self.work_dir / 'wire.log'
-        self.bridge: PtyBridge | None = None
+        self.bridge: BridgeProcess | None = None
         self.children: dict[str, Child] = {}
 
     # --- links -------------------------------------------------------------------------------
@@ -142,7 +142,7 @@ class HilRig:
         """Driver parameters and emulator options of the chosen link."""
         via = self.setup.via
         if via in ('serial', 'can'):
-            self.bridge = PtyBridge().start()
+            self.bridge = BridgeProcess(self.env, self.setup.rt_priority)
             host, device = self.bridge.paths
         if via == 'serial':
             return ({'driver.transport': 'serial', 'driver.port': host},
@@ -364,3 +364,63 @@ def wait_balanced(observer: Observer, hold_s: float, timeout_s: float,
         since = observer.balanced_since(limit_deg)
         return since if since is not None and time.monotonic() - since >= hold_s else None
     return wait_for(held, timeout_s, 0.05)
+
+
+def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
+                 timeout_s: float = 60.0, params: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:
+    """Start emulator + driver + controller, enable the driver, wait for a balance held
+    ``hold_s`` with |wrapped pendulum| < 2 deg; returns the figures of the run."""
+    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
+                                      **(params or {})})
+    observer = Observer(domain_id)
+    result: dict[str, Any] = {'via': via, 'balanced': False}
+    try:
+        with HilRig(setup, work_dir, domain_id) as rig:
+            t0 = time.monotonic()
+            ready = wait_for(lambda: observer.driver_diag().get('state') == 'disarmed'
+                             and observer.mode, timeout_s)
+            result['startup_s'] = round(time.monotonic() - t0, 3)
+            if ready:
+                enabled = observer.enable_driver(True)
+                t_enable = time.monotonic()
+                result['enable'] = enabled.message
+                since = wait_balanced(observer, hold_s, timeout_s)
+                result['balanced'] = since is not None
+                if since is not None:
+                    result['swing_up_s'] = round(since - t_enable, 3)
+                    tail = [abs(a) for _, a in observer.pendulum_wrapped_deg(since)]
+                    result['max_abs_pendulum_deg_while_held'] = round(max(tail), 3)
+            diag = observer.driver_diag()
+            result['driver'] = {k: diag.get(k) for k in (
+                'state', 'fault_reason', 'feedback_received', 'commands_received',
+                'commands_sent', 'overruns', 'late_max_s', 'link_decode_errors')}
+            result['wire_commands'] = len(rig.commands())
+            result['exit_codes'] = rig.close()
+    finally:
+        observer.close()
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m rotpend_ros.tools.hil --via serial|can|udp_multicast``: one swing-up over
+    emulated hardware; the last stdout line is JSON."""
+    import argparse
+    import json
+    import tempfile
+    parser = argparse.ArgumentParser(description=main.__doc__.split('\n')[0])
+    parser.add_argument('--via', choices=('serial', 'can', 'udp_multicast'), default='serial')
+    parser.add_argument('--hold', type=float, default=3.0)
+    parser.add_argument('--timeout', type=float, default=60.0)
+    parser.add_argument('--work-dir')
+    args = parser.parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 200)
+    work = Path(args.work_dir or tempfile.mkdtemp(prefix='hil-'))
+    result = run_swing_up(args.via, work, domain, args.hold, args.timeout)
+    print(json.dumps(result))
+    return 0 if result['balanced'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

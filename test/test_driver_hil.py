@@ -1,0 +1,221 @@
+"""Hardware-in-the-loop across processes: device_emulator + driver_node + controller_node on a
+pty null-modem (serial, CAN through slcan) or udp_multicast in a private network namespace,
+observed by an in-test rclpy node. Timings are measured on the wire: the emulator logs every
+Command it receives with its CLOCK_MONOTONIC arrival time, the clock this test uses too."""
+import itertools
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.tools.hil import (
+    HilRig, HilSetup, Observer, run_swing_up, wait_balanced, wait_for)
+
+pytestmark = pytest.mark.timeout(150)
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
+CFG = RigConfig.from_file(FURUTA)
+DT = CFG.dt
+WATCHDOG = CFG.values['driver.watchdog_timeout']
+STALE = CFG.values['driver.stale_timeout']
+_domains = itertools.count()
+
+
+@pytest.fixture
+def domain(monkeypatch):
+    """A ROS domain of this test alone, localhost discovery."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return 1 + (os.getpid() * 7 + next(_domains)) % 200
+
+
+@pytest.fixture
+def observer(domain):
+    obs = Observer(domain)
+    yield obs
+    obs.close()
+
+
+def start_rig(tmp_path, domain, observer, via, **kwargs):
+    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
+                                      **kwargs.pop('params', {})}, **kwargs)
+    rig = HilRig(setup, tmp_path, domain).start()
+    ready = wait_for(lambda: observer.driver_diag().get('state') == 'disarmed'
+                     and (observer.mode or not setup.controller), 60.0)
+    if not ready:
+        logs = {n: c.output()[-2000:] for n, c in rig.children.items()}
+        rig.close()
+        pytest.fail(f'rig did not come up: {logs}')
+    return rig
+
+
+def first_zero_after(rig, t):
+    """Arrival time of the first zero set-point on the wire after ``t`` (None if none)."""
+    return next((c.t for c in rig.commands() if c.t > t and c.setpoint == 0), None)
+
+
+def diag_is(observer, key, value):
+    return observer.driver_diag().get(key) == value
+
+
+# --- swing-up and balance, watchdog on the wire ------------------------------------------------
+
+def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
+        tmp_path, domain, observer):
+    rig = start_rig(tmp_path, domain, observer, 'serial')
+    try:
+        assert observer.enable_driver(True).success
+        since = wait_balanced(observer, 3.0, 60.0)
+        assert since is not None, f'no balance: {observer.driver_diag()}'
+        assert max(abs(a) for _, a in observer.pendulum_wrapped_deg(since)) < 2.0
+        driving = [c for c in rig.commands() if c.t > since]
+        assert driving and all(c.enable for c in driving) and any(c.setpoint for c in driving)
+
+        t_kill = time.monotonic()
+        rig.children['controller'].popen.kill()
+        t_zero = wait_for(lambda: first_zero_after(rig, t_kill), 5.0)
+        assert t_zero is not None, 'no zero set-point reached the wire'
+        delay = t_zero - t_kill
+        print(f'\nwatchdog: zero on the wire {delay * 1e3:.2f} ms after SIGKILL '
+              f'(timeout {WATCHDOG * 1e3:.0f} ms + 2 samples = {(WATCHDOG + 2 * DT) * 1e3:.0f})')
+        assert delay <= WATCHDOG + 2 * DT
+        assert wait_for(lambda: diag_is(observer, 'state', 'fault'), 5.0)
+        assert 'command_watchdog' in observer.driver_diag()['fault_reason']
+        after = [c for c in rig.commands() if c.t >= t_zero]
+        assert after and all(c.setpoint == 0 and not c.enable for c in after)
+    finally:
+        codes = rig.close()
+    assert codes['driver'] == 0 and codes['emulator'] == 0
+
+
+def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
+        tmp_path, domain, observer):
+    rig = start_rig(tmp_path, domain, observer, 'can', params={'driver.reconnect_period': 0.2})
+    try:
+        assert observer.enable_driver(True).success
+        since = wait_balanced(observer, 3.0, 60.0)
+        assert since is not None, f'no balance over slcan: {observer.driver_diag()}'
+
+        # Unplug the driver's adapter: fault, zero output (the device watchdog zeroes it).
+        t_unplug = time.monotonic()
+        rig.bridge.disconnect(0)
+        assert wait_for(lambda: diag_is(observer, 'link_up', 'False'), 10.0)
+        assert observer.driver_diag()['state'] == 'fault'
+        assert 'link_lost' in observer.driver_diag()['fault_reason']
+        trips = [t for t, name, _ in rig.events() if name == 'watchdog_trip' and t > t_unplug]
+        assert trips, 'the device watchdog zeroed the amplifier'
+
+        # Plug it back: the driver reopens the port and keeps the fault latched.
+        rig.bridge.reconnect(0)
+        assert wait_for(lambda: diag_is(observer, 'link_up', 'True'), 10.0)
+        t_back = time.monotonic()
+        n_states = len(observer.states)
+        assert wait_for(lambda: len(observer.states) > n_states + 100, 10.0)
+        assert wait_for(lambda: any(c.t > t_back for c in rig.commands()), 5.0)
+        assert all(c.setpoint == 0 and not c.enable for c in rig.commands() if c.t > t_back)
+        assert not observer.enable_driver(True).success, 'enable refused while latched'
+        assert observer.clear_fault().success
+        t_clear = time.monotonic()
+        assert wait_for(lambda: sum(1 for t, v in observer.commands if t > t_clear and v) > 50,
+                        10.0), 'the controller keeps commanding'
+        assert all(c.setpoint == 0 for c in rig.commands() if c.t > t_clear), \
+            'clear_fault alone does not drive'
+        assert observer.enable_driver(True).success
+        t_enable = time.monotonic()
+        assert wait_for(lambda: any(c.setpoint != 0 and c.enable for c in rig.commands()
+                                    if c.t > t_enable), 5.0), 'drives again after enable'
+
+        # SIGTERM while driving: the driver's last word on the wire is zero.
+        assert wait_for(lambda: diag_is(observer, 'state', 'armed'), 5.0)
+        t_term = time.monotonic()
+        code = rig.children['driver'].stop(signal.SIGTERM)
+        last = [c for c in rig.commands() if c.t > t_term]
+        assert code == 0
+        assert last and last[-1].setpoint == 0 and not last[-1].enable
+        print(f'\nSIGTERM: zero on the wire {(first_zero_after(rig, t_term) - t_term) * 1e3:.2f}'
+              ' ms after the signal')
+    finally:
+        rig.close()
+
+
+def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer):
+    rig = start_rig(tmp_path, domain, observer, 'serial')
+    try:
+        assert observer.enable_driver(True).success
+        assert wait_for(lambda: sum(c.setpoint != 0 for c in rig.commands()) > 50, 20.0)
+        rig.children['emulator'].send('mute')
+        t_mute = wait_for(lambda: next((t for t, name, _ in rig.events() if name == 'mute'),
+                                       None), 5.0)
+        assert t_mute is not None
+        t_zero = wait_for(lambda: first_zero_after(rig, t_mute), 5.0)
+        assert t_zero is not None
+        delay = t_zero - t_mute
+        print(f'\nstale encoder: zero on the wire {delay * 1e3:.2f} ms after the last frame '
+              f'(timeout {STALE * 1e3:.0f} ms + 2 samples = {(STALE + 2 * DT) * 1e3:.0f})')
+        assert delay <= STALE + 2 * DT
+        assert wait_for(lambda: diag_is(observer, 'state', 'fault'), 5.0)
+        assert observer.driver_diag()['fault_reason'].startswith('stale_encoder')
+        assert all(c.setpoint == 0 for c in rig.commands() if c.t >= t_zero)
+    finally:
+        rig.close()
+
+
+# --- udp_multicast inside a private network namespace ---------------------------------------
+
+def _unshare_works():
+    if shutil.which('unshare') is None or shutil.which('ip') is None:
+        return False, 'unshare or ip not installed'
+    probe = subprocess.run(['unshare', '-n', 'true'], capture_output=True, text=True)
+    return probe.returncode == 0, probe.stderr.strip()
+
+
+def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
+    ok, why = _unshare_works()
+    if not ok:
+        pytest.skip(f'cannot create a network namespace here: {why}')
+    script = ('ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; '
+              f'exec {sys.executable} -m rotpend_ros.tools.hil --via udp_multicast --hold 3 '
+              f'--timeout 60 --work-dir {tmp_path}')
+    env = {**os.environ, 'PYTHONPATH': REPO, 'ROS_DOMAIN_ID': str(domain),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    done = subprocess.run(['unshare', '-n', 'sh', '-c', script], capture_output=True, text=True,
+                          cwd=REPO, timeout=140, env=env)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result['balanced'], (result, done.stderr[-3000:])
+    assert result['driver']['link_decode_errors'] == '0'
+
+
+def test_run_swing_up_helper_reports_figures(tmp_path, domain):
+    result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0)
+    assert result['balanced'] and result['swing_up_s'] > 0, result
+    assert result['max_abs_pendulum_deg_while_held'] < 2.0
+
+
+# --- bad configuration exits 1 at start, naming the key -------------------------------------
+
+@pytest.mark.parametrize('extra, named', [
+    ({'driver': {'bogus_key': 1}}, 'driver.bogus_key'),
+    ({'driver': {'watchdog_timeout': 100.0}}, 'driver.watchdog_timeout'),
+    ({'driver': {'transport': 'can', 'can_interface': 'nosuchcan'}}, 'nosuchcan'),
+    ({'driver': {'port': '/nonexistent/tty', 'connect_timeout': 0.1}}, '/nonexistent/tty'),
+])
+def test_bad_yaml_exits_1_and_names_it(tmp_path, domain, extra, named):
+    import yaml
+    with open(FURUTA, encoding='utf-8') as stream:
+        tree = yaml.safe_load(stream)
+    for section, values in extra.items():
+        tree['/**']['ros__parameters'].setdefault(section, {}).update(values)
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    env = {**os.environ, 'PYTHONPATH': REPO, 'ROS_DOMAIN_ID': str(domain),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.nodes.driver_node', '--ros-args',
+                           '--params-file', str(path)], capture_output=True, text=True,
+                          timeout=60, env=env)
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert named in done.stderr

@@ -146,6 +146,7 @@ def test_nan_inf_refused_and_out_of_range_clamped_and_counted():
 
 def test_command_watchdog_faults_and_needs_clear_then_enable():
     drv = armed_core(driver__stale_timeout=10.0)
+    assert drv.next_expiry() == pytest.approx(0.05)
     drv.check(0.049)
     assert drv.driving
     drv.check(0.051)
@@ -174,7 +175,8 @@ def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
 
 
 def test_stale_encoder_faults_with_zero_output():
-    drv = armed_core()
+    drv = armed_core(driver__stale_timeout=0.02)
+    assert drv.next_expiry() == pytest.approx(0.02)
     drv.on_command(1.0, 0.015)
     drv.check(0.019)
     assert drv.driving

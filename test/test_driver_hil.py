@@ -111,12 +111,13 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         assert trips, 'the device watchdog zeroed the amplifier'
 
         # Plug it back: the driver reopens the port and keeps the fault latched.
+        t_back = time.monotonic()
         rig.bridge.reconnect(0)
         assert wait_for(lambda: diag_is(observer, 'link_up', 'True'), 10.0)
-        t_back = time.monotonic()
         n_states = len(observer.states)
         assert wait_for(lambda: len(observer.states) > n_states + 100, 10.0)
-        assert wait_for(lambda: any(c.t > t_back for c in rig.commands()), 5.0)
+        assert wait_for(lambda: any(c.t > t_back for c in rig.commands()), 5.0), \
+            'an explicit zero Command follows the reconnect'
         assert all(c.setpoint == 0 and not c.enable for c in rig.commands() if c.t > t_back)
         assert not observer.enable_driver(True).success, 'enable refused while latched'
         assert observer.clear_fault().success
@@ -144,7 +145,9 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
 
 
 def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer):
-    rig = start_rig(tmp_path, domain, observer, 'serial')
+    # A longer command watchdog, so the stale-encoder check alone answers the silence.
+    rig = start_rig(tmp_path, domain, observer, 'serial',
+                    params={'driver.watchdog_timeout': 4 * STALE})
     try:
         assert observer.enable_driver(True).success
         assert wait_for(lambda: sum(c.setpoint != 0 for c in rig.commands()) > 50, 20.0)

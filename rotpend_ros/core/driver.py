@@ -83,7 +83,7 @@ class DriverParams:
         'duty mode: bridge supply voltage, duty = V / supply_voltage', 'V', 0.1, 1000.0))
     watchdog_timeout: float = field(default=0.05, metadata=spec(
         'armed: no motor_command for this long -> zero output and fault', 's', 0.001, 10.0))
-    stale_timeout: float = field(default=0.02, metadata=spec(
+    stale_timeout: float = field(default=0.05, metadata=spec(
         'no device frame for this long -> zero output and fault', 's', 0.001, 10.0))
     arm_limit: float = field(default=15.0, metadata=spec(
         'arm angle magnitude beyond which the driver faults (latched)', 'rad', 0.01, 1000.0))
@@ -271,6 +271,15 @@ class DriverCounters:
         return dict(self.__dict__)
 
 
+@dataclass
+class Gaps:
+    """Longest host-side silences seen, s: between accepted motor_commands while armed,
+    and between device Feedbacks (what the watchdog and stale timeouts are compared with)."""
+
+    command: float = 0.0
+    feedback: float = 0.0
+
+
 _FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
                   Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
                   Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults'}
@@ -316,6 +325,7 @@ class DriverCore:
         self.clock = DeviceClock()
         self.seq = SeqTracker(seq_bits)
         self.counters = DriverCounters()
+        self.gaps = Gaps()
         self.calibrated = False
         self.armed = False
         self.faults: set[Fault] = set()
@@ -414,6 +424,8 @@ class DriverCore:
             self.counters.feedback_stale_seq += 1
             return None
         self.counters.feedback_received += 1
+        if self.last_feedback_t is not None:
+            self.gaps.feedback = max(self.gaps.feedback, now - self.last_feedback_t)
         self.last_feedback_t = now
         for unwrapper, raw in zip(self.unwrappers, fb.counts):
             unwrapper.update(raw)
@@ -431,6 +443,8 @@ class DriverCore:
             self.counters.commands_rejected += 1
             self.volts = 0.0
             return 0.0
+        if self.armed and self.last_command_t is not None:
+            self.gaps.command = max(self.gaps.command, now - self.last_command_t)
         clamped = max(-self.voltage_limit, min(self.voltage_limit, volts))
         if clamped != volts:
             self.counters.commands_clamped += 1
@@ -499,7 +513,8 @@ class DriverCore:
             'device_status': int(self.device_status), 'command_v': self.volts,
             'setpoint': self.setpoint, 'setpoint_mode': self.converter.mode.name.lower(),
             **self.counters.as_dict(), **{f'seq_{k}': v for k, v in self.seq.as_dict().items()},
-            'max_count_step': max(u.max_step for u in self.unwrappers)}
+            'max_count_step': max(u.max_step for u in self.unwrappers),
+            'command_gap_max_s': self.gaps.command, 'feedback_gap_max_s': self.gaps.feedback}
         if self.last_sample is not None:
             for name, pos in zip(self.joint_names, self.last_sample.position):
                 out[f'{name}_rad'] = float(pos)

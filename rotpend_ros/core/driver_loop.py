@@ -21,10 +21,12 @@ import logging
 import os
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
-from rotpend_ros.core.driver import DriverCore, DriverSample
+from rotpend_ros.core.driver import DriverCore, DriverSample, Gaps
+from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.core.transport import Transport, TransportError
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat
 
@@ -65,6 +67,13 @@ class LoopStats:
         return dict(self.__dict__)
 
 
+def _rate(times: deque[float]) -> float:
+    """Events per second over the recorded times, Hz (0 with fewer than two)."""
+    if len(times) < 2 or times[-1] <= times[0]:
+        return 0.0
+    return (len(times) - 1) / (times[-1] - times[0])
+
+
 class DriverLoop:
     """Runs the driver's I/O thread; thread-safe entry points for the node.
 
@@ -99,6 +108,9 @@ class DriverLoop:
         self._sent_driving: bool | None = None
         self._next_reconnect = 0.0
         self.rt_warnings: list[str] = []
+        self._sample_at: float | None = None  # arrival of the latest Feedback not yet answered
+        self.round_trips: deque[float] = deque(maxlen=5000)
+        self.sample_times: deque[float] = deque(maxlen=1000)
 
     # --- lifecycle ---------------------------------------------------------------------------
     def connect(self, timeout_s: float) -> None:
@@ -158,7 +170,11 @@ class DriverLoop:
     def command(self, volts: float) -> None:
         """A motor_command (V) arrived: validate it and send the set-point now."""
         with self.lock:
-            self.core.on_command(volts, time.monotonic())
+            now = time.monotonic()
+            if self._sample_at is not None:
+                self.round_trips.append(now - self._sample_at)  # sample in, its command back
+                self._sample_at = None
+            self.core.on_command(volts, now)
             if self.core.driving:
                 self._send_command()
 
@@ -185,7 +201,11 @@ class DriverLoop:
     def report(self) -> dict[str, object]:
         """Core, loop and transport counters for diagnostics."""
         with self.lock:
-            out = {**self.core.report(), **self.stats.as_dict()}
+            out = {**self.core.report(), **self.stats.as_dict(),
+                   'sample_rate_hz': _rate(self.sample_times),
+                   'round_trip_p50_ms': percentile_ms(self.round_trips, 50),
+                   'round_trip_p99_ms': percentile_ms(self.round_trips, 99),
+                   'round_trip_count': len(self.round_trips)}
             if self.link is not None:
                 out.update({f'link_{k}': v for k, v in self.link.counters().items()})
             return out
@@ -193,6 +213,8 @@ class DriverLoop:
     # --- the thread ------------------------------------------------------------------------
     def _run(self, rt_priority: int, mlock: bool) -> None:
         self._realtime(rt_priority, mlock)
+        with self.lock:
+            self.core.gaps = Gaps()  # measured from activation on, not across the idle gap
         try:
             next_t = time.monotonic()
             while not self._stop.is_set():
@@ -262,7 +284,11 @@ class DriverLoop:
 
     def _feedback(self, msg: Feedback) -> None:
         with self.lock:
-            sample = self.core.on_feedback(msg, time.monotonic())
+            now = time.monotonic()
+            sample = self.core.on_feedback(msg, now)
+            if sample is not None:
+                self._sample_at = now
+                self.sample_times.append(now)
             if not self.core.driving and self._sent_driving:
                 self._send_command()  # a fault from this sample: zero on the wire now
         if sample is not None:
@@ -322,4 +348,5 @@ class DriverLoop:
             self.link = link
             self.core.on_link_restored(time.monotonic())
             self.stats.reconnects += 1
+            self._sent_driving = None  # the device hears an explicit zero Command at once
         self.warn('link restored; fault stays latched until clear_fault and enable')

@@ -279,17 +279,24 @@ class CommandRecord:
 
 
 class WireLog:
-    """Received Commands and device events, as text lines (``C t seq enable setpoint`` and
-    ``E t name detail``), written as they happen so another process can read them."""
+    """Received Commands, Heartbeats and device events, as text lines (``C t seq enable
+    setpoint``, ``H t seq``, ``E t name detail``), written as they happen so another process
+    can read them."""
 
     def __init__(self, stream: IO[str] | None) -> None:
         self.stream = stream
         self.commands: list[CommandRecord] = []
+        self.heartbeats: list[float] = []
 
     def command(self, t: float, msg: Command) -> None:
         self.commands.append(CommandRecord(t, msg.seq, msg.enable, msg.setpoint))
         if self.stream is not None:
             self.stream.write(f'C {t:.6f} {msg.seq} {int(msg.enable)} {msg.setpoint}\n')
+
+    def heartbeat(self, t: float, msg: Heartbeat) -> None:
+        self.heartbeats.append(t)
+        if self.stream is not None:
+            self.stream.write(f'H {t:.6f} {msg.seq}\n')
 
     def event(self, t: float, name: str, detail: str = '') -> None:
         if self.stream is not None:
@@ -405,6 +412,8 @@ class EmulatorRunner:
             for msg in msgs:
                 if isinstance(msg, Command):
                     self.log.command(now, msg)
+                elif isinstance(msg, Heartbeat):
+                    self.log.heartbeat(now, msg)
                 self.emu.receive(msg, now)
             if remaining <= 0:
                 return

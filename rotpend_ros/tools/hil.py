@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -94,7 +95,8 @@ class HilSetup:
     controller : bool
         Start controller_node too.
     rt_priority : int
-        SCHED_FIFO priority of the driver's I/O thread and the emulator's loop (0: off).
+        SCHED_FIFO priority of the driver's I/O thread, the emulator's loop and the bridge;
+        the controller process runs at rt_priority - 2 under chrt (0: all normal).
     """
 
     via: str = 'serial'
@@ -104,7 +106,6 @@ class HilSetup:
     controller: bool = True
     rt_priority: int = 40
     multicast_group: str = '239.74.163.9'
-    multicast_port: int = 43119
 
 
 def _ros_value(value: Any) -> str:
@@ -152,11 +153,11 @@ class HilRig:
                      'driver.can_channel': host},
                     ['--transport', 'can', '--interface', 'slcan', '--channel', device])
         if via == 'udp_multicast':
-            group, port = self.setup.multicast_group, self.setup.multicast_port
+            group = self.setup.multicast_group  # python-can's default port on both ends
             return ({'driver.transport': 'can', 'driver.can_interface': 'udp_multicast',
                      'driver.can_channel': group, 'driver.can_bitrate': 0},
                     ['--transport', 'can', '--interface', 'udp_multicast', '--channel', group,
-                     '--bitrate', '0', '--can-option', f'port={port}'])
+                     '--bitrate', '0'])
         raise ValueError(f'unknown link {via!r}; use serial, can or udp_multicast')
 
     def ros_args(self, params: dict[str, Any]) -> list[str]:
@@ -188,8 +189,11 @@ class HilRig:
     def start_controller(self) -> Child:
         """(Re)start controller_node."""
         ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
-        child = Child('controller', [sys.executable, '-m', 'rotpend_ros.nodes.controller_node',
-                                     *self.ros_args(ctl)], self.env, self.work_dir)
+        rt = self.setup.rt_priority
+        prefix = ['chrt', '-f', str(rt - 2)] if rt > 2 and shutil.which('chrt') else []
+        child = Child('controller', [*prefix, sys.executable, '-m',
+                                     'rotpend_ros.nodes.controller_node', *self.ros_args(ctl)],
+                      self.env, self.work_dir)
         self.children['controller'] = child
         return child
 
@@ -257,6 +261,10 @@ class Observer:
         self.node.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
         self.node.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
+        from std_srvs.srv import SetBool, Trigger
+        # Clients made once, now: discovery of a new client can stall the other processes.
+        self.clients = {DRIVER_SERVICES[0]: self.node.create_client(SetBool, DRIVER_SERVICES[0]),
+                        DRIVER_SERVICES[1]: self.node.create_client(Trigger, DRIVER_SERVICES[1])}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='observer', daemon=True)
@@ -298,7 +306,8 @@ class Observer:
         """Call a SetBool (``data`` given) or Trigger service; returns the response."""
         from std_srvs.srv import SetBool, Trigger
         kind = Trigger if data is None else SetBool
-        client = self.node.create_client(kind, service)
+        own = service not in self.clients
+        client = self.node.create_client(kind, service) if own else self.clients[service]
         try:
             if not client.wait_for_service(timeout_sec=timeout_s):
                 raise TimeoutError(f'service {service} not available')
@@ -311,7 +320,8 @@ class Observer:
                 time.sleep(0.005)
             return future.result()
         finally:
-            self.node.destroy_client(client)
+            if own:
+                self.node.destroy_client(client)
 
     def enable_driver(self, on: bool = True) -> Any:
         return self.call(DRIVER_SERVICES[0], on)
@@ -367,20 +377,24 @@ def wait_balanced(observer: Observer, hold_s: float, timeout_s: float,
 
 
 def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
-                 timeout_s: float = 60.0, params: dict[str, Any] | None = None
-                 ) -> dict[str, Any]:
+                 timeout_s: float = 60.0, params: dict[str, Any] | None = None,
+                 rt_priority: int = 40) -> dict[str, Any]:
     """Start emulator + driver + controller, enable the driver, wait for a balance held
     ``hold_s`` with |wrapped pendulum| < 2 deg; returns the figures of the run."""
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
-                                      **(params or {})})
+                                      **(params or {})}, rt_priority=rt_priority)
     observer = Observer(domain_id)
     result: dict[str, Any] = {'via': via, 'balanced': False}
     try:
         with HilRig(setup, work_dir, domain_id) as rig:
             t0 = time.monotonic()
-            ready = wait_for(lambda: observer.driver_diag().get('state') == 'disarmed'
+            ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
                              and observer.mode, timeout_s)
             result['startup_s'] = round(time.monotonic() - t0, 3)
+            if ready and observer.driver_diag()['state'] == 'fault':
+                # An operator's procedure: note why, clear, then arm.
+                result['fault_before_enable'] = observer.driver_diag()['fault_reason']
+                observer.clear_fault()
             if ready:
                 enabled = observer.enable_driver(True)
                 t_enable = time.monotonic()
@@ -394,7 +408,9 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
             diag = observer.driver_diag()
             result['driver'] = {k: diag.get(k) for k in (
                 'state', 'fault_reason', 'feedback_received', 'commands_received',
-                'commands_sent', 'overruns', 'late_max_s', 'link_decode_errors')}
+                'commands_sent', 'overruns', 'late_max_s', 'link_decode_errors',
+                'command_gap_max_s', 'feedback_gap_max_s', 'sample_rate_hz',
+                'round_trip_p50_ms', 'round_trip_p99_ms')}
             result['wire_commands'] = len(rig.commands())
             result['exit_codes'] = rig.close()
     finally:
@@ -413,11 +429,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--hold', type=float, default=3.0)
     parser.add_argument('--timeout', type=float, default=60.0)
     parser.add_argument('--work-dir')
+    parser.add_argument('--rt-priority', type=int, default=40,
+                        help='SCHED_FIFO priority of the emulator, bridge and driver I/O')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 200)
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='hil-'))
-    result = run_swing_up(args.via, work, domain, args.hold, args.timeout)
+    result = run_swing_up(args.via, work, domain, args.hold, args.timeout,
+                          rt_priority=args.rt_priority)
     print(json.dumps(result))
     return 0 if result['balanced'] else 1
 

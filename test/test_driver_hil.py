@@ -81,8 +81,10 @@ def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
         t_zero = wait_for(lambda: first_zero_after(rig, t_kill), 5.0)
         assert t_zero is not None, 'no zero set-point reached the wire'
         delay = t_zero - t_kill
+        last = max(c.t for c in rig.commands() if c.t < t_zero and c.setpoint != 0)
         print(f'\nwatchdog: zero on the wire {delay * 1e3:.2f} ms after SIGKILL '
-              f'(timeout {WATCHDOG * 1e3:.0f} ms + 2 samples = {(WATCHDOG + 2 * DT) * 1e3:.0f})')
+              f'(timeout {WATCHDOG * 1e3:.0f} ms + 2 samples = {(WATCHDOG + 2 * DT) * 1e3:.0f}); '
+              f'last driven set-point {(last - t_kill) * 1e3:+.2f} ms from the kill')
         assert delay <= WATCHDOG + 2 * DT
         assert wait_for(lambda: diag_is(observer, 'state', 'fault'), 5.0)
         assert 'command_watchdog' in observer.driver_diag()['fault_reason']

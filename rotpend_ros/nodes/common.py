@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import array
+import gc
 import signal
 import sys
 from typing import Any, Callable, Iterable, Sequence
@@ -141,6 +142,11 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
     node = None
     try:
         node = make_node()
+        # Start-up leaves ~130k objects (numpy, scipy, rclpy); a full collection walking them
+        # pauses every thread for ~60 ms under load, longer than a command watchdog. Freeze
+        # them into the permanent generation: later collections only see new objects.
+        gc.collect()
+        gc.freeze()
         executor = make_executor(executor_kind(node))
         executor.add_node(node)
         spin_until_stopped(executor, node, stop)

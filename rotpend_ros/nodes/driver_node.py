@@ -6,6 +6,7 @@ true) does configure + activate at start, since there is no lifecycle manager he
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -193,6 +194,8 @@ def main(args: list[str] | None = None) -> int:
 
     def make() -> DriverNode:
         box.append(DriverNode())
+        gc.collect()
+        gc.freeze()  # before the I/O thread starts: see nodes/common.run
         try:
             return box[0].autostart()
         except ConfigError:

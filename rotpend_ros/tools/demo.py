@@ -19,6 +19,7 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.supervisor import wrap
 from rotpend_ros.core.metrics import summarise
+from rotpend_ros.tools.hil import arm_demo, hil_summary, start_demo_processes
 from rotpend_ros.tools.launch import (NodeProcess, default_domain_id, executable,
                                       installed_config, ros_env)
 
@@ -46,8 +47,9 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     help='colcon install base containing rotpend_ros')
     ap.add_argument('--plant', default='furuta', help='config/<plant>.yaml to use')
     ap.add_argument('--config', type=Path, help='explicit params file (overrides --plant)')
-    ap.add_argument('--via', default='sim', choices=['sim'],
-                    help='sim: simulator_node + controller_node')
+    ap.add_argument('--via', default='sim', choices=['sim', 'serial', 'can'],
+                    help='sim: simulator_node + controller_node; serial, can: device_emulator '
+                    '+ driver_node + controller_node on a pty pair (can: slcan)')
     ap.add_argument('--lockstep', action='store_true', help='simulator in lockstep mode')
     ap.add_argument('--rate', type=float, help='sample rate override, Hz')
     ap.add_argument('--hold', type=float, default=5.0,
@@ -102,13 +104,22 @@ def run_demo(opts: DemoOptions) -> dict:
         overrides['timing.sample_rate_hz'] = opts.rate_hz
     cfg = RigConfig.from_file(opts.config, overrides)
     target = cfg.target()
-    procs = start_nodes(opts, env)
+    if opts.via == 'sim':
+        procs = start_nodes(opts, env)
+    else:
+        procs = start_demo_processes(opts.install, opts.config, opts.via, env, opts.log_dir,
+                                     list(opts.extra))
     rec = Recorder()
     codes: list[int] = []
+    start = time.monotonic()
+    cleared = ''
     try:
-        rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
-        rec.reset_simulator()
-        rec.enable_controller(True)
+        if opts.via == 'sim':
+            rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
+            rec.reset_simulator()
+            rec.enable_controller(True)
+        else:
+            cleared = arm_demo(rec)
         start = time.monotonic()
         rec.wait_for(lambda r: balanced_for(r, target, opts.settle_hold_s, start),
                      opts.timeout_s, 'balance')
@@ -123,6 +134,8 @@ def run_demo(opts: DemoOptions) -> dict:
         rec.close()
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
     summary['exit_codes'] = codes
+    if opts.via != 'sim':
+        summary.update(hil_summary(diagnostics, opts.log_dir, cleared))
     report(summary, data, start, opts, cfg)
     return summary
 

@@ -15,6 +15,7 @@ the run; the last stdout line is a JSON summary.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import sys
@@ -174,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         problem = set_realtime(args.rt_priority)
         if problem:
             print(f'device_emulator: warning: {problem}', file=sys.stderr)
+    gc.collect()
+    gc.freeze()  # a full collection of the start-up objects would stall the device ~60 ms
     print(json.dumps({'emulator': spec.name, 'sample_rate_hz': 1.0 / cfg.dt}), flush=True)
     try:
         runner.run(args.duration)

@@ -95,8 +95,10 @@ class HilSetup:
     controller : bool
         Start controller_node too.
     rt_priority : int
-        SCHED_FIFO priority of the driver's I/O thread, the emulator's loop and the bridge;
-        the controller process runs at rt_priority - 2 under chrt (0: all normal).
+        SCHED_FIFO priority of the driver's I/O thread, the emulator's loop and the bridge
+        (0: normal scheduling).
+    controller_rt : int
+        SCHED_FIFO priority of the whole controller process under chrt (0: normal).
     """
 
     via: str = 'serial'
@@ -105,6 +107,7 @@ class HilSetup:
     emulator_args: list[str] = field(default_factory=list)
     controller: bool = True
     rt_priority: int = 40
+    controller_rt: int = 0
     multicast_group: str = '239.74.163.9'
 
 
@@ -189,8 +192,8 @@ class HilRig:
     def start_controller(self) -> Child:
         """(Re)start controller_node."""
         ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
-        rt = self.setup.rt_priority
-        prefix = ['chrt', '-f', str(rt - 2)] if rt > 2 and shutil.which('chrt') else []
+        prefix = ['chrt', '-f', str(self.setup.controller_rt)] if self.setup.controller_rt \
+            and shutil.which('chrt') else []
         child = Child('controller', [*prefix, sys.executable, '-m',
                                      'rotpend_ros.nodes.controller_node', *self.ros_args(ctl)],
                       self.env, self.work_dir)
@@ -443,3 +446,91 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
+
+
+# --- the demo's HIL path (installed executables) ---------------------------------------------
+
+class _BridgeStopper:
+    """Adapts a BridgeProcess to the demo's ``stop() -> exit code`` list."""
+
+    def __init__(self, bridge: BridgeProcess) -> None:
+        self.bridge = bridge
+
+    def stop(self) -> int:
+        self.bridge.close()
+        return self.bridge.popen.returncode or 0
+
+
+def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, str],
+                         log_dir: Path, ros_params: Sequence[str], rt_priority: int = 40
+                         ) -> list[Any]:
+    """Start pty bridge, device_emulator, driver_node and controller_node from an install
+    tree (what ``ros2 run`` starts); returns them in the order to stop them (each has
+    ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`."""
+    from rotpend_ros.tools.launch import NodeProcess, executable
+    bridge = BridgeProcess(env, rt_priority)
+    host, device = bridge.paths
+    if via == 'serial':
+        link = ['--transport', 'serial', '--port', device]
+        driver = ['driver.transport:=serial', f'driver.port:={host}']
+    else:
+        link = ['--transport', 'can', '--interface', 'slcan', '--channel', device]
+        driver = ['driver.transport:=can', 'driver.can_interface:=slcan',
+                  f'driver.can_channel:={host}']
+    base = ['--ros-args', '--params-file', str(config)]
+    params = [*ros_params, 'controller.autostart:=false', 'controller.executor:=single_threaded']
+    log_dir.mkdir(parents=True, exist_ok=True)
+    emulator = NodeProcess([str(executable(install, 'device_emulator')), '--config', str(config),
+                            *link, '--rt-priority', str(rt_priority),
+                            '--log', str(log_dir / f'wire_{via}.log')], env,
+                           log_dir / 'device_emulator.log')
+    driver_params = [*params, *driver, f'driver.rt_priority:={rt_priority}']
+    driver_args = [*base, *sum((['-p', p] for p in driver_params), [])]
+    driver_node = NodeProcess([str(executable(install, 'driver_node')), *driver_args], env,
+                              log_dir / 'driver_node.log')
+    controller = NodeProcess([str(executable(install, 'controller_node')), *base,
+                              *sum((['-p', p] for p in params), [])], env,
+                             log_dir / 'controller_node.log')
+    return [controller, driver_node, emulator, _BridgeStopper(bridge)]
+
+
+def arm_demo(recorder: Any, timeout_s: float = 30.0) -> str:
+    """Wait for the driver, enable the controller, clear a fault latched at start-up, arm
+    the driver; returns a note ('' or the fault that was cleared)."""
+    from std_srvs.srv import SetBool, Trigger
+    recorder.wait_for(lambda r: r.diagnostics_of('driver_node').get('state') in
+                      ('disarmed', 'fault') and len(r.data.command) > 10, timeout_s,
+                      'driver_node active and commands flowing')
+    note = ''
+    if recorder.diagnostics_of('driver_node').get('state') == 'fault':
+        note = recorder.diagnostics_of('driver_node').get('fault_reason', '')
+        recorder.call(Trigger, DRIVER_SERVICES[1], Trigger.Request())
+    recorder.enable_controller(True)
+    answer = recorder.call(SetBool, DRIVER_SERVICES[0], SetBool.Request(data=True))
+    if not answer.success:
+        raise TimeoutError(f'driver refused to arm: {answer.message}')
+    return note
+
+
+def hil_summary(diagnostics: dict[str, dict[str, str]], log_dir: Path,
+                cleared: str = '') -> dict[str, Any]:
+    """Driver counters (last diagnostics) and the emulator's exit summary for the demo."""
+    import json
+    driver = next((v for k, v in diagnostics.items() if k.endswith('driver_node')), {})
+    keys = ('state', 'fault_reason', 'link', 'feedback_received', 'commands_received',
+            'commands_sent', 'commands_rejected', 'commands_clamped', 'faults', 'overruns',
+            'late_max_s', 'command_gap_max_s', 'feedback_gap_max_s', 'link_decode_errors',
+            'seq_dropped')
+    out: dict[str, Any] = {'driver': {k: driver.get(k) for k in keys}}
+    if cleared:
+        out['fault_cleared_before_enable'] = cleared
+    lines = (log_dir / 'device_emulator.log').read_text(errors='replace').splitlines() \
+        if (log_dir / 'device_emulator.log').exists() else []
+    for line in reversed(lines):
+        if line.startswith('{') and 'samples' in line:
+            emu = json.loads(line)
+            out['emulator'] = {k: emu.get(k) for k in (
+                'samples', 'commands', 'heartbeats', 'watchdog_trips', 'overruns',
+                'pendulum_wrapped_deg')}
+            break
+    return out

@@ -498,9 +498,13 @@ def arm_demo(recorder: Any, timeout_s: float = 30.0) -> str:
     """Wait for the driver, enable the controller, clear a fault latched at start-up, arm
     the driver; returns a note ('' or the fault that was cleared)."""
     from std_srvs.srv import SetBool, Trigger
-    recorder.wait_for(lambda r: r.diagnostics_of('driver_node').get('state') in
-                      ('disarmed', 'fault') and len(r.data.command) > 10, timeout_s,
-                      'driver_node active and commands flowing')
+
+    def ready(r: Any) -> bool:  # called with the recorder's lock held
+        driver = next((v for k, v in r.data.diagnostics.items() if k.endswith('driver_node')),
+                      {})
+        return driver.get('state') in ('disarmed', 'fault') and len(r.data.command) > 10
+
+    recorder.wait_for(ready, timeout_s, 'driver_node active and commands flowing')
     note = ''
     if recorder.diagnostics_of('driver_node').get('state') == 'fault':
         note = recorder.diagnostics_of('driver_node').get('fault_reason', '')

@@ -1,8 +1,11 @@
 """Driver core, device emulator and driver I/O loop without ROS: conversions, calibration,
 the safety state machine, the emulator's encoders/amplifier/watchdog, fault injection, and
 swing-up + balance through emulator + driver + controller over python-can's virtual bus."""
+import ast
 import math
 import os
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -13,7 +16,7 @@ import pytest
 from rotpend_ros.core.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.driver import DriverCore, DriverParams, Fault, SetpointConverter
-from rotpend_ros.core.driver_loop import DriverLoop, lock_memory, set_realtime
+from rotpend_ros.core.driver_loop import DriverLoop
 from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.ptybridge import PtyBridge
@@ -366,7 +369,7 @@ class Rig:
         return [c for c in self.runner.log.commands if c.t > t]
 
 
-def test_driver_loop_watchdog_zero_on_the_wire_and_rt_warnings(no_leaks):
+def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
     cfg = config()
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
         assert rig.loop.enable(True)[0]
@@ -383,9 +386,18 @@ def test_driver_loop_watchdog_zero_on_the_wire_and_rt_warnings(no_leaks):
         assert rig.drv.faults == {Fault.COMMAND_WATCHDOG}
         later = rig.commands_after(zero.t)
         assert all(c.setpoint == 0 and not c.enable for c in later)
-    # Where the OS refuses, these report why; here as root they may succeed.
-    assert isinstance(set_realtime(1), str) and isinstance(lock_memory(), str)
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def test_realtime_requests_report_success_or_why():
+    # In a child: mlockall(MCL_FUTURE) in the test process would slow every later test.
+    code = ('from rotpend_ros.core.driver_loop import lock_memory, set_realtime; '
+            'print(repr((set_realtime(1), lock_memory())))')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=REPO, env={**os.environ, 'PYTHONPATH': REPO}, timeout=30)
+    assert done.returncode == 0, done.stderr
+    rt, mlock = ast.literal_eval(done.stdout.strip())
+    assert rt == '' or 'SCHED_FIFO' in rt
+    assert mlock == '' or 'mlockall' in mlock
 
 
 def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):

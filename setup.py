@@ -13,6 +13,10 @@ EXECUTABLES = {
     'montecarlo': 'rotpend_ros.tools.montecarlo:main',
     'reproduce_000': 'rotpend_ros.tools.reproduce_000:main',
     'reproduce_002': 'rotpend_ros.tools.reproduce_002:main',
+    'driver_node': 'rotpend_ros.nodes.driver_node:main',
+    'device_emulator': 'rotpend_ros.tools.device_emulator:main',
+    'wire_echo': 'rotpend_ros.tools.wire_echo:main',
+    'bench_wire': 'rotpend_ros.tools.bench_wire:main',
 }
 
 setup(

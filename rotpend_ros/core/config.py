@@ -22,6 +22,8 @@ from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_p
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
+from rotpend_ros.core.driver import DriverParams
+from rotpend_ros.core.emulator import EmulatorParams
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
@@ -164,6 +166,8 @@ ACTUATOR_TYPES: dict[str, tuple[type, Callable[[Any], Actuator]]] = {
 
 #: sections that other parts of the package add (e.g. ``driver``), name -> schema dataclass
 EXTRA_SECTIONS: dict[str, type] = {}
+EXTRA_SECTIONS['driver'] = DriverParams
+EXTRA_SECTIONS['emulator'] = EmulatorParams
 
 
 def _choice(values: Mapping[str, Any], key: str, choices: Mapping[str, Any], default: str) -> str:

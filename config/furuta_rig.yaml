@@ -1,0 +1,85 @@
+# A real Furuta rig (paper 001) behind driver_node: the plant section describes the rig for the
+# controller; the driver section says how to reach its encoder/amplifier board (wire protocol v1,
+# README). Start: ros2 run rotpend_ros driver_node --ros-args --params-file furuta_rig.yaml
+/**:
+  ros__parameters:
+    plant:
+      type: furuta
+      g: 9.81
+      rotor_inertia: 4.1e-5     # J, kg m^2 (added to the arm, ERRATA)
+      m1: 0.911
+      l11: -0.01                # counterweighted arm: CM behind the pivot (intentional)
+      l1: 0.210
+      i1z: 0.0169
+      m2: 0.1326
+      l21: 0.1885
+      i2x: 3.5374e-3
+      i2y: 0.0                  # the paper's parameter file uses 0 (computed 2.8457e-5)
+      i2z: 3.5430e-3
+      motor_viscous: 0.0
+      motor_coulomb: 0.0124
+      arm_viscous: 0.0
+      arm_coulomb: 0.0368
+      pendulum_viscous: 2.0e-4
+      pendulum_coulomb: 1.8e-4
+    actuator:
+      type: current_amplifier
+      k_t: 0.0833               # N m/A (paper)
+      k_a: 1.0                  # A/V: ASSUMED, paper 001 gives no value for the amplifier gain
+      current_limit: 10.0       # A: ASSUMED
+      voltage_limit: 10.0       # V: command range of the amplifier input
+    timing:
+      sample_rate_hz: 500.0
+      command_delay_samples: 1
+      substeps: 4
+    sensing:
+      counts_per_rev: 2048
+      velocity_cutoff_hz: 50.0
+      noise_std_rad: 0.0
+      seed: 1
+    controller:
+      q_weights: [5.0, 50.0, 0.1, 0.5]
+      r_weight: 5.0
+      swing_off_deg: 25.0       # paper 001: swing-up off inside +-25 deg
+      catch_deg: 20.0           # paper 001: balance on inside +-20 deg
+      fall_deg: 30.0
+      arm_soft_limit: 3.0
+      arm_soft_gain: 20.0
+      arm_hard_limit: 12.0
+      arm_return_rate: 0.5
+      observer: false           # Kalman-filtered balance states (see README)
+      friction_compensation: 1.0
+      autostart: true
+      executor: events
+    swing_up:
+      law: energy_pfl           # or energy_volts: paper 001 eq 22 as printed
+      gain: 60.0                # V/J, energy_volts (the swing-up "K_A" of eq 22, not the amplifier)
+      accel_gain: 200.0         # rad/s^2 per J, energy_pfl
+      accel_limit: 30.0         # rad/s^2
+      arm_kp: 4.0               # 1/s^2
+      arm_kd: 2.0               # 1/s
+      energy_offset: 0.02       # J
+      adapt_step: 0.01          # J: E0 += this after a swing peaking short of the top
+      adapt_max: 0.06           # J
+    simulator:
+      lockstep: false
+      lockstep_timeout: 0.05
+    driver:
+      autostart: true           # configure + activate at start (disarmed until enable)
+      transport: serial         # serial | can
+      port: /dev/ttyUSB0        # serial: device path or pyserial URL
+      baud: 1000000
+      can_interface: slcan      # can: any python-can interface (socketcan, pcan, kvaser, ...)
+      can_channel: /dev/ttyACM0
+      can_bitrate: 500000
+      can_id_feedback: 0x101
+      can_id_feedback_ext: 0x102
+      can_id_command: 0x201
+      can_id_heartbeat: 0x202
+      counter_bits: 16          # hardware counter width; wrap-around is unwrapped
+      setpoint_mode: current    # current (mA from actuator.k_a) or duty
+      watchdog_timeout: 0.05    # s without motor_command: zero output and fault
+      stale_timeout: 0.05       # s without a device frame: zero output and fault
+      arm_limit: 15.0           # rad: latched fault until clear_fault
+      rt_priority: 0            # SCHED_FIFO priority of the I/O thread (0: normal)
+      lock_memory: false        # mlockall where permitted

@@ -41,6 +41,11 @@ def observer(domain):
     obs.close()
 
 
+#: for tests that are not about the stale-encoder check (python-can's udp_multicast and a
+#: loaded 2-core machine can stall a process for longer than the 50 ms default)
+RELAXED_STALE = {'driver.stale_timeout': 0.2}
+
+
 def start_rig(tmp_path, domain, observer, via, **kwargs):
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
                                       **kwargs.pop('params', {})}, **kwargs)
@@ -67,7 +72,9 @@ def diag_is(observer, key, value):
 
 def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
         tmp_path, domain, observer):
-    rig = start_rig(tmp_path, domain, observer, 'serial')
+    # This test measures the command watchdog; a generous stale-encoder timeout keeps a
+    # scheduling stall of this shared machine from faulting the swing-up first.
+    rig = start_rig(tmp_path, domain, observer, 'serial', params=RELAXED_STALE)
     try:
         assert observer.enable_driver(True).success
         since = wait_balanced(observer, 3.0, 60.0)
@@ -97,7 +104,8 @@ def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
 
 def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         tmp_path, domain, observer):
-    rig = start_rig(tmp_path, domain, observer, 'can', params={'driver.reconnect_period': 0.2})
+    rig = start_rig(tmp_path, domain, observer, 'can',
+                    params={'driver.reconnect_period': 0.2, **RELAXED_STALE})
     try:
         assert observer.enable_driver(True).success
         since = wait_balanced(observer, 3.0, 60.0)
@@ -185,7 +193,8 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
         pytest.skip(f'cannot create a network namespace here: {why}')
     script = ('ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; '
               f'exec {sys.executable} -m rotpend_ros.tools.hil --via udp_multicast --hold 3 '
-              f'--timeout 60 --work-dir {tmp_path}')
+              f'--timeout 60 --work-dir {tmp_path} -p driver.stale_timeout=0.25 '
+              '-p driver.watchdog_timeout=0.25')
     env = {**os.environ, 'PYTHONPATH': REPO, 'ROS_DOMAIN_ID': str(domain),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
     done = subprocess.run(['unshare', '-n', 'sh', '-c', script], capture_output=True, text=True,
@@ -196,7 +205,8 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
 
 
 def test_run_swing_up_helper_reports_figures(tmp_path, domain):
-    result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0)
+    result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0,
+                          params=RELAXED_STALE)
     assert result['balanced'] and result['swing_up_s'] > 0, result
     assert result['max_abs_pendulum_deg_while_held'] < 2.0
 

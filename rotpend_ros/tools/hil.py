@@ -434,11 +434,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--work-dir')
     parser.add_argument('--rt-priority', type=int, default=40,
                         help='SCHED_FIFO priority of the emulator, bridge and driver I/O')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='KEY=VALUE',
+                        help='extra parameter for every process (value parsed as YAML)')
     args = parser.parse_args(argv)
+    import yaml
+    params = {k: yaml.safe_load(v) for k, v in (p.split('=', 1) for p in args.param)}
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 200)
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='hil-'))
-    result = run_swing_up(args.via, work, domain, args.hold, args.timeout,
+    result = run_swing_up(args.via, work, domain, args.hold, args.timeout, params=params,
                           rt_priority=args.rt_priority)
     print(json.dumps(result))
     return 0 if result['balanced'] else 1

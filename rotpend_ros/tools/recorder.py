@@ -54,11 +54,12 @@ class Recorder:
         n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        while self.context.ok():
+        while self.context.ok() and not self._stop.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
             except (rclpy.executors.ExternalShutdownException, KeyboardInterrupt):
@@ -142,10 +143,12 @@ class Recorder:
 
     def close(self) -> None:
         """Stop spinning and shut the context down."""
+        # Join the spin thread first: spinning on a context being shut down raises in rcl.
+        self._stop.set()
+        self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
     def __enter__(self) -> 'Recorder':
         return self

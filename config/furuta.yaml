@@ -58,7 +58,8 @@
       arm_kp: 4.0               # 1/s^2
       arm_kd: 2.0               # 1/s
       energy_offset: 0.02       # J
-      adapt_step: 0.01          # J: E0 += this after a swing peaking short of the top
+      adapt_step: 0.0           # J: E0 += this after a swing peaking short of the top (0: off;
+                                # 0.01 lowered the Monte-Carlo success from 82 % to 76 %)
       adapt_max: 0.06           # J
     simulator:
       lockstep: false

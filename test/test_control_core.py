@@ -10,7 +10,7 @@ from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.sensing import VelocityEstimator, quantise
-from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+from rotpend_ros.core.simulation import PlantSimulator, run_configured
 
 CONFIG = 'config/furuta.yaml'
 
@@ -20,22 +20,12 @@ def cfg_1khz():
     return RigConfig.from_file(CONFIG, {'timing.sample_rate_hz': 1000.0})
 
 
-def closed_loop(cfg, duration, x0=None):
-    ctl = cfg.controller_core()
-    ctl.enable(True)
-    sim = PlantSimulator(cfg.rig(), cfg.sensing(), cfg.dt,
-                         cfg.initial_state() if x0 is None else x0,
-                         cfg.values['timing.command_delay_samples'],
-                         cfg.values['timing.substeps'])
-    return ctl, sim, run_closed_loop(sim, ctl, duration).arrays()
-
-
 def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
     """1 kHz, +-10 V, 2048-count encoders, one sample of command delay, hanging at rest."""
     assert cfg_1khz.values['actuator.voltage_limit'] == 10.0
     assert cfg_1khz.values['sensing.counts_per_rev'] == 2048
     assert cfg_1khz.values['timing.command_delay_samples'] == 1
-    _, _, a = closed_loop(cfg_1khz, 13.0)
+    a = run_configured(cfg_1khz, 13.0)
     s = summarise(a['t'], a['x'][:, :2], a['mode'], cfg_1khz.target(), 2.0, 10.0)
     assert s.time_to_settle_s is not None and s.time_to_settle_s < 3.0, s
     assert s.balanced and s.held_s >= 10.0, s
@@ -44,7 +34,7 @@ def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
 
 def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
     x0 = np.array([0.2, math.radians(8.0), 0.0, 0.0])
-    ctl, _, a = closed_loop(cfg_1khz, 6.0, x0)
+    a = run_configured(cfg_1khz, 6.0, x0)
     assert set(a['mode']) == {'balance'}
     assert np.degrees(np.abs(a['x'][-1000:, 1])).max() < 1.0
     assert abs(a['x'][-1, 0]) < 0.1  # the arm reference ramps back toward 0
@@ -52,7 +42,7 @@ def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
 
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
-    _, _, a = closed_loop(cfg, 8.0)
+    a = run_configured(cfg, 8.0)
     errors = np.degrees(np.abs((a['x'][:, 1] + math.pi) % (2 * math.pi) - math.pi))
     assert 'balance' in set(a['mode']) and errors[-500:].max() < 2.0
 

@@ -12,7 +12,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
-from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+from rotpend_ros.core.simulation import run_configured
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 PAPER = CONFIG / 'double_parallel.yaml'
@@ -115,19 +115,10 @@ def test_paper_motor_cannot_balance_within_its_limit():
     assert abs(k[1]) * math.radians(5.0) > cfg.rig().voltage_limit
 
 
-def run(cfg: RigConfig, x0: np.ndarray, duration: float):
-    rig = cfg.rig()
-    controller = cfg.controller_core(rig)
-    controller.enable(True)
-    sim = PlantSimulator(rig, cfg.sensing(), cfg.dt, x0, cfg.timing().command_delay_samples,
-                         cfg.timing().substeps)
-    return run_closed_loop(sim, controller, duration).arrays()
-
-
 def test_balance_from_tilt_holds_within_one_degree():
     cfg = RigConfig.from_file(STRONG)
     x0 = np.array([0.0, math.radians(5.0), math.pi, 0.0, 0.0, 0.0])
-    trace = run(cfg, x0, 12.0)
+    trace = run_configured(cfg, 12.0, x0)
     summary = summarise(trace['t'], trace['x'][:, :3], trace['mode'], cfg.target(),
                         tolerance_deg=1.0, hold_s=10.0)
     assert summary.balanced, summary
@@ -137,7 +128,7 @@ def test_balance_from_tilt_holds_within_one_degree():
 
 def test_swing_up_from_hanging_rest_to_balance():
     cfg = RigConfig.from_file(STRONG)
-    trace = run(cfg, cfg.initial_state(), 9.0)
+    trace = run_configured(cfg, 9.0, cfg.initial_state())
     modes = trace['mode']
     assert modes[0] == 'swing_up' and 'balance' in modes
     caught = int(np.flatnonzero(modes == 'balance')[0])

@@ -12,7 +12,7 @@ from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, e
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
 from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+from rotpend_ros.core.simulation import run_configured
 
 SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
 
@@ -110,18 +110,9 @@ def test_mass_matrix_symmetric_positive_definite(rig):
     assert_mass_matrix_spd(rig)
 
 
-def run(cfg: RigConfig, x0: np.ndarray, duration: float):
-    rig = cfg.rig()
-    controller = cfg.controller_core(rig)
-    controller.enable(True)
-    sim = PlantSimulator(rig, cfg.sensing(), cfg.dt, x0, cfg.timing().command_delay_samples,
-                         cfg.timing().substeps)
-    return run_closed_loop(sim, controller, duration).arrays()
-
-
 def test_balance_from_tilt_holds_within_one_degree(cfg):
     x0 = np.array([0.0, math.radians(3.0), math.radians(3.0), 0.0, 0.0, 0.0])
-    trace = run(cfg, x0, 11.5)
+    trace = run_configured(cfg, 11.5, x0)
     summary = summarise(trace['t'], trace['x'][:, :3], trace['mode'], cfg.target(),
                         tolerance_deg=1.0, hold_s=10.0)
     assert summary.balanced, summary
@@ -161,7 +152,7 @@ def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
 
 
 def test_swing_up_from_hanging_rest_to_balance(cfg):
-    trace = run(cfg, cfg.initial_state(), 4.0)
+    trace = run_configured(cfg, 4.0, cfg.initial_state())
     modes = trace['mode']
     assert modes[0] == 'swing_up' and 'balance' in modes
     caught = int(np.flatnonzero(modes == 'balance')[0])

@@ -15,7 +15,7 @@ import numpy as np
 from rotpend_ros.core.config import ACTUATOR_TYPES, RigConfig
 from rotpend_ros.core.metrics import BalanceSummary, summarise
 from rotpend_ros.core.schema import specs_of
-from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+from rotpend_ros.core.simulation import run_configured
 
 # Not physical properties of the rig: left at their nominal values.
 UNPERTURBED = {'plant.g', 'plant.coulomb_smoothing', 'plant.type', 'actuator.current_limit'}
@@ -42,12 +42,7 @@ def perturbed_values(cfg: RigConfig, rng: np.random.Generator, spread: float
 
 def simulate(cfg: RigConfig, plant_cfg: RigConfig, duration: float) -> BalanceSummary:
     """Swing-up and balance of ``plant_cfg``'s plant by ``cfg``'s (nominal) controller."""
-    controller = cfg.controller_core()
-    controller.enable(True)
-    sim = PlantSimulator(plant_cfg.rig(), cfg.sensing(), cfg.dt, cfg.initial_state(),
-                         cfg.values['timing.command_delay_samples'],
-                         cfg.values['timing.substeps'])
-    a = run_closed_loop(sim, controller, duration).arrays()
+    a = run_configured(cfg, duration, plant_rig=plant_cfg.rig())
     return summarise(a['t'], a['x'][:, :cfg.n_dof], a['mode'], cfg.target(), hold_s=0.0)
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.sensing import JointEstimator, SensingParams
+
+if TYPE_CHECKING:  # config builds on this module's neighbours; only the type is needed here
+    from rotpend_ros.core.config import RigConfig
 
 
 @dataclass
@@ -45,6 +49,16 @@ class PlantSimulator:
         self.commands_rejected = 0
         self.commands_clamped = 0
         self.reset(x0)
+
+    @classmethod
+    def from_config(cls, cfg: 'RigConfig', x0: Array | None = None,
+                    rig: Rig | None = None) -> 'PlantSimulator':
+        """The simulator a config describes: its sensing and timing, starting at ``x0``
+        (default: the configured initial state), simulating ``rig`` (default: the config's)."""
+        timing = cfg.timing()
+        return cls(rig or cfg.rig(), cfg.sensing(), cfg.dt,
+                   cfg.initial_state() if x0 is None else x0,
+                   timing.command_delay_samples, timing.substeps)
 
     def reset(self, x0: Array) -> None:
         """Back to ``x0`` at t = 0 with zero commands queued."""
@@ -120,3 +134,14 @@ def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
         if controller.mode == Mode.FAULT:
             break
     return trace
+
+
+def run_configured(cfg: 'RigConfig', duration: float, x0: Array | None = None,
+                   plant_rig: Rig | None = None) -> dict[str, np.ndarray]:
+    """Enable ``cfg``'s controller (designed on its nominal model) and run it for ``duration``
+    seconds against ``plant_rig`` (default: the nominal rig); returns the trace arrays."""
+    rig = cfg.rig()
+    controller = cfg.controller_core(rig)
+    controller.enable(True)
+    sim = PlantSimulator.from_config(cfg, x0, plant_rig or rig)
+    return run_closed_loop(sim, controller, duration).arrays()

@@ -28,10 +28,7 @@ class SimulatorNode(Node):
         super().__init__('simulator_node')
         self.cfg = declare_config(self, SECTIONS)
         self.params = self.cfg.simulator()
-        timing = self.cfg.timing()
-        self.sim = PlantSimulator(self.cfg.rig(), self.cfg.sensing(), self.cfg.dt,
-                                  self.cfg.initial_state(), timing.command_delay_samples,
-                                  timing.substeps)
+        self.sim = PlantSimulator.from_config(self.cfg)
         self.names = list(self.cfg.plant().joint_names)
         self.command = 0.0
         self.commands_received = 0

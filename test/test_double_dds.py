@@ -6,6 +6,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.simulation import run_configured
 from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
 from test_nodes_dds import start, swing_up_over_dds
@@ -21,13 +22,18 @@ TILTS = {
 }
 
 
+# A lockstep timeout far above any scheduling stall of a loaded machine: every sample then
+# waits for its command, and the run over DDS is the core simulation's, sample for sample.
+DETERMINISTIC = ('simulator.lockstep:=true', 'simulator.lockstep_timeout:=5.0')
+
+
 @pytest.mark.parametrize('plant', sorted(TILTS))
 def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
         installed, ros_domain, tmp_path, plant):
     config = installed_config(installed, plant)
-    target = RigConfig.from_file(config).target()
-    x0 = ','.join(str(v) for v in TILTS[plant] + [0.0, 0.0, 0.0])
-    params = ('simulator.lockstep:=true', f'simulator.initial_state:=[{x0}]')
+    cfg = RigConfig.from_file(config)
+    x0 = TILTS[plant] + [0.0, 0.0, 0.0]
+    params = DETERMINISTIC + (f"simulator.initial_state:=[{','.join(map(str, x0))}]",)
     procs = [start(installed, ros_domain, 'simulator_node', tmp_path, *params, config=config),
              start(installed, ros_domain, 'controller_node', tmp_path, *params, config=config)]
     try:
@@ -35,20 +41,29 @@ def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
             rec.wait_for(lambda r: len(r.data.state_t) > 0 and r.data.state_t[-1] > 13.0,
                          180, '13 s of simulated balance')
             data = rec.data
+            sim_diag = rec.diagnostics_of('simulator_node')
     finally:
         codes = [p.stop() for p in procs]
     assert codes == [0, 0], [p.output() for p in procs]
     assert data.names == ['arm', 'pendulum1', 'pendulum2']
     t = np.asarray(data.state_t)
-    errors = np.degrees(np.abs(wrap(np.asarray(data.position)[:, 1:] - target)))
+    position = np.asarray(data.position)
+    errors = np.degrees(np.abs(wrap(position[:, 1:] - cfg.target())))
     window = (t > 3.0) & (t <= 13.0)  # settled from the tilt, then 10 s of samples
     assert window.sum() > 1000
     assert errors[window].max() < 1.0, errors[window].max()
     assert set(data.mode_at_state[-100:]) == {'balance'}
+    # The simulator held the tilt until the controller answered, and no sample timed out:
+    # the trajectory is the core simulation's (same quantised readings, bit for bit).
+    assert sim_diag['lockstep_timeouts'] == '0', sim_diag
+    core = run_configured(cfg, 13.5, np.asarray(x0))
+    steps = np.rint(t / cfg.dt).astype(int)
+    keep = steps < len(core['t'])
+    np.testing.assert_array_equal(position[keep], core['measured'][steps[keep], :3])
 
 
 def test_parallel_swing_up_over_dds(installed, ros_domain, tmp_path):
     config = installed_config(installed, 'double_parallel_strong')
-    data, _ = swing_up_over_dds(installed, ros_domain, tmp_path, 'simulator.lockstep:=true',
+    data, _ = swing_up_over_dds(installed, ros_domain, tmp_path, *DETERMINISTIC,
                                 config=config, target=RigConfig.from_file(config).target())
     assert data.names == ['arm', 'pendulum1', 'pendulum2']

@@ -82,6 +82,7 @@ def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
         installed, ros_domain, tmp_path):
     data, diag = swing_up_over_dds(installed, ros_domain, tmp_path,
                                    'simulator.lockstep:=true',
+                                   'simulator.lockstep_timeout:=5.0',
                                    'controller.executor:=single_threaded')
     assert diag['lockstep'] == 'True'
     # Lockstep stamps are simulated time: whole sample periods apart (a best-effort observer

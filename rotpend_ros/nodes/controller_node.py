@@ -37,7 +37,8 @@ class ControllerNode(Node):
         self.samples = 0
         self.bad_samples = 0
         self.compute_times: deque[float] = deque(maxlen=20000)
-        self.last_stamp: float | None = None
+        self.repeated_samples = 0
+        self.last_stamp: tuple[int, int] | None = None
         self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
@@ -54,6 +55,13 @@ class ControllerNode(Node):
     def on_state(self, msg: JointState) -> None:
         """Compute and publish the command for this sample."""
         start = time.perf_counter()
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if stamp == self.last_stamp:
+            # The same sample again (a lockstep simulator re-publishes its first sample until
+            # a controller answers): one command per sample, or lockstep would step twice.
+            self.repeated_samples += 1
+            return
+        self.last_stamp = stamp
         x = self.joints.state(msg)
         if x is None:
             self.bad_samples += 1
@@ -106,6 +114,7 @@ class ControllerNode(Node):
             'fault_reason': self.core.fault_reason,
             'samples': self.samples,
             'bad_samples': self.bad_samples,
+            'repeated_samples': self.repeated_samples,
             'mode_changes': self.core.mode_changes,
             'compute_p50_ms': percentile_ms(self.compute_times, 50),
             'compute_p99_ms': percentile_ms(self.compute_times, 99),

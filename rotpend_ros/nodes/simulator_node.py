@@ -74,8 +74,18 @@ class SimulatorNode(Node):
                 self.publish_sample()
 
     def on_lockstep_watch(self) -> None:
-        """Lockstep: advance anyway when no command came within the timeout."""
-        if time.perf_counter() - self.published_at > self.params.lockstep_timeout:
+        """Lockstep: advance anyway when no command came within the timeout.
+
+        Until the first command arrives the simulation holds at its initial state and only
+        re-publishes it: a controller still starting up (seconds for its imports) must not
+        find a tilted pendulum already fallen, and a run's start must not depend on how fast
+        the other process came up.
+        """
+        if time.perf_counter() - self.published_at <= self.params.lockstep_timeout:
+            return
+        if self.commands_received == 0:
+            self.publish_sample()
+        else:
             self.lockstep_timeouts += 1
             self.awaiting_command = False
             self.sim.advance(self.command)

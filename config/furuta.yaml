@@ -46,6 +46,7 @@
       arm_soft_gain: 20.0
       arm_hard_limit: 12.0
       arm_return_rate: 0.5
+      catch_arm_deceleration: 30.0  # rad/s^2: the arm reference brakes the catch's arm speed
       observer: false           # Kalman-filtered balance states (see README)
       friction_compensation: 1.0
       autostart: true
@@ -54,13 +55,14 @@
       law: energy_pfl           # or energy_volts: paper 001 eq 22 as printed
       gain: 60.0                # V/J, energy_volts (the swing-up "K_A" of eq 22, not the amplifier)
       accel_gain: 200.0         # rad/s^2 per J, energy_pfl
-      accel_limit: 30.0         # rad/s^2
+      accel_limit: 45.0         # rad/s^2
       arm_kp: 4.0               # 1/s^2
       arm_kd: 2.0               # 1/s
       energy_offset: 0.02       # J
-      adapt_step: 0.0           # J: E0 += this after a swing peaking short of the top (0: off;
-                                # 0.01 lowered the Monte-Carlo success from 82 % to 76 %)
-      adapt_max: 0.06           # J
+      adapt_step: 0.01          # J: E0 up after a swing turning short of the catch, down
+                                # after a pass over the top (Monte Carlo: README)
+      adapt_max: 0.04           # J, either way
+      adapt_miss_deg: 20.0      # = catch_deg
     simulator:
       lockstep: false
       lockstep_timeout: 0.05

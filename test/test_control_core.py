@@ -40,6 +40,25 @@ def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
     assert abs(a['x'][-1, 0]) < 0.1  # the arm reference ramps back toward 0
 
 
+def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rate(cfg_1khz):
+    core = cfg_1khz.controller_core()
+    assert core.params.catch_arm_deceleration == 30.0
+    core.enable(True)
+    dt = cfg_1khz.dt
+    caught = np.array([0.5, math.radians(10.0), 6.0, -0.5])  # fast arm inside the catch
+    core.update(caught, dt)
+    assert core.mode == Mode.BALANCE
+    assert core.arm_reference_rate == pytest.approx(6.0 - 30.0 * dt)
+    for _ in range(199):
+        core.update(caught, dt)
+    assert core.arm_reference_rate == pytest.approx(0.0)  # 6 rad/s braked in 0.2 s
+    assert core.arm_reference == pytest.approx(0.5 + 0.6 - 0.5 * 0.2, abs=0.02)
+    at_rest = cfg_1khz.with_values(controller__catch_arm_deceleration=0.0).controller_core()
+    at_rest.enable(True)
+    at_rest.update(caught, dt)
+    assert at_rest.arm_reference_rate == 0.0  # the paper's catch: reference at rest
+
+
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)
@@ -138,22 +157,33 @@ def test_command_delay_is_one_sample(cfg_1khz):
     assert sim.applied == 5.0
 
 
-def test_energy_target_adapts_only_after_a_swing_that_stops_short_of_the_top(cfg_1khz):
+def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_the_top(
+        cfg_1khz):
     from rotpend_ros.core.control.swing_up import PflEnergySwingUp
     law = PflEnergySwingUp(cfg_1khz.rig(), 1, 200.0, 30.0, 0.02, 4.0, 2.0,
-                           adapt_step=0.01, adapt_max=0.03)
+                           adapt_step=0.01, adapt_max=0.03, miss_angle=math.radians(20.0))
 
     def turn_at(deg):
-        law.command(np.array([0.0, math.radians(deg), 0.0, 0.5]))
-        law.command(np.array([0.0, math.radians(deg), 0.0, -0.5]))
+        law.observe(np.array([0.0, math.radians(deg), 0.0, 0.5]))
+        law.observe(np.array([0.0, math.radians(deg), 0.0, -0.5]))
+
+    def pass_over_the_top():
+        law.observe(np.array([0.0, math.radians(3.0), 0.0, -2.0]))
+        law.observe(np.array([0.0, math.radians(-3.0), 0.0, -2.0]))
 
     turn_at(120.0)  # lower half: still pumping, no verdict
-    turn_at(10.0)   # reached the coast zone
+    turn_at(10.0)   # reached the catch region
     assert law.energy_offset == pytest.approx(0.02)
+    turn_at(-23.0)  # inside the coast zone but short of the catch: observed there too
+    assert law.energy_offset == pytest.approx(0.03)
     for _ in range(5):
         turn_at(-40.0)  # short of the top, upper half
     assert law.energy_offset == pytest.approx(0.05)  # capped at +adapt_max
     law.reset()  # a new attempt after a fall keeps what was learnt
     assert law.energy_offset == pytest.approx(0.05)
+    for _ in range(8):
+        pass_over_the_top()
+        law.reset()
+    assert law.energy_offset == pytest.approx(-0.01)  # floored at -adapt_max
     law.forget()  # enable starts from the configured target again
     assert law.energy_offset == pytest.approx(0.02)

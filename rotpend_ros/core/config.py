@@ -99,10 +99,14 @@ class EnergySwingParams:
         'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
         read_only=False))
     adapt_step: float = field(default=0.0, metadata=spec(
-        'energy_pfl: E0 increase after a swing that peaks in the upper half short of the '
-        'coast zone (0: off)', 'J', 0.0, 10.0, read_only=False))
+        'energy_pfl: E0 change after a swing that turns back in the upper half farther than '
+        'adapt_miss_deg from upright (up) or passes over the top uncaught (down); 0: off',
+        'J', 0.0, 10.0, read_only=False))
     adapt_max: float = field(default=0.0, metadata=spec(
-        'energy_pfl: largest total E0 increase', 'J', 0.0, 10.0, read_only=False))
+        'energy_pfl: largest total E0 change either way', 'J', 0.0, 10.0, read_only=False))
+    adapt_miss_deg: float = field(default=20.0, metadata=spec(
+        'energy_pfl: a turning point farther than this from upright is short of the catch '
+        '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
 
 
 def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
@@ -110,7 +114,8 @@ def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> Swin
     if p.law == 'energy_volts':
         return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
     return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
-                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max)
+                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max,
+                            math.radians(p.adapt_miss_deg))
 
 
 @dataclass(frozen=True)

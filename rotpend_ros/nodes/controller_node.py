@@ -101,6 +101,7 @@ class ControllerNode(Node):
         except (ConfigError, LqrDesignError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         core.mode, core.arm_reference = self.core.mode, self.core.arm_reference
+        core.arm_reference_rate = self.core.arm_reference_rate
         core.previous_command = self.core.previous_command
         self.cfg, self.core = cfg, core
         return SetParametersResult(successful=True)

@@ -59,6 +59,10 @@ class SupervisorParams:
     arm_return_rate: float = field(default=0.5, metadata=spec(
         'in balance the arm reference ramps back to 0 at this rate', 'rad/s', 0.0, 100.0,
         read_only=False))
+    catch_arm_deceleration: float = field(default=0.0, metadata=spec(
+        'at the catch the arm reference keeps the arm\'s velocity and brakes it to rest at '
+        'this rate, so the LQR does not spend the voltage limit stopping a fast arm at once '
+        '(0: reference at rest from the catch on)', 'rad/s^2', 0.0, 1e4, read_only=False))
     friction_compensation: float = field(default=1.0, metadata=spec(
         'fraction of the model arm Coulomb friction fed forward in balance', '', 0.0, 2.0,
         read_only=False))
@@ -108,6 +112,7 @@ class SwitchingController:
         self.mode = Mode.IDLE
         self.fault_reason = ''
         self.arm_reference = 0.0
+        self.arm_reference_rate = 0.0
         self.previous_command = 0.0
         self.previous_lqr = 0.0
         self.mode_changes = 0
@@ -166,6 +171,8 @@ class SwitchingController:
                 np.all(rates < self.params.catch_rate_limit):
             self._set_mode(Mode.BALANCE)
             self.arm_reference = float(x[0])
+            self.arm_reference_rate = float(x[self.n]) if self.params.catch_arm_deceleration \
+                else 0.0
             # The last swing-up command is still in force over the next interval.
             self.previous_lqr = self.previous_command
             if self.observer is not None:
@@ -176,11 +183,15 @@ class SwitchingController:
     def _error(self, x: Array) -> Array:
         error = x.copy()
         error[0] = x[0] - self.arm_reference
+        error[self.n] = x[self.n] - self.arm_reference_rate
         error[1:self.n] = self.pendulum_errors(x)
         return error
 
     def _balance_command(self, x: Array, dt: float) -> float:
+        brake = self.params.catch_arm_deceleration * dt
+        self.arm_reference_rate -= float(np.clip(self.arm_reference_rate, -brake, brake))
         step = self.params.arm_return_rate * dt
+        self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
         error = self._error(x)
         if self.observer is not None:
@@ -191,11 +202,12 @@ class SwitchingController:
             self.observer.predict(error, volts)
         # Friction feed-forward cancels friction, so the observer's linear model sees
         # only the LQR part of the command.
-        arm_rate = error[self.n]
+        arm_rate = error[self.n] + self.arm_reference_rate
         return volts + (self.params.friction_compensation * self.arm_friction_volts
                         * math.tanh(arm_rate / self.params.friction_rate_scale))
 
     def _swing_command(self, x: Array) -> float:
+        self.swing_up.observe(x)
         worst = float(np.max(np.abs(self.pendulum_errors(x))))
         if worst < math.radians(self.params.swing_off_deg):
             return 0.0  # coast into the catch region (paper 001's 5 deg dead band)

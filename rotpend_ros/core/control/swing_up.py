@@ -31,6 +31,9 @@ class SwingUpLaw(ABC):
     def reset(self) -> None:
         """Called by the supervisor each time swing-up (re)starts; stateless laws ignore it."""
 
+    def observe(self, x: Array) -> None:
+        """Called on every swing-up sample, coasting included (laws that learn look here)."""
+
     def forget(self) -> None:
         """Called on enable: drop what earlier attempts learnt (default: nothing to drop)."""
 
@@ -70,16 +73,20 @@ class PflEnergySwingUp(SwingUpLaw):
     Regulating the arm's acceleration (not the voltage) keeps the arm from spinning up, whose
     centrifugal push would otherwise keep the pendulum from reaching the top.
 
-    With a model whose pendulum mass or length is off, the energy estimate is biased along the
-    swing and the law can settle on a swing that stops short of the top.  A turning point in
-    the upper half but outside ``miss_angle`` of upright shows exactly that, so each such
-    swing raises E0 by ``adapt_step`` (up to ``adapt_max``); a nominal plant never triggers it.
+    With a model whose pendulum's natural frequency is off, the energy estimate is biased
+    along the swing (exact only where the pendulum is at rest), so the law can settle on a
+    swing that stops short of the top or one that arrives too fast for the catch.  Turning
+    points are where the estimate is exact, so they drive the adaptation of E0, both ways:
+    a turning point in the upper half but farther than ``miss_angle`` from upright raises E0
+    by ``adapt_step``; a pass over the top in swing-up (not caught, or too fast to catch)
+    lowers it by the same step; E0 stays within ``adapt_max`` of its configured value.  A
+    nominal plant is caught on its first approach and never adapts.
     """
 
     def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
                  energy_offset: float, arm_kp: float, arm_kd: float,
                  adapt_step: float = 0.0, adapt_max: float = 0.0,
-                 miss_angle: float = 0.44) -> None:
+                 miss_angle: float = 0.35) -> None:
         self.rig = rig
         self.index = index
         self.accel_gain = accel_gain
@@ -92,21 +99,29 @@ class PflEnergySwingUp(SwingUpLaw):
         self.adapt_max = adapt_max
         self.miss_angle = miss_angle
         self._last_rate = 0.0
+        self._last_error = math.pi
 
     def reset(self) -> None:
         self._last_rate = 0.0
+        self._last_error = math.pi
 
     def forget(self) -> None:
         self.energy_offset = self.nominal_offset
 
-    def _adapt(self, x: Array) -> None:
+    def _shift_target(self, step: float) -> None:
+        low, high = self.nominal_offset - self.adapt_max, self.nominal_offset + self.adapt_max
+        self.energy_offset = min(max(self.energy_offset + step, low), high)
+
+    def observe(self, x: Array) -> None:
+        if self.adapt_step <= 0.0:
+            return
         rate = float(x[self.rig.n_dof + self.index])
-        if rate * self._last_rate < 0.0:  # turning point of the pendulum
-            peak = abs(math.remainder(float(x[self.index]), 2.0 * math.pi))
-            if self.miss_angle < peak < 0.5 * math.pi:
-                self.energy_offset = min(self.energy_offset + self.adapt_step,
-                                         self.nominal_offset + self.adapt_max)
-        self._last_rate = rate
+        error = math.remainder(float(x[self.index]), 2.0 * math.pi)
+        if rate * self._last_rate < 0.0 and self.miss_angle < abs(error) < 0.5 * math.pi:
+            self._shift_target(self.adapt_step)  # turned back short of the catch region
+        if error * self._last_error < 0.0 and abs(error) < 0.5 * math.pi:
+            self._shift_target(-self.adapt_step)  # went over the top without a catch
+        self._last_rate, self._last_error = rate, error
 
     def desired_arm_acceleration(self, x: Array) -> float:
         """th_dd* in rad/s^2."""
@@ -119,7 +134,6 @@ class PflEnergySwingUp(SwingUpLaw):
         return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
 
     def command(self, x: Array) -> float:
-        self._adapt(x)
         torque = arm_torque_for_acceleration(self.rig.plant, x, self.desired_arm_acceleration(x))
         return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
 

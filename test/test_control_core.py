@@ -116,8 +116,10 @@ def test_supervisor_switching_thresholds(cfg_1khz):
     assert ctl.update(np.array([0.0, math.radians(22.0), 0.0, 0.5]), 1e-3) == 0.0
     ctl.update(np.array([0.0, math.radians(19.0) + 2 * math.pi, 0.0, 0.5]), 1e-3)
     assert ctl.mode == Mode.BALANCE  # continuous angle: wrapped before comparing
+    target = ctl.swing_up.energy_offset
     ctl.update(np.array([0.0, math.radians(31.0), 0.0, 0.0]), 1e-3)
     assert ctl.mode == Mode.SWING_UP  # fell: back to swing-up
+    assert ctl.swing_up.energy_offset == pytest.approx(target - 0.01)  # and told the law
     ctl.enable(False)
     assert ctl.update(np.array([0.0, 0.0, 0, 0]), 1e-3) == 0.0 and ctl.mode == Mode.IDLE
 
@@ -185,5 +187,8 @@ def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_
         pass_over_the_top()
         law.reset()
     assert law.energy_offset == pytest.approx(-0.01)  # floored at -adapt_max
+    law.forget()
+    law.fell()  # a lost catch: the approach was too fast
+    assert law.energy_offset == pytest.approx(0.01)
     law.forget()  # enable starts from the configured target again
     assert law.energy_offset == pytest.approx(0.02)

@@ -178,6 +178,7 @@ class SwitchingController:
             if self.observer is not None:
                 self.observer.reset(self._error(x), self.previous_command)
         elif self.mode == Mode.BALANCE and worst > math.radians(self.params.fall_deg):
+            self.swing_up.fell()
             self._set_mode(Mode.SWING_UP)
 
     def _error(self, x: Array) -> Array:

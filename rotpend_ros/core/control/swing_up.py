@@ -34,6 +34,9 @@ class SwingUpLaw(ABC):
     def observe(self, x: Array) -> None:
         """Called on every swing-up sample, coasting included (laws that learn look here)."""
 
+    def fell(self) -> None:
+        """Called when a catch was lost (balance fell back to swing-up)."""
+
     def forget(self) -> None:
         """Called on enable: drop what earlier attempts learnt (default: nothing to drop)."""
 
@@ -111,6 +114,11 @@ class PflEnergySwingUp(SwingUpLaw):
     def _shift_target(self, step: float) -> None:
         low, high = self.nominal_offset - self.adapt_max, self.nominal_offset + self.adapt_max
         self.energy_offset = min(max(self.energy_offset + step, low), high)
+
+    def fell(self) -> None:
+        # A lost catch is an approach too fast for the balance controller (too slow a one
+        # never enters the catch region): the same verdict as a pass over the top.
+        self._shift_target(-self.adapt_step)
 
     def observe(self, x: Array) -> None:
         if self.adapt_step <= 0.0:

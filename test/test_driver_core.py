@@ -23,6 +23,7 @@ from rotpend_ros.core.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
+from rotpend_ros.tools.hil import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -52,15 +53,6 @@ def armed_core(**overrides):
 
 def wrapped_deg(angle):
     return math.degrees((angle + math.pi) % (2 * math.pi) - math.pi)
-
-
-def wait_for(predicate, timeout_s=5.0):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.001)
-    return True
 
 
 # --- conversions and calibration --------------------------------------------------------------

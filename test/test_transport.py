@@ -5,7 +5,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 import uuid
 
 import pytest
@@ -15,6 +14,7 @@ from rotpend_ros.core.transport import (
     CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
+from rotpend_ros.tools.hil import wait_for
 from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
 pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60)]
@@ -36,16 +36,6 @@ def receive(transport, count, timeout_s=2.0):
             break
         got += msgs
     return got
-
-
-def wait_for(predicate, timeout_s=5.0):
-    """Wait until ``predicate()`` is true; False if it is not within the timeout."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.001)
-    return True
 
 
 def can_seq(msgs):

@@ -357,7 +357,8 @@ class Observer:
         self._thread.join(5.0)
 
 
-def wait_for(predicate: Callable[[], Any], timeout_s: float, poll_s: float = 0.01) -> Any:
+def wait_for(predicate: Callable[[], Any], timeout_s: float = 5.0,
+             poll_s: float = 0.01) -> Any:
     """Wait until ``predicate()`` is truthy; returns its value, or None on timeout."""
     deadline = time.monotonic() + timeout_s
     while True:

@@ -9,7 +9,7 @@ from rotpend_ros.core.control.supervisor import wrap
 from rotpend_ros.core.simulation import run_configured
 from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
-from test_nodes_dds import start, swing_up_over_dds
+from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -20,11 +20,6 @@ TILTS = {
     'double_parallel_strong': [0.0, math.radians(5.0), math.pi],
     'double_serial': [0.0, math.radians(3.0), math.radians(3.0)],
 }
-
-
-# A lockstep timeout far above any scheduling stall of a loaded machine: every sample then
-# waits for its command, and the run over DDS is the core simulation's, sample for sample.
-DETERMINISTIC = ('simulator.lockstep:=true', 'simulator.lockstep_timeout:=5.0')
 
 
 @pytest.mark.parametrize('plant', sorted(TILTS))

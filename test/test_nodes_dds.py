@@ -16,6 +16,11 @@ pytestmark = pytest.mark.timeout(180)
 EXECUTABLES = ('simulator_node', 'controller_node', 'analyze', 'demo', 'montecarlo')
 
 
+# Lockstep with a timeout far above any scheduling stall of a loaded machine: every sample
+# waits for its command, and the run over DDS is the core simulation's, sample for sample.
+DETERMINISTIC = ('simulator.lockstep:=true', 'simulator.lockstep_timeout:=5.0')
+
+
 def start(installed, domain, name, tmp_path, *params, config=None):
     config = config or installed_config(installed, 'furuta')
     args = ['--ros-args', '--params-file', str(config)]
@@ -81,8 +86,7 @@ def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
 def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
         installed, ros_domain, tmp_path):
     data, diag = swing_up_over_dds(installed, ros_domain, tmp_path,
-                                   'simulator.lockstep:=true',
-                                   'simulator.lockstep_timeout:=5.0',
+                                   *DETERMINISTIC,
                                    'controller.executor:=single_threaded')
     assert diag['lockstep'] == 'True'
     # Lockstep stamps are simulated time: whole sample periods apart (a best-effort observer

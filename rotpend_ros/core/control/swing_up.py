@@ -81,15 +81,15 @@ class PflEnergySwingUp(SwingUpLaw):
     swing that stops short of the top or one that arrives too fast for the catch.  Turning
     points are where the estimate is exact, so they drive the adaptation of E0, both ways:
     a turning point in the upper half but farther than ``miss_angle`` from upright raises E0
-    by ``adapt_step``; a pass over the top in swing-up (not caught, or too fast to catch)
-    lowers it by the same step; E0 stays within ``adapt_max`` of its configured value.  A
-    nominal plant is caught on its first approach and never adapts.
+    by ``adapt_step``; a pass over the top in swing-up (not caught, or too fast to catch) or a
+    lost catch (:meth:`fell`) lowers it by the same step; E0 stays within ``adapt_max`` of its
+    configured value.  A nominal plant is caught on its first approach and never adapts.
     """
 
     def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
                  energy_offset: float, arm_kp: float, arm_kd: float,
                  adapt_step: float = 0.0, adapt_max: float = 0.0,
-                 miss_angle: float = 0.35) -> None:
+                 miss_angle: float = math.radians(20.0)) -> None:
         self.rig = rig
         self.index = index
         self.accel_gain = accel_gain

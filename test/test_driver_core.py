@@ -18,6 +18,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.driver import DriverCore, DriverParams, Fault, SetpointConverter
 from rotpend_ros.core.driver_loop import DriverLoop
 from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.encoder import EncoderChannel
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
@@ -450,3 +451,125 @@ def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
             got += msgs
     assert len(got) == runner.emu.counters.feedback_sent
     assert host.decode_stats.dlc_errors > 0 and host.decode_stats.unknown_id > 0
+
+
+# --- the wire's own safety: lost disables, keep-alive in every state, untrustworthy unwrap ----
+
+def test_a_device_still_enabled_after_the_grace_gets_the_disable_again_then_a_fault():
+    drv = armed_core()
+    assert drv.next_command().enable
+    drv.enable(False, 0.0)
+    assert not drv.next_command().enable
+    for k in range(1, 1 + 3):  # frames sampled before the device got the disable
+        drv.on_feedback(feedback(k, (0, 0), status=Status.ENABLED), k * DT)
+    assert not drv.resend_disable and drv.counters.lost_disables == 0
+    drv.on_feedback(feedback(4, (0, 0), status=Status.ENABLED), 4 * DT)
+    assert drv.resend_disable and drv.counters.lost_disables == 1
+    assert drv.next_command().enable is False and not drv.resend_disable
+    drv.on_feedback(feedback(5, (0, 0)), 5 * DT)  # the resend arrived
+    assert not drv.faults and drv.counters.disable_resends == 1
+    drv.on_feedback(feedback(6, (0, 0), status=Status.ENABLED), 6 * DT)
+    assert drv.counters.lost_disables == 2, 'a new episode after the device obeyed'
+    stale = drv.params.stale_timeout
+    for k in range(7, 7 + int(stale / DT) + 2):  # a device that ignores every disable
+        drv.on_feedback(feedback(k, (0, 0), status=Status.ENABLED), k * DT)
+    assert drv.faults == {Fault.DEVICE_FAULT} and 'still reports ENABLED' in drv.fault_reason
+
+
+def test_enabled_status_while_driving_is_no_lost_disable():
+    drv = armed_core()
+    drv.next_command()
+    for k in range(1, 20):
+        drv.on_feedback(feedback(k, (0, 0), status=Status.ENABLED), k * DT)
+    assert not drv.resend_disable and drv.counters.lost_disables == 0 and not drv.faults
+
+
+def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
+    drv = core(driver__counter_bits=8, driver__max_joint_speed=50.0)
+    # 127 counts at 50 rad/s with 2048 counts per revolution: 7.8 ms.
+    assert drv.unwrap_max_gap == pytest.approx(127 * 2 * math.pi / 2048 / 50.0)
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    assert drv.on_feedback(feedback(1, (10, 0)), DT) is not None  # 2 ms: trusted
+    assert drv.on_feedback(feedback(6, (20, 0)), 6 * DT) is None  # 10 ms gap, host and device
+    assert drv.faults == {Fault.UNWRAP_LOST} and not drv.calibrated
+    assert drv.clear_fault(6 * DT)[0]
+    ok, why = drv.enable(True, 6 * DT)
+    assert not ok and 'calibrate' in why
+    assert drv.on_feedback(feedback(7, (30, 0)), 7 * DT) is None, 'nothing published'
+    assert drv.request_calibration()[0]
+    s = drv.on_feedback(feedback(8, (40, 100)), 8 * DT)
+    assert s.position.tolist() == [0.0, pytest.approx(math.pi)]
+    assert drv.enable(True, 8 * DT)[0] and drv.counters.calibrations == 2
+    assert drv.request_calibration() == (False, 'armed: disable first')
+
+
+def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
+    cfg = config(driver__counter_bits=8)
+    emu = DeviceEmulator.from_config(cfg)
+    drv = DriverCore.from_config(cfg)
+    drv.on_feedback(emu.tick(0.0), 0.0)
+    emu.sim.x[2] = 20.0  # the arm turns at 20 rad/s: 6.5 counts per 2 ms sample
+    for k in range(1, 5):
+        assert drv.on_feedback(emu.tick(k * DT), k * DT) is not None
+    for k in range(5, 25):  # 40 ms without Feedback: the arm moves about 0.8 rad = 260 counts
+        emu.tick(k * DT)
+    fb = emu.tick(25 * DT)
+    moved = EncoderChannel(2048, 16).angle_to_count(float(emu.x[0])) - drv.unwrappers[0].count
+    assert abs(moved) > 128, 'the test moves the counter more than half its range'
+    assert drv.on_feedback(fb, 25 * DT) is None
+    assert Fault.UNWRAP_LOST in drv.faults and not drv.calibrated
+
+
+def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks):
+    cfg = config(driver__watchdog_timeout=1.0)
+    with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
+        assert rig.loop.enable(True)[0]
+        for _ in range(10):
+            rig.loop.command(1.0)
+        assert wait_for(lambda: rig.emu.applied_setpoint == 1000)
+        rig.emu.faults.lose_disables = 1  # the board misses the next disable
+        t_off = time.monotonic()
+        rig.loop.enable(False)
+        assert wait_for(lambda: rig.emu.applied_setpoint == 0 and not rig.emu.enabled)
+        lost = [t for t, name, _ in rig.runner.log.events if name == 'lost_disable']
+        heard = next(c for c in rig.commands_after(lost[0]) if not c.enable)
+        delay = heard.t - t_off
+        assert delay < rig.drv.params.heartbeat_period, f'disable heard after {delay:.4f} s'
+        assert rig.drv.counters.lost_disables >= 1 and rig.drv.counters.disable_resends >= 1
+        assert not rig.drv.faults
+
+
+def host_silences(log, t0, t1):
+    """Gaps between host messages the device received in [t0, t1], s."""
+    times = sorted([c.t for c in log.commands] + log.heartbeats)
+    times = [t for t in times if t0 <= t <= t1]
+    return np.diff(times)
+
+
+def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(no_leaks):
+    cfg = config(driver__heartbeat_period=0.01)
+    with PtyBridge() as bridge:
+        rig = Rig(bridge, cfg)
+        rig.thread.start()
+        try:
+            t0 = time.monotonic()
+            rig.loop.connect(5.0)  # configure: calibrate, then the thread keeps the line alive
+            rig.loop.start()
+            time.sleep(0.2)  # configured, not yet active
+            assert rig.loop.enable(True)[0]  # activate + enable
+            for _ in range(50):
+                rig.loop.command(0.5)
+                time.sleep(DT)  # a controller's command rate
+            rig.loop.zero()  # deactivate
+            time.sleep(0.2)  # deactivated
+            t1 = time.monotonic()
+        finally:
+            rig.loop.close()
+            rig.runner.stop_event.set()
+            rig.thread.join()
+    commands = [c for c in rig.runner.log.commands if t0 <= c.t <= t1]
+    assert commands[0].enable is False and rig.runner.log.heartbeats == []
+    gaps = host_silences(rig.runner.log, commands[0].t, t1)
+    assert len(gaps) > 30 and gaps.max() <= 0.01 + 0.012, \
+        f'longest silence toward the device {gaps.max() * 1e3:.1f} ms'
+    assert not any(c.enable for c in commands if c.t > t1 - 0.19)

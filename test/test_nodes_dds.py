@@ -157,3 +157,50 @@ def test_bad_yaml_stops_the_node_with_exit_1_naming_the_key(
     proc.stop()
     assert code == 1
     assert expected in proc.output()
+
+
+def test_default_qos_subscriber_and_absolute_diagnostics_in_a_namespace(installed, ros_domain,
+                                                                        tmp_path):
+    """joint_states is published reliable keep-last, so a plain default-QoS subscription
+    receives it; diagnostics go to /diagnostics whatever the namespace, naming the rig."""
+    import threading
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from rotpend_ros.tools.hil import wait_for
+
+    config = installed_config(installed, 'furuta')
+    sim = NodeProcess([str(executable(installed, 'simulator_node')), '--ros-args',
+                       '--params-file', str(config), '-r', '__ns:=/rig7'],
+                      ros_env(installed, ros_domain), tmp_path / 'sim_ns.log')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    got = {'states': 0, 'diag': []}
+    try:
+        node = rclpy.create_node('default_qos_listener', context=context)
+        node.create_subscription(JointState, '/rig7/joint_states',
+                                 lambda m: got.__setitem__('states', got['states'] + 1), 10)
+        node.create_subscription(DiagnosticArray, '/diagnostics',
+                                 lambda m: got['diag'].extend(m.status), 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        stop = threading.Event()
+
+        def spin_until_stopped():
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        spin = threading.Thread(target=spin_until_stopped)
+        spin.start()
+        try:
+            assert wait_for(lambda: got['states'] > 50 and got['diag'], 30.0)
+        finally:
+            stop.set()
+            spin.join()
+        status = got['diag'][0]
+        assert status.name == '/rig7/simulator_node' and status.hardware_id == 'furuta:/rig7'
+    finally:
+        rclpy.try_shutdown(context=context)
+        assert sim.stop() == 0, sim.output()

@@ -11,7 +11,13 @@ below is tested with plain calls:
   again only after ``clear_fault`` and then ``enable``;
 * faults: command watchdog (armed, no accepted motor_command within ``watchdog_timeout``),
   stale encoder (no device Feedback within ``stale_timeout``), arm-angle limit, device-reported
-  amplifier fault or over-current, device watchdog while armed, link lost;
+  amplifier fault or over-current, device watchdog while armed, link lost, a Feedback gap in
+  which a counter could have moved half its range (the unwrap can no longer be trusted: the
+  driver stays uncalibrated, publishes nothing and refuses enable until
+  :meth:`DriverCore.request_calibration`), a device that keeps reporting ENABLED for a stale
+  timeout after the host disabled it;
+* a device that reports ENABLED while the host is disarmed missed the disable: the core asks
+  for it to be sent again at once (``resend_disable``) and counts the episode;
 * NaN/inf commands are refused (zero output for them, counted, they do not feed the watchdog);
   commands beyond the voltage limit are clamped (counted).
 
@@ -88,8 +94,12 @@ class DriverParams:
     arm_limit: float = field(default=15.0, metadata=spec(
         'arm angle magnitude beyond which the driver faults (latched)', 'rad', 0.01, 1000.0))
     heartbeat_period: float = field(default=0.02, metadata=spec(
-        'longest time without a message to the device (a Heartbeat fills the gap)', 's',
-        0.001, 10.0))
+        'longest silence toward the device, in every lifecycle state from configure to '
+        'cleanup (a Command repeating the current state fills the gap)', 's', 0.001, 10.0))
+    max_joint_speed: float = field(default=50.0, metadata=spec(
+        'fastest any joint can turn: a Feedback gap in which a counter could move half its '
+        'range at this speed makes the unwrapped angles untrustworthy (fault, recalibrate)',
+        'rad/s', 0.1, 10000.0))
     connect_timeout: float = field(default=5.0, metadata=spec(
         'configure waits this long for the first device frame (calibration)', 's', 0.01, 600.0))
     reconnect_period: float = field(default=0.25, metadata=spec(
@@ -217,6 +227,7 @@ class Fault(str, enum.Enum):
     DEVICE_FAULT = 'device_fault'
     DEVICE_WATCHDOG = 'device_watchdog'
     LINK_LOST = 'link_lost'
+    UNWRAP_LOST = 'unwrap_lost'
 
 
 @dataclass
@@ -254,7 +265,6 @@ class DriverCounters:
     commands_rejected: int = 0
     commands_clamped: int = 0
     commands_sent: int = 0
-    heartbeats_sent: int = 0
     faults: int = 0
     watchdog_faults: int = 0
     stale_faults: int = 0
@@ -262,6 +272,11 @@ class DriverCounters:
     device_faults: int = 0
     device_watchdog_faults: int = 0
     link_faults: int = 0
+    unwrap_faults: int = 0
+    lost_disables: int = 0
+    disable_resends: int = 0
+    calibrations: int = 0
+    samples_uncalibrated: int = 0
     enables: int = 0
     enables_refused: int = 0
     clears: int = 0
@@ -282,7 +297,12 @@ class Gaps:
 
 _FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
                   Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
-                  Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults'}
+                  Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults',
+                  Fault.UNWRAP_LOST: 'unwrap_faults'}
+
+#: Feedbacks that may still report ENABLED after the host sent a disable: sampled before the
+#: device received it (in flight, or queued while the host was late).
+DISABLE_GRACE_FRAMES = 3
 
 
 class DriverCore:
@@ -338,6 +358,17 @@ class DriverCore:
         self.device_status = Status(0)
         self.last_sample: DriverSample | None = None
         self.tx_seq = 0
+        # The first Feedback calibrates (the contract: the rig is at rest at start-up); after an
+        # untrustworthy gap only an explicit request_calibration does.
+        self.calibrate_pending = True
+        # A counter moves less than half its range between two readings within this gap.
+        half_range_rad = ((1 << (params.counter_bits - 1)) - 1) * 2.0 * math.pi / counts_per_rev
+        self.unwrap_max_gap = half_range_rad / params.max_joint_speed
+        self.last_device_t: float | None = None
+        self.sent_enable = False  # ENABLE of the last Command put on the wire
+        self.frames_since_disable = 0
+        self.lost_disable_since: float | None = None  # host time the episode was noticed
+        self.resend_disable = False  # the loop sends a disable Command at once when set
 
     @classmethod
     def from_config(cls, cfg: RigConfig, seq_bits: int = 16) -> DriverCore:
@@ -379,7 +410,9 @@ class DriverCore:
             return False, f'fault latched ({self.fault_reason}); call clear_fault first'
         if not self.calibrated:
             self.counters.enables_refused += 1
-            return False, 'not calibrated: no device frame yet'
+            if self.calibrate_pending:
+                return False, 'not calibrated: no device frame yet'
+            return False, 'not calibrated: call calibrate with the rig at rest'
         self.armed = True
         self.armed_t = now
         self.counters.enables += 1
@@ -399,6 +432,14 @@ class DriverCore:
             self.last_feedback_t = max(self.last_feedback_t, now)
         return True, f'cleared: {had}; disarmed (call enable)'
 
+    def request_calibration(self) -> tuple[bool, str]:
+        """Recalibrate on the next Feedback (arm 0, pendulums hanging); refused while armed."""
+        if self.armed:
+            return False, 'armed: disable first'
+        self.calibrate_pending = True
+        self.calibrated = False
+        return True, 'calibrating on the next device frame: arm at its zero, pendulums hanging'
+
     # --- inputs ----------------------------------------------------------------------------
     def calibrate(self, fb: Feedback, now: float) -> None:
         """Map this Feedback's counts to arm 0 and pendulums pi (plus the offsets)."""
@@ -407,30 +448,48 @@ class DriverCore:
             unwrapper.calibrate(raw, base + self.offsets[i])
         positions = np.array([u.angle for u in self.unwrappers])
         device_t = self.clock.update(fb.timestamp_us)
+        self.last_device_t = device_t
         self.velocity.reset(positions, device_t)
         self.seq.update(fb.seq)
         self.calibrated = True
+        self.calibrate_pending = False
         self.last_feedback_t = now
         self.counters.feedback_received += 1
+        self.counters.calibrations += 1
 
     def on_feedback(self, fb: Feedback, now: float) -> DriverSample | None:
         """Take a device sample received at host time ``now`` (s); None if not publishable."""
-        if not self.calibrated:
-            self.calibrate(fb, now)
-            return self._sample(fb, now, self.clock.update(fb.timestamp_us))
         if len(fb.counts) != self.n:
             return None
+        if self.calibrate_pending:
+            self.calibrate(fb, now)
+            return self._sample(fb, now, self.clock.update(fb.timestamp_us))
         if not self.seq.update(fb.seq).fresh:
             self.counters.feedback_stale_seq += 1
             return None
         self.counters.feedback_received += 1
-        if self.last_feedback_t is not None:
-            self.gaps.feedback = max(self.gaps.feedback, now - self.last_feedback_t)
+        gap = 0.0 if self.last_feedback_t is None else now - self.last_feedback_t
+        self.gaps.feedback = max(self.gaps.feedback, gap)
         self.last_feedback_t = now
+        device_t = self.clock.update(fb.timestamp_us)
+        if self.last_device_t is not None:
+            gap = max(gap, device_t - self.last_device_t)
+        self.last_device_t = device_t
+        self._check_device(fb.status, now)
+        if not self.calibrated:
+            self.counters.samples_uncalibrated += 1
+            return None
+        if gap > self.unwrap_max_gap:
+            self.calibrated = False
+            self.fault(Fault.UNWRAP_LOST, f'{gap:.3f} s without a device frame: a counter may '
+                                          f'have moved half its range (more than '
+                                          f'{self.unwrap_max_gap:.3f} s at '
+                                          f'{self.params.max_joint_speed} rad/s); call '
+                                          f'calibrate with the rig at rest')
+            return None
         for unwrapper, raw in zip(self.unwrappers, fb.counts):
             unwrapper.update(raw)
-        self._check_device(fb.status)
-        sample = self._sample(fb, now, self.clock.update(fb.timestamp_us))
+        sample = self._sample(fb, now, device_t)
         if abs(sample.position[0]) > self.params.arm_limit:
             self.fault(Fault.ARM_LIMIT, f'arm at {sample.position[0]:.3f} rad beyond '
                                         f'{self.params.arm_limit} rad')
@@ -497,13 +556,12 @@ class DriverCore:
         """The Command to send now (a new sequence number each call)."""
         self.tx_seq = (self.tx_seq + 1) & 0xFFFF
         self.counters.commands_sent += 1
-        return Command(self.tx_seq, self.driving, self.setpoint, self.converter.mode)
-
-    def next_heartbeat_seq(self) -> int:
-        """Sequence number of a Heartbeat sent now."""
-        self.tx_seq = (self.tx_seq + 1) & 0xFFFF
-        self.counters.heartbeats_sent += 1
-        return self.tx_seq
+        enable = self.driving
+        if not enable and self.sent_enable:
+            self.frames_since_disable = 0  # a new disable: the grace for frames in flight
+        self.sent_enable = enable
+        self.resend_disable = False
+        return Command(self.tx_seq, enable, self.setpoint, self.converter.mode)
 
     def report(self) -> dict[str, object]:
         """Everything diagnostics shows: state, faults, counters, last sample."""
@@ -514,19 +572,41 @@ class DriverCore:
             'setpoint': self.setpoint, 'setpoint_mode': self.converter.mode.name.lower(),
             **self.counters.as_dict(), **{f'seq_{k}': v for k, v in self.seq.as_dict().items()},
             'max_count_step': max(u.max_step for u in self.unwrappers),
-            'command_gap_max_s': self.gaps.command, 'feedback_gap_max_s': self.gaps.feedback}
+            'command_gap_max_s': self.gaps.command, 'feedback_gap_max_s': self.gaps.feedback,
+            'unwrap_max_gap_s': self.unwrap_max_gap}
         if self.last_sample is not None:
             for name, pos in zip(self.joint_names, self.last_sample.position):
                 out[f'{name}_rad'] = float(pos)
         return out
 
     # --- helpers -----------------------------------------------------------------------------
-    def _check_device(self, status: Status) -> None:
+    def _check_device(self, status: Status, now: float) -> None:
         self.device_status = status
         if status & (Status.AMP_FAULT | Status.OVER_CURRENT):
             self.fault(Fault.DEVICE_FAULT, f'device reports {status!r}')
         if status & Status.WATCHDOG and self.armed:
             self.fault(Fault.DEVICE_WATCHDOG, 'device watchdog tripped while armed')
+        self._watch_disable(bool(status & Status.ENABLED), now)
+
+    def _watch_disable(self, device_enabled: bool, now: float) -> None:
+        """A device that reports ENABLED after the host's disable missed it (a corrupted
+        frame is enough): ask the loop to send it again at once, count the episode, and fault
+        if the device keeps driving for a stale timeout."""
+        self.frames_since_disable += 1
+        if self.sent_enable or not device_enabled:
+            self.lost_disable_since = None
+            return
+        if self.frames_since_disable <= DISABLE_GRACE_FRAMES:
+            return
+        self.resend_disable = True
+        self.counters.disable_resends += 1
+        if self.lost_disable_since is None:
+            self.lost_disable_since = now
+            self.counters.lost_disables += 1
+        elif now - self.lost_disable_since > self.params.stale_timeout:
+            late = now - self.lost_disable_since
+            self.fault(Fault.DEVICE_FAULT, f'device still reports ENABLED {late:.3f} s after '
+                                           f'the host disabled it')
 
     def _sample(self, fb: Feedback, now: float, device_t: float) -> DriverSample:
         position = np.array([u.angle for u in self.unwrappers])

@@ -3,10 +3,16 @@
 Each period (the sample period) the thread receives every device message until the deadline,
 hands each Feedback to the core and to ``on_sample`` (driver_node publishes joint_states there),
 runs the core's time checks, and makes sure the device hears from the host: a Command at once
-when the output must change to zero (fault, disarm) and otherwise a Command or Heartbeat at
-least every ``heartbeat_period``.  A motor_command is sent the moment it arrives
+when the output must change to zero (fault, disarm, a device still reporting ENABLED after a
+disable) and otherwise a Command repeating the current state at least every
+``heartbeat_period``.  The host never sends bare Heartbeats: a disarmed host keeps sending
+ENABLE=0 Commands, so a device that missed one disable (a corrupted frame is enough) hears it
+again within one keep-alive period.  A motor_command is sent the moment it arrives
 (:meth:`DriverLoop.command`, from the caller's thread), so the set-point reaches the device one
 sample after the state it was computed from.
+
+The keep-alive holds from :meth:`DriverLoop.connect` (configure) to :meth:`DriverLoop.close`
+(cleanup): the thread starts at configure and runs, disarmed, through the inactive state.
 
 When the transport fails the core faults (zero output; the device's own watchdog zeroes the
 amplifier since nothing reaches it) and the thread reopens the link every
@@ -123,22 +129,29 @@ class DriverLoop:
         """
         link = self.open_link()
         deadline = time.monotonic() + timeout_s
+        keep_alive = self.core.params.heartbeat_period
         try:
+            link.send(self.core.next_command())  # disarmed: ENABLE=0, the device's zero
+            self._last_tx = time.monotonic()
             while not self.core.calibrated:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
+                now = time.monotonic()
+                if now >= deadline:
                     raise TransportError(f'no device frame within {timeout_s} s')
-                for msg in link.poll(min(remaining, 0.05)):
+                wait = min(deadline, self._last_tx + keep_alive) - now
+                for msg in link.poll(max(0.0, wait)):
                     if isinstance(msg, Feedback):
                         self.core.on_feedback(msg, time.monotonic())
-                link.send(Heartbeat(self.core.next_heartbeat_seq()))
+                if time.monotonic() - self._last_tx >= keep_alive:
+                    link.send(self.core.next_command())
+                    self._last_tx = time.monotonic()
         except TransportError:
             link.close()
             raise
         self.link = link
+        self._sent_driving = False
 
     def start(self, rt_priority: int = 0, mlock: bool = False) -> None:
-        """Start the I/O thread (activate)."""
+        """Start the I/O thread (configure, right after :meth:`connect`)."""
         if self._thread is not None:
             return
         self._stop.clear()
@@ -147,7 +160,7 @@ class DriverLoop:
         self._thread.start()
 
     def stop(self) -> None:
-        """Disarm, send zero and stop the thread (deactivate); the link stays open."""
+        """Disarm, send zero and stop the thread; the link stays open (silent from now on)."""
         self.zero()
         self._stop.set()
         if self._thread is not None:
@@ -191,6 +204,11 @@ class DriverLoop:
             result = self.core.clear_fault(time.monotonic())
             self._send_command()
             return result
+
+    def calibrate(self) -> tuple[bool, str]:
+        """Recalibrate on the next Feedback (refused while armed)."""
+        with self.lock:
+            return self.core.request_calibration()
 
     def zero(self) -> None:
         """Safe state: disarm and put a zero Command on the wire (never raises)."""
@@ -289,8 +307,9 @@ class DriverLoop:
             if sample is not None:
                 self._sample_at = now
                 self.sample_times.append(now)
-            if not self.core.driving and self._sent_driving:
-                self._send_command()  # a fault from this sample: zero on the wire now
+            if (not self.core.driving and self._sent_driving) or self.core.resend_disable:
+                # A fault from this sample, or a device that missed the disable: zero now.
+                self._send_command()
         if sample is not None:
             self.on_sample(sample)
 
@@ -299,16 +318,12 @@ class DriverLoop:
             self.core.check(now)
             changed = self._sent_driving is None or self.core.driving != self._sent_driving
             if changed or now - self._last_tx >= self.core.params.heartbeat_period:
-                if self.core.driving or changed:
-                    self._send_command()
-                else:
-                    self._send_heartbeat()
+                # Always a Command, never a bare Heartbeat: a device that missed a disable
+                # hears ENABLE=0 again within one keep-alive period.
+                self._send_command()
 
     def _send_command(self) -> None:
         self._send(self.core.next_command())
-
-    def _send_heartbeat(self) -> None:
-        self._send(Heartbeat(self.core.next_heartbeat_seq()))
 
     def _send(self, msg: Command | Heartbeat) -> None:
         if self.link is None:

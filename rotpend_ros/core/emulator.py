@@ -76,6 +76,9 @@ class FaultInjection:
         No Feedback at all (encoder link dead, commands still received).
     amp_fault : bool
         Report AMP_FAULT and drive no current.
+    lose_disables : int
+        The next this many host Commands with ENABLE=0 are lost on the way in (as a corrupted
+        byte would lose them): the device never sees them.
     seed : int
         Random seed of the rates.
     """
@@ -86,6 +89,7 @@ class FaultInjection:
     frozen: set[int] = field(default_factory=set)
     muted: bool = False
     amp_fault: bool = False
+    lose_disables: int = 0
     seed: int = 0
 
 
@@ -287,6 +291,7 @@ class WireLog:
         self.stream = stream
         self.commands: list[CommandRecord] = []
         self.heartbeats: list[float] = []
+        self.events: list[tuple[float, str, str]] = []
 
     def command(self, t: float, msg: Command) -> None:
         self.commands.append(CommandRecord(t, msg.seq, msg.enable, msg.setpoint))
@@ -299,6 +304,7 @@ class WireLog:
             self.stream.write(f'H {t:.6f} {msg.seq}\n')
 
     def event(self, t: float, name: str, detail: str = '') -> None:
+        self.events.append((t, name, detail))
         if self.stream is not None:
             self.stream.write(f'E {t:.6f} {name} {detail}\n')
             self.stream.flush()
@@ -410,6 +416,8 @@ class EmulatorRunner:
                 continue
             now = time.monotonic()
             for msg in msgs:
+                if self._lost_on_the_way_in(msg, now):
+                    continue
                 if isinstance(msg, Command):
                     self.log.command(now, msg)
                 elif isinstance(msg, Heartbeat):
@@ -417,6 +425,14 @@ class EmulatorRunner:
                 self.emu.receive(msg, now)
             if remaining <= 0:
                 return
+
+    def _lost_on_the_way_in(self, msg: Message, now: float) -> bool:
+        faults = self.emu.faults
+        if isinstance(msg, Command) and not msg.enable and faults.lose_disables > 0:
+            faults.lose_disables -= 1
+            self.log.event(now, 'lost_disable', f'seq {msg.seq}')
+            return True
+        return False
 
     def _reopen_if_due(self) -> None:
         if time.monotonic() < self._offline_until:

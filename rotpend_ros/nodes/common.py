@@ -20,10 +20,20 @@ from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError, ParamSpec
 
-#: joint_states and motor_command: best effort, depth 1 (the contract)
+#: the loop's subscribers (controller on joint_states, receivers of motor_command) and the
+#: motor_command publisher: best effort, depth 1 (the contract)
 SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE,
                         history=qos_profile_sensor_data.history)
+#: joint_states publishers: reliable keep-last, so default-QoS tools (RViz,
+#: robot_state_publisher, a plain ``create_subscription(JointState, ..., 10)``) match it too; a
+#: best-effort subscriber is unaffected, and keep-last never blocks the publisher.
+STATE_PUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE,
+                           history=qos_profile_sensor_data.history)
+#: diagnostics go to the absolute topic whatever the node's namespace (diagnostic_updater's
+#: convention, what the aggregators read); hardware_id names the rig
+DIAGNOSTICS_TOPIC = '/diagnostics'
 #: controller/mode: reliable + transient local, so a late subscriber sees the current mode
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -78,10 +88,16 @@ def declare_config(node: Node, sections: Sequence[str]) -> RigConfig:
     return cfg
 
 
-def diagnostic(node: Node, level: int, message: str, values: dict[str, Any]) -> DiagnosticArray:
-    """One-status DiagnosticArray named after the node."""
+def hardware_id(node: Node, cfg: RigConfig) -> str:
+    """The rig a node serves: its plant type and namespace, e.g. ``furuta:/rig1``."""
+    return f'{cfg.plant_type}:{node.get_namespace()}'
+
+
+def diagnostic(node: Node, level: int, message: str, values: dict[str, Any],
+               rig: str = '') -> DiagnosticArray:
+    """One-status DiagnosticArray named after the node (fully qualified), for rig ``rig``."""
     status = DiagnosticStatus(level=level, name=node.get_fully_qualified_name(),
-                              message=message, hardware_id=node.get_name())
+                              message=message, hardware_id=rig or node.get_name())
     status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
     msg = DiagnosticArray()
     msg.header.stamp = node.get_clock().now().to_msg()

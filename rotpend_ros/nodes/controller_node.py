@@ -20,8 +20,9 @@ from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import (LATCHED_QOS, SENSOR_QOS, declare_config, diagnostic,
-                                      override_values, run)
+from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
+                                      hardware_id, LATCHED_QOS, override_values, run,
+                                      SENSOR_QOS)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
 
@@ -41,7 +42,7 @@ class ControllerNode(Node):
         self.last_stamp: tuple[int, int] | None = None
         self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -127,7 +128,7 @@ class ControllerNode(Node):
             'pendulum_error_deg': (math.degrees(float(np.max(np.abs(
                 self.core.pendulum_errors(self.joints.last))))) if self.joints.last is not None
                 else float('nan')),
-        }))
+        }, hardware_id(self, self.cfg)))
 
     def safe_stop(self) -> None:
         """Last word on the bus is zero volts."""

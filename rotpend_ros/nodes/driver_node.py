@@ -1,8 +1,10 @@
 """driver_node: a rig's encoders and amplifier over serial or CAN, as joint_states/motor_command.
 
-Lifecycle: configure opens the link and calibrates (arm 0, pendulums hanging pi); activate
-starts the I/O thread; deactivate commands zero; cleanup closes.  ``driver.autostart`` (default
-true) does configure + activate at start, since there is no lifecycle manager here.
+Lifecycle: configure opens the link, calibrates (arm 0, pendulums hanging pi) and starts the
+I/O thread, disarmed, so the device hears a keep-alive in every state from configure to cleanup;
+activate publishes joint_states and accepts motor_command, enable and clear_fault; deactivate
+disarms (zero output) and stops publishing; cleanup stops the thread and closes the link.
+``driver.autostart`` (default true) does configure + activate at start.
 """
 from __future__ import annotations
 
@@ -27,7 +29,8 @@ from rotpend_ros.core.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import TransportError
-from rotpend_ros.nodes.common import SENSOR_QOS, declare_config, diagnostic, run
+from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
+                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
 
@@ -43,13 +46,15 @@ class DriverNode(LifecycleNode):
         self.link_spec = LinkSpec.from_params(self.params, len(self.names))
         DriverCore.from_config(self.cfg)  # ConfigError now, not at configure
         self.loop: DriverLoop | None = None
+        self.active = False
         self.start_error = ''
         self.commands_inactive = 0
-        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
         self.create_service(SetBool, '~/enable', self.on_enable)
         self.create_service(Trigger, '~/clear_fault', self.on_clear_fault)
+        self.create_service(Trigger, '~/calibrate', self.on_calibrate)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
@@ -64,7 +69,7 @@ class DriverNode(LifecycleNode):
         return self
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Open the link and calibrate on the first device frame."""
+        """Open the link, calibrate on the first device frame, start the I/O thread."""
         seq_bits = 16 if self.link_spec.kind == 'serial' else 8
         core = DriverCore.from_config(self.cfg, seq_bits)
         loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
@@ -76,26 +81,28 @@ class DriverNode(LifecycleNode):
             self.get_logger().error(f'configure failed: {err}')
             return TransitionCallbackReturn.FAILURE
         self.loop = loop
-        self.get_logger().info(f'calibrated on {self.link_spec.name}: {core.report()}')
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Start the I/O thread (disarmed: call enable)."""
-        self.loop.start(self.params.rt_priority, self.params.lock_memory)
+        loop.start(self.params.rt_priority, self.params.lock_memory)
         if self.params.rt_priority > 1:
             # The executor thread too (it runs here): a preempted GIL holder delays the I/O.
             problem = set_realtime(self.params.rt_priority - 1)
             if problem:
                 self.get_logger().warning(problem)
+        self.get_logger().info(f'calibrated on {self.link_spec.name}: {core.report()}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish samples and accept commands (disarmed: call enable)."""
+        self.active = True
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Zero output, stop the I/O thread."""
-        self.loop.stop()
+        """Disarm (zero output) and stop publishing; the keep-alive goes on."""
+        self.active = False
+        self.loop.zero()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Close the link."""
+        """Stop the I/O thread and close the link."""
         self.loop.close()
         self.loop = None
         return TransitionCallbackReturn.SUCCESS
@@ -108,7 +115,7 @@ class DriverNode(LifecycleNode):
     # --- topics and services ---------------------------------------------------------------
     def _active(self) -> DriverLoop | None:
         loop = self.loop
-        return loop if loop is not None and loop.running else None
+        return loop if self.active and loop is not None and loop.running else None
 
     def on_command(self, msg: Float64) -> None:
         """Forward the command (validated and clamped by the core) to the device."""
@@ -120,6 +127,8 @@ class DriverNode(LifecycleNode):
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
+        if not self.active:
+            return
         msg = JointState()
         age = Duration(nanoseconds=int((time.monotonic() - sample.host_t) * 1e9))
         msg.header.stamp = (self.get_clock().now() - age).to_msg()
@@ -152,6 +161,16 @@ class DriverNode(LifecycleNode):
         response.success, response.message = loop.clear_fault()
         return response
 
+    def on_calibrate(self, request: Trigger.Request, response: Trigger.Response
+                     ) -> Trigger.Response:
+        """Recalibrate on the next device frame (rig at rest; refused while armed)."""
+        loop = self.loop
+        if loop is None:
+            response.success, response.message = False, 'driver not configured'
+            return response
+        response.success, response.message = loop.calibrate()
+        return response
+
     def publish_diagnostics(self) -> None:
         """About 1 Hz: state, faults and every counter."""
         loop = self.loop
@@ -165,7 +184,8 @@ class DriverNode(LifecycleNode):
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
         values['commands_while_inactive'] = self.commands_inactive
         values['link'] = self.link_spec.name
-        self.diag_pub.publish(diagnostic(self, level, str(values['state']), values))
+        self.diag_pub.publish(diagnostic(self, level, str(values['state']), values,
+                                         hardware_id(self, self.cfg)))
 
     def safe_stop(self) -> None:
         """Zero on the wire, stop the thread, close the link (every exit path)."""

@@ -16,7 +16,8 @@ from std_srvs.srv import Trigger
 
 from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import SENSOR_QOS, declare_config, diagnostic, run
+from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
+                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator')
 
@@ -37,8 +38,8 @@ class SimulatorNode(Node):
         self.round_trips: deque[float] = deque(maxlen=20000)
         self.publish_times: deque[float] = deque(maxlen=2000)
         self.lockstep_timeouts = 0
-        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
@@ -145,7 +146,7 @@ class SimulatorNode(Node):
             'lockstep_timeouts': self.lockstep_timeouts,
             'applied_command_v': self.sim.applied,
             'state': np.array2string(self.sim.x, precision=4),
-        }))
+        }, hardware_id(self, self.cfg)))
 
     def safe_stop(self) -> None:
         """Nothing physical to stop: the simulated amplifier is simply dropped."""

@@ -262,7 +262,7 @@ class Observer:
         self.mode = ''
         self.node.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
         self.node.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self.node.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
         from std_srvs.srv import SetBool, Trigger
         # Clients made once, now: discovery of a new client can stall the other processes.

@@ -51,7 +51,7 @@ class Recorder:
         n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
         n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
         n.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
-        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
         self._stop = threading.Event()

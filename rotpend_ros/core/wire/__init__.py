@@ -31,11 +31,31 @@ counts[N]       B each raw hardware counter register of each channel, modulo 2**
 reserved, 0), ``setpoint`` i16: MODE 0 motor current in mA; MODE 1 duty in Q15 full scale,
 duty = setpoint / 32767, so -32767..32767 is -100 %..+100 % (-32768 is refused).
 
-**Heartbeat** (host to device): ``seq`` only. The host sends one whenever it has sent no Command
-for a while, so the device watchdog can tell a live host from a dead one; the device resets its
-watchdog on every valid Command or Heartbeat. Recommended device behaviour: on a watchdog trip,
-zero the output and report WATCHDOG until the next valid Command or Heartbeat; drive again only
-on a Command with ENABLE set (the host decides when to re-arm).
+**Heartbeat** (host to device): ``seq`` only: liveness without a set-point. Command and
+Heartbeat share the host's one seq counter. The device resets its watchdog on every valid
+Command or Heartbeat; a Heartbeat never changes the enable state or the set-point.
+
+Safety rules (unchanged wire format, so still version 1; the host side is
+core/driver_loop.py, the device side core/emulator.py):
+
+- Device: output off at power-up; Feedback streamed unasked from power-up, one per sample; on a
+  watchdog trip (no valid Command or Heartbeat within its timeout, 100 ms recommended) zero the
+  output and report WATCHDOG until the next valid host message; drive only while the latest
+  valid Command had ENABLE set and the watchdog has not tripped since; a Command with ENABLE
+  clear zeroes the output at once; ENABLED in Feedback reports exactly that the output stage is
+  driving the set-point.
+- Host: from the moment the link opens (configure) until it closes (cleanup), in every
+  lifecycle state, the host sends a Command at least every ``driver.heartbeat_period`` (20 ms)
+  repeating its current state: ENABLE clear with a zero set-point while disarmed or faulted,
+  never bare Heartbeats. So a device that missed a disable (one corrupted byte loses the frame)
+  hears it again within one keep-alive period. The host also watches ENABLED: a device that
+  still reports it more than 3 Feedbacks after the disable was sent missed it; the host sends
+  the disable again at once (counted: ``lost_disables``, ``disable_resends``) and latches a
+  device fault if ENABLED persists for ``driver.stale_timeout``.
+- Host: between two Feedbacks a counter must move less than half its range (2**(W-1) counts).
+  After a gap (host arrival or device clock) longer than that at ``driver.max_joint_speed``,
+  the unwrapped angles cannot be trusted: the host faults (``unwrap_lost``), publishes nothing
+  and refuses enable until an explicit recalibration (driver_node service ``~/calibrate``).
 
 Serial framing
 --------------

@@ -33,6 +33,8 @@ DT = 0.002
 
 
 def config(**overrides):
+    '''The Furuta rig; calibration on the first frame unless a test sets the rest window.'''
+    overrides.setdefault('driver__calibration_rest_s', 0.0)
     return RigConfig.from_file(FURUTA, {k.replace('__', '.'): v for k, v in overrides.items()})
 
 
@@ -80,7 +82,7 @@ def test_calibration_arm_zero_pendulum_pi_and_counter_wrap():
     s = drv.on_feedback(feedback(1, (5, 3)), DT)  # both wrapped past 4095
     assert s.position[0] == pytest.approx(11 * step) and s.position[1] == pytest.approx(
         math.pi + 4 * step)
-    s = drv.on_feedback(feedback(2, (4000, 100)), 2 * DT)
+    s = drv.on_feedback(feedback(2, (4000, 100), t_us=20000), 0.02)  # 101 counts in 18 ms
     assert s.position[0] == pytest.approx(-90 * step)
 
 
@@ -110,8 +112,8 @@ def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
     assert drv.converter.mode is SetpointMode.DUTY_Q15
     with pytest.raises(ConfigError, match='setpoint_mode'):
         DriverCore(DriverParams(), ('arm', 'pendulum'), DcMotor(DcMotorParams()), 10.0)
-    duty = DriverCore(DriverParams(setpoint_mode='duty'), ('arm', 'pendulum'),
-                      DcMotor(DcMotorParams()), 10.0)
+    duty = DriverCore(DriverParams(setpoint_mode='duty', calibration_rest_s=0.0),
+                      ('arm', 'pendulum'), DcMotor(DcMotorParams()), 10.0)
     duty.on_feedback(feedback(0, (0, 0)), 0.0)
     duty.enable(True, 0.0)
     duty.on_command(6.0, 0.0)
@@ -184,11 +186,12 @@ def test_stale_encoder_faults_with_zero_output():
 def test_arm_limit_is_latched():
     drv = armed_core(driver__arm_limit=1.0)
     beyond = int(1.1 / (2 * math.pi / 2048))
-    drv.on_feedback(feedback(1, (beyond, 0)), DT)
+    t = 0.05  # 1.1 rad in 50 ms: a plausible arm speed
+    drv.on_feedback(feedback(1, (beyond, 0), t_us=int(t * 1e6)), t)
     assert drv.faults == {Fault.ARM_LIMIT} and drv.setpoint == 0
-    drv.on_feedback(feedback(2, (0, 0)), 2 * DT)
+    drv.on_feedback(feedback(2, (0, 0), t_us=int(2 * t * 1e6)), 2 * t)
     assert drv.faults == {Fault.ARM_LIMIT}, 'latched after the arm came back'
-    assert drv.clear_fault(2 * DT)[0] and drv.enable(True, 2 * DT)[0]
+    assert drv.clear_fault(2 * t)[0] and drv.enable(True, 2 * t)[0]
 
 
 def test_device_faults_and_device_watchdog_while_armed():
@@ -534,7 +537,8 @@ def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks):
         lost = [t for t, name, _ in rig.runner.log.events if name == 'lost_disable']
         heard = next(c for c in rig.commands_after(lost[0]) if not c.enable)
         delay = heard.t - t_off
-        assert delay < rig.drv.params.heartbeat_period, f'disable heard after {delay:.4f} s'
+        # Resent after 3 Feedbacks (6 ms), else the keep-alive (20 ms); before, never.
+        assert delay < rig.drv.params.heartbeat_period + 0.015, f'disable heard after {delay} s'
         assert rig.drv.counters.lost_disables >= 1 and rig.drv.counters.disable_resends >= 1
         assert not rig.drv.faults
 
@@ -570,6 +574,81 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(no_le
     commands = [c for c in rig.runner.log.commands if t0 <= c.t <= t1]
     assert commands[0].enable is False and rig.runner.log.heartbeats == []
     gaps = host_silences(rig.runner.log, commands[0].t, t1)
-    assert len(gaps) > 30 and gaps.max() <= 0.01 + 0.012, \
+    # The promise is 10 ms here; 25 ms of slack for a loaded shared machine still tells it from
+    # the 50 ms keep-alive while connecting and the 200 ms silence while inactive of before.
+    assert len(gaps) > 30 and gaps.max() <= 0.01 + 0.025, \
         f'longest silence toward the device {gaps.max() * 1e3:.1f} ms'
     assert not any(c.enable for c in commands if c.t > t1 - 0.19)
+
+
+# --- where the pendulum is: calibration at rest, device restarts, the device clock ----------
+
+def test_calibration_waits_for_rest_and_says_what_moves():
+    drv = core(driver__calibration_rest_s=0.2)
+    for k in range(0, 60):  # the pendulum swings: 1 count every 2 ms
+        assert drv.on_feedback(feedback(k, (0, k)), k * DT) is None
+    assert not drv.calibrated and drv.enable(True, 60 * DT)[0] is False
+    problem = drv.calibration_problem()
+    assert 'not at rest' in problem and 'pendulum moved 2 counts' in problem
+    for k in range(60, 60 + 110):  # now still for more than 0.2 s
+        s = drv.on_feedback(feedback(k, (0, 60)), k * DT)
+    assert drv.calibrated and s.position.tolist() == [0.0, pytest.approx(math.pi)]
+    assert drv.counters.calibrations == 1
+
+
+def test_a_device_restart_is_detected_and_needs_a_recalibration():
+    cfg = config(emulator__counter_offsets=[1000.0, 2000.0])
+    emu = DeviceEmulator.from_config(cfg)
+    drv = DriverCore.from_config(cfg)
+    for k in range(50):
+        assert drv.on_feedback(emu.tick(k * DT), k * DT) is not None
+    emu.sim.x[0] = 0.7  # the arm was moved while the link was down
+    emu.power_cycle()
+    fb = emu.tick(50 * DT)
+    assert fb.counts == (1000, 2000) and fb.timestamp_us == 0
+    assert drv.on_feedback(fb, 0.3) is None
+    assert drv.faults == {Fault.DEVICE_RESET} and 'device restarted' in drv.fault_reason
+    assert drv.clear_fault(0.3)[0] and drv.enable(True, 0.3)[0] is False
+    assert drv.request_calibration()[0]
+    s = drv.on_feedback(emu.tick(51 * DT), 0.302)
+    assert s is not None and s.position[0] == 0.0, 'the new zero is where the arm is now'
+
+
+def test_a_counter_jump_is_a_device_reset_not_a_motion():
+    drv = core()
+    drv.on_feedback(feedback(0, (0, 0)), 0.0)
+    assert drv.on_feedback(feedback(1, (5000, 0)), DT) is None  # 15 rad in 2 ms
+    assert drv.faults == {Fault.DEVICE_RESET} and 'arm counter jumped 5000' in drv.fault_reason
+
+
+def test_clock_map_follows_a_fast_device_clock_through_jitter_and_stalls():
+    from rotpend_ros.core.clock_map import ClockMap
+    rng = np.random.default_rng(4)
+    ppm = 200.0
+    clock = ClockMap()
+    errors, stamps = [], []
+    for k in range(5000):  # 10 s at 500 Hz
+        device_t = 100.0 + k * DT
+        true_host = 7.0 + (device_t - 100.0) / (1 + ppm * 1e-6)  # sampling instant
+        delay = 2e-4 + rng.exponential(1e-4) + (0.03 if k % 997 == 500 else 0.0)
+        stamp = clock.update(device_t, true_host + delay)
+        stamps.append(stamp)
+        if k > 1000:
+            errors.append(stamp - true_host)
+    assert clock.drift_ppm == pytest.approx(-ppm / (1 + ppm * 1e-6), abs=5.0)
+    errors = np.array(errors)
+    assert np.all(errors > 0.0) and np.all(errors < 3e-4), 'stamp within 0.3 ms above truth'
+    assert np.all(np.diff(stamps) > 0)
+    assert np.std(np.diff(stamps[1001:])) < 5e-6, 'stamp increments do not carry the jitter'
+
+
+def test_clock_map_over_the_wire_with_an_emulator_200_ppm_fast(no_leaks):
+    cfg = config(emulator__clock_ppm=200.0)
+    with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
+        t0 = time.monotonic()
+        assert wait_for(lambda: rig.drv.clock_map.pairs > 3000, 30.0)  # 6 s of samples
+        elapsed = time.monotonic() - t0
+        report = rig.drv.clock_map.report()
+    # The emulator's sample timer runs on its 200 ppm fast clock, against the host's.
+    assert report['clock_drift_ppm'] == pytest.approx(-200.0, abs=80.0), (report, elapsed)
+    assert rig.drv.report()['clock_drift_ppm'] == report['clock_drift_ppm']

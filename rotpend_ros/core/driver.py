@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rotpend_ros.core.actuators import Actuator, CurrentAmplifier
+from rotpend_ros.core.clock_map import ClockMap
 from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import ConfigError, spec
@@ -96,6 +97,12 @@ class DriverParams:
     heartbeat_period: float = field(default=0.02, metadata=spec(
         'longest silence toward the device, in every lifecycle state from configure to '
         'cleanup (a Command repeating the current state fills the gap)', 's', 0.001, 10.0))
+    calibration_rest_s: float = field(default=0.25, metadata=spec(
+        'calibration waits until no counter has moved for this long (device clock): a pendulum '
+        'still swinging would give a wrong zero (0: the first frame)', 's', 0.0, 10.0))
+    calibration_rest_counts: int = field(default=1, metadata=spec(
+        'largest counter change within the rest window that still counts as at rest',
+        'counts', 0, 1000))
     max_joint_speed: float = field(default=50.0, metadata=spec(
         'fastest any joint can turn: a Feedback gap in which a counter could move half its '
         'range at this speed makes the unwrapped angles untrustworthy (fault, recalibrate)',
@@ -228,6 +235,7 @@ class Fault(str, enum.Enum):
     DEVICE_WATCHDOG = 'device_watchdog'
     LINK_LOST = 'link_lost'
     UNWRAP_LOST = 'unwrap_lost'
+    DEVICE_RESET = 'device_reset'
 
 
 @dataclass
@@ -237,7 +245,8 @@ class DriverSample:
     Attributes
     ----------
     host_t : float
-        Host monotonic time at which the sample was taken (arrival minus nothing), s.
+        Host monotonic time at which the device took the sample: its device timestamp mapped
+        onto host time (core/clock_map.py), s.
     device_t : float
         Device clock at the sampling instant, continuous, s.
     position : array
@@ -273,6 +282,7 @@ class DriverCounters:
     device_watchdog_faults: int = 0
     link_faults: int = 0
     unwrap_faults: int = 0
+    device_reset_faults: int = 0
     lost_disables: int = 0
     disable_resends: int = 0
     calibrations: int = 0
@@ -298,11 +308,57 @@ class Gaps:
 _FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
                   Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
                   Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults',
-                  Fault.UNWRAP_LOST: 'unwrap_faults'}
+                  Fault.UNWRAP_LOST: 'unwrap_faults', Fault.DEVICE_RESET: 'device_reset_faults'}
 
 #: Feedbacks that may still report ENABLED after the host sent a disable: sampled before the
 #: device received it (in flight, or queued while the host was late).
 DISABLE_GRACE_FRAMES = 3
+
+
+class RestCheck:
+    """Whether every counter stayed still (within ``tolerance`` counts) for ``duration`` s
+    of device time; a movement restarts the window and keeps the reason.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names, for the reason text.
+    bits : int
+        Counter width (readings are compared modulo 2**bits).
+    duration : float
+        Rest window, s (0: the first reading is at rest).
+    tolerance : int
+        Largest spread of a counter within the window, counts.
+    """
+
+    def __init__(self, names: tuple[str, ...], bits: int, duration: float,
+                 tolerance: int) -> None:
+        self.names, self.bits, self.duration, self.tolerance = names, bits, duration, tolerance
+        self.reason = ''
+        self.restarts = 0
+        self._start_t: float | None = None
+        self._first: tuple[int, ...] = ()
+        self._lo: list[int] = []
+        self._hi: list[int] = []
+
+    def update(self, counts: tuple[int, ...], t: float) -> bool:
+        """Take one reading at device time ``t`` (s); True once at rest for the window."""
+        if self._start_t is None:
+            self._restart(counts, t)
+        for i, (raw, first) in enumerate(zip(counts, self._first)):
+            d = wrap_delta(raw, first, self.bits)
+            self._lo[i], self._hi[i] = min(self._lo[i], d), max(self._hi[i], d)
+            if self._hi[i] - self._lo[i] > self.tolerance:
+                self.reason = (f'{self.names[i]} moved {self._hi[i] - self._lo[i]} counts within '
+                               f'{t - self._start_t:.3f} s')
+                self.restarts += 1
+                self._restart(counts, t)
+                break
+        return t - self._start_t >= self.duration
+
+    def _restart(self, counts: tuple[int, ...], t: float) -> None:
+        self._start_t, self._first = t, tuple(counts)
+        self._lo, self._hi = [0] * len(counts), [0] * len(counts)
 
 
 class DriverCore:
@@ -361,9 +417,12 @@ class DriverCore:
         # The first Feedback calibrates (the contract: the rig is at rest at start-up); after an
         # untrustworthy gap only an explicit request_calibration does.
         self.calibrate_pending = True
+        self.rest = self._new_rest_check()
         # A counter moves less than half its range between two readings within this gap.
-        half_range_rad = ((1 << (params.counter_bits - 1)) - 1) * 2.0 * math.pi / counts_per_rev
-        self.unwrap_max_gap = half_range_rad / params.max_joint_speed
+        self.counts_per_rad = counts_per_rev / (2.0 * math.pi)
+        half_range = (1 << (params.counter_bits - 1)) - 1
+        self.unwrap_max_gap = half_range / self.counts_per_rad / params.max_joint_speed
+        self.clock_map = ClockMap()
         self.last_device_t: float | None = None
         self.sent_enable = False  # ENABLE of the last Command put on the wire
         self.frames_since_disable = 0
@@ -438,54 +497,70 @@ class DriverCore:
             return False, 'armed: disable first'
         self.calibrate_pending = True
         self.calibrated = False
-        return True, 'calibrating on the next device frame: arm at its zero, pendulums hanging'
+        self.rest = self._new_rest_check()
+        return True, (f'calibrating once the rig has been at rest for '
+                      f'{self.params.calibration_rest_s} s: arm at its zero, pendulums hanging')
+
+    def calibration_problem(self) -> str:
+        """Why calibration has not happened yet ('' if calibrated)."""
+        if self.calibrated:
+            return ''
+        if not self.calibrate_pending:
+            return 'not calibrated: call calibrate with the rig at rest'
+        if self.counters.feedback_received == 0:
+            return 'no device frame yet'
+        if self.rest.reason:
+            return (f'rig not at rest ({self.rest.reason}); calibration needs '
+                    f'{self.params.calibration_rest_s} s without motion, pendulums hanging')
+        return 'waiting for the rest window'
+
+    def _new_rest_check(self) -> RestCheck:
+        p = self.params
+        return RestCheck(self.joint_names, p.counter_bits, p.calibration_rest_s,
+                         p.calibration_rest_counts)
 
     # --- inputs ----------------------------------------------------------------------------
-    def calibrate(self, fb: Feedback, now: float) -> None:
+    def calibrate(self, fb: Feedback, now: float, device_t: float) -> None:
         """Map this Feedback's counts to arm 0 and pendulums pi (plus the offsets)."""
         for i, (unwrapper, raw) in enumerate(zip(self.unwrappers, fb.counts)):
             base = 0.0 if i == 0 else math.pi
             unwrapper.calibrate(raw, base + self.offsets[i])
-        positions = np.array([u.angle for u in self.unwrappers])
-        device_t = self.clock.update(fb.timestamp_us)
-        self.last_device_t = device_t
-        self.velocity.reset(positions, device_t)
-        self.seq.update(fb.seq)
+        self.velocity.reset(np.array([u.angle for u in self.unwrappers]), device_t)
         self.calibrated = True
         self.calibrate_pending = False
-        self.last_feedback_t = now
-        self.counters.feedback_received += 1
         self.counters.calibrations += 1
 
     def on_feedback(self, fb: Feedback, now: float) -> DriverSample | None:
         """Take a device sample received at host time ``now`` (s); None if not publishable."""
         if len(fb.counts) != self.n:
             return None
-        if self.calibrate_pending:
-            self.calibrate(fb, now)
-            return self._sample(fb, now, self.clock.update(fb.timestamp_us))
         if not self.seq.update(fb.seq).fresh:
             self.counters.feedback_stale_seq += 1
             return None
         self.counters.feedback_received += 1
-        gap = 0.0 if self.last_feedback_t is None else now - self.last_feedback_t
-        self.gaps.feedback = max(self.gaps.feedback, gap)
+        host_gap = 0.0 if self.last_feedback_t is None else now - self.last_feedback_t
+        self.gaps.feedback = max(self.gaps.feedback, host_gap)
         self.last_feedback_t = now
         device_t = self.clock.update(fb.timestamp_us)
-        if self.last_device_t is not None:
-            gap = max(gap, device_t - self.last_device_t)
+        device_gap = None if self.last_device_t is None else device_t - self.last_device_t
         self.last_device_t = device_t
         self._check_device(fb.status, now)
+        if self.calibrate_pending:
+            if not self.rest.update(fb.counts, device_t):
+                self.counters.samples_uncalibrated += 1
+                return None
+            self.calibrate(fb, now, device_t)
+            return self._sample(fb, now, device_t)
         if not self.calibrated:
             self.counters.samples_uncalibrated += 1
             return None
-        if gap > self.unwrap_max_gap:
+        problem = self._continuity_problem(fb, max(host_gap, device_gap or 0.0), device_gap)
+        if problem is not None:
+            kind, reason = problem
             self.calibrated = False
-            self.fault(Fault.UNWRAP_LOST, f'{gap:.3f} s without a device frame: a counter may '
-                                          f'have moved half its range (more than '
-                                          f'{self.unwrap_max_gap:.3f} s at '
-                                          f'{self.params.max_joint_speed} rad/s); call '
-                                          f'calibrate with the rig at rest')
+            if kind is Fault.DEVICE_RESET:
+                self.clock_map.reset()
+            self.fault(kind, f'{reason}; call calibrate with the rig at rest')
             return None
         for unwrapper, raw in zip(self.unwrappers, fb.counts):
             unwrapper.update(raw)
@@ -494,6 +569,28 @@ class DriverCore:
             self.fault(Fault.ARM_LIMIT, f'arm at {sample.position[0]:.3f} rad beyond '
                                         f'{self.params.arm_limit} rad')
         return sample
+
+    def _continuity_problem(self, fb: Feedback, gap: float, device_gap: float | None
+                            ) -> tuple[Fault, str] | None:
+        """Why this Feedback cannot continue the unwrapped angles (None if it can): the
+        device restarted (its clock went back, or a counter jumped farther than any joint can
+        turn in the gap), or the gap was long enough for a counter to move half its range."""
+        if device_gap is not None and device_gap < 0.0:
+            return Fault.DEVICE_RESET, (f'device clock went back {-device_gap:.3f} s: the '
+                                        f'device restarted, its counters may have reset')
+        if gap > self.unwrap_max_gap:
+            return Fault.UNWRAP_LOST, (f'{gap:.3f} s without a device frame: a counter may have '
+                                       f'moved half its range (more than '
+                                       f'{self.unwrap_max_gap:.3f} s at '
+                                       f'{self.params.max_joint_speed} rad/s)')
+        limit = self.params.max_joint_speed * max(gap, 1e-3) * self.counts_per_rad + 2.0
+        for name, unwrapper, raw in zip(self.joint_names, self.unwrappers, fb.counts):
+            step = wrap_delta(raw, unwrapper.count, self.params.counter_bits)
+            if abs(step) > limit:
+                return Fault.DEVICE_RESET, (f'{name} counter jumped {step} counts in '
+                                            f'{gap:.4f} s (at most {limit:.0f} plausible): '
+                                            f'counters reset or glitched')
+        return None
 
     def on_command(self, volts: float, now: float) -> float:
         """Take a motor_command (V) received at ``now``; returns the accepted volts."""
@@ -573,7 +670,9 @@ class DriverCore:
             **self.counters.as_dict(), **{f'seq_{k}': v for k, v in self.seq.as_dict().items()},
             'max_count_step': max(u.max_step for u in self.unwrappers),
             'command_gap_max_s': self.gaps.command, 'feedback_gap_max_s': self.gaps.feedback,
-            'unwrap_max_gap_s': self.unwrap_max_gap}
+            'unwrap_max_gap_s': self.unwrap_max_gap,
+            'calibration': self.calibration_problem() or 'calibrated',
+            'rest_restarts': self.rest.restarts, **self.clock_map.report()}
         if self.last_sample is not None:
             for name, pos in zip(self.joint_names, self.last_sample.position):
                 out[f'{name}_rad'] = float(pos)
@@ -613,7 +712,8 @@ class DriverCore:
         velocity = self.velocity.update(position, device_t).copy()
         effort = np.zeros(self.n)
         effort[0] = self._arm_torque(fb, float(velocity[0]))
-        sample = DriverSample(now, device_t, position, velocity, effort)
+        sampled_at = self.clock_map.update(device_t, now)
+        sample = DriverSample(sampled_at, device_t, position, velocity, effort)
         self.last_sample = sample
         return sample
 

@@ -136,7 +136,8 @@ class DriverLoop:
             while not self.core.calibrated:
                 now = time.monotonic()
                 if now >= deadline:
-                    raise TransportError(f'no device frame within {timeout_s} s')
+                    raise TransportError(f'not calibrated within {timeout_s} s: '
+                                         f'{self.core.calibration_problem()}')
                 wait = min(deadline, self._last_tx + keep_alive) - now
                 for msg in link.poll(max(0.0, wait)):
                     if isinstance(msg, Feedback):

@@ -16,6 +16,7 @@ Command with its host monotonic arrival time, which is the measurement on the wi
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 import threading
@@ -38,6 +39,8 @@ from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
 
 U32 = 1 << 32
+#: most Feedbacks sent at once after a stall of the emulator process (50 ms at 500 Hz)
+MAX_BURST = 25
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,9 @@ class EmulatorParams:
         'device clock at power-up (tests the u32 wrap)', 'us', 0, U32 - 1))
     current_sensor: bool = field(default=True, metadata=spec(
         'report the motor current in each Feedback'))
+    clock_ppm: float = field(default=0.0, metadata=spec(
+        'device oscillator error: its clock, and so its sample timer, runs this much fast '
+        '(negative: slow) against real (host) time', 'ppm', -10000.0, 10000.0))
 
 
 @dataclass
@@ -108,6 +114,7 @@ class EmulatorCounters:
     watchdog_trips: int = 0
     over_current_samples: int = 0
     overruns: int = 0
+    feedback_skipped: int = 0
     send_errors: int = 0
 
     def as_dict(self) -> dict[str, int]:
@@ -142,14 +149,19 @@ class DeviceEmulator:
                  dt: float, x0: Array, params: EmulatorParams = EmulatorParams(),
                  substeps: int = 4, faults: FaultInjection | None = None) -> None:
         self.rig = rig
-        self.channels = channels
+        self.channels = list(channels)
+        self.power_up_counts = [ch.offset_counts for ch in channels]
         self.converter = converter
         self.dt = dt
+        # One oscillator drives the sample timer and the clock: with clock_ppm > 0 the device
+        # samples every dt of its own time, which is real_dt < dt of real time.
+        self.real_dt = dt / (1.0 + params.clock_ppm * 1e-6)
         self.params = params
         self.faults = faults or FaultInjection()
         self.wire = WireConfig(len(channels), channels[0].counter_bits)
         # The simulator's own estimator is unused: the emulator quantises through its channels.
-        self.sim = PlantSimulator(rig, SensingParams(), dt, x0, 0, substeps)
+        self.sim = PlantSimulator(rig, SensingParams(), self.real_dt, x0, 0, substeps)
+        self.clock_origin = 0.0  # plant time of the last power-up, s
         self.counters = EmulatorCounters()
         self.enabled = False
         self.setpoint = 0
@@ -187,8 +199,21 @@ class DeviceEmulator:
 
     @property
     def t(self) -> float:
-        """Device time since power-up, s."""
-        return self.sim.t
+        """Device clock since power-up, s (its own oscillator: see ``clock_ppm``)."""
+        return (self.sim.t - self.clock_origin) * (1.0 + self.params.clock_ppm * 1e-6)
+
+    def power_cycle(self) -> None:
+        """The board restarts with the plant where it is: output off, counters back at their
+        power-up values, clock and sample numbers from the start, no host heard yet."""
+        for i, ch in enumerate(self.channels):
+            moved = ch.angle_to_count(float(self.sim.x[i])) - ch.offset_counts
+            self.channels[i] = dataclasses.replace(ch, offset_counts=self.power_up_counts[i]
+                                                   - moved)
+        self.clock_origin = self.sim.t
+        self.seq = 0
+        self.enabled, self.setpoint, self.applied_setpoint = False, 0, 0
+        self.watchdog_tripped, self.last_host_t = True, None
+        self._frozen_counts.clear()
 
     def receive(self, msg: Message, now: float) -> None:
         """Take a host message that arrived at ``now`` (s, any monotonic clock)."""
@@ -268,7 +293,7 @@ class DeviceEmulator:
             amps = self.rig.actuator.current(self.converter.to_volts(self.applied_setpoint),
                                              float(self.sim.x[n]))
             current = int(max(-32768, min(32767, round(amps * 1000.0))))
-        stamp = (self.params.clock_start_us + round(self.sim.t * 1e6)) % U32
+        stamp = (self.params.clock_start_us + round(self.t * 1e6)) % U32
         return Feedback(self.seq, tuple(counts), status, current, stamp)
 
 
@@ -368,7 +393,7 @@ class EmulatorRunner:
 
     def run(self, duration_s: float | None = None) -> None:
         """Sample until :attr:`stop_event` is set or ``duration_s`` elapsed; closes the link."""
-        dt = self.emu.dt
+        dt = self.emu.real_dt
         start = self._start = time.monotonic()
         k = 0
         try:
@@ -378,13 +403,17 @@ class EmulatorRunner:
                 deadline = start + k * dt
                 self._serve_until(deadline)
                 now = time.monotonic()
-                if now - deadline > 5 * dt:  # fell far behind: skip the missed samples
+                # A board's sample timer never misses: every sample instant that has passed is
+                # sampled, so the plant and the device clock stay on real time, and a stall of
+                # this process only delays the sending (a burst, as a stalled host would see
+                # it). Beyond MAX_BURST samples the oldest are taken but not sent.
+                passed = max(0, int((now - deadline) / dt))
+                if passed:
                     self.emu.counters.overruns += 1
-                    k = int((now - start) / dt)
-                    deadline = start + k * dt
                 self._run_actions()
-                self._sample(now)
-                k += 1
+                for j in range(passed + 1):
+                    self._sample(now, send=passed - j < MAX_BURST)
+                k += passed + 1
                 if duration_s is not None and now - start >= duration_s:
                     break
         finally:
@@ -443,12 +472,15 @@ class EmulatorRunner:
         except TransportError:
             self._offline_until = time.monotonic() + 0.1
 
-    def _sample(self, now: float) -> None:
+    def _sample(self, now: float, send: bool = True) -> None:
         was_tripped = self.emu.watchdog_tripped
         fb = self.emu.tick(now)
         if self.emu.watchdog_tripped and not was_tripped:
             self.log.event(now, 'watchdog_trip')
         faults = self.emu.faults
+        if not send:
+            self.emu.counters.feedback_skipped += 1
+            return
         if self.link is None:
             return
         try:

@@ -17,6 +17,7 @@ EXECUTABLES = {
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
+    'urdf': 'rotpend_ros.tools.urdf:main',
 }
 
 setup(
@@ -27,6 +28,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/urdf', sorted(glob('urdf/*.urdf'))),
+        ('share/' + PACKAGE + '/rviz', sorted(glob('rviz/*.rviz'))),
+        ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

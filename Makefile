@@ -37,7 +37,7 @@ test: venv
 	$(BIN)/python -m pytest -q test
 
 lint: venv
-	$(BIN)/flake8 rotpend_ros test setup.py
+	$(BIN)/flake8 rotpend_ros test launch setup.py
 
 bench: venv
 	$(BIN)/python -m rotpend_ros.tools.bench_wire

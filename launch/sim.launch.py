@@ -1,0 +1,69 @@
+"""Simulated rig: simulator_node + controller_node on one rig config, in one namespace.
+
+    ros2 launch rotpend_ros sim.launch.py [rig:=furuta] [namespace:=rig1] [rate:=1000.0]
+        [lockstep:=true] [view:=true]
+
+``rig`` names config/<rig>.yaml of the installed package; ``config:=/path/to/rig.yaml`` takes
+any params file instead.  Empty arguments leave the file's values.  ``view:=true`` adds
+view.launch.py (robot_state_publisher + RViz) for the same rig.
+"""
+
+PACKAGE = 'rotpend_ros'
+
+#: launch argument -> (default, description)
+ARGUMENTS = {
+    'rig': ('furuta', 'config/<rig>.yaml of the package: furuta, double_parallel, '
+                      'double_parallel_strong, double_serial'),
+    'config': ('', 'params file to use instead of config/<rig>.yaml'),
+    'namespace': ('', 'namespace of the rig (e.g. rig1)'),
+    'rate': ('', 'sample rate, Hz (timing.sample_rate_hz)'),
+    'lockstep': ('', 'true: one simulated sample per command, /clock published'),
+    'lockstep_timeout': ('', 'lockstep: wall time to wait for a command, s'),
+    'autostart': ('', 'controller enabled at start (else call its enable service)'),
+    'view': ('false', 'true: also robot_state_publisher and RViz (view.launch.py)'),
+}
+
+#: launch argument -> schema key, for both nodes
+PARAMETERS = {
+    'rate': 'timing.sample_rate_hz',
+    'lockstep': 'simulator.lockstep',
+    'lockstep_timeout': 'simulator.lockstep_timeout',
+    'autostart': 'controller.autostart',
+}
+
+EXECUTABLES = ('simulator_node', 'controller_node')
+
+
+def generate_launch_description():
+    """simulator_node and controller_node with the rig's params file and the overrides."""
+    from ament_index_python.packages import get_package_share_directory
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
+    from launch.conditions import IfCondition
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    from rotpend_ros.tools.launch_args import parameter_overrides
+
+    share = get_package_share_directory(PACKAGE)
+
+    def nodes(context):
+        given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+        config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
+        overrides = parameter_overrides(config, given, PARAMETERS)
+        return [Node(package=PACKAGE, executable=name, name=name,
+                     namespace=given['namespace'], output='screen',
+                     parameters=[config, overrides])
+                for name in EXECUTABLES]
+
+    view = IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
+        launch_arguments={'rig': LaunchConfiguration('rig'),
+                          'config': LaunchConfiguration('config'),
+                          'namespace': LaunchConfiguration('namespace')}.items(),
+        condition=IfCondition(LaunchConfiguration('view')))
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=nodes), view])

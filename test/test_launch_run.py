@@ -1,0 +1,119 @@
+"""The launch files run against a stand-in of launch's API (launch is not on PyPI): it records
+the actions they create, so the nodes, their parameters and namespaces are checked for real
+argument values.  The repository's top level has share/rotpend_ros's layout (config/, launch/,
+rviz/), so the stand-in package share is the checkout itself."""
+import runpy
+import sys
+import types
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from rotpend_ros.core.schema import ConfigError
+
+SHARE = str(Path.cwd())
+
+
+class Recorded:
+    """Any launch action: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class LaunchConfiguration(Recorded):
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+@pytest.fixture
+def launch_api(monkeypatch):
+    """Fake launch, launch_ros and the package share lookup."""
+    modules = {
+        'launch': {'LaunchDescription': Recorded},
+        'launch.actions': {'DeclareLaunchArgument': Recorded, 'OpaqueFunction': Recorded,
+                           'IncludeLaunchDescription': Recorded},
+        'launch.conditions': {'IfCondition': Recorded},
+        'launch.launch_description_sources': {'PythonLaunchDescriptionSource': Recorded},
+        'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+        'launch_ros': {}, 'launch_ros.actions': {'Node': Recorded},
+    }
+    for name, attributes in modules.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attributes)
+        monkeypatch.setitem(sys.modules, name, module)
+    import ament_index_python.packages as packages
+    monkeypatch.setattr(packages, 'get_package_share_directory', lambda name: SHARE)
+
+
+def run(name, **given):
+    """The nodes a launch file starts with launch arguments ``given`` (others: defaults)."""
+    description = runpy.run_path(f'launch/{name}')['generate_launch_description']()
+    actions = description.args[0]
+    context = {a.args[0]: a.kwargs['default_value'] for a in actions
+               if a.kwargs.get('description') is not None}
+    unknown = set(given) - set(context)
+    assert not unknown, unknown
+    context.update(given)
+    opaque = next(a for a in actions if 'function' in a.kwargs)
+    nodes = opaque.kwargs['function'](context)
+    includes = [a for a in actions if 'launch_arguments' in a.kwargs]
+    return {n.kwargs['executable']: n.kwargs for n in nodes}, includes, context
+
+
+def test_sim_starts_simulator_and_controller_with_overrides(launch_api):
+    nodes, includes, _ = run('sim.launch.py', rig='double_serial', namespace='rig1',
+                             rate='1000', lockstep='true')
+    assert set(nodes) == {'simulator_node', 'controller_node'}
+    for kwargs in nodes.values():
+        config, overrides = kwargs['parameters']
+        assert config == f'{SHARE}/config/double_serial.yaml' and Path(config).exists()
+        assert overrides == {'timing.sample_rate_hz': 1000.0, 'simulator.lockstep': True}
+        assert kwargs['namespace'] == 'rig1' and kwargs['package'] == 'rotpend_ros'
+    (view,) = includes
+    assert view.args[0].args[0] == f'{SHARE}/launch/view.launch.py'
+
+
+def test_sim_defaults_leave_the_file_alone(launch_api):
+    nodes, _, _ = run('sim.launch.py')
+    assert nodes['simulator_node']['parameters'] == [f'{SHARE}/config/furuta.yaml', {}]
+
+
+def test_sim_bad_argument_stops_with_a_message(launch_api):
+    with pytest.raises(ConfigError, match="launch argument 'rate'"):
+        run('sim.launch.py', rate='fast')
+
+
+def test_hardware_splits_driver_and_controller_keys(launch_api):
+    nodes, _, _ = run('hardware.launch.py', transport='can', can_interface='slcan',
+                      can_channel='/dev/ttyACM0', autostart='false')
+    assert set(nodes) == {'driver_node', 'controller_node'}
+    assert nodes['driver_node']['parameters'][1] == {
+        'driver.transport': 'can', 'driver.can_interface': 'slcan',
+        'driver.can_channel': '/dev/ttyACM0'}
+    assert nodes['controller_node']['parameters'][1] == {'controller.autostart': False}
+    assert nodes['driver_node']['parameters'][0].endswith('/config/furuta_rig.yaml')
+
+
+def test_view_publishes_the_rig_urdf_and_places_it_in_world(launch_api):
+    nodes, _, _ = run('view.launch.py', rig='double_serial', namespace='rig1',
+                      frame_prefix='rig1/')
+    rsp = nodes['robot_state_publisher']['parameters'][0]
+    robot = ET.fromstring(rsp['robot_description'])
+    assert robot.get('name') == 'rotpend_double_serial'
+    assert rsp['frame_prefix'] == 'rig1/'
+    assert nodes['robot_state_publisher']['namespace'] == 'rig1'
+    tf = nodes['static_transform_publisher']['arguments']
+    assert tf == ['--frame-id', 'world', '--child-frame-id', 'rig1/base_link']
+    rviz = nodes['rviz2']
+    assert rviz['arguments'] == ['-d', f'{SHARE}/rviz/rotpend.rviz']
+    assert rviz['remappings'] == [('/robot_description', '/rig1/robot_description')]
+    assert 'rviz2' not in run('view.launch.py', rviz='false')[0]
+
+
+def test_sim_view_include_passes_arguments_view_declares(launch_api):
+    _, (view,), _ = run('sim.launch.py')
+    declared = {a.args[0] for a in runpy.run_path('launch/view.launch.py')[
+        'generate_launch_description']().args[0] if a.kwargs.get('description') is not None}
+    assert {k for k, _ in view.kwargs['launch_arguments']} <= declared

@@ -18,6 +18,7 @@ EXECUTABLES = {
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
     'urdf': 'rotpend_ros.tools.urdf:main',
+    'gym_example': 'rotpend_ros.tools.gym_example:main',
 }
 
 setup(

@@ -161,27 +161,44 @@ class RotaryPendulumEnv(gym.Env):
         self.model_values = dict(plant_cfg.values)
         self.sim = PlantSimulator(plant_cfg.rig(), sensing, self.dt, x0,
                                   timing.command_delay_samples, timing.substeps)
-        self.steps = 0
-        self.pending = 0.0
-        self.held_s = 0.0
-        self._t: list[float] = []
-        self._q: list[np.ndarray] = []
-        self._record()
+        self._begin()
+        self._record(self.sim.t, self.sim.x)
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Send ``action`` (V), advance one sample, observe."""
         if self.sim is None:
             raise RuntimeError('call reset() before step()')
+        sim = self.sim
+        self.pending = sim.accept(self._volts(action))  # clamped, or 0 V for NaN/inf
+        sim.advance(self.pending)
+        reward, terminated, truncated = self._score(sim.t, sim.x)
+        info = self._info()
+        if terminated or truncated:
+            info['summary'] = self._summary()
+        return self._observation(), reward, terminated, truncated, info
+
+    # --- shared with the topic variant (envs/topic.py) --------------------------------------
+    def _begin(self) -> None:
+        """Episode counters."""
+        self.steps = 0
+        self.pending = 0.0
+        self.held_s = 0.0
+        self._t: list[float] = []
+        self._q: list[np.ndarray] = []
+
+    @staticmethod
+    def _volts(action: Any) -> float:
         volts = np.asarray(action, dtype=float).reshape(-1)
         if volts.size != 1:
             raise ValueError(f'action {action!r}: needs one value (arm command, V)')
-        sim = self.sim
-        self.pending = sim.accept(float(volts[0]))  # clamped, or 0 V for NaN/inf
-        sim.advance(self.pending)
+        return float(volts[0])
+
+    def _score(self, t: float, x: np.ndarray) -> tuple[float, bool, bool]:
+        """Reward, terminated, truncated after a step that reached state ``x`` at ``t``."""
         self.steps += 1
-        self._record()
-        x, n = sim.x, self.n
+        self._record(t, x)
+        n = self.n
         error = self._error(x)
         cost = float(error @ (self.q_weights * error) + self.r_weight * self.pending ** 2)
         worst = float(np.max(np.abs(error[1:n])))
@@ -189,31 +206,32 @@ class RotaryPendulumEnv(gym.Env):
         terminated = bool(abs(x[0]) > self.arm_limit
                           or (self.task == 'balance' and worst > self.fall)
                           or not np.all(np.isfinite(x)))
-        truncated = self.steps >= self.max_steps
-        info = self._info()
-        if terminated or truncated:
-            info['summary'] = summarise(np.asarray(self._t), np.asarray(self._q),
-                                        np.full(len(self._t), ''), self.target[1:],
-                                        self.tolerance_deg, self.success_hold_s).as_dict()
-        return self._observation(), -cost * self.dt, terminated, truncated, info
+        return -cost * self.dt, terminated, self.steps >= self.max_steps
 
-    # --- helpers ---------------------------------------------------------------------------
+    def _summary(self) -> dict[str, Any]:
+        return summarise(np.asarray(self._t), np.asarray(self._q), np.full(len(self._t), ''),
+                         self.target[1:], self.tolerance_deg, self.success_hold_s).as_dict()
+
     def _error(self, x: np.ndarray) -> np.ndarray:
         error = x - np.concatenate([self.target, np.zeros(self.n)])
         error[1:self.n] = wrap(error[1:self.n])
         return error
 
-    def _record(self) -> None:
-        self._t.append(self.sim.t)
-        self._q.append(self.sim.x[:self.n].copy())
+    def _record(self, t: float, x: np.ndarray) -> None:
+        self._t.append(t)
+        self._q.append(np.array(x[:self.n], dtype=float))
+
+    def _encode(self, position: np.ndarray, velocity: np.ndarray, delayed: bool
+                ) -> np.ndarray:
+        # With a one-sample delay the last action is applied over the coming interval.
+        pending = self.pending if delayed else 0.0
+        return np.concatenate([np.sin(position), np.cos(position),
+                               np.clip(velocity, -RATE_LIMIT, RATE_LIMIT),
+                               [pending / self.voltage_limit]]).astype(np.float32)
 
     def _observation(self) -> np.ndarray:
         s = self.sim.sample()
-        # With a one-sample delay the last action is applied over the coming interval.
-        pending = self.pending if self.sim.delay_samples else 0.0
-        return np.concatenate([np.sin(s.position), np.cos(s.position),
-                               np.clip(s.velocity, -RATE_LIMIT, RATE_LIMIT),
-                               [pending / self.voltage_limit]]).astype(np.float32)
+        return self._encode(s.position, s.velocity, self.sim.delay_samples > 0)
 
     def _info(self) -> dict[str, Any]:
         return {'t': self.sim.t, 'state': self.sim.x.copy(), 'held_s': self.held_s,

@@ -148,7 +148,7 @@ def test_gym_example_prints_episodes_and_success_rate(capsys):
                              '--seconds', '3.5'])
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert code == 0 and len(lines) == 3
-    assert lines[-1] == {'rig': 'furuta', 'task': 'balance', 'episodes': 2,
+    assert lines[-1] == {'rig': 'furuta', 'task': 'balance', 'via': 'core', 'episodes': 2,
                          'success_rate': 1.0}
     assert all(line['is_success'] and line['final_mode'] == 'balance' for line in lines[:2])
     assert gym_example.main(['--rig', 'nope']) == 2

@@ -4,6 +4,9 @@
     import rotpend_ros.envs  # registers the ids below
     env = gym.make('rotpend_ros/Furuta-v0', task='balance', randomise=0.1)
 
+    from rotpend_ros.envs.topic import TopicPendulumEnv  # over the topics (needs rclpy)
+    env = TopicPendulumEnv('furuta', lockstep=True)
+
 Ids: ``rotpend_ros/Furuta-v0``, ``rotpend_ros/DoubleParallel-v0`` (paper 000's own weak motor),
 ``rotpend_ros/DoubleParallelStrong-v0``, ``rotpend_ros/DoubleSerial-v0``; keyword arguments are
 those of :class:`~rotpend_ros.envs.rotary.RotaryPendulumEnv`.

@@ -128,3 +128,22 @@ def test_rviz_config_shows_the_robot_description():
     assert model['Description Topic']['Value'] == '/robot_description'
     # robot_state_publisher latches robot_description: RViz must ask for transient local.
     assert model['Description Topic']['Durability Policy'] == 'Transient Local'
+
+
+def test_colcon_installs_urdf_rviz_launch_and_the_urdf_executable(installed, tmp_path):
+    import subprocess
+
+    from rotpend_ros.tools.launch import executable, ros_env
+    share = installed / 'rotpend_ros' / 'share' / 'rotpend_ros'
+    for rig in RIGS:
+        assert (share / 'urdf' / f'{rig}.urdf').read_text() == Path(
+            'urdf', f'{rig}.urdf').read_text()
+    assert (share / 'rviz' / 'rotpend.rviz').exists()
+    assert sorted(p.name for p in (share / 'launch').iterdir()) == [
+        'hardware.launch.py', 'sim.launch.py', 'view.launch.py']
+    out = tmp_path / 'f.urdf'
+    run = subprocess.run([str(executable(installed, 'urdf')), '--config',
+                          str(share / 'config' / 'furuta.yaml'), '--out', str(out)],
+                         env=ros_env(installed, 0), capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert ET.fromstring(out.read_text()).get('name') == 'rotpend_furuta'

@@ -5,10 +5,10 @@ dynamics at 1000 random states and rates per rig, to 1e-9 relative (norm-wise pe
 Pinocchio's continuous joints take (cos q, sin q); a URDF mimic joint (the serial rig's
 ``pendulum1_level``) is read as a joint of its own and tied to the one it mimics by the constant
 map urdf_q = T q, read from the URDF: then M = T' M_pin T, c = T' c_pin, g = T' g_pin exactly
-(Lagrange's equations of the constrained tree, T constant).  Pinocchio 4.1's own mimic
-support (``buildModelFromXML(urdf, True)``) is not used: on continuous joints it agrees with the
-model only near zero (a mass matrix 0.6 % off at pendulum1 = 1 rad, and dependent on the arm
-angle, which no rotary rig's is), so the test projects explicitly.
+(Lagrange's equations of the constrained tree, T constant).  Pinocchio's own mimic joints
+(``buildModelFromXML(urdf, True)``) are a second route, checked below: its crba handles them
+in ``Convention.WORLD`` only (the default LOCAL convention skips the mimic patch, pinocchio PR
+#2441, and is wrong with the mimic joint: 28 % off at pendulum1 = 1 rad).
 """
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -176,4 +176,27 @@ def test_pinocchio_matches_with_other_parameters(rig_name, overrides):
         mass, bias, gravity, _, _ = pr.terms(q, qd, np.zeros(plant.n_dof))
         assert relative_error(mass, plant.mass_matrix(q)) < RTOL
         assert relative_error(bias, plant.velocity_forces(q, qd)) < RTOL
+        assert relative_error(gravity, plant.gravity_forces(q)) < RTOL
+
+
+def test_pinocchio_mimic_model_gives_the_absolute_serial_model():
+    """Pinocchio's own mimic joint (no coordinate of its own): crba in the WORLD convention,
+    rnea and gravity directly in the absolute angles of joint_states."""
+    cfg = RigConfig.from_file('config/double_serial.yaml')
+    plant = cfg.plant()
+    model = pin.buildModelFromXML(urdf_for(cfg), True)
+    assert (model.nq, model.nv) == (6, 3)
+    model.gravity.linear = np.array([0.0, 0.0, -plant.params.g])
+    data = model.createData()
+    rng = np.random.default_rng(5)
+    for _ in range(STATES):
+        q, qd, qdd = rng.uniform(-7, 7, 3), rng.uniform(-15, 15, 3), rng.uniform(-100, 100, 3)
+        pq = np.concatenate([[np.cos(a), np.sin(a)] for a in q])
+        mass = pin.crba(model, data, pq, pin.Convention.WORLD).copy()
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        assert relative_error(mass, plant.mass_matrix(q)) < RTOL
+        want = (plant.mass_matrix(q) @ qdd + plant.velocity_forces(q, qd)
+                + plant.gravity_forces(q))
+        assert relative_error(pin.rnea(model, data, pq, qd, qdd), want) < RTOL
+        gravity = pin.computeGeneralizedGravity(model, data, pq)
         assert relative_error(gravity, plant.gravity_forces(q)) < RTOL

@@ -88,3 +88,41 @@ def test_missing_simulator_is_reported(ros_domain):
         env.close()
     with pytest.raises(ValueError, match='randomise'):
         TopicPendulumEnv('furuta', randomise=0.1)
+
+
+def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
+    """device_emulator + driver_node over a serial pty, no controller: the environment (no
+    reset service) arms the driver, and its commands reach the device and move the arm."""
+    from std_srvs.srv import SetBool, Trigger
+
+    from rotpend_ros.tools.hil import HilRig, HilSetup
+
+    # Generous driver timeouts: this test is about the path, not the watchdog's timing.
+    setup = HilSetup(via='serial', controller=False, params={
+        'driver.stale_timeout': 0.2, 'driver.watchdog_timeout': 0.2})
+    rig = HilRig(setup, tmp_path, ros_domain).start()
+    env = TopicPendulumEnv('furuta', task='swing_up', reset_service=None, timeout=60.0)
+    try:
+        obs, info = env.reset()
+        assert np.cos(np.arctan2(obs[1], obs[3])) < -0.99  # calibrated: hanging is pi
+        node, executor = env.node, env.executor
+        for service, kind, request in (('driver_node/clear_fault', Trigger, Trigger.Request()),
+                                       ('driver_node/enable', SetBool,
+                                        SetBool.Request(data=True))):
+            client = node.create_client(kind, service)
+            assert client.wait_for_service(timeout_sec=30.0), service
+            future = client.call_async(request)
+            executor.spin_until_future_complete(future, timeout_sec=30.0)
+            assert future.done()
+        assert future.result().success, future.result().message  # armed
+        env.timeout = 5.0
+        for _ in range(300):
+            obs, _, terminated, truncated, info = env.step(np.array([2.0]))
+            assert not info['timed_out'] and not terminated
+        assert info['state'][2] > 0.5, info['state']  # the arm turns the positive way
+        driven = [c for c in rig.commands() if c.enable and c.setpoint > 0]
+        assert driven, 'no positive set-point reached the device'
+    finally:
+        env.close()
+        codes = rig.close()
+    assert codes == {'driver': 0, 'emulator': 0}, codes

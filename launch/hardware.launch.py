@@ -51,11 +51,11 @@ def generate_launch_description():
     from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
-    from launch.conditions import IfCondition
     from launch.launch_description_sources import PythonLaunchDescriptionSource
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
+    from rotpend_ros.core.config import RigConfig
     from rotpend_ros.tools.launch_args import parameter_overrides
 
     share = get_package_share_directory(PACKAGE)
@@ -65,21 +65,21 @@ def generate_launch_description():
         config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
         driver = parameter_overrides(config, given, DRIVER_PARAMETERS)
         controller = parameter_overrides(config, given, CONTROLLER_PARAMETERS)
-        return [
+        RigConfig.from_file(config, {**driver, **controller})  # checked before anything starts
+        actions = [
             Node(package=PACKAGE, executable='driver_node', name='driver_node',
                  namespace=given['namespace'], output='screen', parameters=[config, driver]),
             Node(package=PACKAGE, executable='controller_node', name='controller_node',
                  namespace=given['namespace'], output='screen',
                  parameters=[config, controller]),
         ]
+        if given['view'].lower() == 'true':
+            actions.append(IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
+                launch_arguments={'config': config, 'namespace': given['namespace']}.items()))
+        return actions
 
-    view = IncludeLaunchDescription(
-        PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
-        launch_arguments={'rig': LaunchConfiguration('rig'),
-                          'config': LaunchConfiguration('config'),
-                          'namespace': LaunchConfiguration('namespace')}.items(),
-        condition=IfCondition(LaunchConfiguration('view')))
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=default, description=text)
          for name, (default, text) in ARGUMENTS.items()]
-        + [OpaqueFunction(function=nodes), view])
+        + [OpaqueFunction(function=nodes)])

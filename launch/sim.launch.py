@@ -5,7 +5,8 @@
 
 ``rig`` names config/<rig>.yaml of the installed package; ``config:=/path/to/rig.yaml`` takes
 any params file instead.  Empty arguments leave the file's values.  ``view:=true`` adds
-view.launch.py (robot_state_publisher + RViz) for the same rig.
+view.launch.py (robot_state_publisher + RViz) for the same rig, on simulated time in
+lockstep (its stamps are simulated time, /clock published).
 """
 
 PACKAGE = 'rotpend_ros'
@@ -39,11 +40,11 @@ def generate_launch_description():
     from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
-    from launch.conditions import IfCondition
     from launch.launch_description_sources import PythonLaunchDescriptionSource
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
+    from rotpend_ros.core.config import RigConfig
     from rotpend_ros.tools.launch_args import parameter_overrides
 
     share = get_package_share_directory(PACKAGE)
@@ -52,18 +53,20 @@ def generate_launch_description():
         given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
         config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
         overrides = parameter_overrides(config, given, PARAMETERS)
-        return [Node(package=PACKAGE, executable=name, name=name,
-                     namespace=given['namespace'], output='screen',
-                     parameters=[config, overrides])
-                for name in EXECUTABLES]
+        # The whole rig checked before anything starts; lockstep stamps are simulated time.
+        lockstep = RigConfig.from_file(config, overrides).values['simulator.lockstep']
+        actions = [Node(package=PACKAGE, executable=name, name=name,
+                        namespace=given['namespace'], output='screen',
+                        parameters=[config, overrides])
+                   for name in EXECUTABLES]
+        if given['view'].lower() == 'true':
+            actions.append(IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
+                launch_arguments={'config': config, 'namespace': given['namespace'],
+                                  'use_sim_time': str(lockstep).lower()}.items()))
+        return actions
 
-    view = IncludeLaunchDescription(
-        PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
-        launch_arguments={'rig': LaunchConfiguration('rig'),
-                          'config': LaunchConfiguration('config'),
-                          'namespace': LaunchConfiguration('namespace')}.items(),
-        condition=IfCondition(LaunchConfiguration('view')))
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=default, description=text)
          for name, (default, text) in ARGUMENTS.items()]
-        + [OpaqueFunction(function=nodes), view])
+        + [OpaqueFunction(function=nodes)])

@@ -20,6 +20,7 @@ ARGUMENTS = {
     'frame_prefix': ('', 'prefix of the rig\'s TF frames (e.g. rig1/)'),
     'rviz': ('true', 'false: robot_state_publisher only'),
     'rviz_config': ('', 'RViz config (default share/rotpend_ros/rviz/rotpend.rviz)'),
+    'use_sim_time': ('false', 'true: follow /clock (a lockstep simulator stamps simulated time)'),
 }
 
 RVIZ_CONFIG = 'rotpend.rviz'
@@ -43,10 +44,12 @@ def generate_launch_description():
         config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
         description = urdf_for(RigConfig.from_file(config), config)
         namespace, prefix = given['namespace'].strip('/'), given['frame_prefix']
+        sim_time = given['use_sim_time'].lower() == 'true'
         actions = [
             Node(package='robot_state_publisher', executable='robot_state_publisher',
                  namespace=namespace, output='screen',
-                 parameters=[{'robot_description': description, 'frame_prefix': prefix}]),
+                 parameters=[{'robot_description': description, 'frame_prefix': prefix,
+                              'use_sim_time': sim_time}]),
             Node(package='tf2_ros', executable='static_transform_publisher',
                  namespace=namespace, output='screen',
                  arguments=['--frame-id', 'world', '--child-frame-id', f'{prefix}base_link']),
@@ -56,6 +59,7 @@ def generate_launch_description():
             actions.append(Node(
                 package='rviz2', executable='rviz2', output='screen',
                 arguments=['-d', given['rviz_config'] or f'{share}/rviz/{RVIZ_CONFIG}'],
+                parameters=[{'use_sim_time': sim_time}],
                 remappings=[('/robot_description', topic)]))
         return actions
 

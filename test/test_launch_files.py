@@ -15,10 +15,11 @@ LAUNCH = Path('launch')
 FILES = ('sim.launch.py', 'hardware.launch.py', 'view.launch.py')
 PACKAGE = 'rotpend_ros'
 #: executables of other packages the launch files start, with the parameters they set there
-EXTERNAL = {('robot_state_publisher', 'robot_state_publisher'): {'robot_description',
-                                                                 'frame_prefix'},
+EXTERNAL = {('robot_state_publisher', 'robot_state_publisher'): {
+    'robot_description', 'frame_prefix', 'publish_frequency', 'ignore_timestamp',
+    'use_sim_time'},
             ('tf2_ros', 'static_transform_publisher'): set(),
-            ('rviz2', 'rviz2'): set()}
+            ('rviz2', 'rviz2'): {'use_sim_time'}}
 
 
 def module_constants(tree: ast.Module) -> dict:

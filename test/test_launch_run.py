@@ -57,14 +57,16 @@ def run(name, **given):
     assert not unknown, unknown
     context.update(given)
     opaque = next(a for a in actions if 'function' in a.kwargs)
-    nodes = opaque.kwargs['function'](context)
-    includes = [a for a in actions if 'launch_arguments' in a.kwargs]
-    return {n.kwargs['executable']: n.kwargs for n in nodes}, includes, context
+    started = opaque.kwargs['function'](context)
+    nodes = {a.kwargs['executable']: a.kwargs for a in started if 'executable' in a.kwargs}
+    includes = [a for a in started if 'launch_arguments' in a.kwargs]
+    assert len(nodes) + len(includes) == len(started)
+    return nodes, includes, context
 
 
 def test_sim_starts_simulator_and_controller_with_overrides(launch_api):
     nodes, includes, _ = run('sim.launch.py', rig='double_serial', namespace='rig1',
-                             rate='1000', lockstep='true')
+                             rate='1000', lockstep='true', view='true')
     assert set(nodes) == {'simulator_node', 'controller_node'}
     for kwargs in nodes.values():
         config, overrides = kwargs['parameters']
@@ -73,11 +75,24 @@ def test_sim_starts_simulator_and_controller_with_overrides(launch_api):
         assert kwargs['namespace'] == 'rig1' and kwargs['package'] == 'rotpend_ros'
     (view,) = includes
     assert view.args[0].args[0] == f'{SHARE}/launch/view.launch.py'
+    assert dict(view.kwargs['launch_arguments']) == {
+        'config': f'{SHARE}/config/double_serial.yaml', 'namespace': 'rig1',
+        'use_sim_time': 'true'}  # lockstep: simulated stamps
 
 
 def test_sim_defaults_leave_the_file_alone(launch_api):
-    nodes, _, _ = run('sim.launch.py')
+    nodes, includes, _ = run('sim.launch.py')
     assert nodes['simulator_node']['parameters'] == [f'{SHARE}/config/furuta.yaml', {}]
+    assert includes == []  # view:=false
+
+
+def test_a_bad_params_file_stops_the_launch_before_any_node(launch_api, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(Path('config/furuta.yaml').read_text().replace('m2: 0.1326', 'm2: -1.0'))
+    with pytest.raises(ConfigError, match="'plant.m2'"):
+        run('sim.launch.py', config=str(bad))
+    with pytest.raises(ConfigError, match="'plant.m2'"):
+        run('hardware.launch.py', config=str(bad))
 
 
 def test_sim_bad_argument_stops_with_a_message(launch_api):
@@ -86,8 +101,9 @@ def test_sim_bad_argument_stops_with_a_message(launch_api):
 
 
 def test_hardware_splits_driver_and_controller_keys(launch_api):
-    nodes, _, _ = run('hardware.launch.py', transport='can', can_interface='slcan',
-                      can_channel='/dev/ttyACM0', autostart='false')
+    nodes, (view,), _ = run('hardware.launch.py', transport='can', can_interface='slcan',
+                            can_channel='/dev/ttyACM0', autostart='false', view='true')
+    assert dict(view.kwargs['launch_arguments'])['config'].endswith('/config/furuta_rig.yaml')
     assert set(nodes) == {'driver_node', 'controller_node'}
     assert nodes['driver_node']['parameters'][1] == {
         'driver.transport': 'can', 'driver.can_interface': 'slcan',
@@ -109,11 +125,12 @@ def test_view_publishes_the_rig_urdf_and_places_it_in_world(launch_api):
     rviz = nodes['rviz2']
     assert rviz['arguments'] == ['-d', f'{SHARE}/rviz/rotpend.rviz']
     assert rviz['remappings'] == [('/robot_description', '/rig1/robot_description')]
+    assert rsp['use_sim_time'] is False and rviz['parameters'] == [{'use_sim_time': False}]
     assert 'rviz2' not in run('view.launch.py', rviz='false')[0]
 
 
 def test_sim_view_include_passes_arguments_view_declares(launch_api):
-    _, (view,), _ = run('sim.launch.py')
+    _, (view,), _ = run('sim.launch.py', view='true')
     declared = {a.args[0] for a in runpy.run_path('launch/view.launch.py')[
         'generate_launch_description']().args[0] if a.kwargs.get('description') is not None}
     assert {k for k, _ in view.kwargs['launch_arguments']} <= declared

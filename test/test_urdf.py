@@ -106,6 +106,10 @@ def test_tool_reports_bad_config_without_traceback(tmp_path, capsys):
     assert "'plant.m2'" in err and 'Traceback' not in err
     assert tool.main(['--config', str(tmp_path / 'missing.yaml')]) == 1
     assert 'missing.yaml' in capsys.readouterr().err
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('/**:\n  ros__parameters: [unclosed\n')
+    assert tool.main(['--config', str(broken)]) == 1
+    assert 'Traceback' not in capsys.readouterr().err
 
 
 def test_paper_inertia_terms_note_goes_to_stderr(tmp_path, capsys):

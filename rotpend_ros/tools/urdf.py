@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import yaml
+
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.urdf import describe, to_xml
@@ -49,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.write_text(text, encoding='utf-8')
-        except (ConfigError, OSError) as err:
+        except (ConfigError, OSError, yaml.YAMLError) as err:
             print(f'urdf: {err}', file=sys.stderr)
             return 1
         for note in notes:

@@ -45,13 +45,13 @@ def generate_launch_description():
     from launch_ros.actions import Node
 
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.tools.launch_args import parameter_overrides
+    from rotpend_ros.tools.launch_args import parameter_overrides, rig_config
 
     share = get_package_share_directory(PACKAGE)
 
     def nodes(context):
         given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-        config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
+        config = rig_config(share, given['rig'], given['config'])
         overrides = parameter_overrides(config, given, PARAMETERS)
         # The whole rig checked before anything starts; lockstep stamps are simulated time.
         lockstep = RigConfig.from_file(config, overrides).values['simulator.lockstep']

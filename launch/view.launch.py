@@ -36,12 +36,13 @@ def generate_launch_description():
 
     from rotpend_ros.core.config import RigConfig
     from rotpend_ros.core.urdf import urdf_for
+    from rotpend_ros.tools.launch_args import rig_config
 
     share = get_package_share_directory(PACKAGE)
 
     def nodes(context):
         given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-        config = given['config'] or f'{share}/config/{given["rig"]}.yaml'
+        config = rig_config(share, given['rig'], given['config'])
         description = urdf_for(RigConfig.from_file(config), config)
         namespace, prefix = given['namespace'].strip('/'), given['frame_prefix']
         sim_time = given['use_sim_time'].lower() == 'true'

@@ -100,6 +100,13 @@ def test_sim_bad_argument_stops_with_a_message(launch_api):
         run('sim.launch.py', rate='fast')
 
 
+def test_an_unknown_rig_or_missing_config_is_named(launch_api, tmp_path):
+    with pytest.raises(ConfigError, match="launch argument 'rig'.*furuta_rig"):
+        run('sim.launch.py', rig='nope')
+    with pytest.raises(ConfigError, match="launch argument 'config'"):
+        run('view.launch.py', config=str(tmp_path / 'missing.yaml'))
+
+
 def test_hardware_splits_driver_and_controller_keys(launch_api):
     nodes, (view,), _ = run('hardware.launch.py', transport='can', can_interface='slcan',
                             can_channel='/dev/ttyACM0', autostart='false', view='true')

@@ -33,6 +33,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import yaml
 from gymnasium import spaces
 
 from rotpend_ros.core.config import RigConfig
@@ -57,9 +58,12 @@ def load_config(rig: str | Path | RigConfig) -> RigConfig:
             path = config_file(f'{rig}.yaml')
         except OSError:  # neither a source checkout nor an ament install (no share to look in)
             raise ValueError(f'rig {str(rig)!r}: no config/{rig}.yaml found') from None
-    if not path.exists():
+    if not path.is_file():
         raise ValueError(f'rig {str(rig)!r}: no params file {path}')
-    return RigConfig.from_file(path)
+    try:
+        return RigConfig.from_file(path)
+    except (OSError, yaml.YAMLError) as err:  # ConfigError is a ValueError already
+        raise ValueError(f'rig {str(rig)!r}: {err}') from None
 
 
 class RotaryPendulumEnv(gym.Env):

@@ -14,6 +14,23 @@ from rotpend_ros.core.config import read_params_file, schema_for
 from rotpend_ros.core.schema import ConfigError
 
 
+def rig_config(share: str | Path, rig: str, config: str = '') -> str:
+    """The params file a launch names: ``config`` if given, else share/config/<rig>.yaml.
+
+    Raises
+    ------
+    ConfigError
+        The file does not exist (naming the launch argument that chose it).
+    """
+    path = Path(config) if config else Path(share) / 'config' / f'{rig}.yaml'
+    if not path.is_file():
+        argument = 'config' if config else 'rig'
+        shipped = sorted(p.stem for p in (Path(share) / 'config').glob('*.yaml'))
+        raise ConfigError(f'launch argument {argument!r}: no params file {path}'
+                          + ('' if config else f' (rigs: {", ".join(shipped)})'))
+    return str(path)
+
+
 def _typed(text: str, default: Any) -> Any:
     """``text`` as the type of ``default``; left as text when it is not one (check names it)."""
     if isinstance(default, str):

@@ -1,0 +1,72 @@
+"""Simulated rig: simulator_node + controller_node on one rig config, in one namespace.
+
+    ros2 launch rotpend_ros sim.launch.py [rig:=furuta] [namespace:=rig1] [rate:=1000.0]
+        [lockstep:=true] [view:=true]
+
+``rig`` names config/<rig>.yaml of the installed package; ``config:=/path/to/rig.yaml`` takes
+any params file instead.  Empty arguments leave the file's values.  ``view:=true`` adds
+view.launch.py (robot_state_publisher + RViz) for the same rig, on simulated time in
+lockstep (its stamps are simulated time, /clock published).
+"""
+
+PACKAGE = 'rotpend_ros'
+
+#: launch argument -> (default, description)
+ARGUMENTS = {
+    'rig': ('furuta', 'config/<rig>.yaml of the package: furuta, double_parallel, '
+                      'double_parallel_strong, double_serial'),
+    'config': ('', 'params file to use instead of config/<rig>.yaml'),
+    'namespace': ('', 'namespace of the rig (e.g. rig1)'),
+    'rate': ('', 'sample rate, Hz (timing.sample_rate_hz)'),
+    'lockstep': ('', 'true: one simulated sample per command, /clock published'),
+    'lockstep_timeout': ('', 'lockstep: wall time to wait for a command, s'),
+    'autostart': ('', 'controller enabled at start (else call its enable service)'),
+    'view': ('false', 'true: also robot_state_publisher and RViz (view.launch.py)'),
+}
+
+#: launch argument -> schema key, for both nodes
+PARAMETERS = {
+    'rate': 'timing.sample_rate_hz',
+    'lockstep': 'simulator.lockstep',
+    'lockstep_timeout': 'simulator.lockstep_timeout',
+    'autostart': 'controller.autostart',
+}
+
+EXECUTABLES = ('simulator_node', 'controller_node')
+
+
+def generate_launch_description():
+    """simulator_node and controller_node with the rig's params file and the overrides."""
+    from ament_index_python.packages import get_package_share_directory
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    from rotpend_ros.core.config import RigConfig
+    from rotpend_ros.tools.launch_args import parameter_overrides, rig_config
+
+    share = get_package_share_directory(PACKAGE)
+
+    def nodes(context):
+        given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+        config = rig_config(share, given['rig'], given['config'])
+        overrides = parameter_overrides(config, given, PARAMETERS)
+        # The whole rig checked before anything starts; lockstep stamps are simulated time.
+        lockstep = RigConfig.from_file(config, overrides).values['simulator.lockstep']
+        actions = [Node(package=PACKAGE, executable=name, name=name,
+                        namespace=given['namespace'], output='screen',
+                        parameters=[config, overrides])
+                   for name in EXECUTABLES]
+        if given['view'].lower() == 'true':
+            actions.append(IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
+                launch_arguments={'config': config, 'namespace': given['namespace'],
+                                  'use_sim_time': str(lockstep).lower()}.items()))
+        return actions
+
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=nodes)])

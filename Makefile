@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test lint bench clean montecarlo
+.PHONY: venv build demo test lint bench clean montecarlo record
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -41,6 +41,15 @@ lint: venv
 
 bench: venv
 	$(BIN)/python -m rotpend_ros.tools.bench_wire
+
+# `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
+# RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.
+OUT ?= out/run.mcap
+DURATION ?=
+RECORD_ARGS ?=
+record: venv
+	$(BIN)/python -m rotpend_ros.tools.record --out $(OUT) --overwrite \
+	  $(if $(DURATION),--duration $(DURATION)) $(RECORD_ARGS)
 
 clean:
 	rm -rf $(WS) out

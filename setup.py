@@ -17,6 +17,8 @@ EXECUTABLES = {
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
+    'record': 'rotpend_ros.tools.record:main',
+    'plot': 'rotpend_ros.tools.plot:main',
 }
 
 setup(

@@ -38,6 +38,7 @@ class DemoOptions:
     plot: Path | None
     log_dir: Path
     extra: list[str]
+    record: Path | None = None
 
 
 def parse(argv: list[str] | None) -> DemoOptions:
@@ -57,13 +58,15 @@ def parse(argv: list[str] | None) -> DemoOptions:
     ap.add_argument('--timeout', type=float, default=40.0, help='give up after, s')
     ap.add_argument('--plot', type=Path, help='PNG path for the plot')
     ap.add_argument('--log-dir', type=Path, default=Path('out/logs'))
+    ap.add_argument('--record', type=Path, metavar='FILE',
+                    help='record the run to this MCAP file (the record executable)')
     ap.add_argument('-p', '--param', action='append', default=[],
                     help='extra ROS parameter for both nodes, key:=value')
     a = ap.parse_args(argv)
     install = a.install.resolve()
     config = a.config.resolve() if a.config else installed_config(install, a.plant)
     return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
-                       a.plot, a.log_dir, a.param)
+                       a.plot, a.log_dir, a.param, a.record)
 
 
 def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
@@ -109,11 +112,14 @@ def run_demo(opts: DemoOptions) -> dict:
     else:
         procs = start_demo_processes(opts.install, opts.config, opts.via, env, opts.log_dir,
                                      list(opts.extra))
+    recorder = start_recorder(opts, env) if opts.record else None
     rec = Recorder()
     codes: list[int] = []
     start = time.monotonic()
     cleared = ''
     try:
+        if recorder is not None:
+            rec.wait_for(lambda r: recording(r, recorder), 30.0, 'the recorder subscribed')
         if opts.via == 'sim':
             rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
             rec.reset_simulator()
@@ -130,14 +136,34 @@ def run_demo(opts: DemoOptions) -> dict:
             diagnostics = dict(rec.data.diagnostics)
         for p in procs:
             codes.append(p.stop())
+        record_code = recorder.stop() if recorder is not None else None
         data = rec.data
         rec.close()
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
     summary['exit_codes'] = codes
+    if recorder is not None:
+        summary['recording'] = str(opts.record)
+        summary['record_exit_code'] = record_code
+        print(recorder.output().strip())
     if opts.via != 'sim':
         summary.update(hil_summary(diagnostics, opts.log_dir, cleared))
     report(summary, data, start, opts, cfg)
     return summary
+
+
+def start_recorder(opts: DemoOptions, env: dict[str, str]) -> NodeProcess:
+    """The record executable writing ``opts.record`` (stopped with SIGINT: a complete file)."""
+    return NodeProcess([str(executable(opts.install, 'record')), '--out', str(opts.record),
+                        '--overwrite', '--quiet'], env, opts.log_dir / 'record.log')
+
+
+def recording(rec: object, recorder: NodeProcess) -> bool:
+    """The recorder's node subscribes to joint_states and motor_command (or it died)."""
+    if not recorder.running:
+        raise TimeoutError(f'the recorder exited: {recorder.output()}')
+    return all(any(i.node_name == 'rotpend_record'
+                   for i in rec.node.get_subscriptions_info_by_topic(name))
+               for name in ('joint_states', 'motor_command'))
 
 
 def balanced_for(rec: object, target: np.ndarray, hold_s: float, start: float) -> bool:

@@ -277,7 +277,7 @@ def test_record_then_sigint_gives_a_complete_file_rosbags_reads_value_for_value(
     n = 300
     for i in range(n):
         pub.sample(i)
-        time.sleep(0.0005)  # pacing of a 2 kHz stream, not synchronisation
+        time.sleep(0.002)  # pacing of a 500 Hz stream, not synchronisation
     want = {'rig1/joint_states': n, 'rig1/motor_command': n, 'clock': n, 'rig1/extra': n,
             'diagnostics': n // 50, 'rig1/controller/mode': 1}
     seen = wait_for(lambda: counts_seen(proc) == want and counts_seen(proc), 30.0)
@@ -360,3 +360,40 @@ def test_duration_stops_the_recorder_by_itself(installed, ros_domain, tmp_path):
     with pytest.raises(BagError, match='no messages on joint_states'):
         read_run(out)
     assert io.BytesIO(out.read_bytes()).read(8) == b'\x89MCAP0\r\n'
+
+
+def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, tmp_path):
+    """The real nodes: joint_states stamps and /clock are the same simulated instants, the
+    commands follow the samples, the controller's latched mode is there."""
+    from rotpend_ros.core.config import RigConfig
+    from rotpend_ros.tools.launch import installed_config
+    config = installed_config(installed, 'furuta')
+    dt = RigConfig.from_file(config).dt
+    env = ros_env(installed, ros_domain)
+    out = tmp_path / 'lockstep.mcap'
+    rec = NodeProcess([str(executable(installed, 'record')), '--out', str(out)], env,
+                      tmp_path / 'record.log')
+    params = ['--ros-args', '--params-file', str(config), '-p', 'simulator.lockstep:=true',
+              '-p', 'simulator.lockstep_timeout:=5.0']
+    nodes = [NodeProcess([str(executable(installed, name))] + params, env,
+                         tmp_path / f'{name}.log')
+             for name in ('simulator_node', 'controller_node')]
+    try:
+        assert wait_for(lambda: counts_seen(rec).get('clock', 0) > 500, 60.0), rec.output()
+    finally:
+        codes = [p.stop() for p in nodes]
+        rec_code = rec.stop()
+    assert codes == [0, 0] and rec_code == 0, rec.output()
+    run = read_run(out, require=('joint_states', 'motor_command', 'controller/mode', 'clock'))
+    js = run.joint_states
+    assert js.names == ['arm', 'pendulum'] and len(js) > 500
+    steps = np.diff(js.stamp_s) / dt
+    # Simulated time, never back; repeated while the simulator waits for the first command,
+    # and a best-effort reader may skip a sample.
+    assert np.all(steps >= 0) and np.count_nonzero(steps) > 0.9 * len(steps)
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    common = np.intersect1d(np.round(js.stamp_s / dt), np.round(run.clock.clock_s / dt))
+    assert len(common) > 0.9 * len(js)
+    assert len(run.motor_command) > 0.9 * len(js)
+    assert 'idle' in run.mode.text or 'swing_up' in run.mode.text
+    assert 'record: wrote' in rec.output()

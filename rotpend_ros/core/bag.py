@@ -187,9 +187,11 @@ class BagWriter:
         stats.count += 1
         stats.last_ns = log_ns
 
-    def finish(self) -> None:
-        """Write the summary, index and footer (the file is complete afterwards)."""
+    def finish(self, ros_distro: str = 'jazzy') -> None:
+        """Write rosbag2's ``rosbag2`` metadata record (``ROS_DISTRO``), the summary, index and
+        footer; the file is complete afterwards."""
         if not self.finished:
+            self._writer.add_metadata('rosbag2', {'ROS_DISTRO': ros_distro})
             self._writer.finish()
             self.finished = True
 

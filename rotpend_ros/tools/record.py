@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -180,9 +181,10 @@ class RecordNode(Node):
 
 
 def summary_lines(writer: BagWriter, topics: dict[str, str], out: Path,
-                  seconds: float) -> list[str]:
-    """The end-of-run table: messages and mean rate per topic."""
-    lines = [f'record: wrote {out} ({out.stat().st_size / 1024:.1f} KiB, {seconds:.1f} s)']
+                  seconds: float, cpu_s: float) -> list[str]:
+    """The end-of-run table: messages and mean rate per topic, and the recorder's CPU time."""
+    lines = [f'record: wrote {out} ({out.stat().st_size / 1024:.1f} KiB, {seconds:.1f} s, '
+             f'recorder CPU {cpu_s:.1f} s = {100 * cpu_s / max(seconds, 1e-9):.0f} % of a core)']
     for topic, type_name in topics.items():
         s = writer.stats.get(topic)
         count, rate = (s.count, s.rate_hz) if s else (0, 0.0)
@@ -228,7 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write(('\r' + line + '\033[K') if tty else line + '\n')
             sys.stderr.flush()
 
-    started = time.monotonic()
+    started, cpu_started = time.monotonic(), time.process_time()
     with open(opts.out, 'wb') as stream:
         writer = BagWriter(stream)
         node = RecordNode(writer, opts.topics, progress)
@@ -249,11 +251,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             topics = dict(node.topics)
             executor.shutdown()
             node.destroy_node()
-            writer.finish()
+            writer.finish(os.environ.get('ROS_DISTRO', 'jazzy'))
     if tty and not opts.quiet:
         sys.stderr.write('\n')
     rclpy.try_shutdown()
-    print('\n'.join(summary_lines(writer, topics, opts.out, time.monotonic() - started)))
+    lines = summary_lines(writer, topics, opts.out, time.monotonic() - started,
+                          time.process_time() - cpu_started)
+    print('\n'.join(lines))
     return 0
 
 

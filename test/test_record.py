@@ -21,6 +21,7 @@ from rotpend_ros.core.msgdef import (SEPARATOR, DefinitionError, dependencies, f
 from rotpend_ros.tools import plot
 from rotpend_ros.tools.hil import wait_for
 from rotpend_ros.tools.launch import NodeProcess, executable, ros_env
+from rotpend_ros.tools.record import progress_counts
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -239,10 +240,7 @@ class Publishers:
 
 def counts_seen(proc):
     """The last progress line's counts, {name: n}."""
-    lines = [ln for ln in proc.output().splitlines() if ln.startswith('recording ')]
-    if not lines:
-        return {}
-    return {k: int(v) for k, v in re.findall(r'([\w/]+) (\d+)', lines[-1].split(': ', 1)[1])}
+    return progress_counts(proc.output())
 
 
 @pytest.fixture
@@ -352,11 +350,12 @@ def test_record_refuses_bad_options_with_a_message(installed, ros_domain, tmp_pa
 def test_duration_stops_the_recorder_by_itself(installed, ros_domain, tmp_path):
     out = tmp_path / 'short.mcap'
     proc = NodeProcess([str(executable(installed, 'record')), '--out', str(out),
-                        '--duration', '0.5', '--quiet'], ros_env(installed, ros_domain),
-                       tmp_path / 'short.log')
+                        '--duration', '0.5', '--quiet', '--topics', 'nobody/publishes'],
+                       ros_env(installed, ros_domain), tmp_path / 'short.log')
     assert proc.popen.wait(60) == 0, proc.output()
     proc.stop()
     assert 'record: wrote' in proc.output()
+    assert re.search('/nobody/publishes +not recorded: never appeared', proc.output())
     with pytest.raises(BagError, match='no messages on joint_states'):
         read_run(out)
     assert io.BytesIO(out.read_bytes()).read(8) == b'\x89MCAP0\r\n'

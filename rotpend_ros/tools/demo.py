@@ -119,7 +119,7 @@ def run_demo(opts: DemoOptions) -> dict:
     cleared = ''
     try:
         if recorder is not None:
-            rec.wait_for(lambda r: recording(r, recorder), 30.0, 'the recorder subscribed')
+            rec.wait_for(lambda r: recording(r, recorder), 30.0, 'the recorder receiving')
         if opts.via == 'sim':
             rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
             rec.reset_simulator()
@@ -144,7 +144,8 @@ def run_demo(opts: DemoOptions) -> dict:
     if recorder is not None:
         summary['recording'] = str(opts.record)
         summary['record_exit_code'] = record_code
-        print(recorder.output().strip())
+        print('\n'.join(ln for ln in recorder.output().splitlines()
+                        if not ln.startswith('recording ')))
     if opts.via != 'sim':
         summary.update(hil_summary(diagnostics, opts.log_dir, cleared))
     report(summary, data, start, opts, cfg)
@@ -154,16 +155,17 @@ def run_demo(opts: DemoOptions) -> dict:
 def start_recorder(opts: DemoOptions, env: dict[str, str]) -> NodeProcess:
     """The record executable writing ``opts.record`` (stopped with SIGINT: a complete file)."""
     return NodeProcess([str(executable(opts.install, 'record')), '--out', str(opts.record),
-                        '--overwrite', '--quiet'], env, opts.log_dir / 'record.log')
+                        '--overwrite'], env, opts.log_dir / 'record.log')
 
 
 def recording(rec: object, recorder: NodeProcess) -> bool:
-    """The recorder's node subscribes to joint_states and motor_command (or it died)."""
+    """The recorder has received samples, commands and the latched mode (or it died)."""
+    from rotpend_ros.tools.record import progress_counts
     if not recorder.running:
         raise TimeoutError(f'the recorder exited: {recorder.output()}')
-    return all(any(i.node_name == 'rotpend_record'
-                   for i in rec.node.get_subscriptions_info_by_topic(name))
-               for name in ('joint_states', 'motor_command'))
+    counts = progress_counts(recorder.output())
+    wanted = ('joint_states', 'motor_command', 'controller/mode')
+    return all(counts.get(name, 0) > 0 for name in wanted)
 
 
 def balanced_for(rec: object, target: np.ndarray, hold_s: float, start: float) -> bool:

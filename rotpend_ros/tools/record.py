@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -176,12 +177,23 @@ class RecordNode(Node):
             return
         parts = [f'{t.lstrip("/")} {n}' for t, n in self.counts().items()]
         waiting = f'  (waiting for {", ".join(self.pending)})' if self.pending else ''
-        self.progress(f'recording {time.monotonic() - self.started:6.1f} s: '
+        self.progress(f'{PROGRESS_PREFIX}{time.monotonic() - self.started:6.1f} s: '
                       + ', '.join(parts) + waiting)
 
 
+PROGRESS_PREFIX = 'recording '
+
+
+def progress_counts(text: str) -> dict[str, int]:
+    """Messages per topic in the last progress line of a recorder's output (its log)."""
+    lines = [ln for ln in text.splitlines() if ln.startswith(PROGRESS_PREFIX) and ': ' in ln]
+    if not lines:
+        return {}
+    return {k: int(v) for k, v in re.findall(r'([\w/]+) (\d+)', lines[-1].split(': ', 1)[1])}
+
+
 def summary_lines(writer: BagWriter, topics: dict[str, str], out: Path,
-                  seconds: float, cpu_s: float) -> list[str]:
+                  seconds: float, cpu_s: float, never_seen: Sequence[str] = ()) -> list[str]:
     """The end-of-run table: messages and mean rate per topic, and the recorder's CPU time."""
     lines = [f'record: wrote {out} ({out.stat().st_size / 1024:.1f} KiB, {seconds:.1f} s, '
              f'recorder CPU {cpu_s:.1f} s = {100 * cpu_s / max(seconds, 1e-9):.0f} % of a core)']
@@ -189,6 +201,8 @@ def summary_lines(writer: BagWriter, topics: dict[str, str], out: Path,
         s = writer.stats.get(topic)
         count, rate = (s.count, s.rate_hz) if s else (0, 0.0)
         lines.append(f'  {topic:32s} {type_name:38s} {count:8d} msgs {rate:9.1f} Hz')
+    for topic in never_seen:
+        lines.append(f'  {topic:32s} not recorded: never appeared in the ROS graph')
     return lines
 
 
@@ -248,7 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             for s in previous:  # a second Ctrl-C must not cut the file while it is finished
                 signal.signal(s, signal.SIG_IGN)
-            topics = dict(node.topics)
+            topics, never_seen = dict(node.topics), list(node.pending)
             executor.shutdown()
             node.destroy_node()
             writer.finish(os.environ.get('ROS_DISTRO', 'jazzy'))
@@ -256,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write('\n')
     rclpy.try_shutdown()
     lines = summary_lines(writer, topics, opts.out, time.monotonic() - started,
-                          time.process_time() - cpu_started)
+                          time.process_time() - cpu_started, never_seen)
     print('\n'.join(lines))
     return 0
 

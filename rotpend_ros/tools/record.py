@@ -248,9 +248,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     with open(opts.out, 'wb') as stream:
         writer = BagWriter(stream)
         node = RecordNode(writer, opts.topics, progress)
-        # Not rclpy's EventsExecutor (7.1.6): measured here with a best-effort subscription
-        # from another process, it delivered 0 of 500 messages at depth 1000, 81 at depth 100
-        # and 47 at depth 1; SingleThreadedExecutor delivered 1000 of 1000 at depth 1000.
+        # Not rclpy's EventsExecutor (7.1.6): spinning this node it delivered no message at all
+        # (tried twice here, 1000 published per topic; cause not found: a one-subscription
+        # raw best-effort script did receive). SingleThreadedExecutor delivers every one.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         print(f'record: recording to {opts.out} '

@@ -137,6 +137,8 @@ def test_core_reader_gives_the_written_values_as_arrays(tmp_path):
         first = next(reader.messages(connections=[conn]))
         assert reader.deserialize(first[2], conn.msgtype).header.stamp.sec == 1000
     assert read_run(path, namespace='rig1').joint_states.position.shape == (200, 2)
+    # each command was written just after its sample: it answers that sample
+    np.testing.assert_array_equal(run.command_per_sample(), exp['volts'])
 
 
 def test_missing_corrupt_and_truncated_files_raise_clear_errors(tmp_path):
@@ -345,6 +347,7 @@ def test_record_refuses_bad_options_with_a_message(installed, ros_domain, tmp_pa
         proc.stop()
         assert message in proc.output()
     assert not (tmp_path / 'a.mcap').exists()
+    assert executable(installed, 'plot').is_file()
 
 
 def test_duration_stops_the_recorder_by_itself(installed, ros_domain, tmp_path):
@@ -394,5 +397,6 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
     common = np.intersect1d(np.round(js.stamp_s / dt), np.round(run.clock.clock_s / dt))
     assert len(common) > 0.9 * len(js)
     assert len(run.motor_command) > 0.9 * len(js)
+    assert np.count_nonzero(np.isfinite(run.command_per_sample())) > 0.9 * len(js)
     assert 'idle' in run.mode.text or 'swing_up' in run.mode.text
     assert 'record: wrote' in rec.output()

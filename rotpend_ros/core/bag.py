@@ -108,6 +108,25 @@ class Run:
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)  # name -> (type, count)
     truncated: bool = False
 
+    def command_per_sample(self) -> np.ndarray:
+        """The command that answered each joint_states sample (V), NaN where none did.
+
+        A controller answers the latest sample it has; so does this mapping: each command
+        belongs to the last sample received before it, and a sample answered more than once
+        keeps the last answer.  Receive times are the recorder's, so on a loaded machine a
+        command can be attributed one sample late; in lockstep the simulator waits for each
+        answer and the mapping is exact.
+        """
+        js, cmd = self.joint_states, self.motor_command
+        out = np.full(len(js), np.nan)
+        if not len(js) or not len(cmd):
+            return out
+        order = np.argsort(js.receive_s, kind='stable')
+        k = np.searchsorted(js.receive_s[order], cmd.receive_s, side='right') - 1
+        ok = k >= 0
+        out[order[k[ok]]] = cmd.volts[ok]  # later commands overwrite earlier ones
+        return out
+
 
 @dataclass
 class TopicStats:

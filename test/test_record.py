@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import NonSeekingReader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -301,6 +302,9 @@ def test_record_then_sigint_gives_a_complete_file_rosbags_reads_value_for_value(
         assert ch.metadata['topic_type_hash'] == hashes[ch.topic], ch.topic
         assert 'reliability:' in ch.metadata['offered_qos_profiles']
     assert first.publish_time == 100 * 1_000_000_000  # header stamp
+    with open(out, 'rb') as f:  # a linear read of every record, each chunk's CRC checked
+        assert sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages()) == \
+            sum(want.values())
     assert abs(first.log_time - time.time_ns()) < 120e9  # receive time, UNIX
     # The core reader on the same file.
     run = read_run(out, require=('joint_states', 'motor_command', 'controller/mode', 'clock'))

@@ -151,6 +151,10 @@ def test_missing_corrupt_and_truncated_files_raise_clear_errors(tmp_path):
     (tmp_path / 'text.mcap').write_text('hello')
     with pytest.raises(BagError, match='not an MCAP file'):
         read_run(tmp_path / 'text.mcap')
+    (tmp_path / 'empty.mcap').write_bytes(b'')
+    for allow in (False, True):
+        with pytest.raises(BagError, match='empty file'):
+            read_run(tmp_path / 'empty.mcap', allow_truncated=allow)
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[:len(data) // 2])
     with pytest.raises(BagError, match='truncated MCAP'):
@@ -404,3 +408,22 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
     assert np.count_nonzero(np.isfinite(run.command_per_sample())) > 0.9 * len(js)
     assert 'idle' in run.mode.text or 'swing_up' in run.mode.text
     assert 'record: wrote' in rec.output()
+
+
+def test_a_killed_recorder_leaves_a_file_the_reader_calls_truncated(recording):
+    pub, proc, out = recording
+    i = 0
+    while counts_seen(proc).get('rig1/joint_states', 0) < 50:
+        pub.sample(i)
+        i += 1
+        time.sleep(0.002)
+        assert i < 15000, proc.output()
+    proc.popen.send_signal(signal.SIGKILL)  # no chance to finish the file
+    proc.popen.wait(20)
+    with pytest.raises(BagError, match='truncated MCAP .* no footer'):
+        read_run(out)
+    try:  # what the complete chunks hold, if any: never a traceback
+        partial = read_run(out, allow_truncated=True)
+        assert partial.truncated
+    except BagError as err:
+        assert 'no messages on joint_states' in str(err)

@@ -155,6 +155,7 @@ class BagWriter:
 
     def __init__(self, stream: IO[bytes], library: str = 'rotpend_ros record',
                  chunk_size: int = 256 * 1024) -> None:
+        self._stream = stream
         self._writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile='ros2', library=library)
         self._schemas: dict[str, int] = {}
@@ -206,6 +207,11 @@ class BagWriter:
         stats.count += 1
         stats.last_ns = log_ns
 
+    def flush(self) -> None:
+        """Hand what is written so far (header, schemas, complete chunks) to the OS, so a
+        recorder killed without warning leaves a file that ends only in the open chunk."""
+        self._stream.flush()
+
     def finish(self, ros_distro: str = 'jazzy') -> None:
         """Write rosbag2's ``rosbag2`` metadata record (``ROS_DISTRO``), the summary, index and
         footer; the file is complete afterwards."""
@@ -224,14 +230,27 @@ def check_file(path: Path) -> None:
     size = path.stat().st_size
     with open(path, 'rb') as f:
         head = f.read(len(MAGIC))
-        if head != MAGIC:
+        if size and head != MAGIC:
             raise BagError(f'{path}: not an MCAP file (it does not start with the MCAP magic)')
         f.seek(max(0, size - len(MAGIC)))
         tail = f.read(len(MAGIC))
+    if size == 0:
+        raise BagError(f'{path}: empty file (the recorder wrote nothing: killed at once?)')
     if size < 2 * len(MAGIC) or tail != MAGIC:
         raise BagError(f'{path}: truncated MCAP ({size} bytes, no footer): the recorder did '
                        'not finish the file (killed?); read_run(..., allow_truncated=True) '
                        'recovers the complete chunks')
+
+
+def _truncated(path: Path, allow_truncated: bool) -> bool:
+    """False for a complete file; True for a truncated one if allowed; BagError otherwise."""
+    try:
+        check_file(path)
+    except BagError as err:
+        if allow_truncated and 'truncated MCAP' in str(err):
+            return True
+        raise
+    return False
 
 
 def iter_decoded(path: str | Path, topics: Iterable[str] | None = None,
@@ -244,13 +263,7 @@ def iter_decoded(path: str | Path, topics: Iterable[str] | None = None,
         Missing, not MCAP, truncated (unless ``allow_truncated``) or corrupt.
     """
     path = Path(path)
-    truncated = False
-    try:
-        check_file(path)
-    except BagError:
-        if not allow_truncated or not path.is_file():
-            raise
-        truncated = True
+    truncated = _truncated(path, allow_truncated)
     wanted = None if topics is None else list(topics)
     try:
         with open(path, 'rb') as f:
@@ -338,13 +351,7 @@ def read_run(path: str | Path, require: Sequence[str] = ('joint_states',),
                            f'{", ".join(CONTRACT_TYPES)})')
     rows: dict[str, list[tuple[int, Any]]] = {}
     types: dict[str, str] = {}
-    truncated = False
-    try:
-        check_file(path)
-    except BagError:
-        if not allow_truncated:
-            raise
-        truncated = True
+    truncated = _truncated(path, allow_truncated)
     for topic, typ, log_ns, msg in iter_decoded(path, allow_truncated=allow_truncated):
         types[topic] = typ
         rows.setdefault(topic, []).append((log_ns, msg))

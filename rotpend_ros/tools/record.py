@@ -116,6 +116,7 @@ class RecordNode(Node):
             if resolved not in self.topics and resolved not in self.pending:
                 self.pending.append(resolved)
         self._find_pending()
+        writer.flush()  # the header and schemas are on disk from the start
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self.create_timer(0.5, self._find_pending, clock=steady)
         self.create_timer(1.0, self._report, clock=steady)
@@ -173,6 +174,7 @@ class RecordNode(Node):
                 for t in self.topics}
 
     def _report(self) -> None:
+        self.writer.flush()  # once a second: a SIGKILL then loses only the open chunk
         if self.progress is None:
             return
         parts = [f'{t.lstrip("/")} {n}' for t, n in self.counts().items()]

@@ -16,7 +16,8 @@ from mcap.reader import NonSeekingReader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from rotpend_ros.core.bag import BagError, BagWriter, read_run, topic_summary
+from rotpend_ros.core.bag import (BagError, BagWriter, continuous_time, read_run,
+                                  topic_summary)
 from rotpend_ros.core.msgdef import (SEPARATOR, DefinitionError, dependencies, full_definition,
                                      header_stamp_ns, starts_with_header)
 from rotpend_ros.tools import plot
@@ -140,6 +141,13 @@ def test_core_reader_gives_the_written_values_as_arrays(tmp_path):
     assert read_run(path, namespace='rig1').joint_states.position.shape == (200, 2)
     # each command was written just after its sample: it answers that sample
     np.testing.assert_array_equal(run.command_per_sample(), exp['volts'])
+
+
+def test_sample_time_goes_on_across_a_simulator_reset():
+    stamps = np.array([5.0, 5.002, 5.004, 0.0, 0.002, 0.002, 0.004])  # reset, then a repeat
+    np.testing.assert_allclose(continuous_time(stamps),
+                               [0, 0.002, 0.004, 0.006, 0.008, 0.008, 0.010], atol=1e-12)
+    assert len(continuous_time(np.array([1.0]))) == 1
 
 
 def test_missing_corrupt_and_truncated_files_raise_clear_errors(tmp_path):

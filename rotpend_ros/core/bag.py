@@ -56,6 +56,25 @@ class JointStates:
     def __len__(self) -> int:
         return len(self.stamp_s)
 
+    def time_s(self) -> np.ndarray:
+        """Sample time from the first sample, s, on the stamps' clock, never going back.
+
+        Lockstep stamps are simulated time, which a simulator ``reset`` sets back to zero;
+        there (and at any other step back) the time goes on by the median sample period.
+        """
+        return continuous_time(self.stamp_s)
+
+
+def continuous_time(stamp_s: np.ndarray) -> np.ndarray:
+    """Stamps (s) made relative to the first and continued across steps back (resets)."""
+    stamp_s = np.asarray(stamp_s, dtype=float)
+    if len(stamp_s) < 2:
+        return np.zeros(len(stamp_s))
+    step = np.diff(stamp_s)
+    forward = step[step > 0]
+    period = float(np.median(forward)) if len(forward) else 0.0
+    return np.concatenate(([0.0], np.cumsum(np.where(step < 0, period, step))))
+
 
 @dataclass
 class Commands:

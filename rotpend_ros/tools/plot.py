@@ -42,7 +42,7 @@ def trace(run: Run, label: str, align: str = 'start') -> Trace:
         ``align='swing_up'`` and the run never entered swing-up.
     """
     js = run.joint_states
-    t = js.stamp_s - js.stamp_s[0]
+    t = js.time_s()
     # Commands and modes carry no stamp: map receive times onto the sample time axis.
     order = np.argsort(js.receive_s, kind='stable')
     rx, ts = js.receive_s[order], t[order]

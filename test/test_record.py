@@ -413,7 +413,8 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
     common = np.intersect1d(np.round(js.stamp_s / dt), np.round(run.clock.clock_s / dt))
     assert len(common) > 0.9 * len(js)
     assert len(run.motor_command) > 0.9 * len(js)
-    assert np.count_nonzero(np.isfinite(run.command_per_sample())) > 0.9 * len(js)
+    # by receive time: a command seen after the next sample goes to that one (about 12 % here)
+    assert np.count_nonzero(np.isfinite(run.command_per_sample())) > 0.7 * len(js)
     assert 'idle' in run.mode.text or 'swing_up' in run.mode.text
     assert 'record: wrote' in rec.output()
 

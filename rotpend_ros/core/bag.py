@@ -132,9 +132,11 @@ class Run:
 
         A controller answers the latest sample it has; so does this mapping: each command
         belongs to the last sample received before it, and a sample answered more than once
-        keeps the last answer.  Receive times are the recorder's, so on a loaded machine a
-        command can be attributed one sample late; in lockstep the simulator waits for each
-        answer and the mapping is exact.
+        keeps the last answer.  Receive times are the recorder's, and a sample and the
+        previous sample's answer come from two processes: the recorder can see them in either
+        order, and then that answer is attributed one sample late and the sample before it
+        gets NaN (11-12 % of the samples in two lockstep recordings on this loaded machine).
+        Commands carry no stamp, so nothing better can be read from the file.
         """
         js, cmd = self.joint_states, self.motor_command
         out = np.full(len(js), np.nan)

@@ -19,6 +19,8 @@ EXECUTABLES = {
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
     'urdf': 'rotpend_ros.tools.urdf:main',
     'gym_example': 'rotpend_ros.tools.gym_example:main',
+    'record': 'rotpend_ros.tools.record:main',
+    'plot': 'rotpend_ros.tools.plot:main',
 }
 
 setup(

@@ -19,7 +19,7 @@ ARGUMENTS = {
     'namespace': ('', 'namespace of the rig (where its joint_states are)'),
     'frame_prefix': ('', 'prefix of the rig\'s TF frames (e.g. rig1/)'),
     'rviz': ('true', 'false: robot_state_publisher only'),
-    'rviz_config': ('', 'RViz config (default share/rotpend_ros/rviz/rotpend.rviz)'),
+    'rviz_config': ('', 'RViz config (default share/rotpend_ros/urdf/rotpend.rviz)'),
     'use_sim_time': ('false', 'true: follow /clock (a lockstep simulator stamps simulated time)'),
 }
 
@@ -59,7 +59,7 @@ def generate_launch_description():
             topic = f'/{namespace}/robot_description' if namespace else '/robot_description'
             actions.append(Node(
                 package='rviz2', executable='rviz2', output='screen',
-                arguments=['-d', given['rviz_config'] or f'{share}/rviz/{RVIZ_CONFIG}'],
+                arguments=['-d', given['rviz_config'] or f'{share}/urdf/{RVIZ_CONFIG}'],
                 parameters=[{'use_sim_time': sim_time}],
                 remappings=[('/robot_description', topic)]))
         return actions

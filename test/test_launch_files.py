@@ -124,7 +124,7 @@ def test_every_file_named_exists(name):
         for folder, file in re.findall(r'/(launch|rviz|config|urdf)/([\w.]+\.\w+)', text):
             assert Path(folder, file).exists(), f'{folder}/{file}'
     if 'RVIZ_CONFIG' in constants:
-        assert Path('rviz', constants['RVIZ_CONFIG']).exists()
+        assert Path('urdf', constants['RVIZ_CONFIG']).exists()
     for call in calls(tree, 'PythonLaunchDescriptionSource'):
         parts = [v.value for v in ast.walk(call) if isinstance(v, ast.Constant)]
         included = [p for p in parts if p.endswith('.launch.py')]
@@ -177,9 +177,10 @@ def test_every_shipped_config_has_the_keys_the_launch_files_set():
 
 def test_setup_installs_launch_rviz_and_urdf():
     text = Path('setup.py').read_text()
-    for folder, pattern in (('launch', 'launch/*.launch.py'), ('rviz', 'rviz/*.rviz'),
-                            ('urdf', 'urdf/*.urdf')):
-        assert f"'/{folder}', sorted(glob('{pattern}'))" in text
+    for folder, pattern in (('launch', "glob('launch/*.launch.py')"),
+                            ('urdf', "glob('urdf/*.urdf') + glob('urdf/*.rviz')")):
+        assert f"'/{folder}', sorted({pattern})" in text
+    for pattern in ('launch/*.launch.py', 'urdf/*.urdf', 'urdf/*.rviz'):
         assert list(Path().glob(pattern))
 
 

@@ -1,7 +1,7 @@
 """The launch files run against a stand-in of launch's API (launch is not on PyPI): it records
 the actions they create, so the nodes, their parameters and namespaces are checked for real
 argument values.  The repository's top level has share/rotpend_ros's layout (config/, launch/,
-rviz/), so the stand-in package share is the checkout itself."""
+urdf/), so the stand-in package share is the checkout itself."""
 import runpy
 import sys
 import types
@@ -130,7 +130,7 @@ def test_view_publishes_the_rig_urdf_and_places_it_in_world(launch_api):
     tf = nodes['static_transform_publisher']['arguments']
     assert tf == ['--frame-id', 'world', '--child-frame-id', 'rig1/base_link']
     rviz = nodes['rviz2']
-    assert rviz['arguments'] == ['-d', f'{SHARE}/rviz/rotpend.rviz']
+    assert rviz['arguments'] == ['-d', f'{SHARE}/urdf/rotpend.rviz']
     assert rviz['remappings'] == [('/robot_description', '/rig1/robot_description')]
     assert rsp['use_sim_time'] is False and rviz['parameters'] == [{'use_sim_time': False}]
     assert 'rviz2' not in run('view.launch.py', rviz='false')[0]

@@ -123,7 +123,7 @@ def test_paper_inertia_terms_note_goes_to_stderr(tmp_path, capsys):
 
 
 def test_rviz_config_shows_the_robot_description():
-    rviz = yaml.safe_load(Path('rviz/rotpend.rviz').read_text())
+    rviz = yaml.safe_load(Path('urdf/rotpend.rviz').read_text())
     manager = rviz['Visualization Manager']
     assert manager['Global Options']['Fixed Frame'] == 'world'
     model = next(d for d in manager['Displays']
@@ -142,7 +142,7 @@ def test_colcon_installs_urdf_rviz_launch_and_the_urdf_executable(installed, tmp
     for rig in RIGS:
         assert (share / 'urdf' / f'{rig}.urdf').read_text() == Path(
             'urdf', f'{rig}.urdf').read_text()
-    assert (share / 'rviz' / 'rotpend.rviz').exists()
+    assert (share / 'urdf' / 'rotpend.rviz').exists()
     assert sorted(p.name for p in (share / 'launch').iterdir()) == [
         'hardware.launch.py', 'sim.launch.py', 'view.launch.py']
     out = tmp_path / 'f.urdf'

@@ -262,3 +262,135 @@ def test_decoder_resyncs_after_garbage(host_program):
     answers = run(host_program, f'feed {stream.hex()}\nstats\n')
     assert answers[0] == ['C 7 1 100']
     assert parse_stats(answers[1][0])['bytes_accepted'] == len(good)
+
+
+# --- device rules --------------------------------------------------------------------------
+
+def cmd_hex(seq: int, enable: bool, setpoint: int, duty: bool = False) -> str:
+    mode = SetpointMode.DUTY_Q15 if duty else SetpointMode.CURRENT_MA
+    return encode_serial(Command(seq, enable, setpoint, mode)).hex()
+
+
+def hb_hex(seq: int) -> str:
+    return encode_serial(Heartbeat(seq)).hex()
+
+
+def state(answer: list[str]) -> dict[str, int]:
+    return parse_stats(answer[0])
+
+
+def feedback_of(answer: list[str], wire: WireConfig = WireConfig()) -> Feedback:
+    msgs = SerialFrameDecoder(wire).feed(bytes.fromhex(answer[0]))
+    assert len(msgs) == 1 and isinstance(msgs[0], Feedback)
+    return msgs[0]
+
+
+def test_device_power_up_streams_feedback_with_the_output_off(host_program):
+    answers = run(host_program, f'dev 0 10000 {WD_US}\nstate\nsample 0 5 70000\n'
+                  'sample 2000 6 65535\nsample 4000 7 1\nstate\n')
+    assert state(answers[1])['enabled'] == 0 and state(answers[1])['output'] == 0
+    fbs = [feedback_of(a) for a in answers[2:5]]
+    assert [f.seq for f in fbs] == [0, 1, 2]
+    assert [f.timestamp_us for f in fbs] == [0, 2000, 4000]
+    assert fbs[0].counts == (5, 70000 % 65536)  # counter registers wrap at the width
+    assert all(f.status == Status(0) and f.current_ma is None for f in fbs)  # no WATCHDOG yet
+    assert state(answers[5])['samples'] == 3
+
+
+def test_device_enable_disable_and_heartbeat_rules(host_program):
+    script = (f'dev 0 10000 {WD_US}\n'
+              f'rx 100 {hb_hex(0)}\nstate\n'                 # a Heartbeat never arms
+              f'rx 200 {cmd_hex(1, True, -500)}\nstate\n'    # ENABLE=1 drives at once
+              f'rx 300 {hb_hex(2)}\nstate\n'                 # ... and a Heartbeat keeps it
+              'sample 400 0 0\n'
+              f'rx 500 {cmd_hex(3, False, 700)}\nstate\n')   # ENABLE=0 zeroes at once
+    answers = run(host_program, script)
+    assert (state(answers[2])['enabled'], state(answers[2])['output']) == (0, 0)
+    assert state(answers[4])['output'] == -500 and state(answers[4])['status'] == 1
+    assert state(answers[6])['output'] == -500
+    assert feedback_of(answers[7]).status == Status.ENABLED
+    final = state(answers[9])
+    assert (final['enabled'], final['output'], final['status']) == (0, 0, 0)
+    assert final['commands'] == 2 and final['heartbeats'] == 2
+
+
+def test_device_watchdog_trips_after_its_timeout_and_rearms_only_on_enable(host_program):
+    script = (f'dev 0 10000 {WD_US}\n'
+              f'rx 1000 {cmd_hex(1, True, 300)}\n'
+              f'poll {1000 + WD_US}\nstate\n'           # exactly the timeout: still driving
+              f'poll {1001 + WD_US}\nstate\n'           # beyond it: tripped
+              f'sample {2000 + WD_US} 0 0\n'
+              f'rx {3000 + WD_US} {hb_hex(2)}\nstate\n'  # a Heartbeat clears WATCHDOG only
+              f'rx {4000 + WD_US} {cmd_hex(3, True, 400)}\nstate\n')
+    answers = run(host_program, script)
+    assert state(answers[3])['output'] == 300
+    tripped = state(answers[5])
+    assert (tripped['enabled'], tripped['output'], tripped['status']) == (0, 0, 8)
+    assert tripped['watchdog_trips'] == 1
+    assert feedback_of(answers[6]).status == Status.WATCHDOG
+    after_hb = state(answers[8])
+    assert (after_hb['enabled'], after_hb['output'], after_hb['status']) == (0, 0, 0)
+    rearmed = state(answers[10])
+    assert (rearmed['output'], rearmed['status']) == (400, 1)
+
+
+def test_device_watchdog_across_the_clock_wrap(host_program):
+    t0 = 2**32 - 30_000
+    answers = run(host_program, f'dev 0 10000 {WD_US}\nrx {t0} {cmd_hex(1, True, 5)}\n'
+                  f'poll {(t0 + WD_US) % 2**32}\nstate\npoll {(t0 + WD_US + 1) % 2**32}\nstate\n')
+    assert state(answers[3])['output'] == 5 and state(answers[5])['output'] == 0
+
+
+def test_device_refuses_reserved_bits_and_out_of_range_setpoints(host_program):
+    bad_flags = frame(2, 2, bytes([0x05]) + (900).to_bytes(2, 'little', signed=True)).hex()
+    script = (f'dev 0 10000 {WD_US}\n'
+              f'rx 0 {cmd_hex(1, True, 500)}\n'
+              f'rx 50000 {bad_flags}\nstate\n'               # reserved bit: refused
+              f'rx 60000 {cmd_hex(3, True, 10001)}\nstate\n'  # beyond full scale: refused
+              f'rx 70000 {cmd_hex(4, True, -10001)}\nstate\n'
+              f'poll {WD_US + 1}\nstate\n'                    # neither fed the watchdog
+              f'rx 200000 {cmd_hex(5, True, -10000)}\nstate\n')  # full scale is accepted
+    answers = run(host_program, script)
+    for k in (3, 5, 7):
+        assert state(answers[k])['output'] == 500 and state(answers[k])['enabled'] == 1
+    assert state(answers[7])['refused'] == 2
+    assert state(answers[9])['output'] == 0 and state(answers[9])['watchdog_trips'] == 1
+    assert state(answers[11])['output'] == -10000
+
+
+def test_duty_device_refuses_minus_32768_and_a_current_command(host_program):
+    duty_min = frame(2, 2, bytes([0x03]) + (-32768).to_bytes(2, 'little', signed=True)).hex()
+    script = (f'dev 1 32767 {WD_US}\n'
+              f'rx 0 {cmd_hex(1, True, -32767, duty=True)}\nstate\n'
+              f'rx 10 {duty_min}\nstate\n'
+              f'rx 20 {cmd_hex(3, True, 100)}\nstate\n')  # current mode to a PWM amplifier
+    answers = run(host_program, script)
+    assert state(answers[2])['output'] == -32767
+    assert state(answers[4])['output'] == -32767
+    mismatch = state(answers[6])
+    assert (mismatch['output'], mismatch['enabled'], mismatch['mode_errors']) == (0, 0, 1)
+
+
+def test_device_amp_fault_zeroes_and_needs_a_new_enable(host_program):
+    script = (f'dev 0 10000 {WD_US}\n'
+              f'rx 0 {cmd_hex(1, True, 800)}\n'
+              'fault 1\nstate\nsample 10 0 0\n'
+              f'rx 20 {cmd_hex(2, True, 800)}\nstate\n'  # no arming while the fault is on
+              'fault 0\nstate\n'
+              f'rx 30 {cmd_hex(3, True, 800)}\nstate\n')
+    answers = run(host_program, script)
+    assert (state(answers[3])['output'], state(answers[3])['status']) == (0, 2)
+    assert feedback_of(answers[4]).status == Status.AMP_FAULT
+    assert state(answers[6])['output'] == 0
+    assert (state(answers[8])['output'], state(answers[8])['status']) == (0, 0)
+    assert (state(answers[10])['output'], state(answers[10])['status']) == (800, 1)
+
+
+def test_device_resyncs_after_garbage_and_ignores_feedback_frames(host_program):
+    rng = random.Random(5)
+    garbage = rng.randbytes(300) + SYNC + b'\x01\x02\x30'
+    fb = encode_serial(Feedback(9, (1, 2))).hex()
+    answers = run(host_program, f'dev 0 10000 {WD_US}\nrx 0 {garbage.hex()}\n'
+                  f'rx 10 {fb}\nrx 20 {cmd_hex(1, True, 42)}\nstate\n')
+    final = state(answers[4])
+    assert final['output'] == 42 and final['feedback_received'] == 1

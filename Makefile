@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test lint bench clean montecarlo
+.PHONY: venv build demo test lint bench clean montecarlo firmware firmware-deps
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -47,3 +47,22 @@ clean:
 
 montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50
+
+# Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
+# for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.
+FIRMWARE_DEBS := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1
+FIRMWARE_BUILD := $(CURDIR)/build/firmware
+SUDO := $(shell test "$$(id -u)" = 0 || echo sudo)
+
+firmware-deps:
+	@missing=$$(for p in $(FIRMWARE_DEBS); do \
+	  dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || \
+	  echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing $$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+firmware: firmware-deps
+	$(MAKE) -C firmware BUILD=$(FIRMWARE_BUILD)

@@ -18,7 +18,7 @@ SIZE := avr-size
 DEFS := -DF_CPU=$(F_CPU)ul -DRP_CHANNELS=$(CHANNELS) -DRP_COUNTER_BITS=$(COUNTER_BITS) \
   -DRP_SAMPLE_HZ=$(SAMPLE_HZ) -DRP_WATCHDOG_MS=$(WATCHDOG_MS) \
   -DRP_SETPOINT_MODE=$(SETPOINT_MODE) -DRP_CURRENT_FULL_SCALE_MA=$(CURRENT_FULL_SCALE_MA)
-CFLAGS := -std=c99 -Os -g -Wall -Wextra -Werror -mmcu=$(MCU) $(DEFS) -Isrc -Iboard \
+CFLAGS := -std=c99 -O2 -g -Wall -Wextra -Werror -mmcu=$(MCU) $(DEFS) -Isrc -Iboard \
   -ffunction-sections -fdata-sections
 LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
 SOURCES := board/mega2560.c src/rp_proto.c src/rp_device.c

@@ -3,9 +3,9 @@
  *
  * Everything protocol-related is in src/ (portable, host-tested); this file only moves bits:
  *   Timer1  CTC, 2 MHz ticks: the sample interrupt at RP_SAMPLE_HZ, and the us clock
- *   PCINT2  port K (A8..A13): 4x quadrature decoding of every channel in one interrupt
+ *   INT0-5  4x quadrature decoding, every encoder line on its own any-edge interrupt
  *   USART0  1 Mbaud 8N1 (D0/D1, the USB port), interrupt-driven RX and TX rings
- *   Timer4  fast PWM on OC4A (D6); direction D7, amplifier enable D8, fault input D9
+ *   Timer4  fast PWM on OC4A (D6); direction D7, amplifier enable D8; fault input D4
  * Pin map and set-point scaling: README.md, section "Reference firmware".
  */
 #include <avr/interrupt.h>
@@ -26,35 +26,39 @@ typedef uint16_t count_t;        /* 16-bit adds keep the encoder interrupt short
 typedef uint32_t count_t;
 #endif
 
-/* Encoder channels on port K: channel c has A on PK(2c), B on PK(2c+1) (A8/A9, A10/A11,
- * A12/A13). */
-#define ENC_MASK ((uint8_t)((1u << (2 * RP_CHANNELS)) - 1u))
+/* Encoder lines on the external interrupts, any edge (the Mega's six interrupt pins):
+ * channel 0 (arm) A = D2 (PE4, INT4), B = D3 (PE5, INT5); channel 1 A = D21 (PD0, INT0),
+ * B = D20 (PD1, INT1); channel 2 A = D19 (PD2, INT2), B = D18 (PD3, INT3). */
+#define ENC0_PINS ((uint8_t)((PINE >> PE4) & 3u))   /* B << 1 | A */
+#define ENC1_PINS ((uint8_t)(PIND & 3u))
+#define ENC2_PINS ((uint8_t)((PIND >> PD2) & 3u))
 
-/* Output pins on port H: PH3 = OC4A (D6) PWM, PH4 (D7) direction, PH5 (D8) enable,
- * PH6 (D9) amplifier fault input, active low with pull-up. PB7 (D13, LED): high from the
- * sample interrupt until its Feedback is queued (timing probe). */
+/* Output pins on port H: PH3 = OC4A (D6) PWM, PH4 (D7) direction, PH5 (D8) enable. The
+ * amplifier fault input is PG5 (D4), active low with pull-up, alone on a port the firmware
+ * never writes after set-up. PB7 (D13, LED): high from the sample interrupt until its
+ * Feedback is queued (timing probe). */
 #define PIN_PWM PH3
 #define PIN_DIR PH4
 #define PIN_EN PH5
-#define PIN_FAULT PH6
+#define PIN_FAULT PG5
 #define PIN_PROBE PB7
 
 static volatile count_t g_counts[RP_CHANNELS];
-static volatile uint8_t g_enc_prev;
-static volatile uint16_t g_quad_errors;
+static uint8_t g_enc_prev[RP_CHANNELS];   /* B << 1 | A, touched by the ISRs only */
+static volatile uint32_t g_quad_errors;
 static volatile uint32_t g_sample_us;       /* device clock at the last sampling instant */
 static volatile count_t g_latched[RP_CHANNELS];
 static volatile uint32_t g_latched_us;
 static volatile uint8_t g_sample_pending;
-static volatile uint16_t g_overruns;        /* samples not sent: the previous was still pending */
+static volatile uint32_t g_overruns;        /* samples not sent: the previous was still pending */
 
-#define RING 128u                            /* power of two */
+#define RING 256u                            /* power of two, at most 256 (u8 indices) */
 static volatile uint8_t g_rx[RING];
 static volatile uint8_t g_rx_head, g_rx_tail;
-static volatile uint16_t g_rx_overflows;
+static volatile uint32_t g_rx_overflows;     /* 32 bits: a garbage flood overflows often */
 static volatile uint8_t g_tx[RING];
 static volatile uint8_t g_tx_head, g_tx_tail;
-static volatile uint16_t g_tx_overflows;
+static volatile uint32_t g_tx_overflows;
 
 static rp_device g_dev;
 
@@ -67,27 +71,26 @@ static const int8_t QUAD[16] = {
     2, -1, +1, 0,   /* prev 3 */
 };
 
-/* One channel's update with constant shifts (an AVR shifts by a variable in a loop). */
-#define QUAD_CHANNEL(ch)                                                                  \
-    do {                                                                                  \
-        int8_t step = QUAD[(((prev >> (2 * (ch))) & 3u) << 2) | ((pins >> (2 * (ch))) & 3u)]; \
+/* One channel's 4x update from its current lines (both its interrupts share it). */
+#define QUAD_ISR(vect_a, vect_b, ch, pins)                                                \
+    ISR(vect_a)                                                                           \
+    {                                                                                     \
+        uint8_t now = (pins);                                                             \
+        int8_t step = QUAD[(uint8_t)(g_enc_prev[ch] << 2) | now];                         \
+        g_enc_prev[ch] = now;                                                             \
         if (step == 2) {                                                                  \
             ++g_quad_errors;                                                              \
         } else if (step != 0) {                                                           \
             g_counts[ch] = (count_t)(g_counts[ch] + (count_t)step);                       \
         }                                                                                 \
-    } while (0)
+    }                                                                                     \
+    ISR(vect_b, ISR_ALIASOF(vect_a));
 
-ISR(PCINT2_vect)
-{
-    uint8_t pins = PINK & ENC_MASK, prev = g_enc_prev;
-    g_enc_prev = pins;
-    QUAD_CHANNEL(0);
-    QUAD_CHANNEL(1);
+QUAD_ISR(INT4_vect, INT5_vect, 0, ENC0_PINS)
+QUAD_ISR(INT0_vect, INT1_vect, 1, ENC1_PINS)
 #if RP_CHANNELS == 3
-    QUAD_CHANNEL(2);
+QUAD_ISR(INT2_vect, INT3_vect, 2, ENC2_PINS)
 #endif
-}
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -205,8 +208,8 @@ static void board_init(void)
     /* Outputs first, off: enable low, direction low, PWM pin low. */
     PORTH &= (uint8_t)~((1u << PIN_EN) | (1u << PIN_DIR) | (1u << PIN_PWM));
     DDRH |= (uint8_t)((1u << PIN_EN) | (1u << PIN_DIR) | (1u << PIN_PWM));
-    DDRH &= (uint8_t)~(1u << PIN_FAULT);
-    PORTH |= (uint8_t)(1u << PIN_FAULT);        /* pull-up: an open input is no fault */
+    DDRG &= (uint8_t)~(1u << PIN_FAULT);
+    PORTG |= (uint8_t)(1u << PIN_FAULT);        /* pull-up: an open input is no fault */
     DDRB |= (uint8_t)(1u << PIN_PROBE);
     PORTB &= (uint8_t)~(1u << PIN_PROBE);
 
@@ -216,12 +219,24 @@ static void board_init(void)
     TCCR4B = (uint8_t)((1u << WGM43) | (1u << WGM42) | (1u << CS40));
     apply_output(0, 0u);
 
-    /* Encoders: inputs with pull-ups, pin-change interrupt on every A and B line. */
-    DDRK &= (uint8_t)~ENC_MASK;
-    PORTK |= ENC_MASK;
-    g_enc_prev = PINK & ENC_MASK;
-    PCMSK2 = ENC_MASK;
-    PCICR |= (uint8_t)(1u << PCIE2);
+    /* Encoders: inputs with pull-ups, every line interrupts on any edge (ISCn0 = 1). */
+    DDRE &= (uint8_t)~((1u << PE4) | (1u << PE5));
+    PORTE |= (uint8_t)((1u << PE4) | (1u << PE5));
+    DDRD &= (uint8_t)~0x0Fu;
+    PORTD |= (uint8_t)(RP_CHANNELS == 3 ? 0x0Fu : 0x03u);
+    g_enc_prev[0] = ENC0_PINS;
+    g_enc_prev[1] = ENC1_PINS;
+#if RP_CHANNELS == 3
+    g_enc_prev[2] = ENC2_PINS;
+    EICRA = (uint8_t)((1u << ISC00) | (1u << ISC10) | (1u << ISC20) | (1u << ISC30));
+    EIMSK = (uint8_t)((1u << INT0) | (1u << INT1) | (1u << INT2) | (1u << INT3));
+#else
+    EICRA = (uint8_t)((1u << ISC00) | (1u << ISC10));
+    EIMSK = (uint8_t)((1u << INT0) | (1u << INT1));
+#endif
+    EICRB = (uint8_t)((1u << ISC40) | (1u << ISC50));
+    EIFR = 0xFFu;                                 /* forget edges from before the set-up */
+    EIMSK |= (uint8_t)((1u << INT4) | (1u << INT5));
 
     /* USART0: double speed, UBRR = F_CPU / (8 baud) - 1, 8N1, RX interrupt. */
     UCSR0A = (uint8_t)(1u << U2X0);
@@ -238,7 +253,7 @@ static void board_init(void)
 
 static uint8_t fault_input(void)
 {
-    return (uint8_t)((PINH & (1u << PIN_FAULT)) == 0u);
+    return (uint8_t)((PING & (1u << PIN_FAULT)) == 0u);
 }
 
 int main(void)
@@ -265,13 +280,17 @@ int main(void)
             len = (uint8_t)rp_device_feedback(&g_dev, frame, counts, stamp);
             uart_send(frame, len);
             PORTB &= (uint8_t)~(1u << PIN_PROBE);
-        } else if (g_rx_tail != g_rx_head) {
-            uint8_t byte = g_rx[g_rx_tail];
-            g_rx_tail = (uint8_t)((g_rx_tail + 1u) & (RING - 1u));
-            rp_device_rx(&g_dev, byte, now_us());
         } else {
+            /* Every byte waiting, but a sample first; one clock reading per batch (the
+             * watchdog needs no better than a byte's time). */
+            uint32_t now = now_us();
+            while (g_rx_tail != g_rx_head && !g_sample_pending) {
+                uint8_t byte = g_rx[g_rx_tail];
+                g_rx_tail = (uint8_t)((g_rx_tail + 1u) & (RING - 1u));
+                rp_device_rx(&g_dev, byte, now);
+            }
             rp_device_set_amp_fault(&g_dev, fault_input());
-            rp_device_poll(&g_dev, now_us());
+            rp_device_poll(&g_dev, now);
         }
         out = rp_device_output(&g_dev);
         on = rp_device_driving(&g_dev);

@@ -7,6 +7,8 @@ void rp_device_init(rp_device *dev, const rp_device_config *cfg)
 {
     memset(dev, 0, sizeof(*dev));
     dev->cfg = *cfg;
+    dev->mask = cfg->wire.counter_bits >= 32u
+        ? 0xFFFFFFFFul : ((1ul << cfg->wire.counter_bits) - 1u);
     rp_decoder_init(&dev->dec, &cfg->wire);
 }
 
@@ -114,8 +116,7 @@ size_t rp_device_feedback(rp_device *dev, uint8_t *out, const uint32_t *counts,
 {
     rp_feedback fb;
     uint8_t ch;
-    uint32_t mask = dev->cfg.wire.counter_bits >= 32u
-        ? 0xFFFFFFFFul : ((1ul << dev->cfg.wire.counter_bits) - 1u);
+    uint32_t mask = dev->mask;
     rp_device_poll(dev, timestamp_us);
     memset(&fb, 0, sizeof(fb));
     fb.seq = dev->seq;

@@ -51,6 +51,7 @@ typedef struct {
     uint8_t amp_fault;       /* fault input active */
     uint32_t last_host_us;
     uint32_t rx_now_us;      /* arrival time of the byte being decoded */
+    uint32_t mask;           /* 2**W - 1 */
 } rp_device;
 
 void rp_device_init(rp_device *dev, const rp_device_config *cfg);

@@ -3,13 +3,22 @@
 
 #include <string.h>
 
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
+
 uint16_t rp_crc16_update(uint16_t crc, uint8_t byte)
 {
+#ifdef __AVR__
+    /* avr-libc's hand-written assembly of the same CRC (XMODEM = CCITT, not reflected). */
+    return _crc_xmodem_update(crc, byte);
+#else
     /* Byte-wise CRC-16/CCITT without a table (256 words of flash saved on a small MCU): the
      * well-known shift form of polynomial 0x1021, equal to the bit-by-bit definition. */
     uint8_t x = (uint8_t)((crc >> 8) ^ byte);
     x ^= (uint8_t)(x >> 4);
     return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ x);
+#endif
 }
 
 uint16_t rp_crc16(const uint8_t *data, size_t len)
@@ -32,9 +41,10 @@ uint8_t rp_feedback_payload_len(const rp_wire *wire)
     return (uint8_t)(7u + wire->n_channels * rp_count_bytes(wire));
 }
 
-static uint8_t count_fits(uint32_t value, const rp_wire *wire)
+/* Largest counter value, 2**W - 1 (one variable shift: an AVR shifts bit by bit). */
+static uint32_t count_max(const rp_wire *wire)
 {
-    return wire->counter_bits >= 32u || (value >> wire->counter_bits) == 0u;
+    return wire->counter_bits >= 32u ? 0xFFFFFFFFul : (1ul << wire->counter_bits) - 1u;
 }
 
 static void put_u16(uint8_t *out, uint16_t value)
@@ -72,24 +82,25 @@ size_t rp_encode_feedback(uint8_t *out, const rp_feedback *fb, const rp_wire *wi
 {
     uint8_t *p = out + RP_HEADER_LEN;
     uint8_t nbytes = rp_count_bytes(wire);
+    uint32_t max = count_max(wire), value;
     uint8_t ch, k;
     if (fb->status & 0xF0u) {
         return 0;
     }
     for (ch = 0; ch < wire->n_channels; ++ch) {
-        if (!count_fits(fb->counts[ch], wire)) {
+        if (fb->counts[ch] > max) {
             return 0;
         }
     }
     *p++ = (uint8_t)(fb->status | (fb->has_current ? RP_ST_CURRENT_VALID : 0u));
     put_u16(p, fb->has_current ? (uint16_t)fb->current_ma : 0u);
     p += 2;
-    for (k = 0; k < 4u; ++k) {
-        *p++ = (uint8_t)(fb->timestamp_us >> (8u * k));
+    for (value = fb->timestamp_us, k = 0; k < 4u; ++k, value >>= 8) {
+        *p++ = (uint8_t)value;
     }
     for (ch = 0; ch < wire->n_channels; ++ch) {
-        for (k = 0; k < nbytes; ++k) {
-            *p++ = (uint8_t)(fb->counts[ch] >> (8u * k));
+        for (value = fb->counts[ch], k = 0; k < nbytes; ++k, value >>= 8) {
+            *p++ = (uint8_t)value;
         }
     }
     return finish_frame(out, RP_TYPE_FEEDBACK, fb->seq, rp_feedback_payload_len(wire));
@@ -188,6 +199,7 @@ static uint8_t parse(rp_decoder *dec, const uint8_t *f, rp_message *msg)
         }
     } else if (msg->type == RP_TYPE_FEEDBACK) {
         uint8_t nbytes = rp_count_bytes(&dec->wire);
+        uint32_t max = count_max(&dec->wire);
         uint8_t ch, k;
         rp_feedback *fb = &msg->fb;
         if (plen != rp_feedback_payload_len(&dec->wire)) {
@@ -206,11 +218,11 @@ static uint8_t parse(rp_decoder *dec, const uint8_t *f, rp_message *msg)
         p += 7;
         for (ch = 0; ch < dec->wire.n_channels; ++ch) {
             uint32_t value = 0u;
-            for (k = 0; k < nbytes; ++k) {
-                value |= (uint32_t)p[k] << (8u * k);
+            for (k = nbytes; k > 0u; --k) {
+                value = value << 8 | p[k - 1u];
             }
             p += nbytes;
-            if (!count_fits(value, &dec->wire)) {
+            if (value > max) {
                 st->payload_errors += 1u;
                 return 0u;
             }
@@ -225,12 +237,15 @@ static uint8_t parse(rp_decoder *dec, const uint8_t *f, rp_message *msg)
     return 1u;
 }
 
-void rp_decoder_feed(rp_decoder *dec, uint8_t byte, rp_on_message on_msg, void *ctx)
+/* The general case of rp_decoder_feed: the byte is already in buf. Kept out of line so the
+ * fast paths do not pay for its register saves. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static void feed_slow(rp_decoder *dec, rp_on_message on_msg, void *ctx)
 {
     rp_decode_stats *st = &dec->stats;
     uint8_t pos = 0u;
-    st->bytes_in += 1u;
-    dec->buf[dec->len++] = byte;  /* room: a pending frame is at most RP_MAX_FRAME - 1 bytes */
     for (;;) {
         uint8_t start = pos, plen, end;
         while (start < dec->len && !is_sync(dec, start)) {
@@ -285,6 +300,25 @@ void rp_decoder_feed(rp_decoder *dec, uint8_t byte, rp_on_message on_msg, void *
         memmove(dec->buf, dec->buf + pos, (size_t)(dec->len - pos));
         dec->len = (uint8_t)(dec->len - pos);
     }
+}
+
+void rp_decoder_feed(rp_decoder *dec, uint8_t byte, rp_on_message on_msg, void *ctx)
+{
+    dec->stats.bytes_in += 1u;
+    /* Fast paths of the hunt for sync (feed_slow gives the same result), so a small MCU keeps
+     * up with garbage at the line rate: a byte that cannot start a frame. */
+    if (dec->len == 0u && byte != RP_SYNC0) {
+        discard(dec, 1u);
+        return;
+    }
+    if (dec->len == 1u && byte != RP_SYNC1) {
+        /* A lone 0xA5 not followed by 0x5A: drop it, and this byte unless it is 0xA5. */
+        discard(dec, byte == RP_SYNC0 ? 1u : 2u);
+        dec->len = byte == RP_SYNC0 ? 1u : 0u;
+        return;
+    }
+    dec->buf[dec->len++] = byte;  /* room: a pending frame is at most RP_MAX_FRAME - 1 bytes */
+    feed_slow(dec, on_msg, ctx);
 }
 
 void rp_decoder_flush(rp_decoder *dec)

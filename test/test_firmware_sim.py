@@ -1,0 +1,224 @@
+"""Firmware in the loop: the very .elf that would be flashed, under simavr, in simulated time.
+
+The plant is driven by the firmware's PWM/enable pins read back as the amplifier input, its
+angles drive the encoder interrupt pins, and the host (DriverCore + the controller core)
+answers the Feedback on the UART (rotpend_ros/tools/firmware_sim.py). The Debian packages
+come from `make firmware-deps`, which .ci/run calls before the tests.
+"""
+import math
+import random
+
+import pytest
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.wire import (
+    Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, SYNC)
+from rotpend_ros.core.wire.serial_codec import crc16_ccitt_false
+from rotpend_ros.tools.firmware_sim import (
+    build, BYTE_NS, FirmwareRig, FirmwareSim, timing_budget)
+from rotpend_ros.tools.paths import config_file
+
+WATCHDOG_S = 0.1
+FUZZ_FRAMES = 10_000
+
+
+@pytest.fixture(scope='module')
+def fw(tmp_path_factory):
+    return build(tmp_path_factory.mktemp('fw'))
+
+
+@pytest.fixture
+def rig(fw):
+    cfg = RigConfig.from_file(config_file('furuta_rig.yaml'))
+    with FirmwareRig(cfg, fw) as loop:
+        yield loop
+
+
+POWER_UP_S = 0.001  # the firmware sets its pins up (output off) within this
+
+
+def falling_edges(loop: FirmwareRig, pin: str) -> list[float]:
+    """Times (s) a pin went low after the power-up set-up."""
+    return [t * 1e-9 for r in loop.reports for t, name, v in r.pins
+            if name == pin and v == 0 and t * 1e-9 > POWER_UP_S]
+
+
+def rising_edges(loop: FirmwareRig, pin: str) -> list[float]:
+    """Times (s) a pin went high."""
+    return [t * 1e-9 for r in loop.reports for t, name, v in r.pins if name == pin and v == 1]
+
+
+def balanced(loop: FirmwareRig) -> bool:
+    return (loop.controller.mode.name == 'BALANCE'
+            and abs(math.remainder(float(loop.x[1]), 2 * math.pi)) < math.radians(2))
+
+
+def assert_streamed_without_reset(feedback: list[tuple[float, Feedback]], period_us: int):
+    seqs = [fb.seq for _, fb in feedback]
+    stamps = [fb.timestamp_us for _, fb in feedback]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one per sample, none lost
+    assert all(b - a == period_us for a, b in zip(stamps, stamps[1:]))
+
+
+@pytest.mark.parametrize('settings', [dict(CHANNELS=3, COUNTER_BITS=32, SAMPLE_HZ=1000),
+                                      dict(SETPOINT_MODE=1, COUNTER_BITS=12)], ids=str)
+def test_firmware_builds_in_other_configurations(tmp_path, settings):
+    build_ = build(tmp_path, **settings)
+    assert build_.elf.stat().st_size > 0 and build_.elf.with_suffix('.hex').exists()
+
+
+def test_calibrates_on_the_first_frame_and_refuses_to_drive_until_enabled(rig):
+    rig.run_for(0.06)
+    t0, first = rig.feedback[0]
+    # Streamed unasked from power-up, seq 0 first; the host calibrates on it.
+    assert first.seq == 0 and first.counts == (0, 0) and first.status == Status(0)
+    assert_streamed_without_reset(rig.feedback, 2000)
+    assert len(rig.feedback) >= 28
+    assert rig.core.calibrated
+    assert rig.core.last_sample.position == pytest.approx([0.0, math.pi], abs=1e-9)
+    # Disarmed: the host sent ENABLE=0 Commands every 20 ms, the output stage stayed off.
+    assert len(rig.tx_log) >= 2 and rising_edges(rig, 'en') == []
+    rig.sim.tx(encode_serial(Heartbeat(100)))  # a Heartbeat never arms
+    rig.run_for(0.01)
+    assert rising_edges(rig, 'en') == [] and rig.amp.setpoint == 0
+    assert rig.sim.device_counters()['heartbeats'] == 1
+    t_enable = rig.t
+    assert rig.enable(True)[0]
+    rig.run_for(0.01)
+    on = rising_edges(rig, 'en')
+    assert len(on) == 1 and t_enable < on[0] < t_enable + 0.001  # armed as the Command lands
+    assert rig.feedback[-1][1].status == Status.ENABLED
+
+
+def test_watchdog_trips_within_its_timeout_on_the_pins(rig):
+    rig.run_for(0.02)
+    assert rig.enable(True)[0]
+    rig.run_for(0.2)
+    assert rig.amp.enabled
+    rig.host_alive = False  # the host dies: nothing more on the UART
+    t_sent, size = rig.tx_log[-1]  # the host's last frame went on the line at t_sent
+    rig.run_for(0.15)
+    off = falling_edges(rig, 'en')
+    assert len(off) == 1
+    trip = off[0] - t_sent
+    # Not before the timeout after the frame is in (size bytes), nor much after it.
+    assert WATCHDOG_S + size * BYTE_NS * 1e-9 * 0.5 < trip < WATCHDOG_S + 0.0005, trip
+    # The output is at zero with the enable pin, and the status says why.
+    assert rig.amp.setpoint == 0
+    assert rig.feedback[-1][1].status == Status.WATCHDOG
+    counters = rig.sim.device_counters()
+    assert counters['watchdog_trips'] == 1
+    # The host comes back: a Heartbeat clears WATCHDOG but does not re-arm.
+    rig.host_alive = True
+    rig.sim.tx(encode_serial(Heartbeat(rig.core.next_heartbeat_seq())))
+    rig.run_for(0.01)
+    assert rig.feedback[-1][1].status == Status(0) and not rig.amp.enabled
+    assert rising_edges(rig, 'en') == [rising_edges(rig, 'en')[0]]
+
+
+def test_amp_fault_input_zeroes_the_output(rig):
+    rig.run_for(0.02)
+    assert rig.enable(True)[0]
+    rig.run_for(0.05)
+    assert rig.amp.enabled
+    rig.sim.fault(True)
+    t_fault = rig.t
+    rig.run_for(0.01)
+    off = falling_edges(rig, 'en')
+    assert len(off) == 1 and off[0] - t_fault < 0.0002
+    assert any(fb.status & Status.AMP_FAULT for _, fb in rig.feedback[-3:])
+    assert rig.core.faults  # the host latched DEVICE_FAULT
+
+
+def test_setpoint_scaling_on_the_pwm_pin(fw):
+    """Current mode: 50 % duty is 0 mA, full scale is 0 % / 100 % (README)."""
+    with FirmwareSim(fw, count_isr=False) as sim:
+        sim.run(3000)
+        levels = {}
+        for k, setpoint in enumerate((5000, -10000, 10000, -1)):
+            sim.tx(encode_serial(Command(k + 1, True, setpoint)))
+            report = sim.run(1000)
+            levels[setpoint] = report.ocr[-1][1]
+        assert levels == {5000: 600, -10000: 0, 10000: 800, -1: 400}
+
+
+def fuzz_stream(rng: random.Random, frames: int) -> bytes:
+    """Corrupted host frames, random bytes and good-CRC frames the firmware must refuse;
+    nothing in it may arm the output (the base messages are Heartbeats and disables)."""
+    parts = []
+    for k in range(frames):
+        kind = rng.randrange(8)
+        if kind == 0:
+            body = bytes([rng.choice((0x05, 0x81, 0xFD))]) + (900).to_bytes(2, 'little')
+            head = bytes([1, 2, 3]) + k.to_bytes(2, 'little') + body  # reserved bits + ENABLE
+            parts.append(SYNC + head + crc16_ccitt_false(head).to_bytes(2, 'little'))
+        elif kind == 1:  # ENABLE with a set-point beyond the 10 A full scale
+            parts.append(encode_serial(Command(k & 0xFFFF, True, rng.choice((10001, -32768)))))
+        elif kind == 2:
+            parts.append(rng.randbytes(rng.randrange(1, 30)))
+        else:
+            msg = Heartbeat(k & 0xFFFF) if kind == 3 else Command(k & 0xFFFF, False, 0)
+            data = bytearray(encode_serial(msg))
+            i = rng.randrange(len(data))
+            choice = rng.randrange(4)
+            if choice == 0:
+                data[i] ^= 1 << rng.randrange(8)
+            elif choice == 1:
+                del data[max(i, 1):]
+            elif choice == 2:
+                data[i:i] = SYNC + bytes([1, rng.randrange(256)])
+            parts.append(bytes(data))
+    return b''.join(parts)
+
+
+def test_fuzz_on_the_uart_then_a_normal_swing_up_and_balance(rig):
+    """10 000 garbage, truncated and refused frames: no reset, no hang, never armed; then it
+    swings up and balances. Also a resync check: a driving Command right after garbage."""
+    rng = random.Random(13)
+    noise = fuzz_stream(rng, FUZZ_FRAMES)
+    rig.inject(noise)
+    # At 15 % of the line rate (what the MCU decodes while the noise is frame-like; beyond,
+    # its receive ring overflows and drops bytes, counted), with the host keeping alive.
+    while rig.noise:
+        rig.idle_for(0.5)
+    rig.idle_for(0.05)
+    counters = rig.sim.device_counters()
+    assert rising_edges(rig, 'en') == []  # nothing in the noise armed the output
+    assert counters['rx_overflows'] == 0
+    assert counters['bytes_in'] >= len(noise)
+    assert counters['refused_commands'] > 500 and counters['payload_errors'] > 500
+    assert counters['crc_errors'] > 1000
+    assert counters['commands'] + counters['heartbeats'] > 0
+    assert_streamed_without_reset(rig.feedback, 2000)
+    # Resync: garbage ending in a false sync, then the host's enable is still understood.
+    rig.inject(rng.randbytes(200) + SYNC + b'\x01\x02\x30')
+    rig.run_for(0.05)
+    assert rig.enable(True)[0]
+    assert rig.run_for(5.0, until=lambda: balanced(rig)), rig.x
+    t_up = rig.t
+    rig.run_for(0.5)
+    assert balanced(rig) and rig.core.state == 'armed'
+    assert_streamed_without_reset(rig.feedback, 2000)
+    print(f'balanced {t_up:.2f} s simulated after the fuzz; device counters {counters}')
+
+
+def test_timing_budget_at_1khz(tmp_path):
+    fw = build(tmp_path, SAMPLE_HZ=1000)
+    budget = timing_budget(fw, seconds=0.3)
+    print(budget)
+    assert budget['sample_to_feedback_sent_us_max'] < 1000  # sent within its sample period
+    assert 0 < budget['isr_load_percent'] < 50
+
+
+def test_duty_mode_pins(tmp_path):
+    fw = build(tmp_path, SETPOINT_MODE=1)
+    with FirmwareSim(fw, count_isr=False) as sim:
+        sim.run(3000)
+        sim.tx(encode_serial(Command(1, True, -16384, SetpointMode.DUTY_Q15)))
+        report = sim.run(1000)
+        pins = {name: v for _, name, v in sorted(report.pins)}
+        assert report.ocr[-1][1] == 400 and pins['dir'] == 1 and pins['en'] == 1
+        sim.tx(encode_serial(Command(2, False, -16384, SetpointMode.DUTY_Q15)))
+        report = sim.run(1000)
+        pins = {name: v for _, name, v in sorted(report.pins)}
+        assert report.ocr[-1][1] == 0 and pins['en'] == 0

@@ -222,3 +222,49 @@ def test_duty_mode_pins(tmp_path):
         report = sim.run(1000)
         pins = {name: v for _, name, v in sorted(report.pins)}
         assert report.ocr[-1][1] == 0 and pins['en'] == 0
+
+
+def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw, tmp_path):
+    """The demo's device process (make demo VIA=firmware): Feedback out of a pty, a Command
+    in, and the exit summary as the last stdout line."""
+    import json
+    import os
+    import select
+    import subprocess
+    import sys
+    import time
+
+    from rotpend_ros.core.wire import SerialFrameDecoder
+
+    master, slave = os.openpty()
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'rotpend_ros.tools.firmware_sim', '--serve',
+             os.ttyname(slave), '--config', str(config_file('furuta_rig.yaml')),
+             '--build', str(fw.elf.parent), '--duration', '0.4'],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        decoder = SerialFrameDecoder(fw.wire)
+        feedback = []
+        sent = False
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            ready, _, _ = select.select([master], [], [], 0.1)
+            if ready:
+                try:
+                    data = os.read(master, 4096)
+                except OSError:  # the other end closed
+                    break
+                feedback += [m for m in decoder.feed(data) if isinstance(m, Feedback)]
+            if feedback and not sent:
+                os.write(master, encode_serial(Command(1, False, 0)))
+                sent = True
+        out, err = proc.communicate(timeout=60)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary['simulated_s'] == pytest.approx(0.4, abs=0.002)
+    assert summary['commands'] == 1 and summary['samples'] >= 195
+    assert feedback[0].seq == 0 and len(feedback) >= 150
+    assert summary['real_time_factor'] <= 1.05  # paced to real time at most

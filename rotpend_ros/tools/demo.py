@@ -47,9 +47,10 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     help='colcon install base containing rotpend_ros')
     ap.add_argument('--plant', default='furuta', help='config/<plant>.yaml to use')
     ap.add_argument('--config', type=Path, help='explicit params file (overrides --plant)')
-    ap.add_argument('--via', default='sim', choices=['sim', 'serial', 'can'],
+    ap.add_argument('--via', default='sim', choices=['sim', 'serial', 'can', 'firmware'],
                     help='sim: simulator_node + controller_node; serial, can: device_emulator '
-                    '+ driver_node + controller_node on a pty pair (can: slcan)')
+                    '+ driver_node + controller_node on a pty pair (can: slcan); firmware: '
+                    'the reference firmware under simavr in place of device_emulator')
     ap.add_argument('--lockstep', action='store_true', help='simulator in lockstep mode')
     ap.add_argument('--rate', type=float, help='sample rate override, Hz')
     ap.add_argument('--hold', type=float, default=5.0,
@@ -135,7 +136,7 @@ def run_demo(opts: DemoOptions) -> dict:
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
     summary['exit_codes'] = codes
     if opts.via != 'sim':
-        summary.update(hil_summary(diagnostics, opts.log_dir, cleared))
+        summary.update(hil_summary(diagnostics, opts.log_dir, cleared, opts.via))
     report(summary, data, start, opts, cfg)
     return summary
 
@@ -208,6 +209,14 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
           f"{' (lockstep)' if summary['lockstep'] else ''}")
     for name, value in rows:
         print(f'  {name:44s} {value}')
+    firmware = summary.get('firmware')
+    if firmware:
+        factor = firmware.get('real_time_factor')
+        print(f'  simulated firmware ran at {factor} x real time: the figures above are host '
+              'clock times' + (', stretched by that factor' if factor and factor < 0.95 else ''))
+        print(f"  simulated: {firmware.get('simulated_s')} s, upright within 2 deg for 1 s "
+              f"from {firmware.get('upright_within_2deg_for_1s_at_simulated_s')} s after "
+              'power-up')
     if opts.plot:
         from rotpend_ros.tools.plots import plot_run
         rx = np.asarray(d.state_rx)

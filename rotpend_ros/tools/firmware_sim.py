@@ -11,7 +11,8 @@ a host made of the driver's core (DriverCore: calibration on the first frame, sa
 and the controller core answers each Feedback on the UART like driver_node does.
 
 Used by test/test_firmware_sim.py; ``python -m rotpend_ros.tools.firmware_sim`` prints the
-timing budget at 500 Hz and 1 kHz.
+timing budget at 500 Hz and 1 kHz; with ``--serve PORT --config CFG`` it is the simulated rig
+behind a serial port for a driver_node (``make demo VIA=firmware``).
 """
 from __future__ import annotations
 
@@ -19,8 +20,10 @@ import argparse
 import json
 import math
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -30,6 +33,7 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.driver import DriverCore
 from rotpend_ros.core.encoder import EncoderChannel
+from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, WireConfig)
 
@@ -337,6 +341,9 @@ class FirmwareRig:
         self.volts_log: list[tuple[float, float]] = []
         self.noise = bytearray()
         self.tx_log: list[tuple[float, int]] = []  # (time sent, bytes) of host messages
+        # Set: the MCU's UART output goes there and the in-process host is not used (the
+        # host is then a real driver on a serial port, see serve()).
+        self.uart_sink: Callable[[bytes], None] | None = None
 
     def close(self) -> None:
         self.sim.close()
@@ -411,6 +418,10 @@ class FirmwareRig:
         self.reports.append(report)
         self.amp.update(report)
         now = self.t
+        if self.uart_sink is not None:
+            for _, _, data in report.uart:
+                self.uart_sink(data)
+            return report
         for _, _, data in report.uart:
             for msg in self.decoder.feed(data):
                 if isinstance(msg, Feedback):
@@ -480,17 +491,103 @@ def timing_budget(fw: FirmwareBuild, seconds: float = 1.0) -> dict[str, float]:
                                       / max(last.cycles - first.cycles, 1), 2)}
 
 
+def firmware_settings(cfg: RigConfig) -> dict[str, int]:
+    """The firmware build a configured rig needs (channels, counter, rate, set-point)."""
+    rate = cfg.values['timing.sample_rate_hz']
+    if rate != int(rate) or 2_000_000 % int(rate):
+        raise FirmwareSimError(f"timing.sample_rate_hz {rate} must divide 2 MHz for the "
+                               'firmware (500, 1000, ...)')
+    duty = cfg.values['driver.setpoint_mode'] == 'duty'
+    settings = {'CHANNELS': cfg.rig().n_dof, 'COUNTER_BITS': int(cfg.values[
+        'driver.counter_bits']), 'SAMPLE_HZ': int(rate), 'SETPOINT_MODE': int(duty)}
+    if not duty:
+        settings['CURRENT_FULL_SCALE_MA'] = min(32767, math.floor(
+            cfg.values['actuator.current_limit'] * 1000.0))
+    return settings
+
+
+class _Stop:
+    """SIGTERM/SIGINT set :attr:`requested`."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._handler)
+
+    def _handler(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+
+def serve(cfg: RigConfig, fw: FirmwareBuild, port: str, baud: int,
+          duration_s: float | None = None) -> dict[str, object]:
+    """The simulated firmware and plant behind a serial port, paced to real time at most
+    (slower when simavr cannot keep up: the summary says by how much); a driver_node on the
+    other end is the host. Returns the exit summary (simulated-time figures)."""
+    import serial  # pyserial, a project dependency
+    link = serial.serial_for_url(port, baudrate=baud, timeout=0)
+    stop = _Stop()
+    rig = FirmwareRig(cfg, fw)
+    rig.uart_sink = link.write
+    n = rig.rig.n_dof
+    up_since: float | None = None
+    balanced_at: float | None = None
+    wall0 = time.monotonic()
+    try:
+        while not stop.requested and (duration_s is None or rig.t < duration_s):
+            waiting = link.read(4096)
+            if waiting:
+                rig.sim.tx(waiting)
+            rig.step()
+            rig.reports.clear()  # a long run: keep no history
+            rig.volts_log.clear()
+            up = all(abs(math.remainder(float(a), 2 * math.pi)) < math.radians(2)
+                     for a in rig.x[1:n])
+            up_since = (up_since if up_since is not None else rig.t) if up else None
+            if balanced_at is None and up_since is not None and rig.t - up_since >= 1.0:
+                balanced_at = up_since
+            ahead = rig.t - (time.monotonic() - wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+        counters = rig.sim.device_counters()
+    finally:
+        rig.close()
+        link.close()
+    wall = time.monotonic() - wall0
+    return {'simulated_s': round(rig.t, 3), 'wall_s': round(wall, 3),
+            'real_time_factor': round(rig.t / wall, 3) if wall > 0 else None,
+            'upright_within_2deg_for_1s_at_simulated_s': None if balanced_at is None
+            else round(balanced_at, 3),
+            'state': [round(float(v), 6) for v in rig.x],
+            'pendulum_wrapped_deg': [round(math.degrees(math.remainder(float(a), 2 * math.pi)),
+                                           3) for a in rig.x[1:n]],
+            **counters}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--build', default=str(ROOT / 'build' / 'firmware'),
                         help='build directory (default build/firmware)')
     parser.add_argument('--seconds', type=float, default=1.0, help='simulated time per rate')
+    parser.add_argument('--serve', metavar='PORT',
+                        help='instead of the timing budget: the simulated rig behind this '
+                        'serial port (a pty end) for a driver_node, until SIGTERM')
+    parser.add_argument('--config', help='serve: the rig params file')
+    parser.add_argument('--duration', type=float, help='serve: stop after this simulated time')
     args = parser.parse_args(argv)
     try:
+        if args.serve:
+            if not args.config:
+                parser.error('--serve needs --config')
+            cfg = RigConfig.from_file(args.config)
+            fw = build(Path(args.build), **firmware_settings(cfg))
+            summary = serve(cfg, fw, args.serve, int(cfg.values['driver.baud']),
+                            args.duration)
+            print(json.dumps(summary), flush=True)
+            return 0
         for rate in (500, 1000):
             fw = build(Path(args.build), SAMPLE_HZ=rate)
             print(json.dumps(timing_budget(fw, args.seconds)))
-    except FirmwareSimError as exc:
+    except (FirmwareSimError, ConfigError) as exc:
         print(f'firmware_sim: {exc}', file=sys.stderr)
         return 1
     return 0

@@ -473,9 +473,14 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     tree (what ``ros2 run`` starts); returns them in the order to stop them (each has
     ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`."""
     from rotpend_ros.tools.launch import NodeProcess, executable
+    if via == 'firmware':  # the firmware sources are not installed: build from the tree
+        from rotpend_ros.tools.firmware_sim import build, firmware_settings
+        from rotpend_ros.core.config import RigConfig
+        build(Path(_PACKAGE_ROOT) / 'build' / 'firmware',
+              **firmware_settings(RigConfig.from_file(config)))
     bridge = BridgeProcess(env, rt_priority)
     host, device = bridge.paths
-    if via == 'serial':
+    if via in ('serial', 'firmware'):
         link = ['--transport', 'serial', '--port', device]
         driver = ['driver.transport:=serial', f'driver.port:={host}']
     else:
@@ -485,10 +490,17 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     base = ['--ros-args', '--params-file', str(config)]
     params = [*ros_params, 'controller.autostart:=false', 'controller.executor:=single_threaded']
     log_dir.mkdir(parents=True, exist_ok=True)
-    emulator = NodeProcess([str(executable(install, 'device_emulator')), '--config', str(config),
-                            *link, '--rt-priority', str(rt_priority),
-                            '--log', str(log_dir / f'wire_{via}.log')], env,
-                           log_dir / 'device_emulator.log')
+    if via == 'firmware':  # the reference firmware under simavr instead of the emulator
+        source_env = {**env, 'PYTHONPATH': os.pathsep.join(
+            p for p in (_PACKAGE_ROOT, env.get('PYTHONPATH')) if p)}
+        emulator = NodeProcess([sys.executable, '-m', 'rotpend_ros.tools.firmware_sim',
+                                '--serve', device, '--config', str(config)], source_env,
+                               log_dir / 'firmware_device.log')
+    else:
+        emulator = NodeProcess([str(executable(install, 'device_emulator')), '--config',
+                                str(config), *link, '--rt-priority', str(rt_priority),
+                                '--log', str(log_dir / f'wire_{via}.log')], env,
+                               log_dir / 'device_emulator.log')
     driver_params = [*params, *driver, f'driver.rt_priority:={rt_priority}']
     driver_args = [*base, *sum((['-p', p] for p in driver_params), [])]
     driver_node = NodeProcess([str(executable(install, 'driver_node')), *driver_args], env,
@@ -522,8 +534,9 @@ def arm_demo(recorder: Any, timeout_s: float = 30.0) -> str:
 
 
 def hil_summary(diagnostics: dict[str, dict[str, str]], log_dir: Path,
-                cleared: str = '') -> dict[str, Any]:
-    """Driver counters (last diagnostics) and the emulator's exit summary for the demo."""
+                cleared: str = '', via: str = 'serial') -> dict[str, Any]:
+    """Driver counters (last diagnostics) and the device's exit summary for the demo: the
+    emulator's, or with ``via`` 'firmware' the simulated firmware's."""
     import json
     driver = next((v for k, v in diagnostics.items() if k.endswith('driver_node')), {})
     keys = ('state', 'fault_reason', 'link', 'feedback_received', 'commands_received',
@@ -533,13 +546,20 @@ def hil_summary(diagnostics: dict[str, dict[str, str]], log_dir: Path,
     out: dict[str, Any] = {'driver': {k: driver.get(k) for k in keys}}
     if cleared:
         out['fault_cleared_before_enable'] = cleared
-    lines = (log_dir / 'device_emulator.log').read_text(errors='replace').splitlines() \
-        if (log_dir / 'device_emulator.log').exists() else []
-    for line in reversed(lines):
-        if line.startswith('{') and 'samples' in line:
-            emu = json.loads(line)
-            out['emulator'] = {k: emu.get(k) for k in (
-                'samples', 'commands', 'heartbeats', 'watchdog_trips', 'overruns',
-                'pendulum_wrapped_deg')}
-            break
+    for name, key, extra in (('device_emulator.log', 'emulator', ()),
+                             ('firmware_device.log', 'firmware', (
+                                 'simulated_s', 'wall_s', 'real_time_factor',
+                                 'upright_within_2deg_for_1s_at_simulated_s', 'rx_overflows',
+                                 'crc_errors', 'refused_commands'))):
+        path = log_dir / name
+        if (key == 'firmware') != (via == 'firmware'):
+            continue
+        lines = path.read_text(errors='replace').splitlines() if path.exists() else []
+        for line in reversed(lines):
+            if line.startswith('{') and 'samples' in line:
+                emu = json.loads(line)
+                out[key] = {k: emu.get(k) for k in (
+                    'samples', 'commands', 'heartbeats', 'watchdog_trips', 'overruns',
+                    'pendulum_wrapped_deg', *extra)}
+                break
     return out

@@ -268,3 +268,16 @@ def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw, tmp_path):
     assert summary['commands'] == 1 and summary['samples'] >= 195
     assert feedback[0].seq == 0 and len(feedback) >= 150
     assert summary['real_time_factor'] <= 1.05  # paced to real time at most
+
+
+def test_disarmed_host_disables_a_device_found_driving(rig):
+    """A stray enabling Command (another process on the port): the host sees ENABLED in the
+    Feedback while it is disarmed and sends a disable at once (protocol host rule)."""
+    rig.run_for(0.02)
+    rig.sim.tx(encode_serial(Command(500, True, 2000)))
+    t_stray = rig.t
+    rig.run_for(0.02)
+    on, off = rising_edges(rig, 'en'), falling_edges(rig, 'en')
+    assert len(on) == 1 and len(off) == 1
+    assert off[0] - on[0] < 0.003  # within a sample and the host's answer
+    assert on[0] > t_stray and rig.feedback[-1][1].status == Status(0)

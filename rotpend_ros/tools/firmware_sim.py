@@ -35,7 +35,8 @@ from rotpend_ros.core.driver import DriverCore
 from rotpend_ros.core.encoder import EncoderChannel
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.wire import (
-    Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, WireConfig)
+    Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, Status,
+    WireConfig)
 
 ROOT = Path(__file__).resolve().parents[2]
 FIRMWARE_DIR = ROOT / 'firmware'
@@ -428,8 +429,8 @@ class FirmwareRig:
                     self._host_feedback(msg, now)
         self.core.check(now)
         if self.host_alive and now - self.last_tx_s >= self.core.params.heartbeat_period:
-            self._send(self.core.next_command() if self.core.driving or not self.host_enabled
-                       else Heartbeat(self.core.next_heartbeat_seq()))
+            # Keep-alive (protocol rule): a Command, ENABLE=0 while disarmed.
+            self._send(self.core.next_command())
         return report
 
     def _host_feedback(self, fb: Feedback, now: float) -> None:
@@ -443,8 +444,9 @@ class FirmwareRig:
             state = np.concatenate([sample.position, sample.velocity])
             self.core.on_command(self.controller.update(state, self.dt), now)
             self._send(self.core.next_command())
-        elif self.host_enabled and self.host_alive:
-            self._send(self.core.next_command())  # a fault: zero on the wire at once
+        elif self.host_enabled or fb.status & Status.ENABLED:
+            # A fault, or the device drives while the host is disarmed: disable at once.
+            self._send(self.core.next_command())
 
     def run_for(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
         """Step for ``seconds`` of simulated time or until ``until()``; True if it held."""

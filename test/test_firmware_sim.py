@@ -177,7 +177,7 @@ def test_fuzz_on_the_uart_then_a_normal_swing_up_and_balance(rig):
     rng = random.Random(13)
     noise = fuzz_stream(rng, FUZZ_FRAMES)
     rig.inject(noise)
-    # At 15 % of the line rate (what the MCU decodes while the noise is frame-like; beyond,
+    # At 25 % of the line rate (what the MCU decodes while the noise is frame-like; beyond,
     # its receive ring overflows and drops bytes, counted), with the host keeping alive.
     while rig.noise:
         rig.idle_for(0.5)
@@ -186,6 +186,7 @@ def test_fuzz_on_the_uart_then_a_normal_swing_up_and_balance(rig):
     assert rising_edges(rig, 'en') == []  # nothing in the noise armed the output
     assert counters['rx_overflows'] == 0
     assert counters['bytes_in'] >= len(noise)
+    assert 0 <= counters['samples'] - len(rig.feedback) <= 2  # the counters read right
     assert counters['refused_commands'] > 500 and counters['payload_errors'] > 500
     assert counters['crc_errors'] > 1000
     assert counters['commands'] + counters['heartbeats'] > 0

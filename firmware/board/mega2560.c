@@ -10,6 +10,7 @@
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "rp_config.h"
@@ -61,6 +62,12 @@ static volatile uint8_t g_tx_head, g_tx_tail;
 static volatile uint32_t g_tx_overflows;
 
 static rp_device g_dev;
+
+/* Where the firmware-in-the-loop harness finds the counters inside g_dev
+ * (rotpend_ros/tools/firmware_sim.py reads this instead of assuming the struct layout);
+ * board_init reads it once so the linker keeps it. */
+static volatile const uint8_t g_layout[2] = {
+    (uint8_t)offsetof(rp_device, dec.stats), (uint8_t)offsetof(rp_device, counters)};
 
 /* Quadrature step from (previous, current) state s = B << 1 | A of one channel: +1 when A
  * leads B (A rises first), -1 the other way, 2 for an impossible jump (both lines changed). */
@@ -204,6 +211,7 @@ static void board_init(void)
     cfg.setpoint_max = RP_SETPOINT_MODE == 1 ? RP_DUTY_FULL_SCALE : RP_CURRENT_FULL_SCALE_MA;
     cfg.watchdog_us = RP_WATCHDOG_MS * 1000ul;
     rp_device_init(&g_dev, &cfg);
+    (void)g_layout[0];
 
     /* Outputs first, off: enable low, direction low, PWM pin low. */
     PORTH &= (uint8_t)~((1u << PIN_EN) | (1u << PIN_DIR) | (1u << PIN_PWM));

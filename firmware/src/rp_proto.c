@@ -155,6 +155,9 @@ static void discard(rp_decoder *dec, uint8_t count)
 static uint8_t complete_frame_after(const rp_decoder *dec, uint8_t pos)
 {
     uint8_t s;
+    if (dec->inner_syncs == 0u) {
+        return 0u;  /* no frame can start inside the buffer */
+    }
     for (s = (uint8_t)(pos + 1u); s + RP_OVERHEAD <= dec->len; ++s) {
         if (is_sync(dec, s)) {
             uint8_t plen = dec->buf[s + 4u];
@@ -297,8 +300,13 @@ static void feed_slow(rp_decoder *dec, rp_on_message on_msg, void *ctx)
         pos = (uint8_t)(pos + 1u);
     }
     if (pos > 0u) {
+        uint8_t s;
         memmove(dec->buf, dec->buf + pos, (size_t)(dec->len - pos));
         dec->len = (uint8_t)(dec->len - pos);
+        dec->inner_syncs = 0u;
+        for (s = 1u; s + 1u < dec->len; ++s) {
+            dec->inner_syncs = (uint8_t)(dec->inner_syncs + is_sync(dec, s));
+        }
     }
 }
 
@@ -318,6 +326,15 @@ void rp_decoder_feed(rp_decoder *dec, uint8_t byte, rp_on_message on_msg, void *
         return;
     }
     dec->buf[dec->len++] = byte;  /* room: a pending frame is at most RP_MAX_FRAME - 1 bytes */
+    if (dec->len >= 3u && byte == RP_SYNC1 && dec->buf[dec->len - 2u] == RP_SYNC0) {
+        dec->inner_syncs = (uint8_t)(dec->inner_syncs + 1u);
+    }
+    /* A byte inside a frame whose header is checked (length <= 48 since the buffer reached
+     * 7 bytes) that neither completes it nor can end a frame starting inside it: wait. */
+    if (dec->len > RP_HEADER_LEN && dec->len < RP_OVERHEAD + dec->buf[4]
+            && dec->inner_syncs == 0u) {
+        return;
+    }
     feed_slow(dec, on_msg, ctx);
 }
 
@@ -327,6 +344,7 @@ void rp_decoder_flush(rp_decoder *dec)
         dec->stats.truncated += 1u;
         dec->stats.bytes_discarded += dec->len;
         dec->len = 0u;
+        dec->inner_syncs = 0u;
     }
     dec->in_sync = 1u;
 }

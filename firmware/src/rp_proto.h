@@ -87,6 +87,7 @@ typedef struct {
     uint8_t buf[RP_MAX_FRAME];
     uint8_t len;             /* bytes buffered: a frame start not yet complete */
     uint8_t in_sync;
+    uint8_t inner_syncs;     /* sync patterns in buf after its first byte (fast paths) */
 } rp_decoder;
 
 void rp_decoder_init(rp_decoder *dec, const rp_wire *wire);

@@ -125,16 +125,13 @@ def ram_symbols(elf: Path) -> dict[str, tuple[int, int]]:
     return symbols
 
 
-# Offsets in the firmware's rp_device (avr-gcc packs structs: 1-byte alignment): cfg is 9
-# bytes (wire 2, mode 1, setpoint_max 2, watchdog_us 4), then the decoder (wire 2, then its
-# 13 u32 stats in rp_decode_stats order), buf 57, len, in_sync; then 7 u32 device counters.
+# The counters inside the firmware's g_dev, in the order of rp_decode_stats and
+# rp_device_counters (u32 each); their offsets are in the firmware's g_layout.
 DECODE_STATS = ('bytes_in', 'bytes_accepted', 'bytes_discarded', 'frames_in', 'frames_ok',
                 'messages', 'sync_errors', 'crc_errors', 'length_errors', 'version_errors',
                 'unknown_type', 'payload_errors', 'truncated')
 DEVICE_COUNTERS = ('commands', 'heartbeats', 'refused_commands', 'mode_errors',
                    'watchdog_trips', 'samples', 'feedback_received')
-_STATS_OFFSET = 9 + 2
-_COUNTERS_OFFSET = 9 + 2 + 4 * len(DECODE_STATS) + 57 + 2
 
 
 @dataclass
@@ -226,9 +223,10 @@ class FirmwareSim:
 
     def device_counters(self) -> dict[str, int]:
         """The firmware's own counters: its decoder's, its device's and the board's."""
-        out = {name: self.peek('g_dev', _STATS_OFFSET + 4 * i, 4)
+        stats_at, counters_at = self.peek('g_layout', 0, 1), self.peek('g_layout', 1, 1)
+        out = {name: self.peek('g_dev', stats_at + 4 * i, 4)
                for i, name in enumerate(DECODE_STATS)}
-        out.update({name: self.peek('g_dev', _COUNTERS_OFFSET + 4 * i, 4)
+        out.update({name: self.peek('g_dev', counters_at + 4 * i, 4)
                     for i, name in enumerate(DEVICE_COUNTERS)})
         for name in ('g_rx_overflows', 'g_tx_overflows', 'g_overruns', 'g_quad_errors'):
             out[name[2:]] = self.peek(name)
@@ -396,7 +394,7 @@ class FirmwareRig:
         self._noise(self.chunk_us, 1.0)
         return self._host(self.sim.run(self.chunk_us))
 
-    def idle_for(self, seconds: float, chunk_us: int = 5_000, noise_share: float = 0.15
+    def idle_for(self, seconds: float, chunk_us: int = 5_000, noise_share: float = 0.25
                  ) -> None:
         """Run the MCU in long chunks with the plant at rest, output off (checked), the host
         answering; queued noise goes out at ``noise_share`` of the line rate."""

@@ -5,8 +5,10 @@ angles drive the encoder interrupt pins, and the host (DriverCore + the controll
 answers the Feedback on the UART (rotpend_ros/tools/firmware_sim.py). The Debian packages
 come from `make firmware-deps`, which .ci/run calls before the tests.
 """
+import dataclasses
 import math
 import random
+import subprocess
 
 import pytest
 
@@ -15,7 +17,7 @@ from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, SYNC)
 from rotpend_ros.core.wire.serial_codec import crc16_ccitt_false
 from rotpend_ros.tools.firmware_sim import (
-    build, BYTE_NS, FirmwareRig, FirmwareSim, timing_budget)
+    build, BYTE_NS, FirmwareRig, FirmwareSim, FirmwareSimError, timing_budget)
 from rotpend_ros.tools.paths import config_file
 
 WATCHDOG_S = 0.1
@@ -282,3 +284,16 @@ def test_disarmed_host_disables_a_device_found_driving(rig):
     assert len(on) == 1 and len(off) == 1
     assert off[0] - on[0] < 0.003  # within a sample and the host's answer
     assert on[0] > t_stray and rig.feedback[-1][1].status == Status(0)
+
+
+def test_a_bad_firmware_file_is_a_clear_error(fw, tmp_path):
+    bad = tmp_path / 'bad.elf'
+    bad.write_bytes(b'not an elf')
+    broken = dataclasses.replace(fw, elf=bad)
+    with pytest.raises(FirmwareSimError, match='bad.elf'):
+        with FirmwareSim(broken, count_isr=False) as sim:
+            sim.run(1000)
+    # And the harness itself says so when it is handed the file.
+    proc = subprocess.run([str(fw.harness), str(bad)], capture_output=True, text=True,
+                          check=False)
+    assert proc.returncode == 2 and 'bad.elf' in proc.stderr

@@ -23,6 +23,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,10 +101,18 @@ def build(out_dir: Path, **defines: int) -> FirmwareBuild:
     return FirmwareBuild(out_dir / f'{name}.elf', harness, config)
 
 
+def _symbols_text(elf: Path) -> str:
+    """``avr-nm -S`` of the firmware (FirmwareSimError naming the file if it fails)."""
+    result = subprocess.run(['avr-nm', '-S', str(elf)], capture_output=True, text=True,
+                            check=False)
+    if result.returncode != 0:
+        raise FirmwareSimError(f'cannot read the symbols of {elf}: {result.stderr.strip()}')
+    return result.stdout
+
+
 def isr_ranges(elf: Path) -> list[tuple[int, int]]:
     """Flash byte ranges of the interrupt vector table and of every interrupt handler."""
-    out = subprocess.run(['avr-nm', '-S', str(elf)], capture_output=True, text=True,
-                         check=True).stdout
+    out = _symbols_text(elf)
     ranges = {(0, 57 * 4)}  # the vector table's jmp instructions (57 vectors)
     for line in out.splitlines():
         parts = line.split()
@@ -115,8 +124,7 @@ def isr_ranges(elf: Path) -> list[tuple[int, int]]:
 
 def ram_symbols(elf: Path) -> dict[str, tuple[int, int]]:
     """Data-space address and size of every RAM variable with a size."""
-    out = subprocess.run(['avr-nm', '-S', str(elf)], capture_output=True, text=True,
-                         check=True).stdout
+    out = _symbols_text(elf)
     symbols = {}
     for line in out.splitlines():
         parts = line.split()
@@ -159,9 +167,10 @@ class FirmwareSim:
 
     def __init__(self, fw: FirmwareBuild, count_isr: bool = True) -> None:
         self.fw = fw
+        self._stderr = tempfile.TemporaryFile()  # a file: a chatty simavr cannot block
         self.proc = subprocess.Popen([str(fw.harness), str(fw.elf), str(fw.n_channels)],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, text=True, bufsize=1)
+                                     stderr=self._stderr, text=True, bufsize=1)
         self.t_ns = 0
         self.symbols = ram_symbols(fw.elf)
         if count_isr:
@@ -189,6 +198,14 @@ class FirmwareSim:
         for stream in (self.proc.stdin, self.proc.stdout):
             if stream is not None:
                 stream.close()
+        self._stderr.close()
+
+    def _exited(self) -> FirmwareSimError:
+        """The error for a harness that exited, with what it said."""
+        self.proc.wait()
+        self._stderr.seek(0)
+        said = self._stderr.read().decode(errors='replace').strip()[-2000:]
+        return FirmwareSimError(f'the harness exited ({self.proc.returncode}): {said}')
 
     def _send(self, line: str) -> None:
         assert self.proc.stdin is not None
@@ -196,7 +213,7 @@ class FirmwareSim:
             self.proc.stdin.write(line + '\n')
             self.proc.stdin.flush()
         except BrokenPipeError as exc:
-            raise FirmwareSimError('the harness exited') from exc
+            raise self._exited() from exc
 
     def tx(self, data: bytes) -> None:
         """Bytes from the host into the MCU's UART (delivered at the line rate)."""
@@ -219,7 +236,7 @@ class FirmwareSim:
         for line in self.proc.stdout:
             if line.startswith('m '):
                 return int.from_bytes(bytes.fromhex(line[2:].strip()), 'little')
-        raise FirmwareSimError('the harness exited')
+        raise self._exited()
 
     def device_counters(self) -> dict[str, int]:
         """The firmware's own counters: its decoder's, its device's and the board's."""
@@ -254,7 +271,7 @@ class FirmwareSim:
                 return report
             elif kind == 'crash':
                 raise FirmwareSimError(f'the simulated MCU stopped: {line.strip()}')
-        raise FirmwareSimError('the harness exited')
+        raise self._exited()
 
 
 class AmplifierInput:

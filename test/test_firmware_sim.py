@@ -10,6 +10,7 @@ import math
 import random
 import subprocess
 
+import numpy as np
 import pytest
 
 from rotpend_ros.core.config import RigConfig
@@ -297,3 +298,25 @@ def test_a_bad_firmware_file_is_a_clear_error(fw, tmp_path):
     proc = subprocess.run([str(fw.harness), str(bad)], capture_output=True, text=True,
                           check=False)
     assert proc.returncode == 2 and 'bad.elf' in proc.stderr
+
+
+def test_three_encoders_in_the_loop(tmp_path):
+    """Serial double pendulum: N = 3 (encoder 2 on INT2/INT3), the full scale from its
+    current limit; with every joint turning, the host reads each joint on its own channel."""
+    from rotpend_ros.tools.firmware_sim import firmware_settings
+    cfg = RigConfig.from_file(config_file('double_serial.yaml'))
+    settings = firmware_settings(cfg)
+    assert settings['CHANNELS'] == 3 and settings['CURRENT_FULL_SCALE_MA'] == 12000
+    with FirmwareRig(cfg, build(tmp_path, **settings)) as loop:
+        loop.run_for(0.02)
+        assert loop.core.calibrated and len(loop.feedback[0][1].counts) == 3
+        start = loop.x[:3].copy()
+        loop.x[3:] = [2.0, -3.0, 4.0]  # rad/s: every joint turning, each its own way
+        loop.run_for(0.2)
+        host = loop.core.last_sample.position
+        assert np.all(np.abs(loop.x[:3] - start) > 0.2)
+        # The last Feedback sampled up to a sample period (2 ms) before the plant's state
+        # here, at a few rad/s; a swapped or reversed channel would be off by radians.
+        speed = np.max(np.abs(loop.x[3:]))
+        assert host == pytest.approx(loop.x[:3], abs=speed * 0.0025 + 2 * 2 * math.pi / 2048)
+        assert loop.sim.device_counters()['quad_errors'] == 0

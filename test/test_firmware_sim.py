@@ -15,7 +15,8 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.wire import (
-    Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, SYNC)
+    Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, Status,
+    SYNC)
 from rotpend_ros.core.wire.serial_codec import crc16_ccitt_false
 from rotpend_ros.tools.firmware_sim import (
     build, BYTE_NS, FirmwareRig, FirmwareSim, FirmwareSimError, timing_budget)
@@ -238,8 +239,6 @@ def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw, tmp_path):
     import sys
     import time
 
-    from rotpend_ros.core.wire import SerialFrameDecoder
-
     master, slave = os.openpty()
     try:
         proc = subprocess.Popen(
@@ -320,3 +319,21 @@ def test_three_encoders_in_the_loop(tmp_path):
         speed = np.max(np.abs(loop.x[3:]))
         assert host == pytest.approx(loop.x[:3], abs=speed * 0.0025 + 2 * 2 * math.pi / 2048)
         assert loop.sim.device_counters()['quad_errors'] == 0
+
+
+def test_no_count_lost_at_40k_counts_per_second_on_both_channels(fw):
+    """Both encoders at 40 000 counts/s (20 rev/s, 120 rad/s: several times what a pendulum
+    reaches) with Commands arriving: the Feedback counts are exact, no impossible step."""
+    with FirmwareSim(fw, count_isr=False) as sim:
+        sim.run(3000)
+        decoder = SerialFrameDecoder(fw.wire)
+        total = 0
+        for k in range(20):
+            total += 40
+            sim.encoders([total, -total])
+            sim.tx(encode_serial(Command(k + 1, False, 0)))
+            decoder.feed(b''.join(d for _, _, d in sim.run(1000).uart))
+        frames = [m for m in decoder.feed(b''.join(d for _, _, d in sim.run(5000).uart))
+                  if isinstance(m, Feedback)]
+        assert frames[-1].counts == (total, (-total) % 65536)
+        assert sim.device_counters()['quad_errors'] == 0

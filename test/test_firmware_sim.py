@@ -27,8 +27,14 @@ FUZZ_FRAMES = 10_000
 
 
 @pytest.fixture(scope='module')
-def fw(tmp_path_factory):
-    return build(tmp_path_factory.mktemp('fw'))
+def build_dir(tmp_path_factory):
+    """One build directory for the module: each configuration its own .elf, one harness."""
+    return tmp_path_factory.mktemp('fw')
+
+
+@pytest.fixture(scope='module')
+def fw(build_dir):
+    return build(build_dir)
 
 
 @pytest.fixture
@@ -66,8 +72,8 @@ def assert_streamed_without_reset(feedback: list[tuple[float, Feedback]], period
 
 @pytest.mark.parametrize('settings', [dict(CHANNELS=3, COUNTER_BITS=32, SAMPLE_HZ=1000),
                                       dict(SETPOINT_MODE=1, COUNTER_BITS=12)], ids=str)
-def test_firmware_builds_in_other_configurations(tmp_path, settings):
-    build_ = build(tmp_path, **settings)
+def test_firmware_builds_in_other_configurations(build_dir, settings):
+    build_ = build(build_dir, **settings)
     assert build_.elf.stat().st_size > 0 and build_.elf.with_suffix('.hex').exists()
 
 
@@ -207,16 +213,16 @@ def test_fuzz_on_the_uart_then_a_normal_swing_up_and_balance(rig):
     print(f'balanced {t_up:.2f} s simulated after the fuzz; device counters {counters}')
 
 
-def test_timing_budget_at_1khz(tmp_path):
-    fw = build(tmp_path, SAMPLE_HZ=1000)
+def test_timing_budget_at_1khz(build_dir):
+    fw = build(build_dir, SAMPLE_HZ=1000)
     budget = timing_budget(fw, seconds=0.3)
     print(budget)
     assert budget['sample_to_feedback_sent_us_max'] < 1000  # sent within its sample period
     assert 0 < budget['isr_load_percent'] < 50
 
 
-def test_duty_mode_pins(tmp_path):
-    fw = build(tmp_path, SETPOINT_MODE=1)
+def test_duty_mode_pins(build_dir):
+    fw = build(build_dir, SETPOINT_MODE=1)
     with FirmwareSim(fw, count_isr=False) as sim:
         sim.run(3000)
         sim.tx(encode_serial(Command(1, True, -16384, SetpointMode.DUTY_Q15)))
@@ -229,7 +235,7 @@ def test_duty_mode_pins(tmp_path):
         assert report.ocr[-1][1] == 0 and pins['en'] == 0
 
 
-def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw, tmp_path):
+def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw):
     """The demo's device process (make demo VIA=firmware): Feedback out of a pty, a Command
     in, and the exit summary as the last stdout line."""
     import json
@@ -299,14 +305,14 @@ def test_a_bad_firmware_file_is_a_clear_error(fw, tmp_path):
     assert proc.returncode == 2 and 'bad.elf' in proc.stderr
 
 
-def test_three_encoders_in_the_loop(tmp_path):
+def test_three_encoders_in_the_loop(build_dir):
     """Serial double pendulum: N = 3 (encoder 2 on INT2/INT3), the full scale from its
     current limit; with every joint turning, the host reads each joint on its own channel."""
     from rotpend_ros.tools.firmware_sim import firmware_settings
     cfg = RigConfig.from_file(config_file('double_serial.yaml'))
     settings = firmware_settings(cfg)
     assert settings['CHANNELS'] == 3 and settings['CURRENT_FULL_SCALE_MA'] == 12000
-    with FirmwareRig(cfg, build(tmp_path, **settings)) as loop:
+    with FirmwareRig(cfg, build(build_dir, **settings)) as loop:
         loop.run_for(0.02)
         assert loop.core.calibrated and len(loop.feedback[0][1].counts) == 3
         start = loop.x[:3].copy()

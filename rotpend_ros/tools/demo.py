@@ -242,7 +242,12 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; exit 0 when balanced."""
-    summary = run_demo(parse(argv))
+    from rotpend_ros.tools.firmware_sim import FirmwareSimError
+    try:
+        summary = run_demo(parse(argv))
+    except FirmwareSimError as err:  # --via firmware: toolchain, build or simulator
+        print(f'demo: {err}', file=sys.stderr)
+        return 1
     return 0 if summary['balanced'] else 2
 
 

@@ -81,6 +81,9 @@ def _run(cmd: list[str]) -> None:
 
 def build(out_dir: Path, **defines: int) -> FirmwareBuild:
     """Build the firmware (defines as ``make -C firmware`` takes them) and the harness."""
+    if not (FIRMWARE_DIR / 'Makefile').exists():
+        raise FirmwareSimError(f'firmware sources not found in {FIRMWARE_DIR}: the firmware '
+                               'is not installed by colcon, run from the source checkout')
     for tool in ('avr-gcc', 'gcc', 'make'):
         if shutil.which(tool) is None:
             raise FirmwareSimError(f'{tool} not found: run `make firmware-deps`')

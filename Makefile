@@ -33,7 +33,9 @@ demo: build
 	$(BIN)/python -m rotpend_ros.tools.demo --install $(WS)/install --plant $(PLANT) \
 	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png $(DEMO_ARGS)
 
-test: venv
+# The firmware tests build the reference firmware and run it under simavr: firmware-deps
+# installs the Debian toolchain first if it is missing (a no-op otherwise).
+test: venv firmware-deps
 	$(BIN)/python -m pytest -q test
 
 lint: venv

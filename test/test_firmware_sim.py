@@ -77,14 +77,16 @@ def test_firmware_builds_in_other_configurations(build_dir, settings):
     assert build_.elf.stat().st_size > 0 and build_.elf.with_suffix('.hex').exists()
 
 
-def test_calibrates_on_the_first_frame_and_refuses_to_drive_until_enabled(rig):
-    rig.run_for(0.06)
+def test_calibrates_at_rest_and_refuses_to_drive_until_enabled(rig):
+    rest = rig.core.params.calibration_rest_s
+    rig.run_for(rest + 0.06)
     t0, first = rig.feedback[0]
-    # Streamed unasked from power-up, seq 0 first; the host calibrates on it.
+    # Streamed unasked from power-up, seq 0 first; the host calibrates once the counts have
+    # stayed still for the rest window.
     assert first.seq == 0 and first.counts == (0, 0) and first.status == Status(0)
     assert_streamed_without_reset(rig.feedback, 2000)
-    assert len(rig.feedback) >= 28
-    assert rig.core.calibrated
+    assert len(rig.feedback) >= (rest + 0.056) / 0.002
+    assert rig.core.calibrated and rig.core.counters.calibrations == 1
     assert rig.core.last_sample.position == pytest.approx([0.0, math.pi], abs=1e-9)
     # Disarmed: the host sent ENABLE=0 Commands every 20 ms, the output stage stayed off.
     assert len(rig.tx_log) >= 2 and rising_edges(rig, 'en') == []
@@ -101,7 +103,7 @@ def test_calibrates_on_the_first_frame_and_refuses_to_drive_until_enabled(rig):
 
 
 def test_watchdog_trips_within_its_timeout_on_the_pins(rig):
-    rig.run_for(0.02)
+    assert rig.run_for(1.0, until=lambda: rig.core.calibrated)
     assert rig.enable(True)[0]
     rig.run_for(0.2)
     assert rig.amp.enabled
@@ -120,14 +122,14 @@ def test_watchdog_trips_within_its_timeout_on_the_pins(rig):
     assert counters['watchdog_trips'] == 1
     # The host comes back: a Heartbeat clears WATCHDOG but does not re-arm.
     rig.host_alive = True
-    rig.sim.tx(encode_serial(Heartbeat(rig.core.next_heartbeat_seq())))
+    rig.sim.tx(encode_serial(Heartbeat(500)))  # a host that only sends Heartbeats
     rig.run_for(0.01)
     assert rig.feedback[-1][1].status == Status(0) and not rig.amp.enabled
     assert rising_edges(rig, 'en') == [rising_edges(rig, 'en')[0]]
 
 
 def test_amp_fault_input_zeroes_the_output(rig):
-    rig.run_for(0.02)
+    assert rig.run_for(1.0, until=lambda: rig.core.calibrated)
     assert rig.enable(True)[0]
     rig.run_for(0.05)
     assert rig.amp.enabled
@@ -313,8 +315,8 @@ def test_three_encoders_in_the_loop(build_dir):
     settings = firmware_settings(cfg)
     assert settings['CHANNELS'] == 3 and settings['CURRENT_FULL_SCALE_MA'] == 12000
     with FirmwareRig(cfg, build(build_dir, **settings)) as loop:
-        loop.run_for(0.02)
-        assert loop.core.calibrated and len(loop.feedback[0][1].counts) == 3
+        assert loop.run_for(1.0, until=lambda: loop.core.calibrated)
+        assert len(loop.feedback[0][1].counts) == 3
         start = loop.x[:3].copy()
         loop.x[3:] = [2.0, -3.0, 4.0]  # rad/s: every joint turning, each its own way
         loop.run_for(0.2)

@@ -7,7 +7,7 @@ its interrupt pins (the harness spreads the quadrature steps over the interval),
 input, and back the UART bytes, pin changes and PWM compare values with simulated times.
 :class:`FirmwareRig` closes the loop in simulated time: the plant (core/rig.py) is driven by the
 firmware's PWM output read back as the amplifier input, its angles become encoder counts, and
-a host made of the driver's core (DriverCore: calibration on the first frame, safety rules)
+a host made of the driver's core (DriverCore: calibration at rest, safety rules)
 and the controller core answers each Feedback on the UART like driver_node does.
 
 Used by test/test_firmware_sim.py; ``python -m rotpend_ros.tools.firmware_sim`` prints the

@@ -295,6 +295,14 @@ def test_emulator_frozen_encoder_and_amp_fault():
     emu.receive(Command(1, True, 1000), 0.0)
     fb = emu.tick(3 * DT)
     assert fb.status & Status.AMP_FAULT and emu.applied_setpoint == 0
+    assert not fb.status & Status.ENABLED, 'ENABLED means the output stage drives'
+    faults.amp_fault = False
+    emu.receive(Heartbeat(2), 4 * DT)
+    emu.tick(4 * DT)
+    assert emu.applied_setpoint == 0 and not emu.tick(5 * DT).status & Status.ENABLED
+    emu.receive(Command(3, True, 1000), 5 * DT)  # re-armed only by a new ENABLE
+    emu.tick(6 * DT)
+    assert emu.applied_setpoint == 1000
 
 
 # --- closed loop in-process over python-can's virtual bus ------------------------------------

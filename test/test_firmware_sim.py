@@ -149,7 +149,7 @@ def test_setpoint_scaling_on_the_pwm_pin(fw):
         levels = {}
         for k, setpoint in enumerate((5000, -10000, 10000, -1)):
             sim.tx(encode_serial(Command(k + 1, True, setpoint)))
-            report = sim.run(1000)
+            report = sim.run(2500)  # a set-point acts from the next sample instant
             levels[setpoint] = report.ocr[-1][1]
         assert levels == {5000: 600, -10000: 0, 10000: 800, -1: 400}
 
@@ -223,12 +223,34 @@ def test_timing_budget_at_1khz(build_dir):
     assert 0 < budget['isr_load_percent'] < 50
 
 
+def test_a_setpoint_acts_at_the_next_sample_instant_and_a_disable_at_once(fw):
+    """The timing model (one sample of command delay): the output changes when the next
+    Feedback is taken, not when the Command is decoded; turning off does not wait."""
+    with FirmwareSim(fw, count_isr=False) as sim:
+        sim.run(3000)
+        t_tx = sim.t_ns
+        sim.tx(encode_serial(Command(1, True, 5000)))
+        report = sim.run(4000)
+        t_on = report.ocr[0][0]
+        # Sample instants: the timing probe rises in the sample interrupt.
+        samples = [t for t, name, v in report.pins if name == 'probe' and v == 1]
+        sample = min(t for t in samples if t >= t_tx + 150_000)  # after the Command is in
+        # Applied with that sample (after its Feedback is queued: at most 163 us + the ring),
+        # not when the Command was decoded (about t_tx + 150 us).
+        assert sample < t_on <= sample + 300_000, (t_tx, t_on, samples)
+        t_off = sim.t_ns
+        sim.tx(encode_serial(Command(2, False, 0)))
+        report = sim.run(1000)
+        falls = [t for t, name, v in report.pins if name == 'en' and v == 0]
+        assert falls and falls[0] - t_off < 500_000  # 12 bytes at 1 Mbaud, decoding, a Feedback
+
+
 def test_duty_mode_pins(build_dir):
     fw = build(build_dir, SETPOINT_MODE=1)
     with FirmwareSim(fw, count_isr=False) as sim:
         sim.run(3000)
         sim.tx(encode_serial(Command(1, True, -16384, SetpointMode.DUTY_Q15)))
-        report = sim.run(1000)
+        report = sim.run(2500)
         pins = {name: v for _, name, v in sorted(report.pins)}
         assert report.ocr[-1][1] == 400 and pins['dir'] == 1 and pins['en'] == 1
         sim.tx(encode_serial(Command(2, False, -16384, SetpointMode.DUTY_Q15)))

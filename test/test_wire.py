@@ -425,3 +425,38 @@ def test_decode_stats_lists_every_error_counter():
 def test_seq_tracker_refuses_numbers_wider_than_its_bits():
     with pytest.raises(ValueError):
         SeqTracker(8).update(256)
+
+
+def decode_in_reads(stream: bytes, cuts: list[int], wire: WireConfig):
+    decoder = SerialFrameDecoder(wire)
+    out, last = [], 0
+    for cut in sorted(cuts) + [len(stream)]:
+        out += decoder.feed(stream[last:cut])
+        last = cut
+    return out, decoder.stats, decoder.pending
+
+
+@pytest.mark.parametrize('wire', CONFIGS[:4], ids=str)
+def test_fuzz_serial_decoding_does_not_depend_on_how_bytes_are_split(wire):
+    """One rule for a good frame inside another's span (the enclosing one was cut short), so
+    a stream read at once, byte by byte or in random pieces gives the same messages and the
+    same counters (a firmware decoding byte by byte agrees with the host)."""
+    rng = random.Random(11)
+    for _ in range(200):
+        parts = []
+        for _ in range(rng.randrange(1, 8)):
+            frame = encode_serial(random_message(rng, wire), wire)
+            roll = rng.random()
+            if roll < 0.2:
+                frame = frame[:rng.randrange(1, len(frame))]  # cut short
+            elif roll < 0.4:
+                frame = mutate(rng, frame)
+            elif roll < 0.5:
+                frame = rng.randbytes(rng.randrange(1, 12))
+            parts.append(frame)
+        stream = b''.join(parts)
+        whole = decode_in_reads(stream, [], wire)
+        bytewise = decode_in_reads(stream, list(range(1, len(stream))), wire)
+        cuts = rng.sample(range(1, len(stream)), min(5, len(stream) - 1))
+        pieces = decode_in_reads(stream, cuts, wire)
+        assert whole == bytewise == pieces

@@ -273,10 +273,12 @@ int main(void)
     for (;;) {
         int16_t out;
         uint8_t on;
+        uint8_t sampled = 0u;
         if (g_sample_pending) {
             uint32_t counts[RP_MAX_CHANNELS] = {0u, 0u, 0u};
             uint8_t frame[RP_MAX_FRAME], len, ch;
             uint32_t stamp;
+            sampled = 1u;
             cli();
             for (ch = 0; ch < RP_CHANNELS; ++ch) {
                 counts[ch] = g_latched[ch];
@@ -302,7 +304,10 @@ int main(void)
         }
         out = rp_device_output(&g_dev);
         on = rp_device_driving(&g_dev);
-        if (out != applied || on != applied_on) {
+        /* The timing model: a set-point computed from sample k acts from sample k + 1, so a
+         * new set-point (or arming) waits for the next sample instant; turning the output off
+         * (disable, watchdog, fault, mode error) acts at once. */
+        if ((out != applied || on != applied_on) && (sampled || !on)) {
             apply_output(out, on);
             applied = out;
             applied_on = on;

@@ -251,7 +251,11 @@ class DeviceEmulator:
             self.counters.watchdog_trips += 1
 
     def _drive_setpoint(self) -> int:
-        if not self.enabled or self.watchdog_tripped or self.faults.amp_fault:
+        if self.faults.amp_fault:
+            # The amplifier's fault disarms the board: after it clears, the output stays off
+            # until a Command with ENABLE (as the reference firmware does).
+            self.enabled, self.setpoint = False, 0
+        if not self.enabled or self.watchdog_tripped:
             self.over_current = False
             return 0
         limit = self._current_limit_setpoint()
@@ -280,7 +284,7 @@ class DeviceEmulator:
                 self._frozen_counts.pop(i, None)
             counts.append(value)
         status = Status(0)
-        if self.enabled and not self.watchdog_tripped:
+        if self.enabled and not self.watchdog_tripped and not self.faults.amp_fault:
             status |= Status.ENABLED
         if self.faults.amp_fault:
             status |= Status.AMP_FAULT

@@ -104,8 +104,64 @@ sent before any frame of the next sample; the host emits the sample once all its
 and drops (and counts) a sample left incomplete when a frame of another sample arrives.
 A 2-frame sample is about 230 bits on the bus: 23 % load at 1 kHz and 1 Mbit/s.
 
-Test vectors (exact bytes of each message on both encodings) are in test/test_wire.py,
-``test_golden_serial_frames`` and ``test_golden_can_frames``.
+Golden frames (hex, as on the wire; the same bytes are asserted in test/test_wire.py
+``test_golden_serial_frames`` / ``test_golden_can_frames`` and by the firmware's host tests):
+
+- Feedback seq 0x1234, status ENABLED | OVER_CURRENT, current_ma -2, timestamp_us 0x0A0B0C0D,
+  counts (0x0102, 0xFFFF), N = 2, W = 16. Serial:
+  ``a5 5a 01 01 0b 34 12 15 fe ff 0d 0c 0b 0a 02 01 ff ff ca 11``; CAN: id 0x101
+  ``34 15 fe ff 0d 0c 0b 0a``, id 0x102 ``34 00 02 01 ff ff``.
+- Command seq 0x0102, ENABLE, current mode, set-point -1000 mA. Serial:
+  ``a5 5a 01 02 03 02 01 01 18 fc a0 79``; CAN: id 0x201 ``02 01 18 fc``.
+- Command seq 5, ENABLE clear, duty mode, set-point 32767. Serial:
+  ``a5 5a 01 02 03 05 00 02 ff 7f 5e 19``.
+- Heartbeat seq 0xBEEF. Serial: ``a5 5a 01 03 00 ef be 18 66``; CAN: id 0x202 ``ef``.
+
+The CRC goes on the wire low byte first (``ca 11`` is CRC 0x11CA), like every other field.
+
+For firmware authors: what each end relies on
+---------------------------------------------
+- Sequence numbers: the device numbers Feedbacks from 0 at power-up, +1 per sample. The host
+  numbers Commands and Heartbeats with one shared counter, the first message after opening
+  the link being 1; the device need not check host numbers (ours does not).
+- Timing: the device samples on its own timer at the configured rate (500 Hz default) and
+  streams one Feedback per sample, unasked, from power-up. Its watchdog timeout: 100 ms
+  (``emulator.watchdog_timeout``); the host keeps alive every 20 ms
+  (``driver.heartbeat_period``), so a healthy link never trips it. A set-point acts from the
+  device's next sample instant after it arrives (the timing model: a command computed from
+  sample k acts from k + 1), which is what device_emulator does.
+- Calibration: the host calibrates once no counter has changed by more than 1 count for
+  0.25 s (``driver.calibration_rest_s``): arm 0, pendulums pi (hanging). Counter values at
+  power-up are arbitrary.
+- Counters: "2048 counts" means 2048 counter increments per revolution after 4x quadrature
+  decoding (a 512-line encoder). Positive rotation is counter-clockwise seen from above for the
+  arm and, for a pendulum, the direction that tilts its top toward positive arm motion; the
+  counter should count up for positive rotation (``driver.signs`` flips a channel that counts
+  down). Between two Feedbacks a counter must move less than half its range, 2**(W-1) - 1
+  counts; the host checks that the gap allows it at ``driver.max_joint_speed`` (50 rad/s)
+  and that no counter jumped farther than that speed allows, else it faults and needs a
+  recalibration.
+- How the host reacts to each status bit: AMP_FAULT or OVER_CURRENT -> device fault (zero
+  output, latched until clear_fault); WATCHDOG while the host is armed -> device watchdog
+  fault; ENABLED while the host is disarmed for more than 3 Feedbacks -> the disable is sent
+  again at once (and a device fault if ENABLED persists for ``driver.stale_timeout``);
+  CURRENT_VALID -> ``current_ma`` times ``actuator.k_t`` is the arm effort on joint_states
+  (otherwise the model's torque for the set-point). ``timestamp_us`` gives the velocities'
+  time base and, mapped onto host time (core/clock_map.py), the joint_states stamps.
+- Set-points: the host clamps the command to ``actuator.voltage_limit`` first, then converts
+  (current mode: mA = round(k_a V * 1000), clamped to ``actuator.current_limit``; duty mode:
+  round(V / ``driver.supply_voltage`` * 32767), clamped to +-32767), round half to even. A
+  device may refuse a set-point beyond its own full scale (output unchanged) or clamp it and
+  report OVER_CURRENT.
+- A frame with a good CRC found inside the span of an earlier frame and ending before it means
+  the earlier frame was cut short: the earlier one is dropped (``truncated``) whatever its own
+  CRC, and decoding goes on at the inner frame. Decoding is therefore the same however the
+  bytes are split into reads (tested), and a decoder that takes one byte at a time (firmware)
+  agrees with the host's counters.
+- CAN identifiers (11-bit): feedback 0x101, feedback_ext 0x102, command 0x201, heartbeat 0x202
+  (``driver.can_id_*``).
+- Every driver key a rig builder sets, with its default, unit and range: the schema listing
+  (``ros2 run rotpend_ros params --config RIG.yaml``, and the README's parameter table).
 
 Module layout: ``messages`` (dataclasses, configuration, counters), ``payload`` (byte layouts
 shared by both encodings), ``serial_codec``, ``can_codec``, ``seq``; all re-exported here.

@@ -51,8 +51,10 @@ class SerialFrameDecoder:
 
     It never raises on any bytes: garbage is skipped and counted in :attr:`stats`, and it
     resynchronises on the next sync pattern after any corruption. A frame cut short is dropped
-    (``truncated``) as soon as a complete good frame starts inside its claimed span, so the next
-    frame is not held back until more bytes arrive. Every byte fed ends up in
+    (``truncated``) as soon as a complete good frame starts inside its claimed span and ends
+    before it, so the next frame is not held back until more bytes arrive; the same rule holds
+    when the enclosing frame is already complete (whatever its CRC), so the messages and every
+    counter are the same however the bytes are split into reads (tested). Every byte fed ends up in
     ``bytes_accepted`` (frames with a good CRC), ``bytes_discarded`` or :attr:`pending`. A run
     of discarded bytes that no CRC or length error explains (such as a frame whose sync was
     corrupted) counts one ``sync_errors``.
@@ -96,6 +98,16 @@ class SerialFrameDecoder:
             if len(buf) - pos < _HEADER.size:
                 break
             end = pos + SERIAL_OVERHEAD + buf[pos + 4]
+            inner = None if buf[pos + 4] > MAX_PAYLOAD else _complete_frame_after(
+                buf, pos, min(end, len(buf) + 1))
+            if inner is not None:
+                # A whole good frame starts inside this one's span and ends before it: this one
+                # was cut short, whatever its own CRC, so the result does not depend on how
+                # the bytes were split into reads.
+                self.stats.truncated += 1
+                self.stats.bytes_discarded += inner - pos
+                pos = inner
+                continue
             if buf[pos + 4] > MAX_PAYLOAD or (end <= len(buf) and not _crc_ok(buf, pos, end)):
                 # A false sync or a corrupt frame: step one byte and hunt again.
                 self.stats.count('length_errors' if buf[pos + 4] > MAX_PAYLOAD else 'crc_errors')
@@ -104,14 +116,7 @@ class SerialFrameDecoder:
                 pos += 1
                 continue
             if end > len(buf):
-                later = _complete_frame_after(buf, pos)
-                if later is None:
-                    break  # wait for the rest of the frame
-                # A whole good frame starts inside this one's span: this one was cut short.
-                self.stats.truncated += 1
-                self.stats.bytes_discarded += later - pos
-                pos = later
-                continue
+                break  # wait for the rest of the frame
             self._in_sync = True
             self.stats.bytes_accepted += end - pos
             msg = self._parse(bytes(buf[pos:end - 2]))
@@ -171,12 +176,14 @@ def _crc_ok(buf: bytearray, pos: int, end: int) -> bool:
     return crc16_ccitt_false(buf[pos + 2:end - 2]) == buf[end - 2] | buf[end - 1] << 8
 
 
-def _complete_frame_after(buf: bytearray, pos: int) -> int | None:
-    """Start of the first complete frame with a good CRC after ``pos`` in ``buf``, if any."""
-    start = buf.find(SYNC, pos + 1)
-    while 0 <= start <= len(buf) - SERIAL_OVERHEAD:
+def _complete_frame_after(buf: bytearray, pos: int, before: int) -> int | None:
+    """Start of the first frame with a good CRC that starts after ``pos`` and ends before
+    ``before`` (both offsets into ``buf``), if any."""
+    limit = min(before, len(buf) + 1)
+    start = buf.find(SYNC, pos + 1, limit)
+    while 0 <= start <= limit - 1 - SERIAL_OVERHEAD:
         end = start + SERIAL_OVERHEAD + buf[start + 4]
-        if buf[start + 4] <= MAX_PAYLOAD and end <= len(buf) and _crc_ok(buf, start, end):
+        if buf[start + 4] <= MAX_PAYLOAD and end < limit and _crc_ok(buf, start, end):
             return start
-        start = buf.find(SYNC, start + 1)
+        start = buf.find(SYNC, start + 1, limit)
     return None

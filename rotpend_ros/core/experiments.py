@@ -27,6 +27,10 @@ if TYPE_CHECKING:  # only the type is needed here
     from rotpend_ros.core.simulation import PlantSimulator
 
 
+class ExperimentRefused(RuntimeError):
+    """The rig was not at rest when the experiment was to start."""
+
+
 class Status(str, enum.Enum):
     """Where an experiment is."""
 
@@ -325,6 +329,11 @@ def run_experiment(sim: 'PlantSimulator', experiment: Experiment, max_duration: 
 
     Returns the run as a recording would hold it: the measured angles and the command published
     after each sample (the simulator applies it one sample later, as the contract says).
+
+    Raises
+    ------
+    ExperimentRefused
+        If the experiment refused to start (the rig was not at rest); the message says why.
     """
     t, q, u = [], [], []
     names = sim.rig.plant.joint_names
@@ -337,5 +346,7 @@ def run_experiment(sim: 'PlantSimulator', experiment: Experiment, max_duration: 
         sim.advance(sim.accept(volts))
         if experiment.done:
             break
+    if experiment.status == Status.REFUSED:
+        raise ExperimentRefused(experiment.message)
     return Trajectory(np.asarray(t), np.asarray(q), np.asarray(u), names,
                       source or experiment.name, sim.delay_samples)

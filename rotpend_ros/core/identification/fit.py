@@ -48,8 +48,9 @@ class Estimate:
     low, high : float
         95 % confidence interval (equal to ``value`` when held).
     status : str
-        ``fitted``, ``held`` (at the base config's value or a measurement) or ``check`` (a
-        measured geometric value recomputed from the fit; not written).
+        ``fitted``; ``measured`` (given to :func:`identify`, written with the fit); ``held``
+        (at the base config's value); or ``check`` (a measured geometric value recomputed
+        from the fit; not written).
     reason : str
         Why it is held, or how it was obtained.
     """
@@ -84,8 +85,9 @@ class IdentificationResult:
     validation: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def updates(self) -> dict[str, float]:
-        """Flat config keys of the fitted physical values."""
-        return {k: e.value for k, e in self.physical.items() if e.status == 'fitted'}
+        """Flat config keys and values to write: the fitted and the measured ones."""
+        return {k: e.value for k, e in self.physical.items()
+                if e.status in ('fitted', 'measured')}
 
     def summary(self) -> str:
         """A table of every physical value: nominal, identified, interval, status."""
@@ -94,7 +96,7 @@ class IdentificationResult:
         lines.append(f'{"parameter":28s} {"nominal":>12s} {"identified":>12s} '
                      f'{"95 % interval":>27s}  status')
         for e in self.physical.values():
-            interval = (f'[{e.low:.5g}, {e.high:.5g}]' if e.status != 'held' else '')
+            interval = f'[{e.low:.5g}, {e.high:.5g}]' if e.status == 'fitted' else ''
             lines.append(f'{e.name:28s} {e.nominal:12.5g} {e.value:12.5g} {interval:>27s}  '
                          f'{e.status}{": " + e.reason if e.reason else ""}')
         for source, metrics in self.validation.items():
@@ -384,8 +386,13 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     rows = np.concatenate(row_types)
 
     held: dict[str, tuple[float, str]] = dict(anchors)
+    # Structure, not data: a column that is zero at generic states does not enter the rows
+    # used (the arm-row parameters of a double rig); a column the data leaves at zero is a
+    # missing excitation and shows in the condition number instead.
+    generic = np.random.default_rng(0).uniform(-2.0, 2.0, (4, 4, rig.n_dof))
+    y_generic = regressor(rig, generic[0], generic[1], generic[2], generic[3][:, 0])
     for i, p in enumerate(params):
-        if p.name not in held and not np.any(y_all[:, i]):
+        if p.name not in held and not np.any(y_generic[:, list(recipe.rows), i]):
             held[p.name] = (nominal[p.name], 'does not enter the identified equations')
     if 'drive_damping' in names and 'drive_damping' not in held:
         held['drive_damping'] = (nominal['drive_damping'],
@@ -434,6 +441,13 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
                                         p.unit, 'fitted', p.description)
     physical = _physical_estimates(recipe, theta, values, dict(cfg.values), anchor,
                                    [names[i] for i in free], cov, base_est, base_cfg)
+    for key in measured or {}:
+        e = physical.get(key)
+        if e is None or e.status == 'held':
+            unit = next(s.unit for s in base_cfg.specs if s.name == key)
+            physical[key] = Estimate(key, values[key], float(cfg.values[key]), values[key],
+                                     values[key], unit, 'measured',
+                                     e.reason if e is not None else 'measured')
     spread_named = {cfg.plant().joint_names[r]: float(s) for r, s in zip(recipe.rows, spread)}
     return IdentificationResult(cfg.plant_type, held[next(iter(anchors))][1], sources,
                                 base_est, physical, cond, len(rows), spread_named)

@@ -22,7 +22,7 @@ _KEY_LINE = re.compile(r'^(?P<indent>\s*)(?P<key>[A-Za-z_][\w]*):(?P<rest>.*)$')
 
 def yaml_float(value: float) -> str:
     """A float as YAML 1.1 (PyYAML) reads back as a float: '1e-05' would be a string."""
-    text = f'{value:.6g}'
+    text = f'{value:.8g}'
     mantissa, _, exponent = text.partition('e')
     if '.' not in mantissa:
         mantissa += '.0'
@@ -31,6 +31,8 @@ def yaml_float(value: float) -> str:
 
 def _comment(result: IdentificationResult, key: str) -> str:
     e = result.physical[key]
+    if e.status == 'measured':
+        return f'# measured, given to the identification (base {yaml_float(e.nominal)})'
     return (f'# identified: 95 % interval [{yaml_float(e.low)}, {yaml_float(e.high)}] '
             f'from {", ".join(result.sources)} (base {yaml_float(e.nominal)})')
 
@@ -74,7 +76,7 @@ def identified_text(base_text: str, result: IdentificationResult) -> str:
         at, indent = section_end[section]
         out.insert(at, f'{indent}{name}: {yaml_float(updates[key])}  ' + _comment(result, key))
     header = [f'# Identified by rotpend_ros from {", ".join(result.sources)}: '
-              f'{len(result.updates())} values fitted',
+              f'{sum(e.status == "fitted" for e in result.physical.values())} values fitted',
               f'# ({result.anchor}; condition number {result.condition_number:.3g}); '
               'every other value is the base config\'s.']
     return '\n'.join(header + out) + '\n'

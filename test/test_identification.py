@@ -1,0 +1,295 @@
+"""Identification core (issue 8 sections 2-3), without ROS.
+
+A Furuta plant whose parameters are off from config/furuta.yaml by 10-30 % each (seeded) is
+simulated by the core simulator with the contract's sensing (2048-count encoders, the velocity
+estimator, one sample of command delay); the excitation experiments run in that loop and the
+fit is checked against the truth.
+"""
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from rotpend_ros.core import experiments as ex
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.identification.fit import identify
+from rotpend_ros.core.identification.regressor import (MECHANICAL, base_parameters,
+                                                       base_values, joint_torques,
+                                                       plant_type_of, regressor)
+from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
+                                                        differentiate)
+from rotpend_ros.core.identification.validation import fit_metrics
+from rotpend_ros.core.identification.writer import write_identified, yaml_float
+from rotpend_ros.core.simulation import PlantSimulator
+
+CONFIGS = ('config/furuta.yaml', 'config/double_parallel.yaml', 'config/double_serial.yaml',
+           'config/double_parallel_strong.yaml')
+#: what the rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)
+OFF_MODEL = ('plant.m2', 'plant.l21', 'plant.i2x', 'plant.i2z', 'plant.i1z', 'actuator.k_a',
+             'plant.arm_coulomb', 'plant.motor_coulomb', 'plant.pendulum_viscous',
+             'plant.pendulum_coulomb')
+SEED = 3
+
+
+def off_model(cfg: RigConfig, seed: int) -> dict:
+    """Each OFF_MODEL value times 1 +- U(0.1, 0.3), seeded."""
+    rng = np.random.default_rng(seed)
+    return {k: cfg.values[k] * (1.0 + rng.uniform(0.1, 0.3) * rng.choice([-1.0, 1.0]))
+            for k in OFF_MODEL}
+
+
+def run(true_cfg: RigConfig, experiment: ex.Experiment, max_duration: float = 120.0):
+    sim = PlantSimulator.from_config(true_cfg)
+    traj = ex.run_experiment(sim, experiment, max_duration)
+    assert experiment.status == ex.Status.DONE, experiment.message
+    return traj
+
+
+@pytest.fixture(scope='module')
+def furuta_rig():
+    """Nominal config, truth, and the recorded experiments on the off-model rig."""
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    truth = off_model(cfg, SEED)
+    true_cfg = RigConfig({**cfg.values, **truth})
+    limits = ex.ExperimentLimits(cfg.values['actuator.voltage_limit'], arm_window=3.0)
+    nominal = cfg.rig()
+    runs = [run(true_cfg, ex.FreeDecay(nominal, limits, decay_time=15.0)),
+            run(true_cfg, ex.ArmChirp(nominal, limits, duration=20.0)),
+            run(true_cfg, ex.FrictionSweep(nominal, limits))]
+    held_out = run(true_cfg, ex.ArmPrbs(nominal, limits, duration=8.0))
+    measured = {'plant.m2': truth['plant.m2'], 'plant.l21': truth['plant.l21']}
+    result = identify(cfg, runs, measured=measured)
+    return cfg, truth, true_cfg, runs, held_out, result
+
+
+# --- filter and regressor ---------------------------------------------------------------------
+def test_zero_phase_derivatives_of_a_known_signal():
+    dt, w = 0.002, 2.0 * math.pi * 0.8
+    t = np.arange(0.0, 10.0, dt)
+    step = 2.0 * math.pi / 2048
+    q = np.round(0.7 * np.sin(w * t) / step) * step  # a 2048-count encoder
+    u = np.cos(w * t)
+    d = differentiate(Trajectory(t, q, u, ('arm',), delay_samples=0), cutoff_hz=6.0)
+    assert d.t[0] > 0.4 and d.t[-1] < 9.6  # edges trimmed
+    assert np.max(np.abs(d.qd[:, 0] - 0.7 * w * np.cos(w * d.t))) < 0.02 * 0.7 * w
+    assert np.max(np.abs(d.qdd[:, 0] + 0.7 * w * w * np.sin(w * d.t))) < 0.05 * 0.7 * w * w
+    # The command is centred on the sample instants: no half-sample lag left.
+    assert np.max(np.abs(d.volts - np.cos(w * (d.t - 0.5 * dt)))) < 2e-3
+
+
+def test_command_delay_is_explicit():
+    t = np.arange(5) * 0.002
+    traj = Trajectory(t, np.zeros((5, 2)), [1.0, 2.0, 3.0, 4.0, 50.0], ('arm', 'pendulum'))
+    assert list(traj.applied(10.0)) == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert list(Trajectory(t, np.zeros((5, 2)), [1.0, 2.0, 3.0, 4.0, 50.0],
+                           ('arm', 'pendulum'), delay_samples=0).applied(10.0))[-1] == 10.0
+
+
+@pytest.mark.parametrize('path', CONFIGS)
+def test_regressor_reproduces_the_model_torques(path):
+    rig = RigConfig.from_file(path).rig()
+    theta = base_values(rig)
+    vector = np.array([theta[p.name] for p in base_parameters(rig)])
+    n_mech = len(MECHANICAL[plant_type_of(rig.plant)])
+    assert len(vector) == n_mech + (2 if 'drive_damping' in theta else 1)
+    rng = np.random.default_rng(7)
+    n = rig.n_dof
+    q, qd, qdd = rng.uniform(-3.0, 3.0, (3, 40, n))
+    volts = rng.uniform(-3.0, 3.0, 40)
+    y = regressor(rig, q, qd, qdd, volts)
+    for k in range(40):
+        torques = joint_torques(rig.plant, q[k], qd[k], qdd[k])
+        assert np.allclose(y[k, :, :n_mech] @ vector[:n_mech], torques, rtol=0, atol=1e-9)
+        # With the accelerations the model itself gives, the whole regressor vanishes.
+        x = np.concatenate([q[k], qd[k]])
+        model_qdd = rig.derivative(x, volts[k])[n:]
+        y_model = regressor(rig, q[k], qd[k], model_qdd, volts[k])[0]
+        assert np.max(np.abs(y_model @ vector)) < 1e-9
+
+
+# --- Furuta: the whole fit on a seeded off-model rig --------------------------------------
+def test_furuta_parameters_within_tolerance_of_the_truth(furuta_rig):
+    cfg, truth, _, _, _, result = furuta_rig
+    print(result.summary())
+    fitted = result.physical
+    for key in ('plant.i2x', 'plant.i2z', 'plant.i1z', 'actuator.k_a'):
+        assert fitted[key].status == 'fitted', fitted[key]
+        assert fitted[key].value == pytest.approx(truth[key], rel=0.05), key
+        assert abs(fitted[key].value / cfg.values[key] - 1.0) > 0.05  # it moved off nominal
+    # Only arm + motor Coulomb friction is identifiable; the motor share is held.
+    arm_coulomb = truth['plant.arm_coulomb'] + truth['plant.motor_coulomb'] \
+        - cfg.values['plant.motor_coulomb']
+    assert fitted['plant.arm_coulomb'].value == pytest.approx(arm_coulomb, rel=0.2)
+    assert fitted['plant.motor_coulomb'].status == 'held'
+    # The tiny pendulum friction (0.07 % of the gravity torque): its interval covers the truth.
+    for key in ('plant.pendulum_viscous', 'plant.pendulum_coulomb'):
+        e = fitted[key]
+        assert e.status == 'fitted' and e.low < truth[key] < e.high, (key, e)
+    # The anchor and the structural holds are reported with their reasons.
+    assert 'm2 g l21' in result.anchor
+    for key in ('plant.l21', 'plant.m2'):  # measured: written with the fit
+        assert fitted[key].status == 'measured' and fitted[key].value == truth[key]
+        assert result.updates()[key] == truth[key]
+    assert 'anchor' in fitted['plant.l21'].reason
+    assert fitted['plant.arm_viscous'].status == 'held'
+    assert 'not resolved' in fitted['plant.arm_viscous'].reason
+    assert fitted['plant.l1'].status == 'check'
+    assert fitted['plant.l1'].value == pytest.approx(cfg.values['plant.l1'], rel=0.05)
+
+
+def test_intervals_shrink_with_more_data(furuta_rig):
+    cfg, truth, _, runs, _, result = furuta_rig
+    measured = {'plant.m2': truth['plant.m2'], 'plant.l21': truth['plant.l21']}
+    fewer = identify(cfg, runs[1:], measured=measured)
+    assert result.physical['plant.i1z'].half_width < fewer.physical['plant.i1z'].half_width
+
+
+def test_gain_anchor_fits_the_pendulum_geometry(furuta_rig):
+    cfg, truth, _, runs, _, _ = furuta_rig
+    measured = {'plant.m2': truth['plant.m2'], 'actuator.k_a': truth['actuator.k_a']}
+    result = identify(cfg, runs, anchor='gain', measured=measured)
+    assert result.physical['plant.l21'].value == pytest.approx(truth['plant.l21'], rel=0.05)
+    assert result.physical['plant.i2x'].value == pytest.approx(truth['plant.i2x'], rel=0.05)
+    assert result.physical['actuator.k_a'].status == 'measured'
+    assert result.physical['actuator.k_t'].status == 'held'
+
+
+def test_identified_model_fits_held_out_data_better_than_nominal(furuta_rig):
+    cfg, _, true_cfg, _, held_out, result = furuta_rig
+    identified = cfg.with_values(**{k.replace('.', '__'): v for k, v in result.updates().items()})
+    substeps = cfg.timing().substeps
+    for horizon in (None, 2.0):
+        good = fit_metrics(identified.rig(), held_out, substeps, horizon=horizon)
+        nominal = fit_metrics(cfg.rig(), held_out, substeps, horizon=horizon)
+        print(horizon, 'identified', good, 'nominal', nominal)
+        assert good['pendulum vaf_percent'] > 99.0 and good['arm vaf_percent'] > 99.0
+        assert good['pendulum nrmse'] < 0.2 * nominal['pendulum nrmse']
+        assert good['arm nrmse'] < 0.5 * nominal['arm nrmse']
+
+
+def test_written_yaml_loads_and_carries_the_fit(furuta_rig, tmp_path):
+    cfg, _, _, _, _, result = furuta_rig
+    out = tmp_path / 'rig.yaml'
+    loaded = write_identified('config/furuta.yaml', result, out)
+    again = RigConfig.from_file(out)
+    for key, value in result.updates().items():
+        assert again.values[key] == pytest.approx(value, rel=1e-5)
+        assert loaded.values[key] == again.values[key]
+    untouched = {k for k in cfg.values if k not in result.updates()}
+    assert all(again.values[k] == cfg.values[k] for k in untouched)
+    text = out.read_text()
+    assert 'identified: 95 % interval' in text and 'free_decay' in text
+    assert 'm2: ' in text and '# measured, given to the identification' in text
+    assert '# counterweighted arm' in text  # the base file's comments survive
+    tree = yaml.safe_load(text)
+    assert tree['/**']['ros__parameters']['plant']['i2x'] == again.values['plant.i2x']
+    again.controller_core()  # the controller designs on it
+
+
+def test_yaml_floats_read_back_as_floats():
+    for value in (1e-05, 2.5e-4, 3.0, 0.1326, 12345678.0):
+        text = yaml_float(value)
+        assert isinstance(yaml.safe_load(text), float) and float(text) == pytest.approx(value)
+
+
+# --- bad input: a clear error, nothing written --------------------------------------------
+def test_recording_of_another_plant_type_is_refused(furuta_rig, tmp_path):
+    cfg, _, _, runs, _, _ = furuta_rig
+    r = runs[0]
+    three = Trajectory(r.t, np.column_stack([r.q, r.q[:, 1]]), r.u,
+                       ('arm', 'pendulum1', 'pendulum2'), 'serial.mcap')
+    with pytest.raises(IdentificationError, match='another plant type'):
+        identify(cfg, [three])
+    missing = Trajectory(r.t, r.q[:, :1], r.u, ('arm',), 'arm_only.mcap')
+    with pytest.raises(IdentificationError, match='missing joints pendulum'):
+        identify(cfg, [missing])
+    parallel = RigConfig.from_file('config/double_parallel_strong.yaml')
+    with pytest.raises(IdentificationError, match='pendulum1, pendulum2'):
+        identify(parallel, [r])
+    assert not list(tmp_path.iterdir())
+
+
+def test_too_short_and_not_exciting_runs_are_refused(furuta_rig):
+    cfg, _, true_cfg, runs, _, _ = furuta_rig
+    r = runs[1]
+    short = Trajectory(r.t[:200], r.q[:200], r.u[:200], r.joint_names, 'short.mcap')
+    with pytest.raises(IdentificationError, match='too short'):
+        identify(cfg, [short])
+    cut = Trajectory(r.t[:2000], r.q[:2000], r.u[:2000], r.joint_names, 'cut.mcap')
+    with pytest.raises(IdentificationError, match='too short: .* equations'):
+        identify(cfg, [cut])
+    # A pendulum swinging with the arm held by its friction: nothing excites the arm's row.
+    held_arm = true_cfg.with_values(plant__arm_coulomb=1.0)
+    sim = PlantSimulator.from_config(held_arm, np.array([0.0, math.pi - 1.0, 0.0, 0.0]))
+    t, q = [], []
+    for _ in range(8000):
+        s = sim.sample()
+        t.append(s.t)
+        q.append(s.position)
+        sim.advance(0.0)
+    swing = Trajectory(np.array(t), np.array(q), np.zeros(len(t)), ('arm', 'pendulum'),
+                       'held_arm.mcap')
+    with pytest.raises(IdentificationError, match='not exciting enough.*arm_'):
+        identify(cfg, [swing])
+
+
+def test_nothing_written_without_a_fit(furuta_rig, tmp_path):
+    import dataclasses
+    _, _, _, _, _, result = furuta_rig
+    empty = dataclasses.replace(result, physical={})
+    with pytest.raises(IdentificationError, match='nothing was identified'):
+        write_identified('config/furuta.yaml', empty, tmp_path / 'rig.yaml')
+    assert not (tmp_path / 'rig.yaml').exists()
+    negative = dataclasses.replace(result.physical['plant.i2x'], value=-1.0)
+    bad = dataclasses.replace(result, physical={**result.physical, 'plant.i2x': negative})
+    with pytest.raises(IdentificationError, match='plant.i2x'):
+        write_identified('config/furuta.yaml', bad, tmp_path / 'rig.yaml')
+    assert not list(tmp_path.iterdir())
+
+
+# --- experiments ----------------------------------------------------------------------------
+LIMITS = ex.ExperimentLimits(10.0, arm_window=3.0, rest_samples=20)
+
+
+@pytest.mark.parametrize('name', sorted(ex.EXPERIMENTS))
+def test_experiments_refuse_unless_at_rest(name):
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    for x0, why in (([0.0, math.pi + 0.3, 0.0, 0.0], 'from hanging'),
+                    ([3.5, math.pi, 0.0, 0.0], 'outside its'),
+                    ([0.0, math.pi, 0.0, 1.0], 'moving')):
+        sim = PlantSimulator.from_config(cfg, np.array(x0))
+        experiment = ex.EXPERIMENTS[name](cfg.rig(), LIMITS)
+        with pytest.raises(ex.ExperimentRefused, match='refused to start'):
+            ex.run_experiment(sim, experiment, 5.0)
+        assert experiment.status == ex.Status.REFUSED and why in experiment.message
+        assert experiment.step(1.0, x0[:2], x0[2:]) == 0.0
+
+
+def test_experiment_stops_at_the_arm_window_and_on_a_fault():
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    limits = ex.ExperimentLimits(10.0, arm_window=0.05, rest_samples=20)
+    experiment = ex.ArmChirp(cfg.rig(), limits, amplitude=3.0)
+    traj = ex.run_experiment(PlantSimulator.from_config(cfg), experiment, 10.0)
+    assert experiment.status == ex.Status.STOPPED and 'window' in experiment.message
+    assert traj.u[-1] == 0.0 and np.max(np.abs(traj.u)) > 1.0
+    assert experiment.step(traj.t[-1] + 0.002, [0.0, math.pi], [0.0, 0.0]) == 0.0
+    experiment = ex.ArmPrbs(cfg.rig(), LIMITS)
+    sim = PlantSimulator.from_config(cfg)
+    volts = [experiment.step(k * 0.002, [0.0, math.pi], [0.0, 0.0]) for k in range(100)]
+    assert experiment.status == ex.Status.RUNNING and max(map(abs, volts)) > 1.0
+    experiment.fault('driver fault: over-current')
+    assert experiment.done and 'over-current' in experiment.message
+    assert experiment.step(0.3, [0.0, math.pi], [0.0, 0.0]) == 0.0
+    assert sim.t == 0.0
+
+
+def test_free_decay_swings_the_pendulum_then_leaves_it_alone(furuta_rig):
+    cfg, _, _, runs, _, _ = furuta_rig
+    decay = runs[0]
+    swing = np.degrees(ex.hanging_error(decay.q[:, 1]))
+    assert swing.max() > 45.0
+    last = decay.t > decay.t[-1] - 10.0
+    assert np.all(decay.u[last] == 0.0)
+    f = ex.hanging_frequencies(cfg.rig())
+    assert len(f) == 1 and 0.5 < f[0] / (2.0 * math.pi) < 1.5  # about 0.9 Hz

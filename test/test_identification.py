@@ -293,3 +293,28 @@ def test_free_decay_swings_the_pendulum_then_leaves_it_alone(furuta_rig):
     assert np.all(decay.u[last] == 0.0)
     f = ex.hanging_frequencies(cfg.rig())
     assert len(f) == 1 and 0.5 < f[0] / (2.0 * math.pi) < 1.5  # about 0.9 Hz
+
+
+# --- the double rigs: the pendulum rows --------------------------------------------------------
+def test_parallel_rig_pendulum_parameters():
+    cfg = RigConfig.from_file('config/double_parallel_strong.yaml')
+    rng = np.random.default_rng(4)
+    keys = ('plant.j1', 'plant.j2', 'plant.c1', 'plant.c2', 'plant.m1', 'plant.l1', 'plant.m2',
+            'plant.l2', 'plant.j0')
+    truth = {k: cfg.values[k] * (1.0 + rng.uniform(0.1, 0.3) * rng.choice([-1.0, 1.0]))
+             for k in keys}
+    true_cfg = RigConfig({**cfg.values, **truth})
+    limits = ex.ExperimentLimits(cfg.values['actuator.voltage_limit'], arm_window=3.0)
+    runs = [run(true_cfg, ex.FreeDecay(cfg.rig(), limits, amplitude=6.0, decay_time=4.0)),
+            run(true_cfg, ex.ArmChirp(cfg.rig(), limits, amplitude=4.0, duration=8.0))]
+    measured = {k: truth[k] for k in ('plant.m1', 'plant.l1', 'plant.m2', 'plant.l2')}
+    result = identify(cfg, runs, measured=measured)
+    print(result.summary())
+    for key in ('plant.j1', 'plant.j2', 'plant.c1', 'plant.c2'):
+        assert result.physical[key].status == 'fitted'
+        assert result.physical[key].value == pytest.approx(truth[key], rel=0.05), key
+    # The disc row needs the motor constants: its parameters are held, with the reason.
+    assert result.physical['plant.j0'].status == 'held'
+    assert 'arm row' in result.physical['plant.j0'].reason
+    assert result.physical['plant.disc_radius (pendulum 1)'].value == pytest.approx(
+        cfg.values['plant.disc_radius'], rel=0.05)

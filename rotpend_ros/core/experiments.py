@@ -188,9 +188,11 @@ def hanging_frequencies(rig: Rig) -> Array:
 class FreeDecay(Experiment):
     """Pendulums set swinging by the arm, then left alone to decay.
 
-    For each pendulum mode of the base model (hanging natural frequency), ``cycles`` periods of
-    an arm voltage ``amplitude sin(w t)`` with the arm hold added, stopped early once a pendulum
-    is ``target_amplitude`` from hanging; then 0 V for ``decay_time`` seconds.
+    For each pendulum mode of the base model (hanging natural frequency), up to ``cycles``
+    periods of an arm voltage ``amplitude cos(w t)`` with the arm hold added, ended at the
+    first whole period after a pendulum is ``target_amplitude`` from hanging; then 0 V for
+    ``decay_time`` seconds.  A cosine over whole periods leaves the arm's rate where it
+    started (a sine would add a mean rate, A / w, and walk the arm out of its window).
     """
 
     name = 'free_decay'
@@ -207,21 +209,25 @@ class FreeDecay(Experiment):
         self.hold = _ArmHold(rig, hold_bandwidth_hz)
         self._mode = 0
         self._mode_start = 0.0
+        self._swinging = False
+        self._period = 0
         self._decay_start: float | None = None
 
     def command(self, t: float, positions: Array, velocities: Array) -> float | None:
         if self._decay_start is not None:
             return 0.0 if t - self._decay_start < self.decay_time else None
         w = self.frequencies[self._mode]
-        tau = t - self._mode_start
-        swinging = np.any(hanging_error(positions[1:]) > self.target_amplitude)
-        if tau * w >= 2.0 * math.pi * self.cycles or swinging:
+        phase = (t - self._mode_start) * w
+        self._swinging |= bool(np.any(hanging_error(positions[1:]) > self.target_amplitude))
+        period = int(phase // (2.0 * math.pi))
+        boundary, self._period = period > self._period, period
+        if boundary and (self._swinging or period >= self.cycles):
             self._mode += 1
-            self._mode_start = t
-            if self._mode >= len(self.frequencies) or swinging:
+            self._mode_start, self._period = t, 0
+            if self._mode >= len(self.frequencies) or self._swinging:
                 self._decay_start = t
             return 0.0
-        return (self.amplitude * math.sin(w * tau)
+        return (self.amplitude * math.cos(phase)
                 + self.hold(positions[0], self.arm_start, velocities[0]))
 
 
@@ -285,7 +291,7 @@ class FrictionSweep(Experiment):
 
     def __init__(self, rig: Rig, limits: ExperimentLimits, ramp_rate: float = 2.0,
                  travel: float | None = None, max_rate: float = 8.0, legs: int = 8,
-                 brake_bandwidth_hz: float = 2.0) -> None:
+                 brake_bandwidth_hz: float = 2.0, brake_volts: float | None = None) -> None:
         super().__init__(limits)
         travel = 0.6 * limits.arm_window if travel is None else travel
         if not 0.0 < travel < limits.arm_window:
@@ -293,6 +299,7 @@ class FrictionSweep(Experiment):
                              f'window {limits.arm_window} rad')
         self.ramp_rate, self.travel, self.max_rate, self.legs = ramp_rate, travel, max_rate, legs
         self.brake = _ArmHold(rig, brake_bandwidth_hz).kd
+        self.brake_volts = limits.voltage_limit if brake_volts is None else brake_volts
         self._leg = 0
         self._leg_start = 0.0
         self._leg_arm = 0.0
@@ -310,14 +317,17 @@ class FrictionSweep(Experiment):
                 self._leg_start, self._leg_arm = t, float(arm)
                 if self._leg >= self.legs:
                     return None
-            return -self.brake * rate
+            return self._braking_volts(rate)
         direction = 1.0 if self._leg % 2 == 0 else -1.0
         volts = direction * self.ramp_rate * (t - self._leg_start)
         if (direction * (arm - self._leg_arm) > self.travel or abs(rate) > self.max_rate
                 or abs(volts) >= self.limits.voltage_limit):
             self._braking = True
-            return -self.brake * rate
+            return self._braking_volts(rate)
         return volts
+
+    def _braking_volts(self, rate: float) -> float:
+        return max(-self.brake_volts, min(self.brake_volts, -self.brake * rate))
 
 
 EXPERIMENTS = {cls.name: cls for cls in (FreeDecay, ArmChirp, ArmPrbs, FrictionSweep)}

@@ -275,16 +275,24 @@ def _moving(rates: Array, min_rate: float, margin: int) -> Array:
     return moving
 
 
-def _usable(cfg: RigConfig, d: Derivatives) -> Array:
-    """Samples whose command the model covers: no amplifier current limit reached."""
+def _usable(cfg: RigConfig, traj: Trajectory, d: Derivatives, gain_margin: float,
+            margin: int) -> Array:
+    """Samples whose command the model covers: no amplifier current limit reached within
+    +-margin samples (the filter spreads a clipped pulse), even if the real amplifier gain is
+    ``1 + gain_margin`` times the base config's."""
     actuator = cfg.actuator()
-    if isinstance(actuator, CurrentAmplifier):
-        p = actuator.params
-        return np.abs(p.k_a * d.volts) < 0.9 * p.current_limit
-    return np.ones(len(d.t), dtype=bool)
+    if not isinstance(actuator, CurrentAmplifier):
+        return np.ones(len(d.t), dtype=bool)
+    p = actuator.params
+    applied = traj.applied(cfg.values['actuator.voltage_limit'])
+    clipped = np.abs(p.k_a * (1.0 + gain_margin) * applied) >= p.current_limit
+    if margin > 0:
+        clipped = ndimage.binary_dilation(clipped, np.ones(2 * margin + 1, dtype=bool))
+    return ~clipped[d.index]
 
 
 def _lstsq(a: Array, b: Array) -> Array:
+    """Least squares on column-scaled ``a`` (the columns span orders of magnitude)."""
     scale = np.linalg.norm(a, axis=0)
     scale[scale == 0.0] = 1.0
     theta_s, *_ = np.linalg.lstsq(a / scale, b, rcond=None)
@@ -319,7 +327,8 @@ def _solve(y: Array, rhs: Array, rows: np.ndarray, n_row_types: int, reweight: b
 
 def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = 'pendulum',
              measured: Mapping[str, float] | None = None, cutoff_hz: float = 6.0,
-             min_rate: float = 0.2, stick_margin: float = 0.5, max_condition: float = 1e4,
+             min_rate: float = 0.2, stick_margin: float = 0.5, gain_margin: float = 0.5,
+             max_condition: float = 1e4,
              min_equations_per_parameter: int = 20, reweight: bool = True
              ) -> IdentificationResult:
     """Fit the configured plant's parameters to recorded runs.
@@ -344,6 +353,9 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     stick_margin : float
         Also drop ``stick_margin / cutoff_hz`` seconds either side of such samples, where the
         filter smears the stuck phase into the motion.
+    gain_margin : float
+        Samples whose command would reach the amplifier's current limit with a gain this
+        fraction above the base config's are left out (the clamp is not in the regressor).
     max_condition : float
         Largest acceptable condition number of the column-scaled regressor.
     min_equations_per_parameter : int
@@ -376,8 +388,8 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     margin = int(round(stick_margin / (cutoff_hz * base_cfg.dt)))
 
     blocks, row_types = [], []
-    for d in derivs:
-        keep = np.flatnonzero(_usable(base_cfg, d))[::step]
+    for traj, d in zip(runs, derivs):
+        keep = np.flatnonzero(_usable(base_cfg, traj, d, gain_margin, margin))[::step]
         y = regressor(rig, d.q[keep], d.qd[keep], d.qdd[keep], d.volts[keep])
         moving = _moving(d.qd[:, list(recipe.rows)], min_rate, margin)[keep]
         blocks.append(y[:, list(recipe.rows), :][moving])

@@ -149,6 +149,8 @@ class Derivatives:
     volts : (M,) array
         Applied command at those instants, V, through the same filter (so input and outputs see
         the same phase and attenuation).
+    index : (M,) array of int
+        The samples of the trajectory kept.
     """
 
     t: Array
@@ -156,6 +158,7 @@ class Derivatives:
     qd: Array
     qdd: Array
     volts: Array
+    index: Array
 
 
 def trim_samples(dt: float, cutoff_hz: float) -> int:
@@ -203,4 +206,5 @@ def differentiate(traj: Trajectory, cutoff_hz: float = 15.0,
     centred = 0.5 * (applied + np.concatenate([[0.0], applied[:-1]]))
     volts = zero_phase(centred, dt, cutoff_hz)
     keep = slice(trim, len(traj.t) - trim)
-    return Derivatives(traj.t[keep], q[keep], qd[keep], qdd[keep], volts[keep])
+    return Derivatives(traj.t[keep], q[keep], qd[keep], qdd[keep], volts[keep],
+                       np.arange(len(traj.t))[keep])

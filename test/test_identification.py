@@ -19,7 +19,7 @@ from rotpend_ros.core.identification.regressor import (MECHANICAL, base_paramete
                                                        plant_type_of, regressor)
 from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
                                                         differentiate)
-from rotpend_ros.core.identification.validation import fit_metrics
+from rotpend_ros.core.identification.validation import fit_metrics, identified_config, validate
 from rotpend_ros.core.identification.writer import write_identified, yaml_float
 from rotpend_ros.core.simulation import PlantSimulator
 
@@ -157,7 +157,10 @@ def test_gain_anchor_fits_the_pendulum_geometry(furuta_rig):
 
 def test_identified_model_fits_held_out_data_better_than_nominal(furuta_rig):
     cfg, _, true_cfg, _, held_out, result = furuta_rig
-    identified = cfg.with_values(**{k.replace('.', '__'): v for k, v in result.updates().items()})
+    identified = identified_config(cfg, result)
+    assert validate(cfg, result, [held_out]) == {held_out.source: fit_metrics(
+        identified.rig(), held_out, cfg.timing().substeps)}
+    assert 'validation on arm_prbs' in result.summary()
     substeps = cfg.timing().substeps
     for horizon in (None, 2.0):
         good = fit_metrics(identified.rig(), held_out, substeps, horizon=horizon)

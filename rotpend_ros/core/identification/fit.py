@@ -101,7 +101,7 @@ class IdentificationResult:
                          f'{e.status}{": " + e.reason if e.reason else ""}')
         for source, metrics in self.validation.items():
             lines.append(f'validation on {source}: ' + ', '.join(
-                f'{k} {v:.3g}' for k, v in metrics.items()))
+                f'{k} {v:.4g}' for k, v in metrics.items()))
         return '\n'.join(lines)
 
 

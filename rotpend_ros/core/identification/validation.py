@@ -7,12 +7,18 @@ delay queue starts empty, while a held-out part of a run starts with a command i
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Sequence
+
 import numpy as np
 
 from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
                                                         differentiate, trim_samples)
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
+
+if TYPE_CHECKING:  # only the types are needed here
+    from rotpend_ros.core.config import RigConfig
+    from rotpend_ros.core.identification.fit import IdentificationResult
 
 
 def replay(rig: Rig, traj: Trajectory, substeps: int = 4, cutoff_hz: float = 6.0,
@@ -73,6 +79,22 @@ def fit_metrics(rig: Rig, traj: Trajectory, substeps: int = 4, cutoff_hz: float 
         if spread == 0.0:
             raise IdentificationError(f'{traj.source}: joint {name} does not move; no fit '
                                       'measure exists')
-        out[f'{name} nrmse'] = float(np.sqrt(np.mean((error - 0.0) ** 2)) / spread)
+        out[f'{name} nrmse'] = float(np.sqrt(np.mean(error ** 2)) / spread)
         out[f'{name} vaf_percent'] = float(100.0 * (1.0 - np.var(error) / spread ** 2))
     return out
+
+
+def identified_config(cfg: 'RigConfig', result: 'IdentificationResult') -> 'RigConfig':
+    """The base config with the identification's fitted and measured values put in."""
+    return cfg.with_values(**{k.replace('.', '__'): v for k, v in result.updates().items()})
+
+
+def validate(cfg: 'RigConfig', result: 'IdentificationResult', held_out: Sequence[Trajectory],
+             horizon: float | None = None) -> dict[str, dict[str, float]]:
+    """Fit measures of the identified model on held-out runs, stored in ``result.validation``
+    (keyed by run) and returned; ``horizon`` as in :func:`replay`."""
+    rig = identified_config(cfg, result).rig()
+    substeps = cfg.timing().substeps
+    for traj in held_out:
+        result.validation[traj.source] = fit_metrics(rig, traj, substeps, horizon=horizon)
+    return result.validation

@@ -321,3 +321,26 @@ def test_parallel_rig_pendulum_parameters():
     assert 'arm row' in result.physical['plant.j0'].reason
     assert result.physical['plant.disc_radius (pendulum 1)'].value == pytest.approx(
         cfg.values['plant.disc_radius'], rel=0.05)
+
+
+def test_serial_rig_rod_parameters():
+    cfg = RigConfig.from_file('config/double_serial.yaml')
+    rng = np.random.default_rng(4)
+    keys = ('plant.j1', 'plant.j2', 'plant.c1', 'plant.c2', 'plant.l1', 'plant.m2', 'plant.l2')
+    truth = {k: cfg.values[k] * (1.0 + rng.uniform(0.1, 0.3) * rng.choice([-1.0, 1.0]))
+             for k in keys}
+    true_cfg = RigConfig({**cfg.values, **truth})
+    limits = ex.ExperimentLimits(cfg.values['actuator.voltage_limit'], arm_window=3.0)
+    # Small excitation: a large one throws the outer rod over the top, where the filtered
+    # derivatives of the fast chaotic motion no longer fit.
+    runs = [run(true_cfg, ex.FreeDecay(cfg.rig(), limits, amplitude=0.4, decay_time=5.0)),
+            run(true_cfg, ex.ArmChirp(cfg.rig(), limits, amplitude=0.3, duration=10.0))]
+    result = identify(cfg, runs, measured={k: truth[k] for k in ('plant.m2', 'plant.l2')})
+    print(result.summary())
+    fitted = result.physical
+    assert fitted['plant.j2'].value == pytest.approx(truth['plant.j2'], rel=0.05)
+    for key in ('plant.j1', 'plant.l1'):  # the inner rod: what these runs support
+        assert fitted[key].status == 'fitted'
+        assert fitted[key].value == pytest.approx(truth[key], rel=0.10), key
+    assert fitted['plant.link1'].value == pytest.approx(cfg.values['plant.link1'], rel=0.10)
+    assert fitted['plant.j0'].status == 'held'

@@ -153,6 +153,14 @@ def test_gain_anchor_fits_the_pendulum_geometry(furuta_rig):
     assert result.physical['plant.i2x'].value == pytest.approx(truth['plant.i2x'], rel=0.05)
     assert result.physical['actuator.k_a'].status == 'measured'
     assert result.physical['actuator.k_t'].status == 'held'
+    # The pendulum anchor with K_A measured fits K_T instead.
+    measured = {'plant.m2': truth['plant.m2'], 'plant.l21': truth['plant.l21'],
+                'actuator.k_a': truth['actuator.k_a']}
+    result = identify(cfg, runs, measured=measured, fit_gain='k_t')
+    k_t = result.physical['actuator.k_t']
+    assert k_t.status == 'fitted' and k_t.value == pytest.approx(cfg.values['actuator.k_t'],
+                                                                 rel=0.05)
+    assert result.physical['actuator.k_a'].status == 'measured'
 
 
 def test_identified_model_fits_held_out_data_better_than_nominal(furuta_rig):

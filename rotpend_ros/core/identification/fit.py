@@ -118,7 +118,7 @@ class _PlantRecipe:
 
 # --- Furuta ---------------------------------------------------------------------------------
 def _furuta_anchors(anchor: str, v: Mapping[str, float]) -> dict[str, tuple[float, str]]:
-    if anchor == 'pendulum':
+    if anchor.startswith('pendulum'):
         return {'gravity': (v['plant.m2'] * v['plant.g'] * v['plant.l21'],
                             'anchor: m2 g l21 from the measured m2 and l21')}
     return {'drive_gain': (v['actuator.k_t'] * v['actuator.k_a'],
@@ -142,6 +142,8 @@ def _furuta_physical(th: Mapping[str, float], v: Mapping[str, float],
     }
     if anchor == 'gain':
         out['plant.l21'] = l21
+    elif anchor == 'pendulum:k_t':
+        out['actuator.k_t'] = th['drive_gain'] / v['actuator.k_a']
     else:
         out['actuator.k_a'] = th['drive_gain'] / v['actuator.k_t']
     return out
@@ -168,6 +170,9 @@ def _furuta_structural(anchor: str) -> dict[str, str]:
     if anchor == 'pendulum':
         held['plant.l21'] = 'measured (anchor m2 g l21: the equations are homogeneous)'
         held['actuator.k_t'] = 'datasheet: only K_T K_A is identifiable (into actuator.k_a)'
+    elif anchor == 'pendulum:k_t':
+        held['plant.l21'] = 'measured (anchor m2 g l21: the equations are homogeneous)'
+        held['actuator.k_a'] = 'measured: only K_T K_A is identifiable (into actuator.k_t)'
     else:
         held['actuator.k_t'] = 'measured (anchor K_T K_A: the equations are homogeneous)'
         held['actuator.k_a'] = 'measured (anchor K_T K_A: the equations are homogeneous)'
@@ -176,7 +181,7 @@ def _furuta_structural(anchor: str) -> dict[str, str]:
 
 # --- parallel double pendulum: the pendulum rows ------------------------------------------
 def _parallel_anchors(anchor: str, v: Mapping[str, float]) -> dict[str, tuple[float, str]]:
-    if anchor != 'pendulum':
+    if not anchor.startswith('pendulum'):
         raise IdentificationError("double rigs are identified from the pendulum rows: anchor "
                                   "must be 'pendulum'")
     return {f'gravity{j}': (v[f'plant.m{j}'] * v['plant.g'] * v[f'plant.l{j}'],
@@ -210,7 +215,7 @@ def _double_structural(names: Sequence[str]) -> Callable[[str], dict[str, str]]:
 
 # --- serial double pendulum: the rod rows -------------------------------------------------
 def _serial_anchors(anchor: str, v: Mapping[str, float]) -> dict[str, tuple[float, str]]:
-    if anchor != 'pendulum':
+    if not anchor.startswith('pendulum'):
         raise IdentificationError("double rigs are identified from the pendulum rows: anchor "
                                   "must be 'pendulum'")
     return {'k7': (v['plant.m2'] * v['plant.l2'], 'anchor: m2 l2 from the measured m2 and l2')}
@@ -329,8 +334,8 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
              measured: Mapping[str, float] | None = None, cutoff_hz: float = 6.0,
              min_rate: float = 0.2, stick_margin: float = 0.5, gain_margin: float = 0.5,
              max_condition: float = 1e4,
-             min_equations_per_parameter: int = 20, reweight: bool = True
-             ) -> IdentificationResult:
+             min_equations_per_parameter: int = 20, reweight: bool = True,
+             fit_gain: str = 'k_a') -> IdentificationResult:
     """Fit the configured plant's parameters to recorded runs.
 
     Parameters
@@ -362,6 +367,9 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
         Fewer (decimated) equations per free parameter than this is "too short".
     reweight : bool
         Weight each joint's equations by the inverse residual spread of an ordinary fit.
+    fit_gain : str
+        Furuta with the pendulum anchor: only K_T K_A is identifiable; ``'k_a'`` fits the
+        amplifier gain with K_T held (datasheet), ``'k_t'`` the reverse.
 
     Raises
     ------
@@ -370,6 +378,10 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     """
     if anchor not in ('pendulum', 'gain'):
         raise IdentificationError(f"anchor must be 'pendulum' or 'gain', not {anchor!r}")
+    if fit_gain not in ('k_a', 'k_t'):
+        raise IdentificationError(f"fit_gain must be 'k_a' or 'k_t', not {fit_gain!r}")
+    if anchor == 'pendulum' and fit_gain == 'k_t':
+        anchor = 'pendulum:k_t'
     values = dict(cfg.values)
     for key, value in (measured or {}).items():
         if key not in values:

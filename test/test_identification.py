@@ -52,7 +52,8 @@ def furuta_rig():
     cfg = RigConfig.from_file('config/furuta.yaml')
     truth = off_model(cfg, SEED)
     true_cfg = RigConfig({**cfg.values, **truth})
-    limits = ex.ExperimentLimits(cfg.values['actuator.voltage_limit'], arm_window=3.0)
+    limits = ex.ExperimentLimits.from_config(cfg)
+    assert (limits.voltage_limit, limits.arm_window) == (10.0, 3.0)
     nominal = cfg.rig()
     runs = [run(true_cfg, ex.FreeDecay(nominal, limits, decay_time=15.0)),
             run(true_cfg, ex.ArmChirp(nominal, limits, duration=20.0)),
@@ -261,6 +262,16 @@ def test_nothing_written_without_a_fit(furuta_rig, tmp_path):
 
 # --- experiments ----------------------------------------------------------------------------
 LIMITS = ex.ExperimentLimits(10.0, arm_window=3.0, rest_samples=20)
+
+
+def test_experiment_limits_are_checked():
+    with pytest.raises(ValueError, match='arm_window must be positive'):
+        ex.ExperimentLimits(10.0, arm_window=0.0)
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    with pytest.raises(ValueError, match='inside the arm window'):
+        ex.FrictionSweep(cfg.rig(), LIMITS, travel=5.0)
+    with pytest.raises(ValueError, match='0 < f0 < f1'):
+        ex.ArmChirp(cfg.rig(), LIMITS, f0_hz=3.0, f1_hz=1.0)
 
 
 @pytest.mark.parametrize('name', sorted(ex.EXPERIMENTS))

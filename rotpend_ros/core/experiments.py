@@ -23,7 +23,8 @@ from rotpend_ros.core.identification.trajectory import Trajectory
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
 
-if TYPE_CHECKING:  # only the type is needed here
+if TYPE_CHECKING:  # only the types are needed here
+    from rotpend_ros.core.config import RigConfig
     from rotpend_ros.core.simulation import PlantSimulator
 
 
@@ -64,6 +65,14 @@ class ExperimentLimits:
     rest_samples: int = 50
     hanging_tolerance: float = 0.05
     rest_rate: float = 0.1
+
+    @classmethod
+    def from_config(cls, cfg: 'RigConfig', arm_window: float | None = None,
+                    **kwargs: float) -> 'ExperimentLimits':
+        """The rig's limits from its config: ``actuator.voltage_limit`` and, unless given, the
+        controller's ``arm_soft_limit`` as the arm window (inside its latched hard limit)."""
+        window = cfg.values['controller.arm_soft_limit'] if arm_window is None else arm_window
+        return cls(cfg.values['actuator.voltage_limit'], window, **kwargs)
 
     def __post_init__(self) -> None:
         for name in ('voltage_limit', 'arm_window', 'hanging_tolerance', 'rest_rate'):

@@ -21,6 +21,8 @@ EXECUTABLES = {
     'gym_example': 'rotpend_ros.tools.gym_example:main',
     'record': 'rotpend_ros.tools.record:main',
     'plot': 'rotpend_ros.tools.plot:main',
+    'excite': 'rotpend_ros.tools.excite:main',
+    'identify': 'rotpend_ros.tools.identify:main',
 }
 
 setup(

@@ -29,3 +29,14 @@ def test_importing_every_core_module_loads_no_rclpy():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == '[]', out.stdout
+
+
+def test_every_package_directory_is_installed_by_find_packages():
+    """setup.py's find_packages only installs directories with an __init__.py: a module
+    directory without one imports from the source tree but is missing after colcon build."""
+    import pathlib
+    root = pathlib.Path(__file__).resolve().parents[1] / 'rotpend_ros'
+    missing = [str(d.relative_to(root.parent)) for d in [root, *root.rglob('*')]
+               if d.is_dir() and d.name != '__pycache__' and any(d.glob('*.py'))
+               and not (d / '__init__.py').exists()]
+    assert missing == []

@@ -54,8 +54,9 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
                      and (observer.mode or not setup.controller), 60.0)
     if not ready:
         logs = {n: c.output()[-2000:] for n, c in rig.children.items()}
+        seen = {'driver diagnostics': observer.driver_diag(), 'mode': observer.mode}
         rig.close()
-        pytest.fail(f'rig did not come up: {logs}')
+        pytest.fail(f'rig did not come up: {seen}; logs {logs}')
     return rig
 
 

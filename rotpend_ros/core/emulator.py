@@ -36,11 +36,14 @@ from rotpend_ros.core.sensing import SensingParams
 from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
 from rotpend_ros.core.wire import (
-    CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
+    CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, SetpointMode, Status,
+    WireConfig)
 
 U32 = 1 << 32
 #: most Feedbacks sent at once after a stall of the emulator process (50 ms at 500 Hz)
 MAX_BURST = 25
+#: a hand on the rig (settle): the joint rates kept per sample
+HAND_DAMPING = 0.97
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,9 @@ class EmulatorParams:
         'device clock at power-up (tests the u32 wrap)', 'us', 0, U32 - 1))
     current_sensor: bool = field(default=True, metadata=spec(
         'report the motor current in each Feedback'))
+    current_scale: float = field(default=1.0, metadata=spec(
+        'current mode: the amplifier delivers this times the commanded current (its gain off '
+        'calibration; an off-model K_A for identification)', '', 0.1, 10.0))
     clock_ppm: float = field(default=0.0, metadata=spec(
         'device oscillator error: its clock, and so its sample timer, runs this much fast '
         '(negative: slow) against real (host) time', 'ppm', -10000.0, 10000.0))
@@ -162,6 +168,7 @@ class DeviceEmulator:
         # The simulator's own estimator is unused: the emulator quantises through its channels.
         self.sim = PlantSimulator(rig, SensingParams(), self.real_dt, x0, 0, substeps)
         self.clock_origin = 0.0  # plant time of the last power-up, s
+        self.hand_until = -math.inf  # plant time until which a hand damps the joints, s
         self.counters = EmulatorCounters()
         self.enabled = False
         self.setpoint = 0
@@ -202,6 +209,12 @@ class DeviceEmulator:
         """Device clock since power-up, s (its own oscillator: see ``clock_ppm``)."""
         return (self.sim.t - self.clock_origin) * (1.0 + self.params.clock_ppm * 1e-6)
 
+    def settle(self, duration: float = 3.0) -> None:
+        """A hand stops the rig for ``duration`` s of plant time: every joint's rate loses 3 %
+        per sample (a critically damped settle to hanging in about a second), between the
+        identification runs on a bench. Never a jump: the counters move as a hand moves them."""
+        self.hand_until = self.sim.t + duration
+
     def power_cycle(self) -> None:
         """The board restarts with the plant where it is: output off, counters back at their
         power-up values, clock and sample numbers from the start, no host heard yet."""
@@ -238,7 +251,12 @@ class DeviceEmulator:
         self.counters.samples += 1
         self.seq = (self.seq + 1) & 0xFFFF
         self.applied_setpoint = self._drive_setpoint()
-        self.sim.advance(self.converter.to_volts(self.applied_setpoint))
+        volts = self.converter.to_volts(self.applied_setpoint)
+        if self.converter.mode is SetpointMode.CURRENT_MA:
+            volts *= self.params.current_scale
+        self.sim.advance(volts)
+        if self.sim.t < self.hand_until:
+            self.sim.x[self.rig.n_dof:] *= HAND_DAMPING
         return fb
 
     def _check_watchdog(self, now: float) -> None:

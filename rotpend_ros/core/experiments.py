@@ -3,8 +3,9 @@
 Each experiment is stepped once per sample with (t, positions, velocities) in contract
 conventions and returns the command in volts.  It first checks over ``rest_samples`` samples
 that the rig is at rest (pendulums hanging within ``hanging_tolerance``, arm inside its window,
-every rate below ``rest_rate``) and refuses to start otherwise; while running it returns 0 V and
-stops for good on an arm-window breach, a non-finite input or :meth:`Experiment.fault`.
+the angles' spread over the window below ``rest_rate`` times its length, no sample clearly
+moving) and refuses to start otherwise; while running it returns 0 V and stops for good on
+an arm-window breach, a non-finite input or :meth:`Experiment.fault`.
 ``status`` and ``message`` say what happened; ``done`` is true once nothing more will be
 commanded.  :func:`run_experiment` drives one against the core simulation.
 """
@@ -26,6 +27,10 @@ from rotpend_ros.core.rig import Rig
 if TYPE_CHECKING:  # only the types are needed here
     from rotpend_ros.core.config import RigConfig
     from rotpend_ros.core.simulation import PlantSimulator
+
+
+#: smallest angle spread over the rest window that is not yet motion, rad (3 counts of 2048)
+REST_SPREAD_FLOOR = 0.01
 
 
 class ExperimentRefused(RuntimeError):
@@ -57,7 +62,8 @@ class ExperimentLimits:
     hanging_tolerance : float
         Largest pendulum distance from hanging (pi) at rest, rad.
     rest_rate : float
-        Largest joint rate at rest, rad/s.
+        Largest mean joint rate at rest, rad/s (judged on the angles' spread over the rest
+        window: one encoder count reads as a much larger rate through the velocity filter).
     """
 
     voltage_limit: float
@@ -98,6 +104,7 @@ class Experiment(ABC):
         self.status = Status.CHECKING
         self.message = 'checking that the rig is at rest'
         self._checked = 0
+        self._window: list[tuple[float, Array]] = []
         self.t_start = 0.0
         self.arm_start = 0.0
 
@@ -146,9 +153,19 @@ class Experiment(ABC):
         if abs(positions[0]) > lim.arm_window:
             problems.append(f'arm at {positions[0]:.3f} rad outside its +-{lim.arm_window} rad '
                             'window')
-        if np.any(np.abs(velocities) > lim.rest_rate):
-            problems.append(f'joints moving ({np.abs(velocities).max():.3g} rad/s, rest below '
-                            f'{lim.rest_rate} rad/s)')
+        # One encoder count between two samples already reads as a rate of a few tenths of a
+        # rad/s through the velocity filter, so a single sample only refuses a clear motion;
+        # rest itself is judged on the angles' spread over the whole check window.
+        if np.any(np.abs(velocities) > 10.0 * lim.rest_rate):
+            problems.append(f'joints moving ({np.abs(velocities).max():.3g} rad/s)')
+        self._window.append((t, positions.copy()))
+        if not problems and len(self._window) >= lim.rest_samples:
+            spread = np.ptp(np.array([q for _, q in self._window]), axis=0).max()
+            span = self._window[-1][0] - self._window[0][0]
+            allowed = max(lim.rest_rate * span, REST_SPREAD_FLOOR)
+            if spread > allowed:
+                problems.append(f'joints moving ({spread:.4f} rad within {span:.3f} s, rest '
+                                f'below {allowed:.4f} rad: {lim.rest_rate} rad/s)')
         if problems:
             return self._stop(Status.REFUSED, f'{self.name} refused to start: the rig is not at '
                                               'rest: ' + '; '.join(problems))

@@ -8,7 +8,8 @@ Faults by option (``--drop-rate``, ``--corrupt-rate``, ``--bus-error-rate``, ``-
 ``--mute-at T``, ``--disconnect-at T --disconnect-for S``, ``--amp-fault-at T``; T in s after
 start) or at run time by lines on stdin with ``--control-stdin``: ``mute``, ``unmute``,
 ``freeze CH``, ``unfreeze``, ``drop RATE``, ``corrupt RATE``, ``noise RATE``, ``amp_fault 0|1``,
-``disconnect S``, ``power_cycle``, ``lose_disables N``, ``quit``.  ``--log FILE`` records every
+``disconnect S``, ``power_cycle``, ``lose_disables N``, ``settle`` (a hand stops the
+pendulums), ``quit``.  ``--log FILE`` records every
 received Command with its host monotonic arrival time, and every event (see core/emulator.py,
 WireLog).  SIGTERM or SIGINT end the run; the last stdout line is a JSON summary.
 """
@@ -113,6 +114,7 @@ def control_action(runner: EmulatorRunner, line: str) -> Callable[[], None] | No
         'amp_fault': lambda: set_attr('amp_fault', rest[0] == '1'),
         'disconnect': lambda: (lambda: runner.disconnect(float(rest[0]))),
         'power_cycle': lambda: runner.emu.power_cycle,
+        'settle': lambda: runner.emu.settle,
         'lose_disables': lambda: set_attr('lose_disables', int(rest[0])),
         'quit': lambda: runner.stop_event.set,
     }

@@ -99,6 +99,9 @@ class HilSetup:
         (0: normal scheduling).
     controller_rt : int
         SCHED_FIFO priority of the whole controller process under chrt (0: normal).
+    emulator_config : str or None
+        The rig the device plays, when it differs from ``config`` (an off-model plant for
+        identification: the driver and controller still read ``config``).
     """
 
     via: str = 'serial'
@@ -109,6 +112,7 @@ class HilSetup:
     rt_priority: int = 40
     controller_rt: int = 0
     multicast_group: str = '239.74.163.9'
+    emulator_config: str | None = None
 
 
 def _ros_value(value: Any) -> str:
@@ -177,7 +181,8 @@ class HilRig:
         py = sys.executable
         rt = self.setup.rt_priority
         self.children['emulator'] = Child('emulator', [
-            py, '-m', 'rotpend_ros.tools.device_emulator', '--config', self.setup.config,
+            py, '-m', 'rotpend_ros.tools.device_emulator', '--config',
+            self.setup.emulator_config or self.setup.config,
             *emulator_link, '--log', str(self.wire_log), '--control-stdin',
             '--rt-priority', str(rt), *self.setup.emulator_args], self.env, self.work_dir,
             stdin=subprocess.PIPE)
@@ -189,13 +194,16 @@ class HilRig:
             self.start_controller()
         return self
 
-    def start_controller(self) -> Child:
-        """(Re)start controller_node."""
+    def start_controller(self, config: str | None = None) -> Child:
+        """(Re)start controller_node (on ``config``, default the setup's)."""
         ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
         prefix = ['chrt', '-f', str(self.setup.controller_rt)] if self.setup.controller_rt \
             and shutil.which('chrt') else []
+        args = self.ros_args(ctl)
+        if config is not None:
+            args[args.index('--params-file') + 1] = str(config)
         child = Child('controller', [*prefix, sys.executable, '-m',
-                                     'rotpend_ros.nodes.controller_node', *self.ros_args(ctl)],
+                                     'rotpend_ros.nodes.controller_node', *args],
                       self.env, self.work_dir)
         self.children['controller'] = child
         return child

@@ -1,0 +1,4 @@
+"""Identification of a rig's parameters from recorded runs (issue 8).
+
+Trajectories, the regressor, the fit, validation, the YAML writer and the study.
+"""

@@ -11,6 +11,7 @@ from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.sensing import VelocityEstimator, quantise
 from rotpend_ros.core.simulation import PlantSimulator, run_configured
+from rotpend_ros.core.wrapping import wrap_deg
 
 CONFIG = 'config/furuta.yaml'
 
@@ -62,7 +63,7 @@ def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rat
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)
-    errors = np.degrees(np.abs((a['x'][:, 1] + math.pi) % (2 * math.pi) - math.pi))
+    errors = np.abs(wrap_deg(a['x'][:, 1]))
     assert 'balance' in set(a['mode']) and errors[-500:].max() < 2.0
 
 

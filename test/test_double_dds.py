@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.core.simulation import run_configured
 from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
@@ -43,7 +43,7 @@ def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
     assert data.names == ['arm', 'pendulum1', 'pendulum2']
     t = np.asarray(data.state_t)
     position = np.asarray(data.position)
-    errors = np.degrees(np.abs(wrap(position[:, 1:] - cfg.target())))
+    errors = np.degrees(np.abs(wrap_angle(position[:, 1:] - cfg.target())))
     window = (t > 3.0) & (t <= 13.0)  # settled from the tilt, then 10 s of samples
     assert window.sum() > 1000
     assert errors[window].max() < 1.0, errors[window].max()

@@ -23,6 +23,7 @@ from rotpend_ros.core.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
+from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.hil import wait_for
 
 pytestmark = pytest.mark.timeout(60)
@@ -52,7 +53,7 @@ def armed_core(**overrides):
 
 
 def wrapped_deg(angle):
-    return math.degrees((angle + math.pi) % (2 * math.pi) - math.pi)
+    return float(wrap_deg(angle))
 
 
 # --- conversions and calibration --------------------------------------------------------------

@@ -7,7 +7,7 @@ import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
 from rotpend_ros.tools.recorder import Recorder
 
@@ -37,7 +37,7 @@ def balanced_for(rec, seconds, target=(0.0,)):
         return False
     t_end = d.state_t[-1]
     for t, pos in zip(reversed(d.state_t), reversed(d.position)):
-        if np.degrees(np.abs(wrap(np.asarray(pos[1:]) - target))).max() > 2.0:
+        if np.degrees(np.abs(wrap_angle(np.asarray(pos[1:]) - target))).max() > 2.0:
             return False
         if t_end - t >= seconds:
             return True

@@ -16,14 +16,12 @@ Command with its host monotonic arrival time, which is the measurement on the wi
 """
 from __future__ import annotations
 
-import math
 import random
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, IO
 
-import numpy as np
 
 from rotpend_ros.core.actuators import CurrentAmplifier
 from rotpend_ros.core.driver import DriverParams, SetpointConverter
@@ -36,6 +34,7 @@ from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
 from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
+from rotpend_ros.core.wrapping import wrap_deg
 
 U32 = 1 << 32
 
@@ -481,12 +480,6 @@ class EmulatorRunner:
         x = self.emu.x
         return {**self.emu.counters.as_dict(), 'device_t_s': round(self.emu.t, 6),
                 'state': [round(float(v), 6) for v in x],
-                'pendulum_wrapped_deg': [round(math.degrees(
-                    (float(a) + math.pi) % (2 * math.pi) - math.pi), 3)
-                    for a in x[1:self.emu.rig.n_dof]],
+                'pendulum_wrapped_deg': [round(float(wrap_deg(a)), 3)
+                                         for a in x[1:self.emu.rig.n_dof]],
                 'commands_logged': len(self.log.commands)}
-
-
-def wrap_deg(angle_rad: float | np.ndarray) -> np.ndarray:
-    """Angle wrapped to [-180, 180) degrees."""
-    return np.degrees((np.asarray(angle_rad, dtype=float) + math.pi) % (2 * math.pi) - math.pi)

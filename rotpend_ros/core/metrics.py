@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.wrapping import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def summarise(t: np.ndarray, positions: np.ndarray, modes: np.ndarray, target: n
     positions = np.asarray(positions, dtype=float)
     if len(t) == 0:
         return BalanceSummary(False, None, None, 0.0, None, 0.0)
-    errors = np.degrees(np.abs(wrap(positions[:, 1:] - np.asarray(target))))
+    errors = np.degrees(np.abs(wrap_angle(positions[:, 1:] - np.asarray(target))))
     worst = errors.max(axis=1)
     inside = worst <= tolerance_deg
     in_balance = np.flatnonzero(np.asarray(modes) == 'balance')

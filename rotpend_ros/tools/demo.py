@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.control.supervisor import wrap
 from rotpend_ros.core.metrics import summarise
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.hil import arm_demo, hil_summary, start_demo_processes
 from rotpend_ros.tools.launch import (NodeProcess, default_domain_id, executable,
                                       installed_config, ros_env)
@@ -148,7 +148,7 @@ def balanced_for(rec: object, target: np.ndarray, hold_s: float, start: float) -
     k = len(d.state_t) - 1
     t_end = d.state_t[k]
     while k >= 0 and d.state_rx[k] >= start:
-        err = np.abs(wrap(np.asarray(d.position[k][1:]) - target))
+        err = np.abs(wrap_angle(np.asarray(d.position[k][1:]) - target))
         if np.degrees(err.max()) > 2.0:
             return False
         if t_end - d.state_t[k] >= hold_s:
@@ -222,7 +222,7 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
             positions = np.asarray(d.position)[keep]
             # Pendulums wrapped to +-180 deg: the continuous topic angle is unreadable after
             # a few swings over the top.
-            positions[:, 1:] = wrap(positions[:, 1:])
+            positions[:, 1:] = wrap_angle(positions[:, 1:])
             plot_run(opts.plot, t - t0, positions,
                      np.asarray(d.command)[ckeep], list(np.asarray(d.mode_at_state)[keep]),
                      list(d.names), title=f"{summary['plant']} via {summary['via']}",

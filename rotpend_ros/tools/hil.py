@@ -6,7 +6,6 @@ Used by test/test_driver_hil.py and by ``demo --via serial|can``.
 """
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import signal
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import Any, Callable, IO, Sequence
 
 from rotpend_ros.core.emulator import CommandRecord, read_wire_log
+from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.pty_bridge import BridgeProcess
 
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
@@ -335,7 +335,7 @@ class Observer:
     def pendulum_wrapped_deg(self, since: float = 0.0) -> list[tuple[float, float]]:
         """(t, wrapped pendulum angle in degrees) of the states after ``since``."""
         with self.lock:
-            return [(s.t, math.degrees((s.position[1] + math.pi) % (2 * math.pi) - math.pi))
+            return [(s.t, float(wrap_deg(s.position[1])))
                     for s in self.states if s.t > since]
 
     def balanced_since(self, limit_deg: float = 2.0) -> float | None:
@@ -344,7 +344,7 @@ class Observer:
         with self.lock:
             start = None
             for s in reversed(self.states):
-                angle = math.degrees((s.position[1] + math.pi) % (2 * math.pi) - math.pi)
+                angle = float(wrap_deg(s.position[1]))
                 if abs(angle) >= limit_deg:
                     break
                 start = s.t

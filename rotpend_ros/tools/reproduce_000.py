@@ -24,6 +24,7 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.oscillation import measure
 from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.paths import config_file
 from rotpend_ros.tools.plots import plt
 
@@ -56,14 +57,14 @@ def linear_response(cfg: RigConfig, x0: Array, duration: float, dt: float = 1e-3
     sys_lin = control.ss(a, b, np.eye(6), np.zeros((6, 1)))
     t = np.arange(int(round(duration / dt)) + 1) * dt
     deviation = x0 - np.concatenate([q_eq, np.zeros(3)])
-    deviation[1:3] = (deviation[1:3] + math.pi) % (2.0 * math.pi) - math.pi  # -pi is pi
+    deviation[1:3] = wrap_angle(deviation[1:3])  # -pi is pi
     response = control.initial_response(sys_lin, T=t, X0=deviation)
     return t, np.asarray(response.states).T + np.concatenate([q_eq, np.zeros(3)])
 
 
 def hanging_deviation(x: Array, joint: int) -> Array:
     """Pendulum angle from hanging, rad, wrapped to [-pi, pi) (what oscillates about zero)."""
-    return (x[:, joint] - math.pi + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap_angle(x[:, joint] - math.pi)
 
 
 def paper_angle_deg(x: Array, joint: int) -> Array:

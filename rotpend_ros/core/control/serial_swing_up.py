@@ -41,12 +41,12 @@ from scipy.optimize import NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
-from rotpend_ros.core.control.supervisor import wrap
 from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.schema import spec
+from rotpend_ros.core.wrapping import wrap_angle
 
 N_STATE = 6
 HANGING = np.array([0.0, math.pi, math.pi, 0.0, 0.0, 0.0])
@@ -371,7 +371,7 @@ class TrajectorySwingUp(SwingUpLaw):
     def at_hanging_rest(self, x: Array) -> bool:
         """Rods within rest_deg of hanging and every rate below rest_rate."""
         p = self.params
-        near = np.all(np.abs(wrap(x[1:3] - math.pi)) < math.radians(p.rest_deg))
+        near = np.all(np.abs(wrap_angle(x[1:3] - math.pi)) < math.radians(p.rest_deg))
         return bool(near and np.all(np.abs(x[3:]) < p.rest_rate))
 
     def desired_arm_acceleration(self, x: Array) -> float:
@@ -392,7 +392,7 @@ class TrajectorySwingUp(SwingUpLaw):
             gain, x_ref, u_ff, u_prev_ref = self.lqr.final_gain, np.zeros(N_STATE), 0.0, 0.0
         x_ref[0] += self.arm_offset
         error = np.asarray(x, dtype=float) - x_ref
-        error[1:3] = wrap(error[1:3])
+        error[1:3] = wrap_angle(error[1:3])
         if np.max(np.abs(error[1:3])) > math.radians(self.params.abort_deg):
             self.phase = 'settle'
             return self.desired_arm_acceleration(x)

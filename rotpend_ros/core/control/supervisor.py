@@ -15,6 +15,7 @@ from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.swing_up import SwingUpLaw
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
+from rotpend_ros.core.wrapping import wrap_angle
 
 
 class Mode(str, enum.Enum):
@@ -24,11 +25,6 @@ class Mode(str, enum.Enum):
     SWING_UP = 'swing_up'
     BALANCE = 'balance'
     FAULT = 'fault'
-
-
-def wrap(angle: Array | float) -> Array:
-    """Angle wrapped to [-pi, pi) rad."""
-    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -141,7 +137,7 @@ class SwitchingController:
     # --- the per-sample law ----------------------------------------------------------------
     def pendulum_errors(self, x: Array) -> Array:
         """Wrapped pendulum angle errors from the target (rad)."""
-        return wrap(x[1:self.n] - self.target)
+        return wrap_angle(x[1:self.n] - self.target)
 
     def update(self, x: Array, dt: float) -> float:
         """Command (V, saturated) for measured state ``x``; ``dt`` is the sample period (s)."""

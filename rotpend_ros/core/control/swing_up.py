@@ -8,6 +8,7 @@ import numpy as np
 
 from rotpend_ros.core.plants.base import Array, Plant
 from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.wrapping import wrap_angle
 
 
 def sign_nonzero(value: float) -> float:
@@ -124,7 +125,7 @@ class PflEnergySwingUp(SwingUpLaw):
         if self.adapt_step <= 0.0:
             return
         rate = float(x[self.rig.n_dof + self.index])
-        error = math.remainder(float(x[self.index]), 2.0 * math.pi)
+        error = float(wrap_angle(x[self.index]))
         if rate * self._last_rate < 0.0 and self.miss_angle < abs(error) < 0.5 * math.pi:
             self._shift_target(self.adapt_step)  # turned back short of the catch region
         if error * self._last_error < 0.0 and abs(error) < 0.5 * math.pi:

@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test lint bench clean montecarlo
+.PHONY: venv build demo test test-fast lint bench clean montecarlo
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -35,6 +35,10 @@ demo: build
 
 test: venv
 	$(BIN)/python -m pytest -q test
+
+# Core only: no ROS processes, no real-time links, no child processes (markers: setup.cfg).
+test-fast: venv
+	$(BIN)/python -m pytest -q test -m 'not dds and not hil and not netns and not process and not slow'
 
 lint: venv
 	$(BIN)/flake8 rotpend_ros test setup.py

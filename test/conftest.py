@@ -6,6 +6,17 @@ import time
 import pytest
 
 
+def pytest_collection_modifyitems(items):
+    """Tier markers from what a test uses (see setup.cfg): ROS processes are ``dds``, tests
+    that check for leaked threads and ports run real-time links (``hil``)."""
+    for item in items:
+        names = getattr(item, 'fixturenames', ())
+        if 'installed' in names:
+            item.add_marker(pytest.mark.dds)
+        if 'no_leaks' in names:
+            item.add_marker(pytest.mark.hil)
+
+
 def _open_fds() -> set[str]:
     return set(os.listdir('/proc/self/fd'))
 
@@ -28,8 +39,9 @@ import pathlib  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 
+from repo_paths import REPO  # noqa: E402
+
 _DOMAINS = itertools.count()
-REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope='session')

@@ -97,6 +97,7 @@ def test_parse_angle():
     assert parse_angle('0.25') == 0.25
 
 
+@pytest.mark.process
 def test_as_subprocess():
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = subprocess.run([sys.executable, '-m', 'rotpend_ros.tools.analyze', '--config',

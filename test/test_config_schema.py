@@ -1,14 +1,14 @@
 """Parameter schema: every bad key or value is refused with a message naming it."""
-import glob
 import math
 
 import pytest
 
+from repo_paths import SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, read_params_file
 from rotpend_ros.core.schema import ConfigError, flatten
 
 
-@pytest.mark.parametrize('path', sorted(glob.glob('config/*.yaml')))
+@pytest.mark.parametrize('path', SHIPPED_CONFIGS, ids=lambda p: p.name)
 def test_every_shipped_config_loads_and_designs(path):
     cfg = RigConfig.from_file(path)
     assert cfg.design().k_state.shape == (2 * cfg.n_dof,)

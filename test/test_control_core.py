@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from repo_paths import CONFIG as REPO_CONFIG
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import LqrDesignError, design_lqr
 from rotpend_ros.core.control.supervisor import Mode
@@ -13,7 +14,7 @@ from rotpend_ros.core.sensing import VelocityEstimator, quantise
 from rotpend_ros.core.simulation import PlantSimulator, run_configured
 from rotpend_ros.core.wrapping import wrap_deg
 
-CONFIG = 'config/furuta.yaml'
+CONFIG = REPO_CONFIG / 'furuta.yaml'
 
 
 @pytest.fixture(scope='module')
@@ -21,6 +22,7 @@ def cfg_1khz():
     return RigConfig.from_file(CONFIG, {'timing.sample_rate_hz': 1000.0})
 
 
+@pytest.mark.slow
 def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
     """1 kHz, +-10 V, 2048-count encoders, one sample of command delay, hanging at rest."""
     assert cfg_1khz.values['actuator.voltage_limit'] == 10.0

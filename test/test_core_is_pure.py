@@ -1,15 +1,18 @@
 """rotpend_ros.core never imports rclpy (it must run and be tested without ROS)."""
 import ast
-import pathlib
 import subprocess
 import sys
 
-CORE = pathlib.Path('rotpend_ros/core')
+import pytest
+
+from repo_paths import CORE, REPO
 
 
 def test_no_core_module_names_rclpy_or_ros_messages():
     offenders = []
+    checked = 0
     for path in CORE.rglob('*.py'):
+        checked += 1
         for node in ast.walk(ast.parse(path.read_text())):
             names = []
             if isinstance(node, ast.Import):
@@ -20,12 +23,15 @@ def test_no_core_module_names_rclpy_or_ros_messages():
                           if n.split('.')[0] in {'rclpy', 'std_msgs', 'sensor_msgs',
                                                  'diagnostic_msgs', 'rosgraph_msgs'}]
     assert offenders == []
+    assert checked > 40  # the walk really found core's modules
 
 
+@pytest.mark.process
 def test_importing_every_core_module_loads_no_rclpy():
-    modules = sorted('.'.join(p.with_suffix('').parts) for p in CORE.rglob('*.py'))
+    modules = sorted('.'.join(p.relative_to(REPO).with_suffix('').parts)
+                     for p in CORE.rglob('*.py'))
     code = ('import sys\n' + ''.join(f'import {m}\n' for m in modules)
             + "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))")
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         check=True)
+                         check=True, cwd=REPO)
     assert out.stdout.strip() == '[]', out.stdout

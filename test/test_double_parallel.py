@@ -98,6 +98,7 @@ def test_linearisation_matches_finite_differences(paper_rig, q_eq):
     assert_linearisation_matches(paper_rig, np.array(q_eq))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('paper_terms', [False, True])
 def test_energy_conserved_without_friction(paper_terms):
     cfg = RigConfig.from_file(PAPER, {'plant.paper_inertia_terms': paper_terms})
@@ -115,6 +116,7 @@ def test_paper_motor_cannot_balance_within_its_limit():
     assert abs(k[1]) * math.radians(5.0) > cfg.rig().voltage_limit
 
 
+@pytest.mark.slow
 def test_balance_from_tilt_holds_within_one_degree():
     cfg = RigConfig.from_file(STRONG)
     x0 = np.array([0.0, math.radians(5.0), math.pi, 0.0, 0.0, 0.0])
@@ -126,6 +128,7 @@ def test_balance_from_tilt_holds_within_one_degree():
     assert np.max(np.abs(trace['volts'])) <= cfg.rig().voltage_limit
 
 
+@pytest.mark.slow
 def test_swing_up_from_hanging_rest_to_balance():
     cfg = RigConfig.from_file(STRONG)
     trace = run_configured(cfg, 9.0, cfg.initial_state())

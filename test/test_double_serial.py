@@ -110,6 +110,7 @@ def test_mass_matrix_symmetric_positive_definite(rig):
     assert_mass_matrix_spd(rig)
 
 
+@pytest.mark.slow
 def test_balance_from_tilt_holds_within_one_degree(cfg):
     x0 = np.array([0.0, math.radians(3.0), math.radians(3.0), 0.0, 0.0, 0.0])
     trace = run_configured(cfg, 11.5, x0)
@@ -119,6 +120,7 @@ def test_balance_from_tilt_holds_within_one_degree(cfg):
     assert set(trace['mode']) == {'balance'}
 
 
+@pytest.mark.slow
 def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, plan_swing_up
     p = cfg.section(SerialSwingParams, 'swing_up')
@@ -151,6 +153,7 @@ def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
     assert law.phase == 'track' and law.attempts == 1
 
 
+@pytest.mark.slow
 def test_swing_up_from_hanging_rest_to_balance(cfg):
     trace = run_configured(cfg, 4.0, cfg.initial_state())
     modes = trace['mode']

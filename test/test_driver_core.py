@@ -381,6 +381,7 @@ def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
         assert all(c.setpoint == 0 and not c.enable for c in later)
 
 
+@pytest.mark.process
 def test_realtime_requests_report_success_or_why():
     # In a child: mlockall(MCL_FUTURE) in the test process would slow every later test.
     code = ('from rotpend_ros.core.driver_loop import lock_memory, set_realtime; '

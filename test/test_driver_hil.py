@@ -20,6 +20,7 @@ from rotpend_ros.tools.hil import (
 pytestmark = pytest.mark.timeout(150)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
+pytestmark = pytest.mark.hil
 CFG = RigConfig.from_file(FURUTA)
 DT = CFG.dt
 WATCHDOG = CFG.values['driver.watchdog_timeout']

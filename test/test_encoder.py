@@ -5,7 +5,13 @@ import random
 from hypothesis import given, settings, strategies as st
 import pytest
 
-from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel
+import numpy as np
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.emulator import DeviceEmulator
+from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
+from rotpend_ros.core.simulation import PlantSimulator
+from repo_paths import CONFIG
 from rotpend_ros.core.wrapping import wrap_delta
 
 WIDTHS = (8, 16, 24, 32)
@@ -15,7 +21,8 @@ def test_register_holds_quantised_signed_offset_wrapped_count():
     ch = EncoderChannel(counts_per_rev=2048, counter_bits=16, sign=-1, offset_counts=100)
     step = 2 * math.pi / 2048
     assert ch.angle_to_counter(0.0) == 100
-    assert ch.angle_to_counter(2.5 * step) == 100 - 3  # floor(-2.5) = -3
+    assert ch.angle_to_counter(2.6 * step) == 100 - 3  # round(-2.6) = -3
+    assert ch.angle_to_counter(2.4 * step) == 100 - 2
     assert ch.angle_to_counter(200 * step) == (100 - 200) % 65536 == 65436
     assert ch.angle_to_counter(-40 * 2 * math.pi) == (100 + 40 * 2048) % 65536
 
@@ -120,3 +127,32 @@ def test_wrap_delta_is_the_centred_residue(new, old, bits):
     delta = wrap_delta(new, old, bits)
     assert -(1 << (bits - 1)) <= delta < (1 << (bits - 1))
     assert (delta - (new - old)) % (1 << bits) == 0
+
+
+def test_simulator_and_emulator_read_the_same_counts_for_the_same_angles():
+    """One encoder model: the simulator's published angle and the emulator's register agree
+    count for count (emulator counters with signs and power-up offsets, read relative to the
+    start-up calibration at rest, as the driver reads them)."""
+    cfg = RigConfig.from_file(CONFIG / 'double_serial.yaml', {
+        'driver.signs': [1.0, -1.0, 1.0], 'emulator.counter_offsets': [100.0, 65000.0, 7.0]})
+    sim = PlantSimulator.from_config(cfg)
+    emu = DeviceEmulator.from_config(cfg)
+    n = 3
+    rest = rest_positions(n)
+    rest_registers = [ch.angle_to_counter(r) for ch, r in zip(emu.channels, rest)]
+    step = emu.channels[0].step_rad
+    rng = np.random.default_rng(3)
+    seen = set()
+    for k in range(2000):
+        angles = rest + rng.uniform(-12.0, 12.0, n)
+        if k % 3 == 0:  # near half a count, where floor and round differ
+            angles = rest + (np.round(rng.uniform(-3000, 3000, n)) + 0.5 + 1e-6
+                             * rng.choice([-1, 1], n)) * step
+        sim_counts = np.round((sim.estimator.measure(angles) - rest) / step).astype(int)
+        emu.sim.x[:n] = angles
+        fb = emu.tick(float(k) * emu.dt)
+        emu_counts = [ch.sign * wrap_delta(raw, ref, ch.counter_bits)
+                      for ch, raw, ref in zip(emu.channels, fb.counts, rest_registers)]
+        assert list(sim_counts) == emu_counts, angles
+        seen.update(emu_counts)
+    assert len(seen) > 1000  # the angles really spread over many counts

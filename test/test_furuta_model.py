@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from repo_paths import CONFIG
 from rotpend_ros.core.actuators import CurrentAmplifier, CurrentAmplifierParams
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.integrate import integrate
@@ -18,7 +19,7 @@ FRICTIONLESS = FurutaParams(motor_coulomb=0.0, arm_coulomb=0.0, pendulum_coulomb
 
 
 def test_yaml_carries_the_paper_values():
-    cfg = RigConfig.from_file('config/furuta.yaml')
+    cfg = RigConfig.from_file(CONFIG / 'furuta.yaml')
     assert cfg.section(FurutaParams, 'plant') == PAPER
 
 

@@ -2,8 +2,13 @@
 import subprocess
 import sys
 
+import pytest
 
+from repo_paths import REPO
+
+
+@pytest.mark.process
 def test_flake8_is_clean():
     out = subprocess.run([sys.executable, '-m', 'flake8', 'rotpend_ros', 'test', 'setup.py'],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -3,13 +3,16 @@ import json
 
 import numpy as np
 
+import pytest
+
+from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.montecarlo import perturbed_values
 from rotpend_ros.tools import montecarlo
 
 
 def test_perturbations_are_seeded_and_within_the_spread():
-    cfg = RigConfig.from_file('config/furuta.yaml')
+    cfg = RigConfig.from_file(CONFIG / 'furuta.yaml')
     a = perturbed_values(cfg, np.random.default_rng(5), 0.2)
     b = perturbed_values(cfg, np.random.default_rng(5), 0.2)
     assert a == b
@@ -17,6 +20,7 @@ def test_perturbations_are_seeded_and_within_the_spread():
     assert all(0.8 <= f <= 1.2 for f in a.values())
 
 
+@pytest.mark.slow
 def test_zero_spread_draws_all_succeed_and_the_tool_prints_json(capsys):
     assert montecarlo.main(['--draws', '2', '--spread', '0', '--rate', '500',
                             '--duration', '9', '--workers', '1']) == 0

@@ -25,6 +25,7 @@ SAMPLES = [Feedback(7, (1, 2**32 - 1, 12345), Status.ENABLED, -250, 99),
            Heartbeat(10)]
 SLCAN = {'interface': 'slcan', 'bitrate': 500000, 'sleep_after_open': 0}
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.hil  # every test here moves bytes over a real (or virtual) link
 
 
 def receive(transport, count, timeout_s=2.0):
@@ -215,6 +216,8 @@ def _unshare_works() -> tuple[bool, str]:
     return probe.returncode == 0, probe.stderr.strip()
 
 
+@pytest.mark.netns
+@pytest.mark.process
 def test_can_udp_multicast_across_processes_in_private_netns(tmp_path):
     ok, why = _unshare_works()
     if not ok:
@@ -237,6 +240,7 @@ def test_can_udp_multicast_across_processes_in_private_netns(tmp_path):
 
 # --- across processes over a pty bridge ----------------------------------------------------------
 
+@pytest.mark.process
 @pytest.mark.parametrize('kind', ['serial', 'slcan'])
 def test_echo_device_in_another_process(kind):
     with PtyBridge() as bridge:
@@ -262,6 +266,7 @@ def test_bench_wire_prints_figures_and_a_json_line(capsys):
     assert any(line.startswith('rtt_slcan') and 'p50' in line for line in lines)
 
 
+@pytest.mark.process
 def test_core_modules_never_import_rclpy():
     code = ('import sys; import rotpend_ros.core.wire, rotpend_ros.core.encoder, '
             'rotpend_ros.core.transport, rotpend_ros.core.ptybridge; '

@@ -24,6 +24,7 @@ from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingContr
 from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
 from rotpend_ros.core.driver import DriverParams
 from rotpend_ros.core.emulator import EmulatorParams
+from rotpend_ros.core.encoder import count_step, rest_positions
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
@@ -268,7 +269,7 @@ class RigConfig:
         x0 = self.values['simulator.initial_state']
         if x0:
             return np.asarray(x0, dtype=float)
-        return np.concatenate([[0.0], np.full(self.n_dof - 1, math.pi), np.zeros(self.n_dof)])
+        return np.concatenate([rest_positions(self.n_dof), np.zeros(self.n_dof)])
 
     def resolved_values(self) -> dict[str, Any]:
         """The values with every 'empty means plant default' list filled in."""
@@ -338,7 +339,7 @@ class RigConfig:
         design = self.design(rig)
         observer = None
         if supervisor.observer:
-            step = 2.0 * math.pi / self.values['sensing.counts_per_rev']
+            step = count_step(self.values['sensing.counts_per_rev'])
             observer = BalanceObserver(design, step, supervisor.observer_input_noise,
                                        self.values['timing.command_delay_samples'])
         return SwitchingController(design, swing, self.target(), rig.voltage_limit,

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rotpend_ros.core.actuators import Actuator, CurrentAmplifier
-from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel
+from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import ConfigError, spec
 from rotpend_ros.core.sensing import VelocityEstimator
@@ -402,9 +402,9 @@ class DriverCore:
     # --- inputs ----------------------------------------------------------------------------
     def calibrate(self, fb: Feedback, now: float) -> None:
         """Map this Feedback's counts to arm 0 and pendulums pi (plus the offsets)."""
+        rest = rest_positions(len(self.unwrappers))
         for i, (unwrapper, raw) in enumerate(zip(self.unwrappers, fb.counts)):
-            base = 0.0 if i == 0 else math.pi
-            unwrapper.calibrate(raw, base + self.offsets[i])
+            unwrapper.calibrate(raw, rest[i] + self.offsets[i])
         positions = np.array([u.angle for u in self.unwrappers])
         device_t = self.clock.update(fb.timestamp_us)
         self.velocity.reset(positions, device_t)

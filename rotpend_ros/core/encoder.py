@@ -1,16 +1,46 @@
-"""Quadrature encoder hardware counters: what a device register holds, and how the host unwraps it.
+"""Quadrature encoders: the one model of what a counter reports, and how the host reads it back.
 
-Device side (emulator): ``register = (floor(sign * angle / step) + offset_counts) mod 2**bits``
-with ``step = 2 pi / counts_per_rev``. Host side: :class:`CounterUnwrapper` turns successive
-register readings into a continuous count and ``angle = sign * (count - zero) * step +
-angle_at_zero``, where :meth:`CounterUnwrapper.calibrate` sets ``zero`` and ``angle_at_zero``.
+One encoder model serves the simulator (core/sensing.py) and the device emulator
+(core/emulator.py): :func:`angle_to_count` is the count at an angle, ``round(sign * angle /
+step)`` with ``step = 2 pi / counts_per_rev``.  Why round and not floor: a quadrature counter
+counts the edges crossed since power-up, and where the edges sit relative to the power-up
+position is unknown; rounding puts the power-up position in the middle of a count, so the
+reading error is within half a count either way and unbiased (floor would model power-up exactly
+on an edge, a bias of half a count).  The device register is that count plus its power-up value,
+modulo 2**bits.  Host side: :class:`CounterUnwrapper` turns successive register readings into a
+continuous count and :func:`count_to_angle` into an angle; :meth:`CounterUnwrapper.calibrate`
+maps the start-up reading to :func:`rest_positions` (arm 0, pendulums hanging at pi).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from rotpend_ros.core.wrapping import wrap_delta
+
+
+def count_step(counts_per_rev: int) -> float:
+    """Angle of one count, rad."""
+    return 2.0 * math.pi / counts_per_rev
+
+
+def angle_to_count(angle: ArrayLike, counts_per_rev: int, sign: int = 1) -> np.ndarray:
+    """Count (float array of whole numbers) an encoder zeroed at angle 0 reports at ``angle``
+    (rad): ``round(sign * angle / step)``, see the module docstring for why round."""
+    return np.round(sign * np.asarray(angle, dtype=float) / count_step(counts_per_rev))
+
+
+def count_to_angle(count: ArrayLike, counts_per_rev: int, sign: int = 1) -> np.ndarray:
+    """Angle (rad) of a count of an encoder zeroed at angle 0: ``sign * count * step``."""
+    return sign * np.asarray(count, dtype=float) * count_step(counts_per_rev)
+
+
+def rest_positions(n_dof: int) -> np.ndarray:
+    """Joint angles at start-up calibration, rad: arm 0, every pendulum hanging at pi."""
+    return np.concatenate([[0.0], np.full(n_dof - 1, math.pi)])
 
 
 @dataclass(frozen=True)
@@ -45,7 +75,7 @@ class EncoderChannel:
     @property
     def step_rad(self) -> float:
         """Angle of one count, rad."""
-        return 2.0 * math.pi / self.counts_per_rev
+        return count_step(self.counts_per_rev)
 
     @property
     def modulus(self) -> int:
@@ -54,7 +84,7 @@ class EncoderChannel:
 
     def angle_to_count(self, angle_rad: float) -> int:
         """Continuous (unwrapped) count at ``angle_rad``: quantised, signed, offset."""
-        return math.floor(self.sign * angle_rad / self.step_rad) + self.offset_counts
+        return int(angle_to_count(angle_rad, self.counts_per_rev, self.sign)) + self.offset_counts
 
     def angle_to_counter(self, angle_rad: float) -> int:
         """Register value at ``angle_rad``: the continuous count modulo 2**counter_bits."""
@@ -62,7 +92,8 @@ class EncoderChannel:
 
     def quantise(self, angle_rad: float) -> float:
         """The angle in rad the host reads back at ``angle_rad`` with zero = offset_counts."""
-        return self.sign * (self.angle_to_count(angle_rad) - self.offset_counts) * self.step_rad
+        count = self.angle_to_count(angle_rad) - self.offset_counts
+        return float(count_to_angle(count, self.counts_per_rev, self.sign))
 
 
 class CounterUnwrapper:
@@ -112,7 +143,8 @@ class CounterUnwrapper:
     def count_to_angle(self, count: int) -> float:
         """Angle of a continuous count, rad."""
         ch = self.channel
-        return ch.sign * (count - self.zero) * ch.step_rad + self.angle_at_zero
+        return float(count_to_angle(count - self.zero, ch.counts_per_rev, ch.sign)
+                     + self.angle_at_zero)
 
     def calibrate(self, raw: int, angle_at_raw: float) -> None:
         """Make the reading ``raw`` (taken now) map to ``angle_at_raw`` rad.

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rotpend_ros.core.encoder import angle_to_count, count_to_angle
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
 
@@ -30,11 +31,12 @@ class SensingParams:
 def quantise(angle: Array | float, counts_per_rev: int, reference: Array | float = 0.0) -> Array:
     """Angle as an incremental encoder reports it: whole counts away from ``reference`` (rad).
 
-    The encoder is zeroed at ``reference`` (the pendulum at pi when calibrated hanging).
+    The encoder is calibrated at ``reference`` (the pendulum at pi when calibrated hanging):
+    the count is core/encoder.py's model, the same the device emulator puts on the wire.
     """
-    step = 2.0 * math.pi / counts_per_rev
-    ref = np.asarray(reference, dtype=float)
-    return ref + np.round((np.asarray(angle, dtype=float) - ref) / step) * step
+    counts = (angle_to_count(angle, counts_per_rev)
+              - angle_to_count(reference, counts_per_rev))
+    return np.asarray(reference, dtype=float) + count_to_angle(counts, counts_per_rev)
 
 
 class VelocityEstimator:

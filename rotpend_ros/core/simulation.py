@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
+from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.sensing import JointEstimator, SensingParams
@@ -69,8 +70,7 @@ class PlantSimulator:
         self.applied = 0.0
         self._queue: deque[float] = deque([0.0] * self.delay_samples)
         # The encoders are zeroed at start-up: arm at 0, pendulums hanging at pi.
-        reference = np.concatenate([[0.0], np.full(n - 1, math.pi)])
-        self.estimator = JointEstimator(n, self.sensing_params, reference)
+        self.estimator = JointEstimator(n, self.sensing_params, rest_positions(n))
         self.estimator.velocity.reset(self.estimator.measure(self.x[:n]), self.t, self.x[n:])
 
     def accept(self, volts: float) -> float:

@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.schema import spec
@@ -77,7 +78,7 @@ class EnergyShapingSwingUp(SwingUpLaw):
 def hanging_energy(rig: Rig, index: int) -> float:
     """Energy of pendulum ``index`` hanging at rest, J (the plant's own zero is upright)."""
     n = rig.n_dof
-    x = np.concatenate([[0.0], np.full(n - 1, np.pi), np.zeros(n)])
+    x = np.concatenate([rest_positions(n), np.zeros(n)])
     return rig.plant.pendulum_energy(x, index)
 
 

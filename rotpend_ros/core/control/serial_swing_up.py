@@ -42,6 +42,7 @@ from scipy.optimize import NonlinearConstraint, SR1, minimize
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
 from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.rig import Rig
@@ -49,7 +50,7 @@ from rotpend_ros.core.schema import spec
 from rotpend_ros.core.wrapping import wrap_angle
 
 N_STATE = 6
-HANGING = np.array([0.0, math.pi, math.pi, 0.0, 0.0, 0.0])
+HANGING = np.concatenate([rest_positions(3), np.zeros(3)])
 
 
 @dataclass(frozen=True)

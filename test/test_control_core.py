@@ -1,4 +1,5 @@
 """Controller core without ROS: LQR design, supervisor, sensing and the closed loop."""
+import copy
 import math
 
 import numpy as np
@@ -195,3 +196,34 @@ def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_
     assert law.energy_offset == pytest.approx(0.01)
     law.forget()  # enable starts from the configured target again
     assert law.energy_offset == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize('observer', [False, True])
+def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
+    """retune: the command after a gain change is what the new gains give from the running
+    state (previous command of the delay compensation, arm reference, observer estimate)."""
+    cfg = RigConfig.from_file(CONFIG, {'controller.observer': observer})
+    rig = cfg.rig()
+    ctrl = cfg.controller_core(rig)
+    ctrl.enable(True)
+    sim = PlantSimulator.from_config(cfg, np.array([0.1, math.radians(5.0), 0.0, 0.0]), rig)
+    for _ in range(300):  # 0.6 s of balance
+        s = sim.sample()
+        sim.advance(sim.accept(ctrl.update(np.concatenate([s.position, s.velocity]), cfg.dt)))
+    assert ctrl.mode == Mode.BALANCE and abs(ctrl.previous_lqr) > 1e-3
+    changes = ctrl.mode_changes
+    retuned = cfg.with_values(controller__r_weight=1.0).controller_core(rig)
+    assert not np.allclose(retuned.balance.k_state, ctrl.balance.k_state)
+    # What the new gains imply: this very controller with only its design swapped.
+    expected = copy.deepcopy(ctrl)
+    expected.balance = retuned.balance
+    fresh = copy.deepcopy(expected)
+    fresh.previous_lqr = 0.0
+    s = sim.sample()
+    x = np.concatenate([s.position, s.velocity])
+    ctrl.retune(retuned)
+    got = ctrl.update(x, cfg.dt)
+    assert got == pytest.approx(expected.update(x, cfg.dt), abs=1e-12)
+    assert ctrl.mode == Mode.BALANCE and ctrl.mode_changes == changes
+    # The state that the old hand copy lost: a zeroed previous command gives another command.
+    assert abs(fresh.update(x, cfg.dt) - got) > 1e-3

@@ -100,10 +100,8 @@ class ControllerNode(Node):
             core = cfg.controller_core()
         except (ConfigError, LqrDesignError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        core.mode, core.arm_reference = self.core.mode, self.core.arm_reference
-        core.arm_reference_rate = self.core.arm_reference_rate
-        core.previous_command = self.core.previous_command
-        self.cfg, self.core = cfg, core
+        self.core.retune(core)  # new gains, same running state (delay compensation included)
+        self.cfg = cfg
         return SetParametersResult(successful=True)
 
     def publish_diagnostics(self) -> None:

@@ -55,6 +55,11 @@ class BalanceObserver:
         self.x_pred = np.array(x, dtype=float)
         self._inputs.extend([command_in_force] * (self.delay_samples + 1))
 
+    def take_state(self, other: 'BalanceObserver') -> None:
+        """Continue from ``other``'s estimate and queued commands (a retuned filter)."""
+        self.x_pred = other.x_pred.copy()
+        self._inputs.extend(list(other._inputs)[-(self.delay_samples + 1):])
+
     def correct(self, positions: Array) -> Array:
         """Estimate of this sample's state from its measured positions (rad)."""
         return self.x_pred + self.gain @ (np.asarray(positions) - self.c @ self.x_pred)

@@ -112,6 +112,22 @@ class SwitchingController:
         self.previous_command = 0.0
         self.previous_lqr = 0.0
         self.mode_changes = 0
+        self._observer_needs_reset = False
+
+    def retune(self, new: 'SwitchingController') -> None:
+        """Take ``new``'s gains, laws and limits (a controller built from changed parameters)
+        and keep this controller's running state: mode, fault, arm reference, the previous
+        commands (the delay compensation feeds back ``previous_lqr``), the observer's estimate
+        and the mode-change count.  A gain change in balance so steps the command only by what
+        the new gains imply."""
+        self.balance, self.swing_up, self.target = new.balance, new.swing_up, new.target
+        self.voltage_limit, self.params = new.voltage_limit, new.params
+        self.arm_friction_volts, self.n = new.arm_friction_volts, new.n
+        if new.observer is not None and self.observer is not None:
+            new.observer.take_state(self.observer)
+        elif new.observer is not None and self.mode == Mode.BALANCE:
+            self._observer_needs_reset = True  # from the next sample's measurement
+        self.observer = new.observer
 
     # --- mode control -------------------------------------------------------------------
     def enable(self, on: bool) -> None:
@@ -191,6 +207,9 @@ class SwitchingController:
         self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
         error = self._error(x)
+        if self.observer is not None and self._observer_needs_reset:
+            self.observer.reset(error, self.previous_lqr)
+            self._observer_needs_reset = False
         if self.observer is not None:
             error = self.observer.correct(error[:self.n])
         volts = self.balance.command(error, self.previous_lqr)

@@ -227,3 +227,19 @@ def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
     assert ctrl.mode == Mode.BALANCE and ctrl.mode_changes == changes
     # The state that the old hand copy lost: a zeroed previous command gives another command.
     assert abs(fresh.update(x, cfg.dt) - got) > 1e-3
+
+
+@pytest.mark.parametrize('scale', [0.01, 1.0, 30.0, 300.0])
+def test_the_one_zoh_agrees_with_python_control_c2d(scale):
+    import control
+    from rotpend_ros.core.control.lqr import delay_augmented, discretise
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(6, 6)) * scale, rng.normal(size=(6, 1))
+    ref = control.c2d(control.ss(a, b, np.eye(6), np.zeros((6, 1))), 0.01, 'zoh')
+    a_d, b_d = discretise(a, b[:, 0], 0.01)
+    np.testing.assert_allclose(a_d, ref.A, rtol=1e-12, atol=1e-12 * np.abs(ref.A).max())
+    np.testing.assert_allclose(b_d, ref.B, rtol=1e-12, atol=1e-12 * np.abs(ref.B).max())
+    a_aug, b_aug = delay_augmented(a_d, b_d)
+    x, u_prev, u = rng.normal(size=6), 0.3, -0.7
+    np.testing.assert_allclose(a_aug @ np.append(x, u_prev) + b_aug[:, 0] * u,
+                               np.append(a_d @ x + b_d[:, 0] * u_prev, u))

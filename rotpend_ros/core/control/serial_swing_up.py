@@ -41,6 +41,7 @@ from scipy.optimize import NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
+from rotpend_ros.core.control.lqr import delay_augmented, discretise
 from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
 from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
@@ -275,33 +276,6 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
     return plan
 
 
-def zoh(a: Array, b: Array, dt: float, terms: int = 12) -> tuple[Array, Array]:
-    """Zero-order-hold discretisation by the Taylor series of exp([[A, B], [0, 0]] dt).
-
-    Hand-written because scipy's expm costs about 12 ms per 7x7 call on these machines and a
-    time-varying design needs one per sample; with |A| dt < 1 twelve terms are exact to
-    double precision.
-    """
-    n = a.shape[0]
-    m = np.zeros((n + 1, n + 1))
-    m[:n, :n], m[:n, n] = a * dt, b * dt
-    term, total = np.eye(n + 1), np.eye(n + 1)
-    for k in range(1, terms + 1):
-        term = term @ m / k
-        total = total + term
-    return total[:n, :n], total[:n, n]
-
-
-def _augmented(a_d: Array, b_d: Array) -> tuple[Array, Array]:
-    """State [x_k, u_(k-1)]: the command computed at k acts one sample later."""
-    n = a_d.shape[0]
-    a = np.zeros((n + 1, n + 1))
-    a[:n, :n], a[:n, n] = a_d, b_d
-    b = np.zeros((n + 1, 1))
-    b[n, 0] = 1.0
-    return a, b
-
-
 class TimeVaryingLqr:
     """Discrete delay-compensated LQR gains along a reference, ending in the upright LQR."""
 
@@ -309,7 +283,8 @@ class TimeVaryingLqr:
                  q_weights: Array, r_weight: float) -> None:
         q = np.diag(np.concatenate([np.asarray(q_weights, dtype=float), [0.0]]))
         r = np.array([[r_weight]])
-        a, b = _augmented(*zoh(*model_jacobians(plant, np.zeros(N_STATE), 0.0), dt))
+        a, b = delay_augmented(*discretise(*model_jacobians(plant, np.zeros(N_STATE), 0.0),
+                                           dt))
         p = solve_discrete_are(a, b, q, r)
         #: gain of the final upright regulator, (7,)
         self.final_gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)[0]
@@ -317,7 +292,8 @@ class TimeVaryingLqr:
         self.gains = np.zeros((steps, N_STATE + 1))
         gain = self.final_gain
         for k in range(steps - 1, -1, -1):
-            a, b = _augmented(*zoh(*model_jacobians(plant, x_ref[k], u_ref[k]), dt))
+            a, b = delay_augmented(*discretise(*model_jacobians(plant, x_ref[k], u_ref[k]),
+                                               dt))
             gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
             p = q + a.T @ p @ (a - b @ gain)
             p = 0.5 * (p + p.T)

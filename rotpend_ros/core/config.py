@@ -21,7 +21,7 @@ from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
-from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
+from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw, make_energy_swing_up
 from rotpend_ros.core.driver import DriverParams
 from rotpend_ros.core.emulator import EmulatorParams
 from rotpend_ros.core.encoder import count_step, rest_positions
@@ -75,48 +75,6 @@ class ControllerParams:
     autostart: bool = field(default=True, metadata=spec('enabled at start (else call enable)'))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor', choices=('events', 'single_threaded')))
-
-
-@dataclass(frozen=True)
-class EnergySwingParams:
-    """Energy swing-up: paper 001 eq 22 in volts, or the same law on the arm acceleration."""
-
-    law: str = field(default='energy_pfl', metadata=spec(
-        "'energy_volts': V = K (E - E0) sign(a_dot cos a) (paper 001 eq 22); 'energy_pfl': "
-        'the same law as arm acceleration through partial feedback linearisation',
-        choices=('energy_pfl', 'energy_volts'), read_only=False))
-    gain: float = field(default=60.0, metadata=spec(
-        'energy_volts: swing-up gain K of eq 22', 'V/J', 0.0, 1e6, read_only=False))
-    accel_gain: float = field(default=200.0, metadata=spec(
-        'energy_pfl: arm acceleration per joule of energy error', 'rad/s^2/J', 0.0, 1e6,
-        read_only=False))
-    accel_limit: float = field(default=30.0, metadata=spec(
-        'energy_pfl: largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
-    arm_kp: float = field(default=4.0, metadata=spec(
-        'energy_pfl: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
-    arm_kd: float = field(default=2.0, metadata=spec(
-        'energy_pfl: arm damping', '1/s', 0.0, 1e4, read_only=False))
-    energy_offset: float = field(default=0.02, metadata=spec(
-        'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
-        read_only=False))
-    adapt_step: float = field(default=0.0, metadata=spec(
-        'energy_pfl: E0 change after a swing that turns back in the upper half farther than '
-        'adapt_miss_deg from upright (up) or passes over the top uncaught (down); 0: off',
-        'J', 0.0, 10.0, read_only=False))
-    adapt_max: float = field(default=0.0, metadata=spec(
-        'energy_pfl: largest total E0 change either way', 'J', 0.0, 10.0, read_only=False))
-    adapt_miss_deg: float = field(default=20.0, metadata=spec(
-        'energy_pfl: a turning point farther than this from upright is short of the catch '
-        '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
-
-
-def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
-    """The configured energy swing-up law for pendulum ``index``."""
-    if p.law == 'energy_volts':
-        return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
-    return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
-                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max,
-                            math.radians(p.adapt_miss_deg))
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
+                                               arm_torque_for_acceleration)
 from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
@@ -83,18 +84,11 @@ def hanging_energy(rig: Rig, index: int) -> float:
 
 
 @dataclass(frozen=True)
-class ParallelSwingParams:
+class ParallelSwingParams(arm_acceleration_gains(5000.0, 15.0, 2.0, 2.0,
+                                                 'per unit of the shaping signal',
+                                                 'rad/s^2 per J kg m^2 rad/s')):
     """Parallel double pendulum: pump pendulum 1 to upright, damp pendulum 2 to hanging."""
 
-    accel_gain: float = field(default=5000.0, metadata=spec(
-        'arm acceleration per unit of the shaping signal', 'rad/s^2 per J kg m^2 rad/s',
-        0.0, 1e8, read_only=False))
-    accel_limit: float = field(default=15.0, metadata=spec(
-        'largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
-    arm_kp: float = field(default=2.0, metadata=spec(
-        'arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
-    arm_kd: float = field(default=2.0, metadata=spec('arm damping', '1/s', 0.0, 1e4,
-                                                     read_only=False))
     energy_offset: float = field(default=0.01, metadata=spec(
         'pendulum 1 target energy E0 above upright rest (small positive beats friction)', 'J',
         -10.0, 10.0, read_only=False))

@@ -42,7 +42,8 @@ from scipy.optimize import NonlinearConstraint, SR1, minimize
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
 from rotpend_ros.core.control.lqr import delay_augmented, discretise
-from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
+                                               arm_torque_for_acceleration)
 from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
@@ -55,7 +56,10 @@ HANGING = np.concatenate([rest_positions(3), np.zeros(3)])
 
 
 @dataclass(frozen=True)
-class SerialSwingParams:
+class SerialSwingParams(arm_acceleration_gains(2000.0, 10.0, 2.0, 2.0,
+                                               'per unit of the shaping signal',
+                                               'rad/s^2 per J kg m^2 rad/s',
+                                               context='energy removal: ', prefix='settle_')):
     """Serial double pendulum swing-up: planned trajectory + time-varying LQR."""
 
     duration: float = field(default=2.0, metadata=spec(
@@ -75,15 +79,6 @@ class SerialSwingParams:
         0.1, 90.0, read_only=False))
     rest_rate: float = field(default=0.3, metadata=spec(
         'rate below which the rods count as at rest', 'rad/s', 0.0, 100.0, read_only=False))
-    settle_accel_gain: float = field(default=2000.0, metadata=spec(
-        'energy removal: arm acceleration per unit of the shaping signal',
-        'rad/s^2 per J kg m^2 rad/s', 0.0, 1e8, read_only=False))
-    settle_accel_limit: float = field(default=10.0, metadata=spec(
-        'energy removal: largest arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
-    arm_kp: float = field(default=2.0, metadata=spec(
-        'energy removal: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
-    arm_kd: float = field(default=2.0, metadata=spec(
-        'energy removal: arm damping', '1/s', 0.0, 1e4, read_only=False))
 
 
 @dataclass(frozen=True)

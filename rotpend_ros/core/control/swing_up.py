@@ -3,12 +3,50 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass, field, make_dataclass
+from typing import Any
 
 import numpy as np
 
 from rotpend_ros.core.plants.base import Array, Plant
 from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.schema import spec
 from rotpend_ros.core.wrapping import wrap_angle
+
+
+def arm_acceleration_gains(accel_gain: float, accel_limit: float, arm_kp: float,
+                           arm_kd: float, signal: str, unit: str, gain_high: float = 1e8,
+                           context: str = '', prefix: str = '') -> type:
+    """The schema dataclass of a swing-up law's arm-acceleration gains (base class of every
+    swing-up section): ``th0_dd* = sat(accel_gain * signal, accel_limit) - arm_kp th0 - arm_kd
+    th0_dot``, with these defaults.
+
+    Parameters
+    ----------
+    accel_gain, accel_limit, arm_kp, arm_kd : float
+        Defaults: rad/s^2 per unit of ``signal``, rad/s^2, 1/s^2, 1/s.
+    signal : str
+        What the gain multiplies, for the description ('per joule of energy error').
+    unit : str
+        Unit of ``accel_gain``.
+    gain_high : float
+        Upper bound of ``accel_gain``.
+    context : str
+        Description prefix naming the law the gains belong to ('energy_pfl: ').
+    prefix : str
+        Name prefix of the two acceleration fields (``settle_``: ``settle_accel_gain``).
+    """
+    def rw(default: float, description: str, unit: str, high: float) -> Any:
+        return field(default=default, metadata=spec(context + description, unit, 0.0, high,
+                                                    read_only=False))
+    return make_dataclass('ArmAccelerationGains', [
+        (prefix + 'accel_gain', float, rw(accel_gain, f'arm acceleration {signal}', unit,
+                                          gain_high)),
+        (prefix + 'accel_limit', float, rw(accel_limit, 'largest arm acceleration of the law',
+                                           'rad/s^2', 1e4)),
+        ('arm_kp', float, rw(arm_kp, 'arm centring stiffness', '1/s^2', 1e4)),
+        ('arm_kd', float, rw(arm_kd, 'arm damping', '1/s', 1e4)),
+    ], frozen=True)
 
 
 def sign_nonzero(value: float) -> float:
@@ -159,3 +197,37 @@ def arm_torque_for_acceleration(plant: Plant, x: Array, arm_acceleration: float)
     h = plant.velocity_forces(q, qd) + plant.gravity_forces(q) + plant.friction.torques(qd)
     unactuated = np.linalg.solve(m[1:, 1:], -m[1:, 0] * arm_acceleration - h[1:])
     return float(m[0, 0] * arm_acceleration + m[0, 1:] @ unactuated + h[0])
+
+
+@dataclass(frozen=True)
+class EnergySwingParams(arm_acceleration_gains(200.0, 30.0, 4.0, 2.0, 'per joule of energy error',
+                                               'rad/s^2/J', 1e6, 'energy_pfl: ')):
+    """Energy swing-up: paper 001 eq 22 in volts, or the same law on the arm acceleration."""
+
+    law: str = field(default='energy_pfl', metadata=spec(
+        "'energy_volts': V = K (E - E0) sign(a_dot cos a) (paper 001 eq 22); 'energy_pfl': "
+        'the same law as arm acceleration through partial feedback linearisation',
+        choices=('energy_pfl', 'energy_volts'), read_only=False))
+    gain: float = field(default=60.0, metadata=spec(
+        'energy_volts: swing-up gain K of eq 22', 'V/J', 0.0, 1e6, read_only=False))
+    energy_offset: float = field(default=0.02, metadata=spec(
+        'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
+        read_only=False))
+    adapt_step: float = field(default=0.0, metadata=spec(
+        'energy_pfl: E0 change after a swing that turns back in the upper half farther than '
+        'adapt_miss_deg from upright (up) or passes over the top uncaught (down); 0: off',
+        'J', 0.0, 10.0, read_only=False))
+    adapt_max: float = field(default=0.0, metadata=spec(
+        'energy_pfl: largest total E0 change either way', 'J', 0.0, 10.0, read_only=False))
+    adapt_miss_deg: float = field(default=20.0, metadata=spec(
+        'energy_pfl: a turning point farther than this from upright is short of the catch '
+        '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
+
+
+def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
+    """The configured energy swing-up law for pendulum ``index``."""
+    if p.law == 'energy_volts':
+        return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
+    return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
+                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max,
+                            math.radians(p.adapt_miss_deg))

@@ -35,12 +35,11 @@ from rotpend_ros.core.schema import ConfigError, spec
 from rotpend_ros.core.sensing import VelocityEstimator
 from rotpend_ros.core.wire import (
     CanIds, Command, DUTY_FULL_SCALE, Feedback, SeqTracker, SetpointMode, Status, WireConfig)
+from rotpend_ros.core.wire.setpoint import current_limit_ma, MA_PER_A, ma_to_amps
 from rotpend_ros.core.wrapping import wrap_delta
 
 if TYPE_CHECKING:  # config.py imports this module to register the driver section
     from rotpend_ros.core.config import RigConfig
-
-I16_MAX = 32767
 
 
 @dataclass(frozen=True)
@@ -174,21 +173,21 @@ class SetpointConverter:
         """Largest set-point magnitude on the wire."""
         if self.mode is SetpointMode.DUTY_Q15:
             return DUTY_FULL_SCALE
-        return min(I16_MAX, int(math.floor(self.current_limit_a * 1000.0)))
+        return current_limit_ma(self.current_limit_a)
 
     def to_setpoint(self, volts: float) -> int:
         """Set-point for a finite command ``volts`` (V), clamped to :attr:`limit`."""
         if self.mode is SetpointMode.DUTY_Q15:
             raw = volts / self.supply_voltage * DUTY_FULL_SCALE
         else:
-            raw = volts * self.amps_per_volt * 1000.0
+            raw = volts * self.amps_per_volt * MA_PER_A
         return int(max(-self.limit, min(self.limit, round(raw))))
 
     def to_volts(self, setpoint: int) -> float:
         """Command (V) that a set-point stands for."""
         if self.mode is SetpointMode.DUTY_Q15:
             return setpoint / DUTY_FULL_SCALE * self.supply_voltage
-        return setpoint / 1000.0 / self.amps_per_volt
+        return ma_to_amps(setpoint) / self.amps_per_volt
 
 
 class DeviceClock:
@@ -541,6 +540,6 @@ class DriverCore:
         """Measured current times k_t where the device measures it, else the model's torque
         for the set-point being driven."""
         if fb.current_ma is not None and isinstance(self.actuator, CurrentAmplifier):
-            return self.actuator.params.k_t * fb.current_ma / 1000.0
+            return self.actuator.params.k_t * ma_to_amps(fb.current_ma)
         volts = self.converter.to_volts(self.setpoint) if fb.status & Status.ENABLED else 0.0
         return self.actuator.torque(volts, arm_rate)

@@ -34,6 +34,7 @@ from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
 from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
+from rotpend_ros.core.wire.setpoint import amps_to_ma, current_limit_ma
 from rotpend_ros.core.wrapping import wrap_deg
 
 U32 = 1 << 32
@@ -235,7 +236,7 @@ class DeviceEmulator:
         if isinstance(actuator, CurrentAmplifier):
             limit_a = actuator.params.current_limit
             if self.converter.mode.name == 'CURRENT_MA':
-                return int(limit_a * 1000.0)
+                return current_limit_ma(limit_a)
             return abs(self.converter.to_setpoint(limit_a / actuator.params.k_a))
         return self.converter.limit
 
@@ -262,7 +263,7 @@ class DeviceEmulator:
         if self.params.current_sensor:
             amps = self.rig.actuator.current(self.converter.to_volts(self.applied_setpoint),
                                              float(self.sim.x[n]))
-            current = int(max(-32768, min(32767, round(amps * 1000.0))))
+            current = amps_to_ma(amps)
         stamp = (self.params.clock_start_us + round(self.sim.t * 1e6)) % U32
         return Feedback(self.seq, tuple(counts), status, current, stamp)
 

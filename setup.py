@@ -17,6 +17,7 @@ EXECUTABLES = {
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
+    'params': 'rotpend_ros.tools.params:main',
 }
 
 setup(

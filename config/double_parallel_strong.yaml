@@ -5,6 +5,9 @@
 # The mechanics are Table 1 unchanged; the MOTOR IS NOT THE PAPER'S: a stronger, SI-consistent
 # DC motor (K_m = K_b = 0.1, R = 1 ohm: 0.1 N m/V, 40x the paper's) on a 24 V supply, ASSUMED so
 # that the rig balances and swings up within its voltage limit.
+# Only what describes this rig or is tuned for it; every other key takes its schema default.
+# All keys with description, unit, range, default and resolved value:
+#   ros2 run rotpend_ros params --config <this file>
 /**:
   ros__parameters:
     plant:
@@ -31,42 +34,19 @@
       resistance: 1.0           # ohm (assumed)
       gear_ratio: 1.0           # direct drive (paper: disc attached directly to the motor)
       voltage_limit: 24.0       # V: ASSUMED supply
-    timing:
-      sample_rate_hz: 500.0
-      command_delay_samples: 1
-      substeps: 4
     sensing:
-      counts_per_rev: 2048
       velocity_cutoff_hz: 20.0      # 50 Hz: count-quantisation noise x the pendulum-rate gain
                                 # saturated 12 % of balance samples (RMS 10.5 V); 20 Hz: none
-      noise_std_rad: 0.0
-      seed: 1
     controller:
       q_weights: [5.0, 100.0, 500.0, 0.5, 1.0, 20.0]
       r_weight: 1.0
       target: [0.0, 3.141592653589793]
       swing_off_deg: 0.0        # no coast: pendulum 2 must stay damped until the catch
       catch_deg: 25.0
-      fall_deg: 30.0
       catch_rate_limit: 6.0
-      arm_soft_limit: 3.0
       arm_soft_gain: 1.0
-      arm_hard_limit: 12.0
-      arm_return_rate: 0.5
-      autostart: true
-      executor: events
-    swing_up:
       # Energy shaping: pendulum 1 to E0 above upright, pendulum 2 to hanging rest, through the
       # arm acceleration (PFL).  Measured in the core simulation: caught at 4.7 s, balanced
       # within 0.3 deg; also with -10 % pendulum-2 mass (after re-catches) and 0.01 N m disc
       # Coulomb friction; NOT with +10 % pendulum-1 mass or doubled viscous friction (the
       # approach to the top then never enters a catch the LQR holds within 24 V).
-      accel_gain: 5000.0         # saturates: bang-bang pumping like paper 001
-      accel_limit: 15.0
-      arm_kp: 2.0
-      arm_kd: 2.0
-      energy_offset: 0.01
-      damping_weight: 20.0
-    simulator:
-      lockstep: false
-      lockstep_timeout: 0.05

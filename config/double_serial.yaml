@@ -5,6 +5,9 @@
 # them, a 0.2 m arm, driven by a current-mode servo amplifier (torque = K_T K_A V; the current
 # loop cancels back-EMF, which is what makes the paper's "arm acceleration is the input"
 # idealisation realisable).
+# Only what describes this rig or is tuned for it; every other key takes its schema default.
+# All keys with description, unit, range, default and resolved value:
+#   ros2 run rotpend_ros params --config <this file>
 /**:
   ros__parameters:
     plant:
@@ -31,47 +34,19 @@
       k_a: 1.0                  # A/V (assumed)
       current_limit: 12.0       # A (assumed): 3 N m peak
       voltage_limit: 12.0       # V
-    timing:
-      sample_rate_hz: 500.0
-      command_delay_samples: 1
-      substeps: 4
-    sensing:
-      counts_per_rev: 2048
-      velocity_cutoff_hz: 50.0
-      noise_std_rad: 0.0
-      seed: 1
     controller:
       q_weights: [2.0, 100.0, 300.0, 0.5, 2.0, 5.0]
       r_weight: 1.0
       target: [0.0, 0.0]
       swing_off_deg: 0.0        # never coast: the double pendulum needs control all the way
       catch_deg: 10.0
-      fall_deg: 30.0
       catch_rate_limit: 5.0
       arm_soft_limit: 6.0
       arm_soft_gain: 1.0
       arm_hard_limit: 20.0
-      arm_return_rate: 0.5
-      autostart: true
-      executor: events
-    swing_up:
       # Planned minimum-effort swing-up of the paper's acceleration-input model (hanging rest
       # to upright rest in `duration`), tracked by time-varying LQR through partial feedback
       # linearisation.  Measured in the core simulation with these values: caught at 1.46 s,
       # peak arm excursion 137 deg (the arm must turn freely by +-140 deg: slip ring or cable
       # slack), commands saturate at the 12 V / 3 N m limit for short spells; tolerates
       # +-5 % rod mass, +20 % arm inertia and added Coulomb friction, NOT 5x joint viscosity.
-      duration: 2.0             # s
-      intervals: 40             # collocation intervals (plan takes ~11 s once, then cached)
-      track_q_weights: [10.0, 100.0, 100.0, 1.0, 1.0, 1.0]
-      track_r_weight: 1.0       # per (rad/s^2)^2
-      abort_deg: 45.0           # tracking error that abandons an attempt (then settle, retry)
-      rest_deg: 3.0             # hanging-rest test before an attempt starts
-      rest_rate: 0.3            # rad/s
-      settle_accel_gain: 2000.0
-      settle_accel_limit: 10.0  # rad/s^2
-      arm_kp: 2.0
-      arm_kd: 2.0
-    simulator:
-      lockstep: false
-      lockstep_timeout: 0.05

@@ -1,6 +1,9 @@
 # A real Furuta rig (paper 001) behind driver_node: the plant section describes the rig for the
 # controller; the driver section says how to reach its encoder/amplifier board (wire protocol v1,
 # README). Start: ros2 run rotpend_ros driver_node --ros-args --params-file furuta_rig.yaml
+# Only what describes this rig or is tuned for it; every other key takes its schema default.
+# All keys with description, unit, range, default and resolved value:
+#   ros2 run rotpend_ros params --config <this file>
 /**:
   ros__parameters:
     plant:
@@ -28,61 +31,18 @@
       k_a: 1.0                  # A/V: ASSUMED, paper 001 gives no value for the amplifier gain
       current_limit: 10.0       # A: ASSUMED
       voltage_limit: 10.0       # V: command range of the amplifier input
-    timing:
-      sample_rate_hz: 500.0
-      command_delay_samples: 1
-      substeps: 4
-    sensing:
-      counts_per_rev: 2048
-      velocity_cutoff_hz: 50.0
-      noise_std_rad: 0.0
-      seed: 1
     controller:
       q_weights: [5.0, 50.0, 0.1, 0.5]
-      r_weight: 5.0
-      swing_off_deg: 25.0       # paper 001: swing-up off inside +-25 deg
-      catch_deg: 20.0           # paper 001: balance on inside +-20 deg
-      fall_deg: 30.0
-      arm_soft_limit: 3.0
-      arm_soft_gain: 20.0
-      arm_hard_limit: 12.0
-      arm_return_rate: 0.5
       catch_arm_deceleration: 30.0  # rad/s^2: the arm reference brakes the catch's arm speed
-      observer: false           # Kalman-filtered balance states (see README)
-      friction_compensation: 1.0
-      autostart: true
-      executor: events
     swing_up:
-      law: energy_pfl           # or energy_volts: paper 001 eq 22 as printed
-      gain: 60.0                # V/J, energy_volts (the swing-up "K_A" of eq 22, not the amplifier)
-      accel_gain: 200.0         # rad/s^2 per J, energy_pfl
       accel_limit: 45.0         # rad/s^2
-      arm_kp: 4.0               # 1/s^2
-      arm_kd: 2.0               # 1/s
-      energy_offset: 0.02       # J
       adapt_step: 0.01          # J: E0 up after a swing turning short of the catch, down
                                 # after a pass over the top (Monte Carlo: README)
       adapt_max: 0.04           # J, either way
-      adapt_miss_deg: 20.0      # = catch_deg
-    simulator:
-      lockstep: false
-      lockstep_timeout: 0.05
     driver:
-      autostart: true           # configure + activate at start (disarmed until enable)
       transport: serial         # serial | can
       port: /dev/ttyUSB0        # serial: device path or pyserial URL
-      baud: 1000000
       can_interface: slcan      # can: any python-can interface (socketcan, pcan, kvaser, ...)
       can_channel: /dev/ttyACM0
-      can_bitrate: 500000
-      can_id_feedback: 0x101
-      can_id_feedback_ext: 0x102
-      can_id_command: 0x201
-      can_id_heartbeat: 0x202
       counter_bits: 16          # hardware counter width; wrap-around is unwrapped
       setpoint_mode: current    # current (mA from actuator.k_a) or duty
-      watchdog_timeout: 0.05    # s without motor_command: zero output and fault
-      stale_timeout: 0.05       # s without a device frame: zero output and fault
-      arm_limit: 15.0           # rad: latched fault until clear_fault
-      rt_priority: 0            # SCHED_FIFO priority of the I/O thread (0: normal)
-      lock_memory: false        # mlockall where permitted

@@ -6,6 +6,7 @@ physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -150,7 +151,9 @@ def schema_for(values: Mapping[str, Any]) -> list[ParamSpec]:
     specs = [ParamSpec('plant.type', plant_type, 'rig model', choices=tuple(PLANT_TYPES))]
     specs += specs_of(entry.params, 'plant')
     specs += [s if s.name != 'actuator.type' else
-              ParamSpec('actuator.type', actuator_type, 'actuator model',
+              ParamSpec('actuator.type', actuator_type, 'actuator model (default: the plant '
+                        "type's own, " + ', '.join(f'{p} {e.default_actuator}' for p, e in
+                                                   PLANT_TYPES.items()) + ')',
                         choices=tuple(ACTUATOR_TYPES))
               for s in specs_of(ActuatorLimits, 'actuator')]
     specs += specs_of(ACTUATOR_TYPES[actuator_type][0], 'actuator')
@@ -160,6 +163,29 @@ def schema_for(values: Mapping[str, Any]) -> list[ParamSpec]:
     for section, cls in EXTRA_SECTIONS.items():
         specs += specs_of(cls, section)
     return specs
+
+
+def schema_catalogue() -> list[tuple[ParamSpec, tuple[str, ...]]]:
+    """Every parameter of every plant and actuator type with the types it applies to (empty:
+    all), in schema order; a key whose default or range differs by type has a row per variant.
+    What ``params`` and the README's table show."""
+    rows: dict[str, tuple[ParamSpec, set[str]]] = {}
+    for plant_type in PLANT_TYPES:
+        for actuator_type in ACTUATOR_TYPES:
+            values = {'plant.type': plant_type, 'actuator.type': actuator_type}
+            for s in schema_for(values):
+                if s.name in values:  # the type keys themselves: default and every choice
+                    s = dataclasses.replace(s, default=next(
+                        x.default for x in schema_for({}) if x.name == s.name))
+                rows.setdefault(repr(s), (s, set()))[1].update(values.values())
+    out = []
+    for s, used in rows.values():
+        plants = [p for p in PLANT_TYPES if p in used]
+        actuators = [a for a in ACTUATOR_TYPES if a in used]
+        applies = (plants if len(plants) < len(PLANT_TYPES) else []) + (
+            actuators if len(actuators) < len(ACTUATOR_TYPES) else [])
+        out.append((s, tuple(applies)))
+    return out
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:

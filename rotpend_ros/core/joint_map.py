@@ -1,4 +1,5 @@
-"""Turn a joint_states message into the contract state vector, checking it first."""
+"""joint_states both ways: a message into the contract state vector (checked), and a sample
+into a message (what simulator_node and driver_node publish)."""
 from __future__ import annotations
 
 import math
@@ -38,3 +39,17 @@ class JointMap:
             return None
         self.last = x
         return x
+
+
+def fill_joint_state(msg: Any, joint_names: Sequence[str], sample: Any, stamp: Any) -> Any:
+    """Fill a JointState-like ``msg`` (header.stamp, name, position, velocity, effort) from a
+    sample with ``position``, ``velocity`` and ``effort`` arrays (rad, rad/s, N m); returns it.
+
+    One builder for the simulator's and the driver's samples, so both publish the same message.
+    """
+    msg.header.stamp = stamp
+    msg.name = list(joint_names)
+    msg.position = [float(v) for v in sample.position]
+    msg.velocity = [float(v) for v in sample.velocity]
+    msg.effort = [float(v) for v in sample.effort]
+    return msg

@@ -24,6 +24,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.driver import DriverCore, DriverParams, DriverSample
 from rotpend_ros.core.driver_loop import DriverLoop, set_realtime
+from rotpend_ros.core.joint_map import fill_joint_state
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import TransportError
@@ -120,13 +121,9 @@ class DriverNode(LifecycleNode):
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
-        msg = JointState()
         age = Duration(nanoseconds=int((time.monotonic() - sample.host_t) * 1e9))
-        msg.header.stamp = (self.get_clock().now() - age).to_msg()
-        msg.name = self.names
-        msg.position = sample.position.tolist()
-        msg.velocity = sample.velocity.tolist()
-        msg.effort = sample.effort.tolist()
+        msg = fill_joint_state(JointState(), self.names, sample,
+                               (self.get_clock().now() - age).to_msg())
         try:
             self.state_pub.publish(msg)
         except RCLError:

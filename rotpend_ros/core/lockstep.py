@@ -1,0 +1,94 @@
+"""The simulator node's sample pacing, real time or lockstep, without ROS.
+
+simulator_node is glue around :class:`SimulatorLoop`: it publishes every Sample this class
+returns (stamped with simulated time in lockstep) and passes in commands and the times of its
+timers; the state machine itself is tested in core.
+
+Lockstep: publish a sample, wait for its command (or ``timeout`` of wall time), apply it and
+publish the next.  Until the first command arrives the simulation holds its initial state and
+re-publishes it every timeout, so a controller that is slow to start finds the pendulum where
+the config put it and a run's start does not depend on how fast the other process came up.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.simulation import PlantSimulator, Sample
+
+
+class SimulatorLoop:
+    """When to advance the simulation and publish a sample.
+
+    Parameters
+    ----------
+    sim : PlantSimulator
+        The simulation it advances.
+    lockstep : bool
+        Advance once per received command (else once per real-time tick).
+    timeout : float
+        Lockstep: advance anyway after this wall time without a command, s.
+    """
+
+    def __init__(self, sim: PlantSimulator, lockstep: bool, timeout: float) -> None:
+        self.sim = sim
+        self.lockstep = lockstep
+        self.timeout = timeout
+        self.command = 0.0
+        self.commands_received = 0
+        self.lockstep_timeouts = 0
+        self.awaiting_command = False
+        self.published_at = 0.0
+        self.round_trips: deque[float] = deque(maxlen=20000)
+        self.publish_times: deque[float] = deque(maxlen=2000)
+
+    def start(self, now: float) -> Sample | None:
+        """The first sample to publish at start (lockstep only; real time waits for a tick)."""
+        return self._publish(now) if self.lockstep else None
+
+    def tick(self, now: float) -> Sample:
+        """Real time: integrate one sample with the latest command; the sample to publish."""
+        self.sim.advance(self.command)
+        return self._publish(now)
+
+    def on_command(self, volts: float, now: float) -> Sample | None:
+        """A received command (validated and counted); in lockstep the next sample."""
+        self.commands_received += 1
+        self.command = self.sim.accept(volts)
+        if not self.awaiting_command:
+            return None
+        self.round_trips.append(now - self.published_at)
+        self.awaiting_command = False
+        if not self.lockstep:
+            return None
+        self.sim.advance(self.command)
+        return self._publish(now)
+
+    def watch(self, now: float) -> Sample | None:
+        """Lockstep timer: the sample to publish when no command came within the timeout
+        (the held initial state again until the first command, else the next one)."""
+        if not self.lockstep or now - self.published_at <= self.timeout:
+            return None
+        if self.commands_received:
+            self.lockstep_timeouts += 1
+            self.awaiting_command = False
+            self.sim.advance(self.command)
+        return self._publish(now)
+
+    def reset(self, x0: Array) -> None:
+        """Back to ``x0`` (rad, rad/s) with a zero command."""
+        self.sim.reset(x0)
+        self.command = 0.0
+
+    def achieved_rate(self) -> float:
+        """Samples per wall second over the last publishes, Hz."""
+        times = self.publish_times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    def _publish(self, now: float) -> Sample:
+        self.published_at = now
+        self.awaiting_command = True
+        self.publish_times.append(now)
+        return self.sim.sample()

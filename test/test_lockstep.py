@@ -1,0 +1,93 @@
+"""simulator_node's pacing state machine and the JointState builder, without ROS."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from repo_paths import CONFIG
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.joint_map import JointMap, fill_joint_state
+from rotpend_ros.core.lockstep import SimulatorLoop
+from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+
+CFG = RigConfig.from_file(CONFIG / 'furuta.yaml', {
+    'simulator.initial_state': [0.0, 0.3, 0.0, 0.0]})
+TIMEOUT = 0.05
+
+
+def make_loop(lockstep: bool = True) -> SimulatorLoop:
+    return SimulatorLoop(PlantSimulator.from_config(CFG), lockstep, TIMEOUT)
+
+
+def test_lockstep_holds_the_start_until_the_first_command():
+    loop = make_loop()
+    first = loop.start(0.0)
+    assert first.t == 0.0
+    assert loop.watch(0.01) is None  # within the timeout: wait
+    again = loop.watch(0.06)  # no command yet: the same sample again, not a step
+    assert again.t == 0.0 and np.array_equal(again.position, first.position)
+    assert loop.lockstep_timeouts == 0 and loop.sim.steps == 0
+    nxt = loop.on_command(1.0, 0.07)
+    assert nxt.t == pytest.approx(CFG.dt) and loop.sim.steps == 1
+    assert loop.round_trips[-1] == pytest.approx(0.01)
+
+
+def test_lockstep_a_timeout_steps_with_the_last_command():
+    loop = make_loop()
+    loop.start(0.0)
+    assert loop.on_command(2.0, 0.001).t == pytest.approx(CFG.dt)  # answers sample 0
+    assert loop.watch(0.001 + TIMEOUT / 2) is None
+    late = loop.watch(0.002 + TIMEOUT)  # sample 1 got no answer: advance anyway
+    assert late.t == pytest.approx(2 * CFG.dt) and loop.lockstep_timeouts == 1
+    assert loop.sim.applied == 2.0  # one sample of command delay: the step-1 command acts
+    assert loop.on_command(3.0, 0.003 + TIMEOUT).t == pytest.approx(3 * CFG.dt)
+    assert loop.sim.applied == 2.0 and loop.commands_received == 2
+
+
+def test_lockstep_refuses_nan_and_counts_it():
+    loop = make_loop()
+    loop.start(0.0)
+    loop.on_command(float('nan'), 0.001)
+    assert loop.sim.commands_rejected == 1 and loop.command == 0.0
+
+
+def test_real_time_steps_on_ticks_only():
+    loop = make_loop(lockstep=False)
+    assert loop.start(0.0) is None
+    s = loop.tick(0.002)
+    assert s.t == pytest.approx(CFG.dt)
+    assert loop.on_command(1.0, 0.0025) is None and loop.sim.steps == 1
+    assert loop.on_command(1.5, 0.0030) is None  # a second answer to the same sample
+    assert list(loop.round_trips) == [pytest.approx(0.0005)] and loop.commands_received == 2
+    assert loop.watch(1.0) is None  # no lockstep watch in real time
+    for k in range(2, 12):
+        loop.tick(0.002 * k)
+    assert loop.achieved_rate() == pytest.approx(500.0)
+
+
+def test_lockstep_with_a_controller_is_the_core_closed_loop_sample_for_sample():
+    """What the DDS lockstep test checks across processes, here in one: the loop driven by
+    its own samples' commands equals run_closed_loop."""
+    ctrl = CFG.controller_core()
+    ctrl.enable(True)
+    reference = run_closed_loop(PlantSimulator.from_config(CFG), ctrl, 0.5).arrays()
+    ctrl = CFG.controller_core()
+    ctrl.enable(True)
+    loop = make_loop()
+    s, now, got = loop.start(0.0), 0.0, []
+    for _ in range(len(reference['t'])):
+        got.append(np.concatenate([s.position, s.velocity]))
+        now += 1e-4
+        s = loop.on_command(ctrl.update(got[-1], CFG.dt), now)
+    np.testing.assert_array_equal(np.asarray(got), reference['measured'])
+
+
+def test_joint_state_is_built_from_a_sample_and_reads_back():
+    loop = make_loop()
+    s = loop.start(0.0)
+    msg = SimpleNamespace(header=SimpleNamespace(stamp=None))
+    fill_joint_state(msg, ['arm', 'pendulum'], s, 'stamp')
+    assert msg.header.stamp == 'stamp' and msg.name == ['arm', 'pendulum']
+    assert all(type(v) is float for v in msg.position + msg.velocity + msg.effort)
+    x = JointMap(['arm', 'pendulum']).state(msg)
+    np.testing.assert_array_equal(x, np.concatenate([s.position, s.velocity]))

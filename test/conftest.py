@@ -40,6 +40,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 from repo_paths import REPO  # noqa: E402
+from rotpend_ros.tools.launch import domain_id_for  # noqa: E402
 
 _DOMAINS = itertools.count()
 
@@ -61,7 +62,7 @@ def installed(tmp_path_factory):
 @pytest.fixture
 def ros_domain(monkeypatch):
     """A DDS domain of this test's own, localhost discovery only (also for in-test nodes)."""
-    domain = 1 + (os.getpid() * 7 + next(_DOMAINS)) % 200
+    domain = domain_id_for(next(_DOMAINS))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain

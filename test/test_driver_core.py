@@ -24,7 +24,7 @@ from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.tools.hil import wait_for
+from rotpend_ros.tools.launch import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -384,14 +384,22 @@ def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
 @pytest.mark.process
 def test_realtime_requests_report_success_or_why():
     # In a child: mlockall(MCL_FUTURE) in the test process would slow every later test.
-    code = ('from rotpend_ros.core.driver_loop import lock_memory, set_realtime; '
-            'print(repr((set_realtime(1), lock_memory())))')
+    # The child reports what it asked for and what the kernel then says it has: each report
+    # must be true ('' exactly when the thread is SCHED_FIFO / memory is locked).
+    code = ('import os, re\n'
+            'from rotpend_ros.core.driver_loop import lock_memory, set_realtime\n'
+            'rt, mlock = set_realtime(1), lock_memory()\n'
+            "status = open('/proc/self/status').read()\n"
+            "locked_kb = int(re.search(r'VmLck:\\s+(\\d+)', status).group(1))\n"
+            'print(repr((rt, mlock, os.sched_getscheduler(0) == os.SCHED_FIFO, locked_kb)))\n')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           cwd=REPO, env={**os.environ, 'PYTHONPATH': REPO}, timeout=30)
     assert done.returncode == 0, done.stderr
-    rt, mlock = ast.literal_eval(done.stdout.strip())
-    assert rt == '' or 'SCHED_FIFO' in rt
-    assert mlock == '' or 'mlockall' in mlock
+    rt, mlock, is_fifo, locked_kb = ast.literal_eval(done.stdout.strip())
+    assert (rt == '') == is_fifo, (rt, is_fifo)
+    assert rt == '' or rt.startswith('SCHED_FIFO 1 not permitted')
+    assert (mlock == '') == (locked_kb > 0), (mlock, locked_kb)
+    assert mlock == '' or mlock.startswith('mlockall not permitted')
 
 
 def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):

@@ -2,7 +2,6 @@
 pty null-modem (serial, CAN through slcan) or udp_multicast in a private network namespace,
 observed by an in-test rclpy node. Timings are measured on the wire: the emulator logs every
 Command it receives with its CLOCK_MONOTONIC arrival time, the clock this test uses too."""
-import itertools
 import json
 import os
 import shutil
@@ -14,30 +13,28 @@ import time
 import pytest
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.tools.hil import (
-    HilRig, HilSetup, Observer, run_swing_up, wait_balanced, wait_for)
+from rotpend_ros.tools.hil import HilRig, HilSetup, run_swing_up, wait_balanced
+from rotpend_ros.tools.launch import wait_for
 
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.timeout(150), pytest.mark.hil]
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
-pytestmark = pytest.mark.hil
 CFG = RigConfig.from_file(FURUTA)
 DT = CFG.dt
 WATCHDOG = CFG.values['driver.watchdog_timeout']
 STALE = CFG.values['driver.stale_timeout']
-_domains = itertools.count()
 
 
 @pytest.fixture
-def domain(monkeypatch):
-    """A ROS domain of this test alone, localhost discovery."""
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return 1 + (os.getpid() * 7 + next(_domains)) % 200
+def domain(ros_domain):
+    """A ROS domain of this test alone, localhost discovery (conftest's ros_domain)."""
+    return ros_domain
 
 
 @pytest.fixture
 def observer(domain):
-    obs = Observer(domain)
+    from rotpend_ros.tools.recorder import Recorder
+    obs = Recorder(domain_id=domain)
     yield obs
     obs.close()
 
@@ -125,15 +122,17 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         t_back = time.monotonic()
         rig.bridge.reconnect(0)
         assert wait_for(lambda: diag_is(observer, 'link_up', 'True'), 10.0)
-        n_states = len(observer.states)
-        assert wait_for(lambda: len(observer.states) > n_states + 100, 10.0)
+        n_states = len(observer.data.position)
+        assert wait_for(lambda: len(observer.data.position) > n_states + 100, 10.0)
         assert wait_for(lambda: any(c.t > t_back for c in rig.commands()), 5.0), \
             'an explicit zero Command follows the reconnect'
         assert all(c.setpoint == 0 and not c.enable for c in rig.commands() if c.t > t_back)
         assert not observer.enable_driver(True).success, 'enable refused while latched'
         assert observer.clear_fault().success
         t_clear = time.monotonic()
-        assert wait_for(lambda: sum(1 for t, v in observer.commands if t > t_clear and v) > 50,
+        assert wait_for(lambda: sum(1 for t, v in zip(observer.data.command_rx,
+                                                      observer.data.command)
+                                    if t > t_clear and v) > 50,
                         10.0), 'the controller keeps commanding'
         assert all(c.setpoint == 0 for c in rig.commands() if c.t > t_clear), \
             'clear_fault alone does not drive'
@@ -188,6 +187,7 @@ def _unshare_works():
     return probe.returncode == 0, probe.stderr.strip()
 
 
+@pytest.mark.netns
 def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
     ok, why = _unshare_works()
     if not ok:

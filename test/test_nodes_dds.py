@@ -77,8 +77,11 @@ def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
     assert data.names == ['arm', 'pendulum']
     stamps = np.diff(data.state_t)
     assert np.all(stamps > 0)  # header.stamp = sample instant, increasing
-    assert [m for _, m in data.modes][-3:] == ['idle', 'swing_up', 'balance'] or \
-        'balance' in [m for _, m in data.modes]
+    modes = [m for k, (_, m) in enumerate(data.modes) if k == 0 or data.modes[k - 1][1] != m]
+    # idle until enabled, then swing-up, and balance at the end (a lost catch may go back to
+    # swing-up in between); never a fault
+    assert modes[:2] == ['idle', 'swing_up'] and modes[-1] == 'balance', modes
+    assert 'fault' not in modes
     assert float(diag['round_trip_p50_ms']) > 0 and int(diag['round_trip_count']) > 100
     assert int(diag['commands_rejected']) == 0
 

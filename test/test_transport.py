@@ -14,7 +14,7 @@ from rotpend_ros.core.transport import (
     CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
-from rotpend_ros.tools.hil import wait_for
+from rotpend_ros.tools.launch import wait_for
 from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
 pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60)]

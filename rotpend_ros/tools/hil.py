@@ -1,80 +1,24 @@
 """Hardware-in-the-loop over emulated hardware: device_emulator + driver_node (+ controller_node)
 as processes on a pty null-modem (serial, or CAN through slcan) or on a CAN bus such as
-udp_multicast, and an observer node that records the topics and calls the services.
+udp_multicast.  The processes are tools/launch.py's NodeProcess; the observer that records the
+topics and calls the services is tools/recorder.py's Recorder.
 
 Used by test/test_driver_hil.py and by ``demo --via serial|can``.
 """
 from __future__ import annotations
 
-import os
 import shutil
 import signal
-import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, IO, Sequence
+from typing import Any, Sequence
 
 from rotpend_ros.core.emulator import CommandRecord, read_wire_log
-from rotpend_ros.core.wrapping import wrap_deg
+from rotpend_ros.tools.launch import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
+                                      wait_for)
 from rotpend_ros.tools.pty_bridge import BridgeProcess
-
-_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
-DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')
-
-
-def child_env(domain_id: int) -> dict[str, str]:
-    """Environment of the child processes: this package importable, localhost-only DDS."""
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join(p for p in (_PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
-
-
-class Child:
-    """A child process with its output in a log file."""
-
-    def __init__(self, name: str, command: Sequence[str], env: dict[str, str], log_dir: Path,
-                 stdin: int | None = subprocess.DEVNULL) -> None:
-        self.name = name
-        self.log_path = log_dir / f'{name}.log'
-        self._log: IO[bytes] = open(self.log_path, 'wb')
-        self.popen = subprocess.Popen(list(command), env=env, stdout=self._log,
-                                      stderr=subprocess.STDOUT, stdin=stdin)
-
-    @property
-    def running(self) -> bool:
-        return self.popen.poll() is None
-
-    def send(self, line: str) -> None:
-        """Write a control line to the child's stdin."""
-        assert self.popen.stdin is not None
-        self.popen.stdin.write((line + '\n').encode())
-        self.popen.stdin.flush()
-
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 10.0) -> int:
-        """Signal, wait, then SIGKILL if it is still running; returns the exit code."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(sig)
-            try:
-                self.popen.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-        code = self.popen.wait()
-        if self.popen.stdin is not None:
-            self.popen.stdin.close()
-        self._log.close()
-        return code
-
-    def output(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors='replace')
 
 
 @dataclass
@@ -85,7 +29,7 @@ class HilSetup:
     ----------
     via : str
         'serial' (pty pair), 'can' (slcan over a pty pair) or 'udp_multicast' (needs a private
-        network namespace, see DESIGN.md).
+        network namespace: README, "Test tiers").
     config : str
         Rig params file.
     params : dict
@@ -102,7 +46,7 @@ class HilSetup:
     """
 
     via: str = 'serial'
-    config: str = os.path.join(_PACKAGE_ROOT, 'config', 'furuta.yaml')
+    config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml')
     params: dict[str, Any] = field(default_factory=dict)
     emulator_args: list[str] = field(default_factory=list)
     controller: bool = True
@@ -136,10 +80,10 @@ class HilRig:
         self.setup = setup
         self.work_dir = Path(work_dir)
         self.work_dir.mkdir(parents=True, exist_ok=True)
-        self.env = child_env(domain_id)
+        self.env = ros_env(None, domain_id, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
         self.wire_log = self.work_dir / 'wire.log'
         self.bridge: BridgeProcess | None = None
-        self.children: dict[str, Child] = {}
+        self.children: dict[str, NodeProcess] = {}
 
     # --- links -------------------------------------------------------------------------------
     def _link_params(self) -> tuple[dict[str, Any], list[str]]:
@@ -176,27 +120,28 @@ class HilRig:
         driver_params, emulator_link = self._link_params()
         py = sys.executable
         rt = self.setup.rt_priority
-        self.children['emulator'] = Child('emulator', [
+        self.children['emulator'] = self._start('emulator', [
             py, '-m', 'rotpend_ros.tools.device_emulator', '--config', self.setup.config,
             *emulator_link, '--log', str(self.wire_log), '--control-stdin',
-            '--rt-priority', str(rt), *self.setup.emulator_args], self.env, self.work_dir,
-            stdin=subprocess.PIPE)
+            '--rt-priority', str(rt), *self.setup.emulator_args], stdin=True)
         params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
-        self.children['driver'] = Child('driver', [
-            py, '-m', 'rotpend_ros.nodes.driver_node', *self.ros_args(params)], self.env,
-            self.work_dir)
+        self.children['driver'] = self._start('driver', [
+            py, '-m', 'rotpend_ros.nodes.driver_node', *self.ros_args(params)])
         if self.setup.controller:
             self.start_controller()
         return self
 
-    def start_controller(self) -> Child:
+    def _start(self, name: str, command: list[str], stdin: bool = False) -> NodeProcess:
+        return NodeProcess(command, self.env, self.work_dir / f'{name}.log', stdin=stdin)
+
+    def start_controller(self) -> NodeProcess:
         """(Re)start controller_node."""
         ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
         prefix = ['chrt', '-f', str(self.setup.controller_rt)] if self.setup.controller_rt \
             and shutil.which('chrt') else []
-        child = Child('controller', [*prefix, sys.executable, '-m',
-                                     'rotpend_ros.nodes.controller_node', *self.ros_args(ctl)],
-                      self.env, self.work_dir)
+        child = self._start('controller', [*prefix, sys.executable, '-m',
+                                           'rotpend_ros.nodes.controller_node',
+                                           *self.ros_args(ctl)])
         self.children['controller'] = child
         return child
 
@@ -212,7 +157,7 @@ class HilRig:
         for name in ('controller', 'driver', 'emulator'):
             child = self.children.get(name)
             if child is not None:
-                codes[name] = child.stop()
+                codes[name] = child.stop(signal.SIGTERM)
         if self.bridge is not None:
             self.bridge.close()
             self.bridge = None
@@ -227,150 +172,7 @@ class HilRig:
         return read_wire_log(str(self.wire_log))[1] if self.wire_log.exists() else []
 
 
-# --- the observer -----------------------------------------------------------------------------
-
-@dataclass
-class StateRecord:
-    """One joint_states message as received (t: host monotonic, s)."""
-
-    t: float
-    position: list[float]
-    velocity: list[float]
-
-
-class Observer:
-    """An rclpy node in its own Context that records joint_states, motor_command and
-    diagnostics and calls the driver's services."""
-
-    def __init__(self, domain_id: int, name: str = 'hil_observer') -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64, String
-
-        from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
-        self.rclpy = rclpy
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.lock = threading.Lock()
-        self.states: list[StateRecord] = []
-        self.commands: list[tuple[float, float]] = []
-        self.diagnostics: dict[str, dict[str, str]] = {}
-        self.mode = ''
-        self.node.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
-        self.node.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
-        self.node.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
-        from std_srvs.srv import SetBool, Trigger
-        # Clients made once, now: discovery of a new client can stall the other processes.
-        self.clients = {DRIVER_SERVICES[0]: self.node.create_client(SetBool, DRIVER_SERVICES[0]),
-                        DRIVER_SERVICES[1]: self.node.create_client(Trigger, DRIVER_SERVICES[1])}
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='observer', daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-        try:
-            self.executor.spin()
-        except ExternalShutdownException:
-            pass
-
-    def _on_state(self, msg: Any) -> None:
-        with self.lock:
-            self.states.append(StateRecord(time.monotonic(), list(msg.position),
-                                           list(msg.velocity)))
-
-    def _on_command(self, msg: Any) -> None:
-        with self.lock:
-            self.commands.append((time.monotonic(), msg.data))
-
-    def _on_diag(self, msg: Any) -> None:
-        with self.lock:
-            for status in msg.status:
-                values = {kv.key: kv.value for kv in status.values}
-                values['_level'] = str(int.from_bytes(status.level, 'little')
-                                       if isinstance(status.level, bytes) else status.level)
-                values['_message'] = status.message
-                self.diagnostics[status.name.rsplit('/', 1)[-1]] = values
-
-    def _on_mode(self, msg: Any) -> None:
-        self.mode = msg.data
-
-    def driver_diag(self) -> dict[str, str]:
-        with self.lock:
-            return dict(self.diagnostics.get('driver_node', {}))
-
-    def call(self, service: str, data: bool | None = None, timeout_s: float = 10.0) -> Any:
-        """Call a SetBool (``data`` given) or Trigger service; returns the response."""
-        from std_srvs.srv import SetBool, Trigger
-        kind = Trigger if data is None else SetBool
-        own = service not in self.clients
-        client = self.node.create_client(kind, service) if own else self.clients[service]
-        try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                raise TimeoutError(f'service {service} not available')
-            request = kind.Request() if data is None else kind.Request(data=data)
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout_s
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'no answer from {service}')
-                time.sleep(0.005)
-            return future.result()
-        finally:
-            if own:
-                self.node.destroy_client(client)
-
-    def enable_driver(self, on: bool = True) -> Any:
-        return self.call(DRIVER_SERVICES[0], on)
-
-    def clear_fault(self) -> Any:
-        return self.call(DRIVER_SERVICES[1])
-
-    def pendulum_wrapped_deg(self, since: float = 0.0) -> list[tuple[float, float]]:
-        """(t, wrapped pendulum angle in degrees) of the states after ``since``."""
-        with self.lock:
-            return [(s.t, float(wrap_deg(s.position[1])))
-                    for s in self.states if s.t > since]
-
-    def balanced_since(self, limit_deg: float = 2.0) -> float | None:
-        """Start of the current run of samples with |wrapped pendulum| < limit (None if the
-        latest sample is outside)."""
-        with self.lock:
-            start = None
-            for s in reversed(self.states):
-                angle = float(wrap_deg(s.position[1]))
-                if abs(angle) >= limit_deg:
-                    break
-                start = s.t
-            return start
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
-        self._thread.join(5.0)
-
-
-def wait_for(predicate: Callable[[], Any], timeout_s: float = 5.0,
-             poll_s: float = 0.01) -> Any:
-    """Wait until ``predicate()`` is truthy; returns its value, or None on timeout."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            return None
-        time.sleep(poll_s)
-
-
-def wait_balanced(observer: Observer, hold_s: float, timeout_s: float,
+def wait_balanced(observer: Any, hold_s: float, timeout_s: float,
                   limit_deg: float = 2.0) -> float | None:
     """Wait until the pendulum stayed within ``limit_deg`` for ``hold_s``; returns the time
     the run began, None on timeout."""
@@ -387,7 +189,8 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
     ``hold_s`` with |wrapped pendulum| < 2 deg; returns the figures of the run."""
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
                                       **(params or {})}, rt_priority=rt_priority)
-    observer = Observer(domain_id)
+    from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
+    observer = Recorder(domain_id=domain_id)
     result: dict[str, Any] = {'via': via, 'balanced': False}
     try:
         with HilRig(setup, work_dir, domain_id) as rig:
@@ -440,8 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import yaml
     params = {k: yaml.safe_load(v) for k, v in (p.split('=', 1) for p in args.param)}
+    import os
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 200)
+    domain = default_domain_id()
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='hil-'))
     result = run_swing_up(args.via, work, domain, args.hold, args.timeout, params=params,
                           rt_priority=args.rt_priority)
@@ -502,20 +306,16 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
 def arm_demo(recorder: Any, timeout_s: float = 30.0) -> str:
     """Wait for the driver, enable the controller, clear a fault latched at start-up, arm
     the driver; returns a note ('' or the fault that was cleared)."""
-    from std_srvs.srv import SetBool, Trigger
-
     def ready(r: Any) -> bool:  # called with the recorder's lock held
-        driver = next((v for k, v in r.data.diagnostics.items() if k.endswith('driver_node')),
-                      {})
-        return driver.get('state') in ('disarmed', 'fault') and len(r.data.command) > 10
+        return r.driver_diag().get('state') in ('disarmed', 'fault') and len(r.data.command) > 10
 
     recorder.wait_for(ready, timeout_s, 'driver_node active and commands flowing')
     note = ''
-    if recorder.diagnostics_of('driver_node').get('state') == 'fault':
-        note = recorder.diagnostics_of('driver_node').get('fault_reason', '')
-        recorder.call(Trigger, DRIVER_SERVICES[1], Trigger.Request())
+    if recorder.driver_diag().get('state') == 'fault':
+        note = recorder.driver_diag().get('fault_reason', '')
+        recorder.clear_fault()
     recorder.enable_controller(True)
-    answer = recorder.call(SetBool, DRIVER_SERVICES[0], SetBool.Request(data=True))
+    answer = recorder.enable_driver(True)
     if not answer.success:
         raise TimeoutError(f'driver refused to arm: {answer.message}')
     return note

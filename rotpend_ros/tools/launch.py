@@ -1,6 +1,8 @@
-"""Start the installed executables as processes, the way `ros2 run` does (no ros2 launch here).
+"""The one process harness: child processes, their environment, the ROS domain id, waiting.
 
-Used by `make demo` and the process-level tests.
+Starts the installed executables (or ``python -m`` modules of the source tree) as processes,
+the way `ros2 run` does (there is no ros2 launch here).  Used by `make demo`, tools/hil.py and
+the process-level tests; the observer node that records their topics is tools/recorder.py.
 """
 from __future__ import annotations
 
@@ -8,10 +10,14 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
-from typing import IO, Mapping, Sequence
+from typing import Any, Callable, IO, Mapping, Sequence
 
 PACKAGE = 'rotpend_ros'
+#: the source checkout holding this package (what ``python -m`` children import without an
+#: install tree)
+SOURCE_ROOT = Path(__file__).resolve().parents[2]
 
 
 def site_packages(install: Path) -> Path:
@@ -36,17 +42,40 @@ def installed_config(install: Path, plant: str) -> Path:
     return path
 
 
+def domain_id_for(index: int = 0) -> int:
+    """A ROS domain id of this process's own, 1..200: the ``index``-th of this pid (each
+    test of a session takes the next index, so concurrent runs and tests do not meet)."""
+    return 1 + (os.getpid() * 7 + index) % 200
+
+
 def default_domain_id() -> int:
-    """ROS_DOMAIN_ID from the environment, else one derived from the pid (isolates runs)."""
+    """ROS_DOMAIN_ID from the environment, else :func:`domain_id_for` (isolates runs)."""
     given = os.environ.get('ROS_DOMAIN_ID')
-    return int(given) if given else 1 + os.getpid() % 200
+    return int(given) if given else domain_id_for()
+
+
+def wait_for(predicate: Callable[[], Any], timeout_s: float = 5.0,
+             poll_s: float = 0.01) -> Any:
+    """Wait until ``predicate()`` is truthy; returns its value, or None on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(poll_s)
 
 
 def ros_env(install: Path | None, domain_id: int,
             extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for child nodes: the install tree on the path, localhost discovery."""
+    """Environment for child nodes: the install tree (None: the source checkout) on the path,
+    this domain, localhost discovery."""
     env = dict(os.environ)
-    if install is not None:
+    if install is None:
+        env['PYTHONPATH'] = os.pathsep.join(
+            p for p in (str(SOURCE_ROOT), env.get('PYTHONPATH', '')) if p)
+    else:
         env['PYTHONPATH'] = os.pathsep.join(
             p for p in (str(site_packages(install)), env.get('PYTHONPATH', '')) if p)
         env['AMENT_PREFIX_PATH'] = os.pathsep.join(
@@ -60,26 +89,37 @@ def ros_env(install: Path | None, domain_id: int,
 
 
 class NodeProcess:
-    """One child process with its output in a log file; stopped with SIGINT, then harder."""
+    """One child process with its output in a log file; stopped with SIGINT, then harder.
 
-    def __init__(self, command: Sequence[str], env: Mapping[str, str], log_path: Path) -> None:
+    ``stdin=True`` gives it a pipe for control lines (:meth:`send`).
+    """
+
+    def __init__(self, command: Sequence[str], env: Mapping[str, str], log_path: Path,
+                 stdin: bool = False) -> None:
         self.command = list(command)
         self.log_path = log_path
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log: IO[bytes] = open(log_path, 'wb')
-        self.popen = subprocess.Popen(self.command, env=dict(env), stdout=self._log,
-                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                      start_new_session=True)
+        self.popen = subprocess.Popen(
+            self.command, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
+            stdin=subprocess.PIPE if stdin else subprocess.DEVNULL, start_new_session=True)
 
     @property
     def running(self) -> bool:
         """True until the process exits."""
         return self.popen.poll() is None
 
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT (the node's clean shutdown), then SIGTERM, then SIGKILL; returns the code."""
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0),
-                          (signal.SIGKILL, 3.0)):
+    def send(self, line: str) -> None:
+        """Write a control line to the child's stdin (started with ``stdin=True``)."""
+        if self.popen.stdin is None:
+            raise RuntimeError(f'{self.command[0]} was started without a stdin pipe')
+        self.popen.stdin.write((line + '\n').encode())
+        self.popen.stdin.flush()
+
+    def stop(self, first: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        """Signal ``first`` (SIGINT: the node's clean shutdown), then SIGTERM, then SIGKILL;
+        returns the exit code."""
+        for sig, wait in ((first, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             if self.popen.poll() is not None:
                 break
             self.popen.send_signal(sig)
@@ -88,7 +128,10 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 continue
         code = self.popen.wait()
-        self._log.close()
+        if self.popen.stdin is not None:
+            self.popen.stdin.close()
+        if not self._log.closed:
+            self._log.close()
         return code
 
     def output(self) -> str:

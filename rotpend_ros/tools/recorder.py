@@ -1,7 +1,8 @@
-"""An observer node for demos and tests: records the contract topics, calls the services.
+"""The one observer node for demos and tests: records the contract topics, calls the services.
 
 It runs in its own rclpy Context and spins in a background thread, so a test or tool can wait
-on conditions (never on sleeps) while the nodes under test run in other processes.
+on conditions (never on sleeps) while the nodes under test run in other processes.  Service
+calls await their future (a done callback sets an event), they do not poll it.
 """
 from __future__ import annotations
 
@@ -18,7 +19,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
+from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
+
+#: driver_node's private services (README: the controller's enable shares the namespace)
+DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')
 
 
 @dataclass
@@ -40,13 +45,15 @@ class Recording:
 class Recorder:
     """Subscribes joint_states, motor_command, controller/mode and diagnostics."""
 
-    def __init__(self, namespace: str = '/') -> None:
+    def __init__(self, namespace: str = '/', domain_id: int | None = None) -> None:
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('rotpend_recorder', namespace=namespace, context=self.context)
         self.lock = threading.RLock()
         self.data = Recording()
         self.mode = ''
+        # Clients are made once and kept: discovery of a new client can stall other processes.
+        self._clients: dict[str, Any] = {}
         n = self.node
         n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
         n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
@@ -104,20 +111,18 @@ class Recorder:
         raise TimeoutError(f'timed out after {timeout} s waiting for {what}')
 
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
-        """Call a service and wait for the response."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'service {name} not available')
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'service {name} did not answer')
-                time.sleep(0.005)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        """Call a service and await the response (TimeoutError naming the service)."""
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {name} not available')
+        answered = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: answered.set())
+        if not answered.wait(timeout):
+            raise TimeoutError(f'service {name} did not answer')
+        return future.result()
 
     def enable_controller(self, on: bool) -> Any:
         """controller_node's enable service."""
@@ -126,6 +131,37 @@ class Recorder:
     def reset_simulator(self) -> Any:
         """simulator_node's reset service."""
         return self.call(Trigger, 'reset', Trigger.Request())
+
+    def enable_driver(self, on: bool = True) -> Any:
+        """driver_node's enable service (arm or disarm the amplifier)."""
+        return self.call(SetBool, DRIVER_SERVICES[0], SetBool.Request(data=on))
+
+    def clear_fault(self) -> Any:
+        """driver_node's clear_fault service."""
+        return self.call(Trigger, DRIVER_SERVICES[1], Trigger.Request())
+
+    def driver_diag(self) -> dict[str, str]:
+        """driver_node's latest diagnostics."""
+        return self.diagnostics_of('driver_node')
+
+    def pendulum_wrapped_deg(self, since: float = 0.0) -> list[tuple[float, float]]:
+        """(receive time, wrapped pendulum angle in degrees) of the states after ``since``."""
+        with self.lock:
+            d = self.data
+            return [(t, float(wrap_deg(p[1]))) for t, p in zip(d.state_rx, d.position)
+                    if t > since]
+
+    def balanced_since(self, limit_deg: float = 2.0) -> float | None:
+        """Receive time that began the current run of states with |wrapped pendulum| below
+        ``limit_deg`` (None if the latest state is outside)."""
+        with self.lock:
+            d = self.data
+            start = None
+            for t, p in zip(reversed(d.state_rx), reversed(d.position)):
+                if abs(float(wrap_deg(p[1]))) >= limit_deg:
+                    break
+                start = t
+            return start
 
     def publish_command(self, volts: float) -> None:
         """Publish one motor_command (tests of bad input)."""
@@ -147,6 +183,8 @@ class Recorder:
         self._stop.set()
         self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)
+        for client in self._clients.values():
+            self.node.destroy_client(client)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 

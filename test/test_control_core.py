@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG as REPO_CONFIG
+from rotpend_ros.core.closed_loop import run_configured
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import LqrDesignError, design_lqr
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.sensing import VelocityEstimator, quantise
-from rotpend_ros.core.simulation import PlantSimulator, run_configured
+from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.wrapping import wrap_deg
 
 CONFIG = REPO_CONFIG / 'furuta.yaml'
@@ -206,7 +207,7 @@ def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
     rig = cfg.rig()
     ctrl = cfg.controller_core(rig)
     ctrl.enable(True)
-    sim = PlantSimulator.from_config(cfg, np.array([0.1, math.radians(5.0), 0.0, 0.0]), rig)
+    sim = cfg.plant_simulator(np.array([0.1, math.radians(5.0), 0.0, 0.0]), rig)
     for _ in range(300):  # 0.6 s of balance
         s = sim.sample()
         sim.advance(sim.accept(ctrl.update(np.concatenate([s.position, s.velocity]), cfg.dt)))

@@ -12,7 +12,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
-from rotpend_ros.core.simulation import run_configured
+from rotpend_ros.core.closed_loop import run_configured
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 PAPER = CONFIG / 'double_parallel.yaml'

@@ -12,7 +12,7 @@ from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, e
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
 from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.simulation import run_configured
+from rotpend_ros.core.closed_loop import run_configured
 
 SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
 

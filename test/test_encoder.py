@@ -10,7 +10,6 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.emulator import DeviceEmulator
 from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
-from rotpend_ros.core.simulation import PlantSimulator
 from repo_paths import CONFIG
 from rotpend_ros.core.wrapping import wrap_delta
 
@@ -135,7 +134,7 @@ def test_simulator_and_emulator_read_the_same_counts_for_the_same_angles():
     start-up calibration at rest, as the driver reads them)."""
     cfg = RigConfig.from_file(CONFIG / 'double_serial.yaml', {
         'driver.signs': [1.0, -1.0, 1.0], 'emulator.counter_offsets': [100.0, 65000.0, 7.0]})
-    sim = PlantSimulator.from_config(cfg)
+    sim = cfg.plant_simulator()
     emu = DeviceEmulator.from_config(cfg)
     n = 3
     rest = rest_positions(n)

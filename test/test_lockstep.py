@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG
+from rotpend_ros.core.closed_loop import run_closed_loop
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.joint_map import JointMap, fill_joint_state
 from rotpend_ros.core.lockstep import SimulatorLoop
-from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
 
 CFG = RigConfig.from_file(CONFIG / 'furuta.yaml', {
     'simulator.initial_state': [0.0, 0.3, 0.0, 0.0]})
@@ -16,7 +16,7 @@ TIMEOUT = 0.05
 
 
 def make_loop(lockstep: bool = True) -> SimulatorLoop:
-    return SimulatorLoop(PlantSimulator.from_config(CFG), lockstep, TIMEOUT)
+    return SimulatorLoop(CFG.plant_simulator(), lockstep, TIMEOUT)
 
 
 def test_lockstep_holds_the_start_until_the_first_command():
@@ -70,7 +70,7 @@ def test_lockstep_with_a_controller_is_the_core_closed_loop_sample_for_sample():
     its own samples' commands equals run_closed_loop."""
     ctrl = CFG.controller_core()
     ctrl.enable(True)
-    reference = run_closed_loop(PlantSimulator.from_config(CFG), ctrl, 0.5).arrays()
+    reference = run_closed_loop(CFG.plant_simulator(), ctrl, 0.5).arrays()
     ctrl = CFG.controller_core()
     ctrl.enable(True)
     loop = make_loop()

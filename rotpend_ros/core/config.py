@@ -33,6 +33,7 @@ from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
 from rotpend_ros.core.sensing import SensingParams
+from rotpend_ros.core.simulation import PlantSimulator
 
 # ROS adds these to every node; they are not ours to validate.
 ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides', 'start_type_description_service')
@@ -306,6 +307,15 @@ class RigConfig:
     def controller(self) -> ControllerParams:
         """controller_node settings."""
         return self.section(ControllerParams, 'controller')
+
+    def plant_simulator(self, x0: np.ndarray | None = None, rig: Rig | None = None
+                        ) -> PlantSimulator:
+        """The simulator this config describes: its sensing and timing, starting at ``x0``
+        (default: the configured initial state), simulating ``rig`` (default: the config's)."""
+        timing = self.timing()
+        return PlantSimulator(rig or self.rig(), self.sensing(), self.dt,
+                              self.initial_state() if x0 is None else x0,
+                              timing.command_delay_samples, timing.substeps)
 
     def design(self, rig: Rig | None = None) -> LqrDesign:
         """Discrete LQR about the target, delay-compensated as the timing says."""

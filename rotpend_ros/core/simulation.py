@@ -1,25 +1,21 @@
 """The simulator's core: true plant state, command delay line, encoder sensing.
 
-simulator_node wraps :class:`PlantSimulator`; :func:`run_closed_loop` couples it to a controller
-in-process for tests, Monte-Carlo studies and paper reproductions.
+simulator_node wraps :class:`PlantSimulator` (through core/lockstep.py); core/closed_loop.py
+couples it to a controller in-process for tests, Monte-Carlo studies and paper reproductions.
+It takes plain parameters: ``RigConfig.plant_simulator`` builds the configured one.
 """
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
-from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.sensing import JointEstimator, SensingParams
-
-if TYPE_CHECKING:  # config builds on this module's neighbours; only the type is needed here
-    from rotpend_ros.core.config import RigConfig
 
 
 @dataclass
@@ -50,16 +46,6 @@ class PlantSimulator:
         self.commands_rejected = 0
         self.commands_clamped = 0
         self.reset(x0)
-
-    @classmethod
-    def from_config(cls, cfg: 'RigConfig', x0: Array | None = None,
-                    rig: Rig | None = None) -> 'PlantSimulator':
-        """The simulator a config describes: its sensing and timing, starting at ``x0``
-        (default: the configured initial state), simulating ``rig`` (default: the config's)."""
-        timing = cfg.timing()
-        return cls(rig or cfg.rig(), cfg.sensing(), cfg.dt,
-                   cfg.initial_state() if x0 is None else x0,
-                   timing.command_delay_samples, timing.substeps)
 
     def reset(self, x0: Array) -> None:
         """Back to ``x0`` at t = 0 with zero commands queued."""
@@ -98,50 +84,3 @@ class PlantSimulator:
         self.x = self.rig.step(self.x, self.applied, self.dt, self.substeps)
         self.steps += 1
         self.t = self.steps * self.dt
-
-
-@dataclass
-class Trace:
-    """Time series of a closed-loop run (one row per sample)."""
-
-    t: list[float] = field(default_factory=list)
-    x: list[Array] = field(default_factory=list)
-    measured: list[Array] = field(default_factory=list)
-    volts: list[float] = field(default_factory=list)
-    mode: list[str] = field(default_factory=list)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The trace as numpy arrays."""
-        return {'t': np.asarray(self.t), 'x': np.asarray(self.x),
-                'measured': np.asarray(self.measured), 'volts': np.asarray(self.volts),
-                'mode': np.asarray(self.mode)}
-
-
-def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
-                    duration: float) -> Trace:
-    """Sample, control and advance for ``duration`` seconds; returns the trace."""
-    trace = Trace()
-    for _ in range(int(round(duration / sim.dt))):
-        s = sim.sample()
-        measured = np.concatenate([s.position, s.velocity])
-        volts = controller.update(measured, sim.dt)
-        trace.t.append(s.t)
-        trace.x.append(sim.x.copy())
-        trace.measured.append(measured)
-        trace.volts.append(volts)
-        trace.mode.append(controller.mode.value)
-        sim.advance(sim.accept(volts))
-        if controller.mode == Mode.FAULT:
-            break
-    return trace
-
-
-def run_configured(cfg: 'RigConfig', duration: float, x0: Array | None = None,
-                   plant_rig: Rig | None = None) -> dict[str, np.ndarray]:
-    """Enable ``cfg``'s controller (designed on its nominal model) and run it for ``duration``
-    seconds against ``plant_rig`` (default: the nominal rig); returns the trace arrays."""
-    rig = cfg.rig()
-    controller = cfg.controller_core(rig)
-    controller.enable(True)
-    sim = PlantSimulator.from_config(cfg, x0, plant_rig or rig)
-    return run_closed_loop(sim, controller, duration).arrays()

@@ -14,7 +14,7 @@ from std_srvs.srv import Trigger
 
 from rotpend_ros.core.joint_map import fill_joint_state
 from rotpend_ros.core.lockstep import SimulatorLoop
-from rotpend_ros.core.simulation import PlantSimulator, Sample
+from rotpend_ros.core.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import SENSOR_QOS, declare_config, diagnostic, run
 
@@ -28,7 +28,7 @@ class SimulatorNode(Node):
         super().__init__('simulator_node')
         self.cfg = declare_config(self, SECTIONS)
         self.params = self.cfg.simulator()
-        self.sim = PlantSimulator.from_config(self.cfg)
+        self.sim = self.cfg.plant_simulator()
         self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout)
         self.names = list(self.cfg.plant().joint_names)
         self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)

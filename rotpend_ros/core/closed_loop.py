@@ -1,0 +1,63 @@
+"""Study harness: a controller and a simulated plant in one process, sample by sample.
+
+For tests, Monte-Carlo studies and paper reproductions; above the simulator and the
+controller (it imports both and the config), so neither of them imports the other.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.supervisor import Mode, SwitchingController
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.simulation import PlantSimulator
+
+
+@dataclass
+class Trace:
+    """Time series of a closed-loop run (one row per sample)."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[Array] = field(default_factory=list)
+    measured: list[Array] = field(default_factory=list)
+    volts: list[float] = field(default_factory=list)
+    mode: list[str] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The trace as numpy arrays."""
+        return {'t': np.asarray(self.t), 'x': np.asarray(self.x),
+                'measured': np.asarray(self.measured), 'volts': np.asarray(self.volts),
+                'mode': np.asarray(self.mode)}
+
+
+def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
+                    duration: float) -> Trace:
+    """Sample, control and advance for ``duration`` seconds; returns the trace."""
+    trace = Trace()
+    for _ in range(int(round(duration / sim.dt))):
+        s = sim.sample()
+        measured = np.concatenate([s.position, s.velocity])
+        volts = controller.update(measured, sim.dt)
+        trace.t.append(s.t)
+        trace.x.append(sim.x.copy())
+        trace.measured.append(measured)
+        trace.volts.append(volts)
+        trace.mode.append(controller.mode.value)
+        sim.advance(sim.accept(volts))
+        if controller.mode == Mode.FAULT:
+            break
+    return trace
+
+
+def run_configured(cfg: RigConfig, duration: float, x0: Array | None = None,
+                   plant_rig: Rig | None = None) -> dict[str, np.ndarray]:
+    """Enable ``cfg``'s controller (designed on its nominal model) and run it for ``duration``
+    seconds against ``plant_rig`` (default: the nominal rig); returns the trace arrays."""
+    rig = cfg.rig()
+    controller = cfg.controller_core(rig)
+    controller.enable(True)
+    sim = cfg.plant_simulator(x0, plant_rig or rig)
+    return run_closed_loop(sim, controller, duration).arrays()

@@ -1,5 +1,5 @@
 # Rotary double pendulum, two pendulums in PARALLEL on one disc: paper 000 (Pakdeepattarakorn et
-# al.), Table 1 in SI units, with seeds/ERRATA.md applied.  Objective: pendulum 1 upright,
+# al.), Table 1 in SI units, with the README's ERRATA applied.  Objective: pendulum 1 upright,
 # pendulum 2 hanging at rest (target [0, pi]).
 #
 # The paper's motor is WEAK: K_m / R = 0.0025 N m/V (ERRATA: K_m = 0.005 and K_b = 0.001 are not

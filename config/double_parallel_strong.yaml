@@ -1,6 +1,6 @@
 # STRONG-MOTOR variant of config/double_parallel.yaml: rotary double pendulum, two pendulums
 # in PARALLEL on one disc, paper 000 (Pakdeepattarakorn et al.), Table 1 in SI units with
-# seeds/ERRATA.md applied.  Objective: pendulum 1 upright, pendulum 2 hanging at rest.
+# the README's ERRATA applied.  Objective: pendulum 1 upright, pendulum 2 hanging at rest.
 #
 # The mechanics are Table 1 unchanged; the MOTOR IS NOT THE PAPER'S: a stronger, SI-consistent
 # DC motor (K_m = K_b = 0.1, R = 1 ohm: 0.1 N m/V, 40x the paper's) on a 24 V supply, ASSUMED so

@@ -1,5 +1,5 @@
 # SERIAL rotary double pendulum (arm, inner rod, outer rod) of paper 002 (Fu et al. 2019), with
-# seeds/ERRATA.md applied: full arm row of M, rod angles absolute from the upward vertical.
+# the README's ERRATA applied: full arm row of M, rod angles absolute from the upward vertical.
 # Paper 002 gives NO numbers (they are in its ref. [11]).  EVERY VALUE BELOW IS ASSUMED: a
 # plausible lab rig with two 0.3 m aluminium rods (uniform: J = m L^2 / 12), an encoder between
 # them, a 0.2 m arm, driven by a current-mode servo amplifier (torque = K_T K_A V; the current

@@ -1,5 +1,5 @@
 # Single rotary inverted pendulum (Furuta) of paper 001 (Awtar et al., Mechatronics 12, 2002),
-# with seeds/ERRATA.md applied.  Usable by every node: `--ros-args --params-file furuta.yaml`.
+# with the README's ERRATA applied.  Usable by every node: `--ros-args --params-file furuta.yaml`.
 # Only what describes this rig or is tuned for it; every other key takes its schema default.
 # All keys with description, unit, range, default and resolved value:
 #   ros2 run rotpend_ros params --config <this file>

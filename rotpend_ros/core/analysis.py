@@ -110,7 +110,7 @@ def peak_command(design: LqrDesign, x0: Array, duration: float) -> float:
     return peak
 
 
-def analyse(cfg: RigConfig, pendulum_angles: Array, horizon: float = 10.0
+def analyze(cfg: RigConfig, pendulum_angles: Array, horizon: float = 10.0
             ) -> EquilibriumAnalysis:
     """Linearise the configured rig at rest with the arm at 0 and the given pendulum angles."""
     rig = cfg.rig()

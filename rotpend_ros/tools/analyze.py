@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.analysis import analyse
+from rotpend_ros.core.analysis import analyze
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError
 
@@ -85,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'got {len(angles)}', file=sys.stderr)
         return 1
     try:
-        report = analyse(cfg, angles).as_dict()
+        report = analyze(cfg, angles).as_dict()
     except ValueError as err:  # not an equilibrium, or a failing LQR design
         print(f'analyze: {err}', file=sys.stderr)
         return 1

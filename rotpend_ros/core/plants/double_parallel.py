@@ -2,7 +2,7 @@
 
 Pakdeepattarakorn et al., "Dynamic models of a rotary double inverted pendulum system".  Derived
 by Lagrange from the mass-centre kinematics (paper eqs 8-12) with the corrections of
-seeds/ERRATA.md:
+the README's ERRATA:
 
 * eq 2 drops the rotation of each rod about the vertical: a rod with transverse inertia J_j
   about its centre of mass also stores 1/2 J_j sin^2(b_j) a_dot^2, so the disc inertia gains

@@ -3,7 +3,7 @@
 Fu et al., "The control strength quantification analysis of outer pendulum rod for double
 inverted pendulum" (2019).  Rows 2-3 of the paper's M, C, G and its constants k1..k7 (eq 2) are
 used as printed; the arm row, which the paper replaces by [1 0 0] (u = arm angular
-acceleration, servo-driven arm), is the full Lagrangian row of seeds/ERRATA.md so a motor can
+acceleration, servo-driven arm), is the full Lagrangian row of the README's ERRATA so a motor can
 drive the arm:
 
     M00 = J0 + L0^2 (m1 + m2 + mb) + k2 sin^2 th1 + k5 sin^2 th2 + 2 k4 sin th1 sin th2,

@@ -1,6 +1,6 @@
 """Single rotary inverted pendulum (Furuta) of paper 001 (Awtar et al., Mechatronics 2002).
 
-Derived by Lagrange from the mass-centre kinematics with the corrections of seeds/ERRATA.md:
+Derived by Lagrange from the mass-centre kinematics with the corrections of the README's ERRATA:
 eq 14's centripetal term is -m2 l1 l21 sin(a) a_dot^2, the Coriolis term is
 +(I2z + m2 l21^2 - I2y) sin(2a) a_dot th_dot, the rotor inertia J adds to the arm inertia and
 the motor and arm Coulomb torques add.  Angles: th = arm (CCW from above), a = pendulum (0

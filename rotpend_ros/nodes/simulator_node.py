@@ -16,7 +16,8 @@ from rotpend_ros.core.joint_map import fill_joint_state
 from rotpend_ros.core.lockstep import SimulatorLoop
 from rotpend_ros.core.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import SENSOR_QOS, declare_config, diagnostic, run
+from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
+                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator')
 
@@ -31,8 +32,8 @@ class SimulatorNode(Node):
         self.sim = self.cfg.plant_simulator()
         self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout)
         self.names = list(self.cfg.plant().joint_names)
-        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
@@ -101,7 +102,7 @@ class SimulatorNode(Node):
             'lockstep_timeouts': self.loop.lockstep_timeouts,
             'applied_command_v': self.sim.applied,
             'state': np.array2string(self.sim.x, precision=4),
-        }))
+        }, hardware_id(self, self.cfg)))
 
     def safe_stop(self) -> None:
         """Nothing physical to stop: the simulated amplifier is simply dropped."""

@@ -20,7 +20,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
+from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 
 #: driver_node's private services (README: the controller's enable shares the namespace)
 DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')
@@ -58,7 +58,7 @@ class Recorder:
         n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
         n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
         n.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
-        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
         self._stop = threading.Event()

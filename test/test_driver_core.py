@@ -15,15 +15,16 @@ import pytest
 
 from rotpend_ros.core.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver import DriverCore, DriverParams, Fault, SetpointConverter
+from rotpend_ros.core.driver import DriverCore, DriverParams, Fault
 from rotpend_ros.core.driver_loop import DriverLoop
-from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.emulator import EmulatorRunner, FaultInjection, WireLog
 from rotpend_ros.core.encoder import EncoderChannel
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
+from rotpend_ros.core.wire.setpoint import SetpointConverter
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.launch import wait_for
 
@@ -38,7 +39,7 @@ def config(**overrides):
 
 
 def core(**overrides):
-    return DriverCore.from_config(config(**overrides))
+    return config(**overrides).driver_core()
 
 
 def feedback(seq, counts, t_us=None, status=Status(0)):
@@ -234,7 +235,7 @@ def test_report_has_every_counter():
 # --- the emulator ------------------------------------------------------------------------------
 
 def emulator(faults=None, **overrides):
-    return DeviceEmulator.from_config(config(**overrides), faults)
+    return config(**overrides).device_emulator(faults)
 
 
 def test_emulator_encoders_quantise_and_wrap_at_counter_width():
@@ -299,8 +300,8 @@ def test_emulator_frozen_encoder_and_amp_fault():
 
 def test_swing_up_and_balance_over_virtual_can_bus(no_leaks):
     cfg = config(emulator__counter_offsets=[65000.0, 123.0], driver__signs=[1.0, -1.0])
-    emu = DeviceEmulator.from_config(cfg)
-    drv = DriverCore.from_config(cfg, seq_bits=8)
+    emu = cfg.device_emulator()
+    drv = cfg.driver_core(seq_bits=8)
     ctl = cfg.controller_core()
     ctl.enable(True)
     spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
@@ -340,8 +341,8 @@ class Rig:
 
     def __init__(self, bridge, cfg, faults=None):
         self.bridge = bridge
-        self.emu = DeviceEmulator.from_config(cfg, faults)
-        self.drv = DriverCore.from_config(cfg)
+        self.emu = cfg.device_emulator(faults)
+        self.drv = cfg.driver_core()
         spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
         self.runner = EmulatorRunner(self.emu, spec.with_endpoint(port=bridge.paths[1]).open,
                                      WireLog(None))
@@ -430,7 +431,7 @@ def test_runner_fault_injection_is_counted_by_the_host_decoder(no_leaks):
     faults = FaultInjection(drop_rate=0.1, corrupt_rate=0.1, bus_error_rate=0.1, seed=3)
     with PtyBridge() as bridge:
         spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
-        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, faults),
+        runner = EmulatorRunner(cfg.device_emulator(faults),
                                 spec.with_endpoint(port=bridge.paths[1]).open)
         with spec.with_endpoint(port=bridge.paths[0]).open() as host:
             thread = threading.Thread(target=runner.run, args=(0.6,))
@@ -450,7 +451,7 @@ def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
     cfg = config()
     channel = f'rotpend-{uuid.uuid4().hex}'
     with CanTransport('virtual', channel) as host:
-        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, FaultInjection(
+        runner = EmulatorRunner(cfg.device_emulator(FaultInjection(
             corrupt_rate=0.3, bus_error_rate=0.3, seed=1)), lambda: CanTransport(
             'virtual', channel))
         thread = threading.Thread(target=runner.run, args=(0.3,))
@@ -515,8 +516,8 @@ def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
 
 def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
     cfg = config(driver__counter_bits=8)
-    emu = DeviceEmulator.from_config(cfg)
-    drv = DriverCore.from_config(cfg)
+    emu = cfg.device_emulator()
+    drv = cfg.driver_core()
     drv.on_feedback(emu.tick(0.0), 0.0)
     emu.sim.x[2] = 20.0  # the arm turns at 20 rad/s: 6.5 counts per 2 ms sample
     for k in range(1, 5):

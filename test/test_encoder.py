@@ -8,7 +8,6 @@ import pytest
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.emulator import DeviceEmulator
 from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
 from repo_paths import CONFIG
 from rotpend_ros.core.wrapping import wrap_delta
@@ -135,7 +134,7 @@ def test_simulator_and_emulator_read_the_same_counts_for_the_same_angles():
     cfg = RigConfig.from_file(CONFIG / 'double_serial.yaml', {
         'driver.signs': [1.0, -1.0, 1.0], 'emulator.counter_offsets': [100.0, 65000.0, 7.0]})
     sim = cfg.plant_simulator()
-    emu = DeviceEmulator.from_config(cfg)
+    emu = cfg.device_emulator()
     n = 3
     rest = rest_positions(n)
     rest_registers = [ch.angle_to_counter(r) for ch, r in zip(emu.channels, rest)]

@@ -95,3 +95,11 @@ class DcMotor(Actuator):
         p = self.params
         n = p.gear_ratio
         return n * p.k_m / p.resistance, -n * n * p.k_m * p.k_b / p.resistance
+
+
+def amplifier_gains(actuator: Actuator) -> tuple[float, float] | None:
+    """(k_a A/V, current limit A) of a current amplifier; None for an actuator without one
+    (what the wire's current set-point needs: wire/setpoint.py)."""
+    if isinstance(actuator, CurrentAmplifier):
+        return actuator.params.k_a, actuator.params.current_limit
+    return None

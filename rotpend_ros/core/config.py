@@ -15,17 +15,17 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
-                                        DcMotor, DcMotorParams)
+from rotpend_ros.core.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
+                                        CurrentAmplifierParams, DcMotor, DcMotorParams)
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw, make_energy_swing_up
-from rotpend_ros.core.driver import DriverParams
-from rotpend_ros.core.emulator import EmulatorParams
-from rotpend_ros.core.encoder import count_step, rest_positions
+from rotpend_ros.core.driver import DriverCore, DriverParams
+from rotpend_ros.core.emulator import DeviceEmulator, EmulatorParams, FaultInjection
+from rotpend_ros.core.encoder import count_step, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
@@ -34,6 +34,7 @@ from rotpend_ros.core.rig import Rig
 from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
 from rotpend_ros.core.sensing import SensingParams
 from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.wire.setpoint import SetpointConverter
 
 # ROS adds these to every node; they are not ours to validate.
 ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides', 'start_type_description_service')
@@ -316,6 +317,33 @@ class RigConfig:
         return PlantSimulator(rig or self.rig(), self.sensing(), self.dt,
                               self.initial_state() if x0 is None else x0,
                               timing.command_delay_samples, timing.substeps)
+
+    def driver_core(self, seq_bits: int = 16) -> DriverCore:
+        """The hardware driver's logic for this rig (ConfigError if the settings do not fit)."""
+        sensing = self.sensing()
+        return DriverCore(self.section(DriverParams, 'driver'), self.plant().joint_names,
+                          self.actuator(), self.values['actuator.voltage_limit'],
+                          sensing.counts_per_rev, sensing.velocity_cutoff_hz, seq_bits)
+
+    def device_emulator(self, faults: FaultInjection | None = None) -> DeviceEmulator:
+        """The firmware twin of this rig: its plant behind the link the driver section
+        describes, encoders with the configured counter width, signs and power-up values."""
+        wire = self.section(DriverParams, 'driver')
+        params = self.section(EmulatorParams, 'emulator')
+        rig = self.rig()
+        n = rig.n_dof
+        offsets = list(params.counter_offsets) or [0.0] * n
+        if len(offsets) != n:
+            raise ConfigError(f"parameter 'emulator.counter_offsets': needs {n} values, "
+                              f'got {len(offsets)}')
+        cpr = self.values['sensing.counts_per_rev']
+        bits = wire.counter_bits
+        channels = [EncoderChannel(cpr, bits, sign, int(off) % (1 << bits))
+                    for sign, off in zip(wire.channel_signs(n), offsets)]
+        converter = SetpointConverter.configured(wire.setpoint_mode, wire.supply_voltage,
+                                                 amplifier_gains(rig.actuator))
+        return DeviceEmulator(rig, channels, converter, self.dt, self.initial_state(), params,
+                              self.values['timing.substeps'], faults)
 
     def design(self, rig: Rig | None = None) -> LqrDesign:
         """Discrete LQR about the target, delay-compensated as the timing says."""

@@ -30,62 +30,30 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rotpend_ros.core.actuators import Actuator, CurrentAmplifier
+from rotpend_ros.core.actuators import Actuator, amplifier_gains, CurrentAmplifier
 from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.schema import ConfigError, spec
+from rotpend_ros.core.schema import spec
 from rotpend_ros.core.sensing import VelocityEstimator
-from rotpend_ros.core.wire import (
-    CanIds, Command, DUTY_FULL_SCALE, Feedback, SeqTracker, SetpointMode, Status, WireConfig)
-from rotpend_ros.core.wire.setpoint import current_limit_ma, MA_PER_A, ma_to_amps
+from rotpend_ros.core.wire import Command, Feedback, SeqTracker, Status
+from rotpend_ros.core.wire.params import check_length, WireParams
+from rotpend_ros.core.wire.setpoint import ma_to_amps, SetpointConverter
 from rotpend_ros.core.wrapping import wrap_delta
-
-if TYPE_CHECKING:  # config.py imports this module to register the driver section
-    from rotpend_ros.core.config import RigConfig
 
 
 @dataclass(frozen=True)
-class DriverParams:
-    """driver_node settings (section ``driver``); both ends of the link read the wire keys."""
+class DriverParams(WireParams):
+    """driver_node settings (section ``driver``): the link both ends share (wire/params.py)
+    and what only the host does."""
 
     autostart: bool = field(default=True, metadata=spec(
         'configure and activate at start (no lifecycle manager needed)'))
-    transport: str = field(default='serial', metadata=spec(
-        'link to the device', choices=('serial', 'can')))
-    port: str = field(default='', metadata=spec(
-        'serial: device path (/dev/ttyUSB0, a pty) or pyserial URL (socket://host:port)'))
-    baud: int = field(default=1000000, metadata=spec('serial line rate', 'baud', 1200,
-                                                     100000000))
-    can_interface: str = field(default='slcan', metadata=spec(
-        'python-can interface (socketcan, slcan, pcan, kvaser, udp_multicast, virtual, ...)'))
-    can_channel: str = field(default='', metadata=spec(
-        'python-can channel: can0, a serial device for slcan, a multicast group, a name'))
-    can_bitrate: int = field(default=500000, metadata=spec(
-        'CAN bit rate (0: leave the interface default)', 'bit/s', 0, 8000000))
-    can_id_feedback: int = field(default=0x101, metadata=spec(
-        'CAN id of the feedback status frame', '', 0, 0x7FF))
-    can_id_feedback_ext: int = field(default=0x102, metadata=spec(
-        'CAN id of the feedback counter frames', '', 0, 0x7FF))
-    can_id_command: int = field(default=0x201, metadata=spec('CAN id of Commands', '', 0, 0x7FF))
-    can_id_heartbeat: int = field(default=0x202, metadata=spec(
-        'CAN id of Heartbeats', '', 0, 0x7FF))
-    counter_bits: int = field(default=16, metadata=spec(
-        'encoder counter register width of the device', 'bits', 8, 32))
-    signs: tuple[float, ...] = field(default=(), metadata=spec(
-        'per channel +1 or -1: counter direction for a positive angle (empty: all +1)', '',
-        -1.0, 1.0))
     offsets: tuple[float, ...] = field(default=(), metadata=spec(
         'per channel angle added at calibration: arm reads offset, pendulums pi + offset '
         '(empty: zeros)', 'rad', -10.0, 10.0))
-    setpoint_mode: str = field(default='current', metadata=spec(
-        "amplifier set-point: 'current' (mA, i = actuator.k_a V) or 'duty' (PWM, V / "
-        'supply_voltage)', choices=('current', 'duty')))
-    supply_voltage: float = field(default=12.0, metadata=spec(
-        'duty mode: bridge supply voltage, duty = V / supply_voltage', 'V', 0.1, 1000.0))
     watchdog_timeout: float = field(default=0.05, metadata=spec(
         'armed: no motor_command for this long -> zero output and fault', 's', 0.001, 10.0))
     stale_timeout: float = field(default=0.05, metadata=spec(
@@ -111,93 +79,11 @@ class DriverParams:
         'rclpy executor of the node (the I/O has its own thread)',
         choices=('single_threaded', 'events')))
 
-    def wire(self, n_channels: int) -> WireConfig:
-        """The link configuration for ``n_channels`` encoder channels."""
-        return WireConfig(n_channels, self.counter_bits)
-
-    def can_ids(self) -> CanIds:
-        """The configured CAN identifiers (ConfigError if they collide)."""
-        try:
-            return CanIds(self.can_id_feedback, self.can_id_feedback_ext, self.can_id_command,
-                          self.can_id_heartbeat)
-        except ValueError as err:
-            raise ConfigError(f"parameters 'driver.can_id_*': {err}") from err
-
-    def channel_signs(self, n: int) -> list[int]:
-        """Per-channel counter direction, +1 or -1 (ConfigError otherwise)."""
-        signs = list(self.signs) or [1.0] * n
-        _check_length('driver.signs', signs, n)
-        if any(s not in (1.0, -1.0) for s in signs):
-            raise ConfigError(f"parameter 'driver.signs': every entry must be +1 or -1, "
-                              f'got {signs}')
-        return [int(s) for s in signs]
-
     def channel_offsets(self, n: int) -> list[float]:
         """Per-channel calibration offset, rad."""
         offsets = list(self.offsets) or [0.0] * n
-        _check_length('driver.offsets', offsets, n)
+        check_length('driver.offsets', offsets, n)
         return offsets
-
-
-def _check_length(key: str, values: list[float], n: int) -> None:
-    if len(values) != n:
-        raise ConfigError(f'parameter {key!r}: needs {n} values (one per joint), '
-                          f'got {len(values)}')
-
-
-class SetpointConverter:
-    """Volts on the topic to the amplifier's set-point on the wire, and back.
-
-    Parameters
-    ----------
-    mode : SetpointMode
-        CURRENT_MA: set-point = k_a V in mA, clamped to the amplifier current limit; DUTY_Q15:
-        set-point = V / supply_voltage in Q15.
-    amps_per_volt : float
-        Amplifier transconductance k_a, A/V (current mode).
-    current_limit_a : float
-        Amplifier current limit, A (current mode).
-    supply_voltage : float
-        Bridge supply voltage, V (duty mode).
-    """
-
-    def __init__(self, mode: SetpointMode, amps_per_volt: float = 1.0,
-                 current_limit_a: float = 10.0, supply_voltage: float = 12.0) -> None:
-        self.mode = SetpointMode(mode)
-        self.amps_per_volt = amps_per_volt
-        self.current_limit_a = current_limit_a
-        self.supply_voltage = supply_voltage
-
-    @classmethod
-    def for_rig(cls, params: DriverParams, actuator: Actuator) -> SetpointConverter:
-        """The converter of the configured amplifier (ConfigError if they do not fit)."""
-        if params.setpoint_mode == 'duty':
-            return cls(SetpointMode.DUTY_Q15, supply_voltage=params.supply_voltage)
-        if not isinstance(actuator, CurrentAmplifier):
-            raise ConfigError("parameter 'driver.setpoint_mode': 'current' needs "
-                              "actuator.type 'current_amplifier'; use 'duty'")
-        return cls(SetpointMode.CURRENT_MA, actuator.params.k_a, actuator.params.current_limit)
-
-    @property
-    def limit(self) -> int:
-        """Largest set-point magnitude on the wire."""
-        if self.mode is SetpointMode.DUTY_Q15:
-            return DUTY_FULL_SCALE
-        return current_limit_ma(self.current_limit_a)
-
-    def to_setpoint(self, volts: float) -> int:
-        """Set-point for a finite command ``volts`` (V), clamped to :attr:`limit`."""
-        if self.mode is SetpointMode.DUTY_Q15:
-            raw = volts / self.supply_voltage * DUTY_FULL_SCALE
-        else:
-            raw = volts * self.amps_per_volt * MA_PER_A
-        return int(max(-self.limit, min(self.limit, round(raw))))
-
-    def to_volts(self, setpoint: int) -> float:
-        """Command (V) that a set-point stands for."""
-        if self.mode is SetpointMode.DUTY_Q15:
-            return setpoint / DUTY_FULL_SCALE * self.supply_voltage
-        return ma_to_amps(setpoint) / self.amps_per_volt
 
 
 class DeviceClock:
@@ -335,7 +221,9 @@ class DriverCore:
         self.wire = params.wire(n)
         self.actuator = actuator
         self.voltage_limit = voltage_limit
-        self.converter = SetpointConverter.for_rig(params, actuator)
+        self.converter = SetpointConverter.configured(params.setpoint_mode,
+                                                      params.supply_voltage,
+                                                      amplifier_gains(actuator))
         signs = params.channel_signs(n)
         self.offsets = params.channel_offsets(n)
         self.unwrappers = [CounterUnwrapper(EncoderChannel(counts_per_rev, params.counter_bits,
@@ -368,14 +256,6 @@ class DriverCore:
         self.frames_since_disable = 0
         self.lost_disable_since: float | None = None  # host time the episode was noticed
         self.resend_disable = False  # the loop sends a disable Command at once when set
-
-    @classmethod
-    def from_config(cls, cfg: RigConfig, seq_bits: int = 16) -> DriverCore:
-        """The driver of a configured rig."""
-        sensing = cfg.sensing()
-        return cls(cfg.section(DriverParams, 'driver'), cfg.plant().joint_names, cfg.actuator(),
-                   cfg.values['actuator.voltage_limit'], sensing.counts_per_rev,
-                   sensing.velocity_cutoff_hz, seq_bits)
 
     # --- state ---------------------------------------------------------------------------
     @property

@@ -24,17 +24,16 @@ from typing import Callable, IO
 
 
 from rotpend_ros.core.actuators import CurrentAmplifier
-from rotpend_ros.core.driver import DriverParams, SetpointConverter
 from rotpend_ros.core.encoder import EncoderChannel
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.rig import Rig
-from rotpend_ros.core.schema import ConfigError, spec
+from rotpend_ros.core.schema import spec
 from rotpend_ros.core.sensing import SensingParams
 from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
 from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
-from rotpend_ros.core.wire.setpoint import amps_to_ma, current_limit_ma
+from rotpend_ros.core.wire.setpoint import amps_to_ma, current_limit_ma, SetpointConverter
 from rotpend_ros.core.wrapping import wrap_deg
 
 U32 = 1 << 32
@@ -159,26 +158,6 @@ class DeviceEmulator:
         self.last_host_t: float | None = None
         self.seq = 0
         self._frozen_counts: dict[int, int] = {}
-
-    @classmethod
-    def from_config(cls, cfg: object, faults: FaultInjection | None = None) -> DeviceEmulator:
-        """The emulator of a configured rig (a RigConfig)."""
-        driver = cfg.section(DriverParams, 'driver')  # type: ignore[attr-defined]
-        params = cfg.section(EmulatorParams, 'emulator')  # type: ignore[attr-defined]
-        rig = cfg.rig()  # type: ignore[attr-defined]
-        n = rig.n_dof
-        offsets = list(params.counter_offsets) or [0.0] * n
-        if len(offsets) != n:
-            raise ConfigError(f"parameter 'emulator.counter_offsets': needs {n} values, "
-                              f'got {len(offsets)}')
-        cpr = cfg.sensing().counts_per_rev  # type: ignore[attr-defined]
-        channels = [EncoderChannel(cpr, driver.counter_bits, sign, int(off) % (1 << driver.
-                                   counter_bits))
-                    for sign, off in zip(driver.channel_signs(n), offsets)]
-        timing = cfg.timing()  # type: ignore[attr-defined]
-        return cls(rig, channels, SetpointConverter.for_rig(driver, rig.actuator),
-                   cfg.dt, cfg.initial_state(), params, timing.substeps,  # type: ignore
-                   faults)
 
     @property
     def x(self) -> Array:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from rotpend_ros.core.driver import DriverParams
+from rotpend_ros.core.wire.params import WireParams
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import (
     CanTransport, check_can_interface, SerialTransport, Transport)
@@ -46,7 +46,7 @@ class LinkSpec:
     options: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_params(cls, p: DriverParams, n_channels: int) -> LinkSpec:
+    def from_params(cls, p: WireParams, n_channels: int) -> LinkSpec:
         """The link of a driver section (ConfigError for an unknown CAN interface)."""
         spec = cls(p.transport, p.port, p.baud, p.can_interface, p.can_channel, p.can_bitrate,
                    p.can_ids(), p.wire(n_channels))

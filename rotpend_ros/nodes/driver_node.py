@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.driver import DriverCore, DriverParams, DriverSample
+from rotpend_ros.core.driver import DriverParams, DriverSample
 from rotpend_ros.core.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.joint_map import fill_joint_state
 from rotpend_ros.core.link import LinkSpec
@@ -45,7 +45,7 @@ class DriverNode(LifecycleNode):
         self.params: DriverParams = self.cfg.section(DriverParams, 'driver')
         self.names = list(self.cfg.plant().joint_names)
         self.link_spec = LinkSpec.from_params(self.params, len(self.names))
-        DriverCore.from_config(self.cfg)  # ConfigError now, not at configure
+        self.cfg.driver_core()  # ConfigError now, not at configure
         self.loop: DriverLoop | None = None
         self.active = False
         self.start_error = ''
@@ -72,7 +72,7 @@ class DriverNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Open the link, calibrate on the first device frame, start the I/O thread."""
         seq_bits = 16 if self.link_spec.kind == 'serial' else 8
-        core = DriverCore.from_config(self.cfg, seq_bits)
+        core = self.cfg.driver_core(seq_bits)
         loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
                           warn=self.get_logger().warning)
         try:

@@ -27,12 +27,12 @@ from typing import Any, Callable, IO
 import yaml
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver import DriverParams
 from rotpend_ros.core.driver_loop import set_realtime
-from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.emulator import EmulatorRunner, FaultInjection, WireLog
 from rotpend_ros.core.link import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.transport import TransportError
+from rotpend_ros.core.wire.params import WireParams
 
 
 def _option(text: str) -> tuple[str, Any]:
@@ -81,7 +81,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def link_spec(cfg: RigConfig, args: argparse.Namespace) -> LinkSpec:
     """The device end of the link: the driver section, overridden by the options."""
-    params = cfg.section(DriverParams, 'driver')
+    params = cfg.section(WireParams, 'driver')  # the device reads the link's part
     spec = LinkSpec.from_params(params, cfg.n_dof)
     kind = args.transport or spec.kind
     spec = LinkSpec(kind, args.port or spec.port, args.baud or spec.baud,
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = link_spec(cfg, args)
         faults = FaultInjection(args.drop_rate, args.corrupt_rate, args.bus_error_rate,
                                 seed=args.seed)
-        emulator = DeviceEmulator.from_config(cfg, faults)
+        emulator = cfg.device_emulator(faults)
     except (ConfigError, OSError) as err:
         print(f'device_emulator: {err}', file=sys.stderr)
         return 1

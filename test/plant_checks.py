@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotpend_ros.core.integrate import integrate
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.integrate import integrate
+from rotpend_ros.core.model.rig import Rig
 
 
 def central_difference_jacobians(rig: Rig, x_eq: np.ndarray, step: float = 1e-6

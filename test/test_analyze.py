@@ -70,7 +70,7 @@ def test_strong_motor_takes_five_degrees(capsys):
 
 
 def test_max_tilt_is_where_the_peak_command_meets_the_limit(capsys):
-    from rotpend_ros.core.analysis import analyze, peak_command
+    from rotpend_ros.core.studies.analysis import analyze, peak_command
     from rotpend_ros.core.config import RigConfig
     cfg = RigConfig.from_file(STRONG)
     result = analyze(cfg, [0.0, math.pi])

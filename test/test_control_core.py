@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG as REPO_CONFIG
-from rotpend_ros.core.closed_loop import run_configured
+from rotpend_ros.core.studies.closed_loop import run_configured
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import LqrDesignError, design_lqr
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
-from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.sensing import VelocityEstimator, quantise
-from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.studies.metrics import summarise
+from rotpend_ros.core.measure.sensing import VelocityEstimator, quantise
+from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.wrapping import wrap_deg
 
 CONFIG = REPO_CONFIG / 'furuta.yaml'

@@ -88,7 +88,7 @@ GRAPH = import_graph(CORE, REPO)
 
 def test_the_walk_sees_core():
     assert len(GRAPH) > 40 and sum(len(e) for e in GRAPH.values()) > 100
-    assert 'rotpend_ros.core.driver' in GRAPH['rotpend_ros.core.config']
+    assert 'rotpend_ros.core.host.driver' in GRAPH['rotpend_ros.core.config']
 
 
 def test_no_import_cycle_inside_core():
@@ -103,8 +103,8 @@ def test_core_imports_neither_nodes_nor_tools():
 
 def test_only_config_and_the_layers_above_it_know_rigconfig():
     users = sorted(m for m, targets in GRAPH.items() if 'rotpend_ros.core.config' in targets)
-    assert users == ['rotpend_ros.core.analysis', 'rotpend_ros.core.closed_loop',
-                     'rotpend_ros.core.montecarlo']
+    assert users == ['rotpend_ros.core.studies.analysis', 'rotpend_ros.core.studies.closed_loop',
+                     'rotpend_ros.core.studies.montecarlo']
 
 
 def test_the_walk_finds_a_planted_cycle_and_a_type_checking_import(tmp_path):

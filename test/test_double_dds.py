@@ -6,7 +6,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.core.closed_loop import run_configured
+from rotpend_ros.core.studies.closed_loop import run_configured
 from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
 from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds

@@ -10,9 +10,9 @@ import pytest
 from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, energy_drift
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
-from rotpend_ros.core.metrics import summarise
+from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
-from rotpend_ros.core.closed_loop import run_configured
+from rotpend_ros.core.studies.closed_loop import run_configured
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 PAPER = CONFIG / 'double_parallel.yaml'

@@ -11,8 +11,8 @@ import pytest
 from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, energy_drift
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
-from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.closed_loop import run_configured
+from rotpend_ros.core.studies.metrics import summarise
+from rotpend_ros.core.studies.closed_loop import run_configured
 
 SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
 
@@ -132,7 +132,7 @@ def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     # to the plan for the first half (the upright end is unstable open loop).  Trapezoidal
     # collocation on 40 intervals is coarse: about 6 deg off at mid-swing (the tracking LQR
     # absorbs it); 10 deg would flag a plan that does not follow the model.
-    from rotpend_ros.core.integrate import integrate
+    from rotpend_ros.core.model.integrate import integrate
     x, dt = plan.x[0].copy(), 1e-3
     half = plan.duration / 2
     for k in range(int(round(half / dt))):

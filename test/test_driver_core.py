@@ -13,16 +13,16 @@ import uuid
 import numpy as np
 import pytest
 
-from rotpend_ros.core.actuators import DcMotor, DcMotorParams
+from rotpend_ros.core.model.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver import DriverCore, DriverParams, Fault
-from rotpend_ros.core.driver_loop import DriverLoop
-from rotpend_ros.core.emulator import EmulatorRunner, FaultInjection, WireLog
-from rotpend_ros.core.encoder import EncoderChannel
-from rotpend_ros.core.link import LinkSpec
-from rotpend_ros.core.ptybridge import PtyBridge
+from rotpend_ros.core.host.driver import DriverCore, DriverParams, Fault
+from rotpend_ros.core.host.driver_loop import DriverLoop
+from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.measure.encoder import EncoderChannel
+from rotpend_ros.core.link.spec import LinkSpec
+from rotpend_ros.core.link.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.transport import CanTransport
+from rotpend_ros.core.link.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
 from rotpend_ros.core.wire.setpoint import SetpointConverter
 from rotpend_ros.core.wrapping import wrap_deg
@@ -389,7 +389,7 @@ def test_realtime_requests_report_success_or_why():
     # The child reports what it asked for and what the kernel then says it has: each report
     # must be true ('' exactly when the thread is SCHED_FIFO / memory is locked).
     code = ('import os, re\n'
-            'from rotpend_ros.core.driver_loop import lock_memory, set_realtime\n'
+            'from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime\n'
             'rt, mlock = set_realtime(1), lock_memory()\n'
             "status = open('/proc/self/status').read()\n"
             "locked_kb = int(re.search(r'VmLck:\\s+(\\d+)', status).group(1))\n"

@@ -8,7 +8,7 @@ import pytest
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
+from rotpend_ros.core.measure.encoder import CounterUnwrapper, EncoderChannel, rest_positions
 from repo_paths import CONFIG
 from rotpend_ros.core.wrapping import wrap_delta
 

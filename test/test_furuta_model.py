@@ -7,11 +7,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from repo_paths import CONFIG
-from rotpend_ros.core.actuators import CurrentAmplifier, CurrentAmplifierParams
+from rotpend_ros.core.model.actuators import CurrentAmplifier, CurrentAmplifierParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.integrate import integrate
+from rotpend_ros.core.model.integrate import integrate
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 
 PAPER = FurutaParams()
 FRICTIONLESS = FurutaParams(motor_coulomb=0.0, arm_coulomb=0.0, pendulum_coulomb=0.0,

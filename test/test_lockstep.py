@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG
-from rotpend_ros.core.closed_loop import run_closed_loop
+from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.joint_map import JointMap, fill_joint_state
-from rotpend_ros.core.lockstep import SimulatorLoop
+from rotpend_ros.core.measure.joint_map import JointMap, fill_joint_state
+from rotpend_ros.core.sim.lockstep import SimulatorLoop
 
 CFG = RigConfig.from_file(CONFIG / 'furuta.yaml', {
     'simulator.initial_state': [0.0, 0.3, 0.0, 0.0]})

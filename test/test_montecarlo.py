@@ -7,7 +7,7 @@ import pytest
 
 from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.montecarlo import perturbed_values
+from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.tools import montecarlo
 
 

@@ -9,8 +9,8 @@ import uuid
 
 import pytest
 
-from rotpend_ros.core.ptybridge import PtyBridge
-from rotpend_ros.core.transport import (
+from rotpend_ros.core.link.ptybridge import PtyBridge
+from rotpend_ros.core.link.transport import (
     CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
@@ -268,8 +268,8 @@ def test_bench_wire_prints_figures_and_a_json_line(capsys):
 
 @pytest.mark.process
 def test_core_modules_never_import_rclpy():
-    code = ('import sys; import rotpend_ros.core.wire, rotpend_ros.core.encoder, '
-            'rotpend_ros.core.transport, rotpend_ros.core.ptybridge; '
+    code = ('import sys; import rotpend_ros.core.wire, rotpend_ros.core.measure.encoder, '
+            'rotpend_ros.core.link.transport, rotpend_ros.core.link.ptybridge; '
             "sys.exit('rclpy' in sys.modules)")
     assert subprocess.run([sys.executable, '-c', code], cwd=REPO,
                           env={**os.environ, 'PYTHONPATH': REPO}).returncode == 0

@@ -15,25 +15,25 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from rotpend_ros.core.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
-                                        CurrentAmplifierParams, DcMotor, DcMotorParams)
+from rotpend_ros.core.model.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
+                                              CurrentAmplifierParams, DcMotor, DcMotorParams)
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw, make_energy_swing_up
-from rotpend_ros.core.driver import DriverCore, DriverParams
-from rotpend_ros.core.emulator import DeviceEmulator, EmulatorParams, FaultInjection
-from rotpend_ros.core.encoder import count_step, EncoderChannel, rest_positions
+from rotpend_ros.core.host.driver import DriverCore, DriverParams
+from rotpend_ros.core.device.emulator import DeviceEmulator, EmulatorParams, FaultInjection
+from rotpend_ros.core.measure.encoder import count_step, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
-from rotpend_ros.core.sensing import SensingParams
-from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.measure.sensing import SensingParams
+from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.wire.setpoint import SetpointConverter
 
 # ROS adds these to every node; they are not ours to validate.

@@ -17,7 +17,7 @@ from std_srvs.srv import SetBool
 
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
-from rotpend_ros.core.joint_map import JointMap
+from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,

@@ -24,12 +24,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.driver import DriverParams, DriverSample
-from rotpend_ros.core.driver_loop import DriverLoop, set_realtime
-from rotpend_ros.core.joint_map import fill_joint_state
-from rotpend_ros.core.link import LinkSpec
+from rotpend_ros.core.host.driver import DriverParams, DriverSample
+from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
+from rotpend_ros.core.measure.joint_map import fill_joint_state
+from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.transport import TransportError
+from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
 

@@ -12,9 +12,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from rotpend_ros.core.joint_map import fill_joint_state
-from rotpend_ros.core.lockstep import SimulatorLoop
-from rotpend_ros.core.simulation import Sample
+from rotpend_ros.core.measure.joint_map import fill_joint_state
+from rotpend_ros.core.sim.lockstep import SimulatorLoop
+from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)

@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.analysis import analyze
+from rotpend_ros.core.studies.analysis import analyze
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError
 

@@ -12,8 +12,8 @@ import sys
 import time
 from typing import Callable
 
-from rotpend_ros.core.ptybridge import PtyBridge
-from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport
+from rotpend_ros.core.link.ptybridge import PtyBridge
+from rotpend_ros.core.link.transport import CanTransport, SerialTransport, Transport
 from rotpend_ros.core.wire import (
     CanFrameDecoder, CanIds, encode_can, encode_serial, Feedback, SerialFrameDecoder, Status,
     WireConfig)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.metrics import summarise
+from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.hil import arm_demo, hil_summary, start_demo_processes
 from rotpend_ros.tools.launch import (NodeProcess, default_domain_id, executable,

@@ -9,8 +9,8 @@ Faults by option (``--drop-rate``, ``--corrupt-rate``, ``--bus-error-rate``, ``-
 start) or at run time by lines on stdin with ``--control-stdin``: ``mute``, ``unmute``,
 ``freeze CH``, ``unfreeze``, ``drop RATE``, ``corrupt RATE``, ``noise RATE``, ``amp_fault 0|1``,
 ``disconnect S``, ``quit``.  ``--log FILE`` records every received Command with its host
-monotonic arrival time, and every event (see core/emulator.py, WireLog).  SIGTERM or SIGINT end
-the run; the last stdout line is a JSON summary.
+monotonic arrival time, and every event (see core/device/emulator.py, WireLog).  SIGTERM or
+SIGINT end the run; the last stdout line is a JSON summary.
 """
 from __future__ import annotations
 
@@ -27,11 +27,11 @@ from typing import Any, Callable, IO
 import yaml
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver_loop import set_realtime
-from rotpend_ros.core.emulator import EmulatorRunner, FaultInjection, WireLog
-from rotpend_ros.core.link import LinkSpec
+from rotpend_ros.core.host.driver_loop import set_realtime
+from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.transport import TransportError
+from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.core.wire.params import WireParams
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.montecarlo import monte_carlo, success_rate, succeeded
+from rotpend_ros.core.studies.montecarlo import monte_carlo, success_rate, succeeded
 
 
 def main(argv: list[str] | None = None) -> int:

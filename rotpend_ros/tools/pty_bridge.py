@@ -12,8 +12,8 @@ import subprocess
 import sys
 from typing import IO
 
-from rotpend_ros.core.driver_loop import set_realtime
-from rotpend_ros.core.ptybridge import PtyBridge
+from rotpend_ros.core.host.driver_loop import set_realtime
+from rotpend_ros.core.link.ptybridge import PtyBridge
 
 
 def serve(bridge: PtyBridge, commands: IO[str], replies: IO[str]) -> None:

@@ -22,7 +22,7 @@ import control
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.oscillation import measure
+from rotpend_ros.core.studies.oscillation import measure
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.paths import config_file

@@ -15,7 +15,8 @@ import sys
 import time
 from typing import Iterator
 
-from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
+from rotpend_ros.core.link.transport import (CanTransport, SerialTransport, Transport,
+                                             TransportError)
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, WireConfig
 
 WARMUP_SEQ = 0x8000

@@ -21,9 +21,9 @@ import numpy as np
 
 from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
                                                arm_torque_for_acceleration)
-from rotpend_ros.core.encoder import rest_positions
+from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
 
 

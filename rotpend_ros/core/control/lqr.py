@@ -9,7 +9,7 @@ from control.exception import ControlArgument
 import numpy as np
 
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 
 
 class LqrDesignError(ValueError):

@@ -44,10 +44,10 @@ from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, Ener
 from rotpend_ros.core.control.lqr import delay_augmented, discretise
 from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
                                                arm_torque_for_acceleration)
-from rotpend_ros.core.encoder import rest_positions
+from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
 from rotpend_ros.core.wrapping import wrap_angle
 

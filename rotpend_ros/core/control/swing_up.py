@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from rotpend_ros.core.plants.base import Array, Plant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
 from rotpend_ros.core.wrapping import wrap_angle
 

@@ -23,7 +23,7 @@ status          u8     bit 0 ENABLED: output stage armed and driving the set-poi
 current_ma      i16    measured motor current, mA; positive drives the arm counter-clockwise
 timestamp_us    u32    device clock at the sampling instant, microseconds, wraps at 2**32
 counts[N]       B each raw hardware counter register of each channel, modulo 2**W, unsigned;
-                       a value >= 2**W is refused. The host unwraps (core/encoder.py)
+                       a value >= 2**W is refused. The host unwraps (core/measure/encoder.py)
 ==============  =====  ==========================================================================
 
 **Command** (host to device): ``seq`` u16 (+1 per command, wraps), ``flags`` u8 (bit 0 ENABLE:
@@ -36,7 +36,7 @@ Heartbeat share the host's one seq counter. The device resets its watchdog on ev
 Command or Heartbeat; a Heartbeat never changes the enable state or the set-point.
 
 Safety rules (unchanged wire format, so still version 1; the host side is
-core/driver_loop.py, the device side core/emulator.py):
+core/host/driver_loop.py, the device side core/device/emulator.py):
 
 - Device: output off at power-up; Feedback streamed unasked from power-up, one per sample; on a
   watchdog trip (no valid Command or Heartbeat within its timeout, 100 ms recommended) zero the

@@ -13,9 +13,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from rotpend_ros.core.config import ACTUATOR_TYPES, RigConfig
-from rotpend_ros.core.metrics import BalanceSummary, summarise
+from rotpend_ros.core.studies.metrics import BalanceSummary, summarise
 from rotpend_ros.core.schema import specs_of
-from rotpend_ros.core.closed_loop import run_configured
+from rotpend_ros.core.studies.closed_loop import run_configured
 
 # Not physical properties of the rig: left at their nominal values.
 UNPERTURBED = {'plant.g', 'plant.coulomb_smoothing', 'plant.type', 'actuator.current_limit'}

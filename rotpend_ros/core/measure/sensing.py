@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rotpend_ros.core.encoder import angle_to_count, count_to_angle
+from rotpend_ros.core.measure.encoder import angle_to_count, count_to_angle
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
 
@@ -32,7 +32,7 @@ def quantise(angle: Array | float, counts_per_rev: int, reference: Array | float
     """Angle as an incremental encoder reports it: whole counts away from ``reference`` (rad).
 
     The encoder is calibrated at ``reference`` (the pendulum at pi when calibrated hanging):
-    the count is core/encoder.py's model, the same the device emulator puts on the wire.
+    the count is core/measure/encoder.py's model, the same the device emulator puts on the wire.
     """
     counts = (angle_to_count(angle, counts_per_rev)
               - angle_to_count(reference, counts_per_rev))

@@ -1,14 +1,14 @@
 """The firmware twin: a simulated rig behind wire protocol v1, with fault injection.
 
 :class:`DeviceEmulator` is the device's logic, clocked by its caller: :meth:`~DeviceEmulator.
-receive` takes host messages, :meth:`~DeviceEmulator.tick` samples the encoders (quantised,
-signed, offset, wrapped at the counter width: core/encoder.py) into a Feedback and then drives
-the plant (core/simulation.py) for one sample with the set-point received before the tick, so
-a set-point computed from sample k acts over [k+1, k+2), as in the simulator with one sample of
-command delay.  The amplifier clamps its current to the configured limit (OVER_CURRENT set while
-it clamps) and has its own watchdog: no Command or Heartbeat within ``emulator.watchdog_timeout``
-forces zero current and reports WATCHDOG until the next valid host message; it drives again only
-on a Command with ENABLE.
+receive` takes host messages, :meth:`~DeviceEmulator.tick` samples the encoders (quantised, signed,
+offset, wrapped at the counter width: core/measure/encoder.py) into a Feedback and then drives the
+plant (core/sim/simulation.py) for one sample with the set-point received before the tick, so a
+set-point computed from sample k acts over [k+1, k+2), as in the simulator with one sample of
+command delay. The amplifier clamps its current to the configured limit (OVER_CURRENT set while it
+clamps) and has its own watchdog: no Command or Heartbeat within ``emulator.watchdog_timeout``
+forces zero current and reports WATCHDOG until the next valid host message; it drives again only on
+a Command with ENABLE.
 
 :class:`EmulatorRunner` puts it on a transport in real time (absolute deadlines), applies the
 encoding-level faults (dropped, corrupted and noise frames, disconnect) and logs every received
@@ -23,14 +23,15 @@ from dataclasses import dataclass, field
 from typing import Callable, IO
 
 
-from rotpend_ros.core.actuators import CurrentAmplifier
-from rotpend_ros.core.encoder import EncoderChannel
+from rotpend_ros.core.model.actuators import CurrentAmplifier
+from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
-from rotpend_ros.core.sensing import SensingParams
-from rotpend_ros.core.simulation import PlantSimulator
-from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
+from rotpend_ros.core.measure.sensing import SensingParams
+from rotpend_ros.core.sim.simulation import PlantSimulator
+from rotpend_ros.core.link.transport import (CanTransport, SerialTransport, Transport,
+                                             TransportError)
 from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, Status, WireConfig)
 from rotpend_ros.core.wire.setpoint import amps_to_ma, current_limit_ma, SetpointConverter

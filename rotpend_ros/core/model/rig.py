@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotpend_ros.core.actuators import Actuator
-from rotpend_ros.core.integrate import integrate
+from rotpend_ros.core.model.actuators import Actuator
+from rotpend_ros.core.model.integrate import integrate
 from rotpend_ros.core.plants.base import Array, Plant
 
 

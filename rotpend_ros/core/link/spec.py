@@ -6,7 +6,7 @@ from typing import Any
 
 from rotpend_ros.core.wire.params import WireParams
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.transport import (
+from rotpend_ros.core.link.transport import (
     CanTransport, check_can_interface, SerialTransport, Transport)
 from rotpend_ros.core.wire import CanIds, WireConfig
 

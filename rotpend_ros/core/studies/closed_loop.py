@@ -12,8 +12,8 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
-from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.model.rig import Rig
+from rotpend_ros.core.sim.simulation import PlantSimulator
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Quadrature encoders: the one model of what a counter reports, and how the host reads it back.
 
-One encoder model serves the simulator (core/sensing.py) and the device emulator
-(core/emulator.py): :func:`angle_to_count` is the count at an angle, ``round(sign * angle /
+One encoder model serves the simulator (core/measure/sensing.py) and the device emulator
+(core/device/emulator.py): :func:`angle_to_count` is the count at an angle, ``round(sign * angle /
 step)`` with ``step = 2 pi / counts_per_rev``.  Why round and not floor: a quadrature counter
 counts the edges crossed since power-up, and where the edges sit relative to the power-up
 position is unknown; rounding puts the power-up position in the middle of a count, so the

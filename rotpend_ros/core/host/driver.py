@@ -2,7 +2,7 @@
 
 :class:`DriverCore` is what driver_node wraps.  It is fed device Feedback messages and
 motor_command volts with the host time of their arrival, and it answers with the Command the
-device must receive.  It never touches a transport (core/driver_loop.py does), so every rule
+device must receive.  It never touches a transport (core/host/driver_loop.py does), so every rule
 below is tested with plain calls:
 
 * disarmed at start: the output is off until :meth:`DriverCore.enable` (True);
@@ -23,7 +23,7 @@ below is tested with plain calls:
 
 Angles follow the contract: arm 0 at the calibrated zero, pendulums pi hanging (the
 calibration at configure, when the pendulum hangs at rest), continuous, rad; velocities by the
-same filtered difference as the simulator (core/sensing.py), on the device's sample clock.
+same filtered difference as the simulator (core/measure/sensing.py), on the device's sample clock.
 """
 from __future__ import annotations
 
@@ -33,11 +33,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rotpend_ros.core.actuators import Actuator, amplifier_gains, CurrentAmplifier
-from rotpend_ros.core.encoder import CounterUnwrapper, EncoderChannel, rest_positions
+from rotpend_ros.core.model.actuators import Actuator, amplifier_gains, CurrentAmplifier
+from rotpend_ros.core.measure.encoder import CounterUnwrapper, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
-from rotpend_ros.core.sensing import VelocityEstimator
+from rotpend_ros.core.measure.sensing import VelocityEstimator
 from rotpend_ros.core.wire import Command, Feedback, SeqTracker, Status
 from rotpend_ros.core.wire.params import check_length, WireParams
 from rotpend_ros.core.wire.setpoint import ma_to_amps, SetpointConverter

@@ -1,8 +1,9 @@
 """The simulator's core: true plant state, command delay line, encoder sensing.
 
-simulator_node wraps :class:`PlantSimulator` (through core/lockstep.py); core/closed_loop.py
-couples it to a controller in-process for tests, Monte-Carlo studies and paper reproductions.
-It takes plain parameters: ``RigConfig.plant_simulator`` builds the configured one.
+simulator_node wraps :class:`PlantSimulator` (through core/sim/lockstep.py);
+core/studies/closed_loop.py couples it to a controller in-process for tests, Monte-Carlo
+studies and paper reproductions.  It takes plain parameters: ``RigConfig.plant_simulator``
+builds the configured one.
 """
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotpend_ros.core.encoder import rest_positions
+from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
-from rotpend_ros.core.sensing import JointEstimator, SensingParams
+from rotpend_ros.core.model.rig import Rig
+from rotpend_ros.core.measure.sensing import JointEstimator, SensingParams
 
 
 @dataclass

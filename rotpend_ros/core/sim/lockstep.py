@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections import deque
 
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.simulation import PlantSimulator, Sample
+from rotpend_ros.core.sim.simulation import PlantSimulator, Sample
 
 
 class SimulatorLoop:

@@ -31,9 +31,9 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
-from rotpend_ros.core.driver import DriverCore, DriverSample, Gaps
+from rotpend_ros.core.host.driver import DriverCore, DriverSample, Gaps
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.core.transport import Transport, TransportError
+from rotpend_ros.core.link.transport import Transport, TransportError
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat
 
 MCL_CURRENT = 1

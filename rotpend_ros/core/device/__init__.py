@@ -1,0 +1,1 @@
+"""The device side of the link: the firmware twin (device emulator)."""

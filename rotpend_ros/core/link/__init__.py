@@ -1,0 +1,1 @@
+"""Byte and frame transports to the device, the pty bridge, the link description."""

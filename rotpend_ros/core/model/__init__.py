@@ -1,0 +1,1 @@
+"""The rig model beside the plants: actuators, rig (plant + actuator), integrator."""

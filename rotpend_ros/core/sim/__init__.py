@@ -1,0 +1,1 @@
+"""The simulated plant and the simulator node's pacing."""

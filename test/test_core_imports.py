@@ -119,3 +119,26 @@ def test_the_walk_finds_a_planted_cycle_and_a_type_checking_import(tmp_path):
     assert graph['pkg.sub'] == {'pkg.sub.b'}  # its own submodule, not itself
     cycle = find_cycle(graph)
     assert cycle is not None and cycle[0] == cycle[-1] and {'pkg.a', 'pkg.sub.b'} <= set(cycle)
+
+
+def test_readme_layout_lists_every_module_of_core():
+    """The README's layout block names each core module under its folder, and no other."""
+    import re
+    readme = (REPO / 'README.md').read_text()
+    block = readme[readme.index('## Layout'):]
+    block = block[block.index('```') + 4:]
+    block = block[:block.index('```')]
+    listed, folder = set(), None
+    for line in block.splitlines():
+        if line.startswith('rotpend_ros/'):
+            folder = line.split()[0] if line.startswith('rotpend_ros/core/') else None
+            continue
+        if folder is None:
+            continue
+        head = line[:20].strip()
+        if head:
+            sub = head if head.endswith('/') else ''
+        names = re.findall(r'\b(\w+\.py)\b', line[18:] if not head.endswith('.py') else line)
+        listed.update(f'{sub}{n}' for n in names)
+    tree = {str(p.relative_to(CORE)) for p in CORE.rglob('*.py') if p.name != '__init__.py'}
+    assert listed == tree

@@ -7,6 +7,7 @@ summary and writes a plot.  The last printed line is one JSON object for scripts
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import sys
@@ -126,11 +127,13 @@ def run_demo(opts: DemoOptions) -> dict:
     except TimeoutError as err:
         print(f'demo: {err}', file=sys.stderr)
     finally:
+        # The run ends here: what the recorder sees while the processes stop (a driver that
+        # faults on the controller's silence, a pendulum falling) is not part of it.
         with rec.lock:
             diagnostics = dict(rec.data.diagnostics)
+            data = copy.deepcopy(rec.data)
         for p in procs:
             codes.append(p.stop())
-        data = rec.data
         rec.close()
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
     summary['exit_codes'] = codes

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rotpend_ros.core.model.actuators import Actuator, amplifier_gains, CurrentAmplifier
-from rotpend_ros.core.measure.encoder import CounterUnwrapper, EncoderChannel, rest_positions
+from rotpend_ros.core.measure.encoder import (count_step, CounterUnwrapper, EncoderChannel,
+                                              rest_positions)
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
 from rotpend_ros.core.measure.sensing import VelocityEstimator
@@ -249,7 +250,7 @@ class DriverCore:
         # untrustworthy gap only an explicit request_calibration does.
         self.calibrate_pending = True
         # A counter moves less than half its range between two readings within this gap.
-        half_range_rad = ((1 << (params.counter_bits - 1)) - 1) * 2.0 * math.pi / counts_per_rev
+        half_range_rad = ((1 << (params.counter_bits - 1)) - 1) * count_step(counts_per_rev)
         self.unwrap_max_gap = half_range_rad / params.max_joint_speed
         self.last_device_t: float | None = None
         self.sent_enable = False  # ENABLE of the last Command put on the wire

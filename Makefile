@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test test-fast lint bench clean montecarlo
+.PHONY: venv build demo test test-fast lint bench clean montecarlo record firmware firmware-deps
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -33,7 +33,9 @@ demo: build
 	$(BIN)/python -m rotpend_ros.tools.demo --install $(WS)/install --plant $(PLANT) \
 	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png $(DEMO_ARGS)
 
-test: venv
+# The firmware tests build the reference firmware and run it under simavr: firmware-deps
+# installs the Debian toolchain first if it is missing (a no-op otherwise).
+test: venv firmware-deps
 	$(BIN)/python -m pytest -q test
 
 # Core only: no ROS processes, no real-time links, no child processes (markers: setup.cfg).
@@ -41,13 +43,41 @@ test-fast: venv
 	$(BIN)/python -m pytest -q test -m 'not dds and not hil and not netns and not process and not slow'
 
 lint: venv
-	$(BIN)/flake8 rotpend_ros test setup.py
+	$(BIN)/flake8 rotpend_ros test launch setup.py
 
 bench: venv
 	$(BIN)/python -m rotpend_ros.tools.bench_wire
+
+# `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
+# RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.
+OUT ?= out/run.mcap
+DURATION ?=
+RECORD_ARGS ?=
+record: venv
+	$(BIN)/python -m rotpend_ros.tools.record --out $(OUT) --overwrite \
+	  $(if $(DURATION),--duration $(DURATION)) $(RECORD_ARGS)
 
 clean:
 	rm -rf $(WS) out
 
 montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50
+
+# Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
+# for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.
+FIRMWARE_DEBS := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1
+FIRMWARE_BUILD := $(CURDIR)/build/firmware
+SUDO := $(shell test "$$(id -u)" = 0 || echo sudo)
+
+firmware-deps:
+	@missing=$$(for p in $(FIRMWARE_DEBS); do \
+	  dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || \
+	  echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing $$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+firmware: firmware-deps
+	$(MAKE) -C firmware BUILD=$(FIRMWARE_BUILD)

@@ -18,6 +18,10 @@ EXECUTABLES = {
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
     'params': 'rotpend_ros.tools.params:main',
+    'urdf': 'rotpend_ros.tools.urdf:main',
+    'gym_example': 'rotpend_ros.tools.gym_example:main',
+    'record': 'rotpend_ros.tools.record:main',
+    'plot': 'rotpend_ros.tools.plot:main',
 }
 
 setup(
@@ -28,6 +32,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/urdf', sorted(glob('urdf/*.urdf') + glob('urdf/*.rviz'))),
+        ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

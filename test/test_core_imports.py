@@ -102,9 +102,14 @@ def test_core_imports_neither_nodes_nor_tools():
 
 
 def test_only_config_and_the_layers_above_it_know_rigconfig():
+    """The layers below the config (model, measure, sim, link, host, device, control, plants,
+    wire and the utilities) take plain parameters: none of them imports config."""
+    below = ('model', 'measure', 'sim', 'link', 'host', 'device', 'control', 'plants', 'wire',
+             'schema', 'wrapping', 'stats')
+    prefixes = tuple(f'rotpend_ros.core.{b}' for b in below)
     users = sorted(m for m, targets in GRAPH.items() if 'rotpend_ros.core.config' in targets)
-    assert users == ['rotpend_ros.core.studies.analysis', 'rotpend_ros.core.studies.closed_loop',
-                     'rotpend_ros.core.studies.montecarlo']
+    assert 'rotpend_ros.core.studies.closed_loop' in users  # the walk sees config's users
+    assert [m for m in users if m.startswith(prefixes)] == []
 
 
 def test_the_walk_finds_a_planted_cycle_and_a_type_checking_import(tmp_path):

@@ -39,6 +39,7 @@ class DemoOptions:
     plot: Path | None
     log_dir: Path
     extra: list[str]
+    record: Path | None = None
 
 
 def parse(argv: list[str] | None) -> DemoOptions:
@@ -48,9 +49,10 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     help='colcon install base containing rotpend_ros')
     ap.add_argument('--plant', default='furuta', help='config/<plant>.yaml to use')
     ap.add_argument('--config', type=Path, help='explicit params file (overrides --plant)')
-    ap.add_argument('--via', default='sim', choices=['sim', 'serial', 'can'],
+    ap.add_argument('--via', default='sim', choices=['sim', 'serial', 'can', 'firmware'],
                     help='sim: simulator_node + controller_node; serial, can: device_emulator '
-                    '+ driver_node + controller_node on a pty pair (can: slcan)')
+                    '+ driver_node + controller_node on a pty pair (can: slcan); firmware: '
+                    'the reference firmware under simavr in place of device_emulator')
     ap.add_argument('--lockstep', action='store_true', help='simulator in lockstep mode')
     ap.add_argument('--rate', type=float, help='sample rate override, Hz')
     ap.add_argument('--hold', type=float, default=5.0,
@@ -58,13 +60,15 @@ def parse(argv: list[str] | None) -> DemoOptions:
     ap.add_argument('--timeout', type=float, default=40.0, help='give up after, s')
     ap.add_argument('--plot', type=Path, help='PNG path for the plot')
     ap.add_argument('--log-dir', type=Path, default=Path('out/logs'))
+    ap.add_argument('--record', type=Path, metavar='FILE',
+                    help='record the run to this MCAP file (the record executable)')
     ap.add_argument('-p', '--param', action='append', default=[],
                     help='extra ROS parameter for both nodes, key:=value')
     a = ap.parse_args(argv)
     install = a.install.resolve()
     config = a.config.resolve() if a.config else installed_config(install, a.plant)
     return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
-                       a.plot, a.log_dir, a.param)
+                       a.plot, a.log_dir, a.param, a.record)
 
 
 def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
@@ -110,11 +114,14 @@ def run_demo(opts: DemoOptions) -> dict:
     else:
         procs = start_demo_processes(opts.install, opts.config, opts.via, env, opts.log_dir,
                                      list(opts.extra))
+    recorder = start_recorder(opts, env) if opts.record else None
     rec = Recorder()
     codes: list[int] = []
     start = time.monotonic()
     cleared = ''
     try:
+        if recorder is not None:
+            rec.wait_for(lambda r: recording(r, recorder), 30.0, 'the recorder receiving')
         if opts.via == 'sim':
             rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
             rec.reset_simulator()
@@ -134,13 +141,35 @@ def run_demo(opts: DemoOptions) -> dict:
             data = copy.deepcopy(rec.data)
         for p in procs:
             codes.append(p.stop())
+        record_code = recorder.stop() if recorder is not None else None
         rec.close()
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
     summary['exit_codes'] = codes
+    if recorder is not None:
+        summary['recording'] = str(opts.record)
+        summary['record_exit_code'] = record_code
+        print('\n'.join(ln for ln in recorder.output().splitlines()
+                        if not ln.startswith('recording ')))
     if opts.via != 'sim':
-        summary.update(hil_summary(diagnostics, opts.log_dir, cleared))
+        summary.update(hil_summary(diagnostics, opts.log_dir, cleared, opts.via))
     report(summary, data, start, opts, cfg)
     return summary
+
+
+def start_recorder(opts: DemoOptions, env: dict[str, str]) -> NodeProcess:
+    """The record executable writing ``opts.record`` (stopped with SIGINT: a complete file)."""
+    return NodeProcess([str(executable(opts.install, 'record')), '--out', str(opts.record),
+                        '--overwrite'], env, opts.log_dir / 'record.log')
+
+
+def recording(rec: object, recorder: NodeProcess) -> bool:
+    """The recorder has received samples, commands and the latched mode (or it died)."""
+    from rotpend_ros.tools.record import progress_counts
+    if not recorder.running:
+        raise TimeoutError(f'the recorder exited: {recorder.output()}')
+    counts = progress_counts(recorder.output())
+    wanted = ('joint_states', 'motor_command', 'controller/mode')
+    return all(counts.get(name, 0) > 0 for name in wanted)
 
 
 def balanced_for(rec: object, target: np.ndarray, hold_s: float, start: float) -> bool:
@@ -211,6 +240,14 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
           f"{' (lockstep)' if summary['lockstep'] else ''}")
     for name, value in rows:
         print(f'  {name:44s} {value}')
+    firmware = summary.get('firmware')
+    if firmware:
+        factor = firmware.get('real_time_factor')
+        print(f'  simulated firmware ran at {factor} x real time: the figures above are host '
+              'clock times' + (', stretched by that factor' if factor and factor < 0.95 else ''))
+        print(f"  simulated: {firmware.get('simulated_s')} s, upright within 2 deg for 1 s "
+              f"from {firmware.get('upright_within_2deg_for_1s_at_simulated_s')} s after "
+              'power-up')
     if opts.plot:
         from rotpend_ros.tools.plots import plot_run
         rx = np.asarray(d.state_rx)
@@ -236,7 +273,12 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; exit 0 when balanced."""
-    summary = run_demo(parse(argv))
+    from rotpend_ros.tools.firmware_sim import FirmwareSimError
+    try:
+        summary = run_demo(parse(argv))
+    except FirmwareSimError as err:  # --via firmware: toolchain, build or simulator
+        print(f'demo: {err}', file=sys.stderr)
+        return 1
     return 0 if summary['balanced'] else 2
 
 

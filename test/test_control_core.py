@@ -37,6 +37,7 @@ def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
     assert np.max(np.abs(a['volts'])) <= 10.0
 
 
+@pytest.mark.slow
 def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
     x0 = np.array([0.2, math.radians(8.0), 0.0, 0.0])
     a = run_configured(cfg_1khz, 6.0, x0)
@@ -64,6 +65,7 @@ def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rat
     assert at_rest.arm_reference_rate == 0.0  # the paper's catch: reference at rest
 
 
+@pytest.mark.slow
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)

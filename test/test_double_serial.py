@@ -142,6 +142,7 @@ def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     assert np.max(np.abs(x[:3] - expected)) < math.radians(10.0)
 
 
+@pytest.mark.slow
 def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, TrajectorySwingUp
     law = TrajectorySwingUp(rig, cfg.section(SerialSwingParams, 'swing_up'))

@@ -127,6 +127,7 @@ def episode(env, policy, seed):
             return terminated, info
 
 
+@pytest.mark.slow
 def test_package_controller_swings_up_and_balances_the_furuta_as_a_policy():
     env = gym.make('rotpend_ros/Furuta-v0', task='swing_up', episode_seconds=7.0)
     policy = ControllerPolicy(env.unwrapped.cfg)
@@ -135,6 +136,7 @@ def test_package_controller_swings_up_and_balances_the_furuta_as_a_policy():
     assert info['summary']['time_to_settle_s'] < 4.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('rig', ['double_parallel_strong', 'double_serial'])
 def test_package_controller_balances_the_double_rigs_as_a_policy(rig):
     env = RotaryPendulumEnv(rig, task='balance', episode_seconds=4.0, randomise=0.05)
@@ -143,6 +145,7 @@ def test_package_controller_balances_the_double_rigs_as_a_policy(rig):
     assert not terminated and info['is_success'], info['summary']
 
 
+@pytest.mark.slow
 def test_gym_example_prints_episodes_and_success_rate(capsys):
     code = gym_example.main(['--rig', 'furuta', '--task', 'balance', '--episodes', '2',
                              '--seconds', '3.5'])

@@ -11,7 +11,7 @@ from rotpend_ros.envs.topic import TopicPendulumEnv
 from rotpend_ros.tools import gym_example
 from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.hil]  # simulator or HIL processes
 
 # Lockstep with a timeout far above any scheduling stall (as test_nodes_dds).
 LOCKSTEP = ('simulator.lockstep:=true', 'simulator.lockstep_timeout:=5.0')

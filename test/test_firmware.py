@@ -20,6 +20,7 @@ from rotpend_ros.core.wire.serial_codec import crc16_ccitt_false
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / 'firmware'
+pytestmark = pytest.mark.process  # builds the firmware (gcc) and runs it as a child
 CONFIGS = [WireConfig(n, bits) for n in (2, 3) for bits in (8, 12, 16, 24, 32)]
 FUZZ_FRAMES = 10_000
 STAT_NAMES = ('bytes_in', 'bytes_accepted', 'bytes_discarded', 'frames_in', 'frames_ok',

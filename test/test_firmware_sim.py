@@ -22,6 +22,8 @@ from rotpend_ros.tools.firmware_sim import (
     build, BYTE_NS, FirmwareRig, FirmwareSim, FirmwareSimError, timing_budget)
 from rotpend_ros.tools.paths import config_file
 
+pytestmark = pytest.mark.process  # builds the firmware (gcc) and runs it as a child
+
 WATCHDOG_S = 0.1
 FUZZ_FRAMES = 10_000
 

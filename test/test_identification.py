@@ -22,6 +22,8 @@ from rotpend_ros.core.identification.trajectory import (IdentificationError, Tra
 from rotpend_ros.core.identification.validation import fit_metrics, identified_config, validate
 from rotpend_ros.core.identification.writer import write_identified, yaml_float
 
+pytestmark = pytest.mark.slow  # identification studies: seconds of simulation each
+
 CONFIGS = ('config/furuta.yaml', 'config/double_parallel.yaml', 'config/double_serial.yaml',
            'config/double_parallel_strong.yaml')
 #: what the rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)

@@ -12,6 +12,7 @@ def last_json(capsys) -> dict:
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_reproduce_000_short(tmp_path, capsys):
     assert reproduce_000.main(['--out', str(tmp_path), '--short']) == 0
     report = last_json(capsys)

@@ -17,6 +17,7 @@ EXECUTABLES = {
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
+    'params': 'rotpend_ros.tools.params:main',
     'urdf': 'rotpend_ros.tools.urdf:main',
     'gym_example': 'rotpend_ros.tools.gym_example:main',
     'record': 'rotpend_ros.tools.record:main',

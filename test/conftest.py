@@ -6,6 +6,17 @@ import time
 import pytest
 
 
+def pytest_collection_modifyitems(items):
+    """Tier markers from what a test uses (see setup.cfg): ROS processes are ``dds``, tests
+    that check for leaked threads and ports run real-time links (``hil``)."""
+    for item in items:
+        names = getattr(item, 'fixturenames', ())
+        if 'installed' in names:
+            item.add_marker(pytest.mark.dds)
+        if 'no_leaks' in names:
+            item.add_marker(pytest.mark.hil)
+
+
 def _open_fds() -> set[str]:
     return set(os.listdir('/proc/self/fd'))
 
@@ -28,8 +39,10 @@ import pathlib  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 
+from repo_paths import REPO  # noqa: E402
+from rotpend_ros.tools.launch import domain_id_for  # noqa: E402
+
 _DOMAINS = itertools.count()
-REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope='session')
@@ -49,7 +62,7 @@ def installed(tmp_path_factory):
 @pytest.fixture
 def ros_domain(monkeypatch):
     """A DDS domain of this test's own, localhost discovery only (also for in-test nodes)."""
-    domain = 1 + (os.getpid() * 7 + next(_DOMAINS)) % 200
+    domain = domain_id_for(next(_DOMAINS))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain

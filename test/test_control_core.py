@@ -1,18 +1,22 @@
 """Controller core without ROS: LQR design, supervisor, sensing and the closed loop."""
+import copy
 import math
 
 import numpy as np
 import pytest
 
+from repo_paths import CONFIG as REPO_CONFIG
+from rotpend_ros.core.studies.closed_loop import run_configured
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import LqrDesignError, design_lqr
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
-from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.sensing import VelocityEstimator, quantise
-from rotpend_ros.core.simulation import PlantSimulator, run_configured
+from rotpend_ros.core.studies.metrics import summarise
+from rotpend_ros.core.measure.sensing import VelocityEstimator, quantise
+from rotpend_ros.core.sim.simulation import PlantSimulator
+from rotpend_ros.core.wrapping import wrap_deg
 
-CONFIG = 'config/furuta.yaml'
+CONFIG = REPO_CONFIG / 'furuta.yaml'
 
 
 @pytest.fixture(scope='module')
@@ -20,6 +24,7 @@ def cfg_1khz():
     return RigConfig.from_file(CONFIG, {'timing.sample_rate_hz': 1000.0})
 
 
+@pytest.mark.slow
 def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
     """1 kHz, +-10 V, 2048-count encoders, one sample of command delay, hanging at rest."""
     assert cfg_1khz.values['actuator.voltage_limit'] == 10.0
@@ -32,6 +37,7 @@ def test_swing_up_and_balance_at_1khz_within_3s_for_10s(cfg_1khz):
     assert np.max(np.abs(a['volts'])) <= 10.0
 
 
+@pytest.mark.slow
 def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
     x0 = np.array([0.2, math.radians(8.0), 0.0, 0.0])
     a = run_configured(cfg_1khz, 6.0, x0)
@@ -59,10 +65,11 @@ def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rat
     assert at_rest.arm_reference_rate == 0.0  # the paper's catch: reference at rest
 
 
+@pytest.mark.slow
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)
-    errors = np.degrees(np.abs((a['x'][:, 1] + math.pi) % (2 * math.pi) - math.pi))
+    errors = np.abs(wrap_deg(a['x'][:, 1]))
     assert 'balance' in set(a['mode']) and errors[-500:].max() < 2.0
 
 
@@ -192,3 +199,50 @@ def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_
     assert law.energy_offset == pytest.approx(0.01)
     law.forget()  # enable starts from the configured target again
     assert law.energy_offset == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize('observer', [False, True])
+def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
+    """retune: the command after a gain change is what the new gains give from the running
+    state (previous command of the delay compensation, arm reference, observer estimate)."""
+    cfg = RigConfig.from_file(CONFIG, {'controller.observer': observer})
+    rig = cfg.rig()
+    ctrl = cfg.controller_core(rig)
+    ctrl.enable(True)
+    sim = cfg.plant_simulator(np.array([0.1, math.radians(5.0), 0.0, 0.0]), rig)
+    for _ in range(300):  # 0.6 s of balance
+        s = sim.sample()
+        sim.advance(sim.accept(ctrl.update(np.concatenate([s.position, s.velocity]), cfg.dt)))
+    assert ctrl.mode == Mode.BALANCE and abs(ctrl.previous_lqr) > 1e-3
+    changes = ctrl.mode_changes
+    retuned = cfg.with_values(controller__r_weight=1.0).controller_core(rig)
+    assert not np.allclose(retuned.balance.k_state, ctrl.balance.k_state)
+    # What the new gains imply: this very controller with only its design swapped.
+    expected = copy.deepcopy(ctrl)
+    expected.balance = retuned.balance
+    fresh = copy.deepcopy(expected)
+    fresh.previous_lqr = 0.0
+    s = sim.sample()
+    x = np.concatenate([s.position, s.velocity])
+    ctrl.retune(retuned)
+    got = ctrl.update(x, cfg.dt)
+    assert got == pytest.approx(expected.update(x, cfg.dt), abs=1e-12)
+    assert ctrl.mode == Mode.BALANCE and ctrl.mode_changes == changes
+    # The state that the old hand copy lost: a zeroed previous command gives another command.
+    assert abs(fresh.update(x, cfg.dt) - got) > 1e-3
+
+
+@pytest.mark.parametrize('scale', [0.01, 1.0, 30.0, 300.0])
+def test_the_one_zoh_agrees_with_python_control_c2d(scale):
+    import control
+    from rotpend_ros.core.control.lqr import delay_augmented, discretise
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(6, 6)) * scale, rng.normal(size=(6, 1))
+    ref = control.c2d(control.ss(a, b, np.eye(6), np.zeros((6, 1))), 0.01, 'zoh')
+    a_d, b_d = discretise(a, b[:, 0], 0.01)
+    np.testing.assert_allclose(a_d, ref.A, rtol=1e-12, atol=1e-12 * np.abs(ref.A).max())
+    np.testing.assert_allclose(b_d, ref.B, rtol=1e-12, atol=1e-12 * np.abs(ref.B).max())
+    a_aug, b_aug = delay_augmented(a_d, b_d)
+    x, u_prev, u = rng.normal(size=6), 0.3, -0.7
+    np.testing.assert_allclose(a_aug @ np.append(x, u_prev) + b_aug[:, 0] * u,
+                               np.append(a_d @ x + b_d[:, 0] * u_prev, u))

@@ -11,8 +11,8 @@ import pytest
 from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, energy_drift
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
-from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.simulation import run_configured
+from rotpend_ros.core.studies.metrics import summarise
+from rotpend_ros.core.studies.closed_loop import run_configured
 
 SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml'
 
@@ -110,6 +110,7 @@ def test_mass_matrix_symmetric_positive_definite(rig):
     assert_mass_matrix_spd(rig)
 
 
+@pytest.mark.slow
 def test_balance_from_tilt_holds_within_one_degree(cfg):
     x0 = np.array([0.0, math.radians(3.0), math.radians(3.0), 0.0, 0.0, 0.0])
     trace = run_configured(cfg, 11.5, x0)
@@ -119,6 +120,7 @@ def test_balance_from_tilt_holds_within_one_degree(cfg):
     assert set(trace['mode']) == {'balance'}
 
 
+@pytest.mark.slow
 def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, plan_swing_up
     p = cfg.section(SerialSwingParams, 'swing_up')
@@ -130,7 +132,7 @@ def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     # to the plan for the first half (the upright end is unstable open loop).  Trapezoidal
     # collocation on 40 intervals is coarse: about 6 deg off at mid-swing (the tracking LQR
     # absorbs it); 10 deg would flag a plan that does not follow the model.
-    from rotpend_ros.core.integrate import integrate
+    from rotpend_ros.core.model.integrate import integrate
     x, dt = plan.x[0].copy(), 1e-3
     half = plan.duration / 2
     for k in range(int(round(half / dt))):
@@ -140,6 +142,7 @@ def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
     assert np.max(np.abs(x[:3] - expected)) < math.radians(10.0)
 
 
+@pytest.mark.slow
 def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, TrajectorySwingUp
     law = TrajectorySwingUp(rig, cfg.section(SerialSwingParams, 'swing_up'))
@@ -151,6 +154,7 @@ def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
     assert law.phase == 'track' and law.attempts == 1
 
 
+@pytest.mark.slow
 def test_swing_up_from_hanging_rest_to_balance(cfg):
     trace = run_configured(cfg, 4.0, cfg.initial_state())
     modes = trace['mode']

@@ -13,18 +13,20 @@ import uuid
 import numpy as np
 import pytest
 
-from rotpend_ros.core.actuators import DcMotor, DcMotorParams
+from rotpend_ros.core.model.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver import DriverCore, DriverParams, Fault, SetpointConverter
-from rotpend_ros.core.driver_loop import DriverLoop
-from rotpend_ros.core.emulator import DeviceEmulator, EmulatorRunner, FaultInjection, WireLog
-from rotpend_ros.core.encoder import EncoderChannel
-from rotpend_ros.core.link import LinkSpec
-from rotpend_ros.core.ptybridge import PtyBridge
+from rotpend_ros.core.host.driver import DriverCore, DriverParams, Fault
+from rotpend_ros.core.host.driver_loop import DriverLoop
+from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.measure.encoder import EncoderChannel
+from rotpend_ros.core.link.spec import LinkSpec
+from rotpend_ros.core.link.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.transport import CanTransport
+from rotpend_ros.core.link.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
-from rotpend_ros.tools.hil import wait_for
+from rotpend_ros.core.wire.setpoint import SetpointConverter
+from rotpend_ros.core.wrapping import wrap_deg
+from rotpend_ros.tools.launch import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -39,7 +41,7 @@ def config(**overrides):
 
 
 def core(**overrides):
-    return DriverCore.from_config(config(**overrides))
+    return config(**overrides).driver_core()
 
 
 def feedback(seq, counts, t_us=None, status=Status(0)):
@@ -55,7 +57,7 @@ def armed_core(**overrides):
 
 
 def wrapped_deg(angle):
-    return math.degrees((angle + math.pi) % (2 * math.pi) - math.pi)
+    return float(wrap_deg(angle))
 
 
 # --- conversions and calibration --------------------------------------------------------------
@@ -236,7 +238,7 @@ def test_report_has_every_counter():
 # --- the emulator ------------------------------------------------------------------------------
 
 def emulator(faults=None, **overrides):
-    return DeviceEmulator.from_config(config(**overrides), faults)
+    return config(**overrides).device_emulator(faults)
 
 
 def test_emulator_encoders_quantise_and_wrap_at_counter_width():
@@ -309,8 +311,8 @@ def test_emulator_frozen_encoder_and_amp_fault():
 
 def test_swing_up_and_balance_over_virtual_can_bus(no_leaks):
     cfg = config(emulator__counter_offsets=[65000.0, 123.0], driver__signs=[1.0, -1.0])
-    emu = DeviceEmulator.from_config(cfg)
-    drv = DriverCore.from_config(cfg, seq_bits=8)
+    emu = cfg.device_emulator()
+    drv = cfg.driver_core(seq_bits=8)
     ctl = cfg.controller_core()
     ctl.enable(True)
     spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
@@ -350,8 +352,8 @@ class Rig:
 
     def __init__(self, bridge, cfg, faults=None):
         self.bridge = bridge
-        self.emu = DeviceEmulator.from_config(cfg, faults)
-        self.drv = DriverCore.from_config(cfg)
+        self.emu = cfg.device_emulator(faults)
+        self.drv = cfg.driver_core()
         spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
         self.runner = EmulatorRunner(self.emu, spec.with_endpoint(port=bridge.paths[1]).open,
                                      WireLog(None))
@@ -392,16 +394,25 @@ def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
         assert all(c.setpoint == 0 and not c.enable for c in later)
 
 
+@pytest.mark.process
 def test_realtime_requests_report_success_or_why():
     # In a child: mlockall(MCL_FUTURE) in the test process would slow every later test.
-    code = ('from rotpend_ros.core.driver_loop import lock_memory, set_realtime; '
-            'print(repr((set_realtime(1), lock_memory())))')
+    # The child reports what it asked for and what the kernel then says it has: each report
+    # must be true ('' exactly when the thread is SCHED_FIFO / memory is locked).
+    code = ('import os, re\n'
+            'from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime\n'
+            'rt, mlock = set_realtime(1), lock_memory()\n'
+            "status = open('/proc/self/status').read()\n"
+            "locked_kb = int(re.search(r'VmLck:\\s+(\\d+)', status).group(1))\n"
+            'print(repr((rt, mlock, os.sched_getscheduler(0) == os.SCHED_FIFO, locked_kb)))\n')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           cwd=REPO, env={**os.environ, 'PYTHONPATH': REPO}, timeout=30)
     assert done.returncode == 0, done.stderr
-    rt, mlock = ast.literal_eval(done.stdout.strip())
-    assert rt == '' or 'SCHED_FIFO' in rt
-    assert mlock == '' or 'mlockall' in mlock
+    rt, mlock, is_fifo, locked_kb = ast.literal_eval(done.stdout.strip())
+    assert (rt == '') == is_fifo, (rt, is_fifo)
+    assert rt == '' or rt.startswith('SCHED_FIFO 1 not permitted')
+    assert (mlock == '') == (locked_kb > 0), (mlock, locked_kb)
+    assert mlock == '' or mlock.startswith('mlockall not permitted')
 
 
 def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):
@@ -431,7 +442,7 @@ def test_runner_fault_injection_is_counted_by_the_host_decoder(no_leaks):
     faults = FaultInjection(drop_rate=0.1, corrupt_rate=0.1, bus_error_rate=0.1, seed=3)
     with PtyBridge() as bridge:
         spec = LinkSpec.from_params(cfg.section(DriverParams, 'driver'), 2)
-        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, faults),
+        runner = EmulatorRunner(cfg.device_emulator(faults),
                                 spec.with_endpoint(port=bridge.paths[1]).open)
         with spec.with_endpoint(port=bridge.paths[0]).open() as host:
             thread = threading.Thread(target=runner.run, args=(0.6,))
@@ -451,7 +462,7 @@ def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
     cfg = config()
     channel = f'rotpend-{uuid.uuid4().hex}'
     with CanTransport('virtual', channel) as host:
-        runner = EmulatorRunner(DeviceEmulator.from_config(cfg, FaultInjection(
+        runner = EmulatorRunner(cfg.device_emulator(FaultInjection(
             corrupt_rate=0.3, bus_error_rate=0.3, seed=1)), lambda: CanTransport(
             'virtual', channel))
         thread = threading.Thread(target=runner.run, args=(0.3,))
@@ -516,8 +527,8 @@ def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
 
 def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
     cfg = config(driver__counter_bits=8)
-    emu = DeviceEmulator.from_config(cfg)
-    drv = DriverCore.from_config(cfg)
+    emu = cfg.device_emulator()
+    drv = cfg.driver_core()
     drv.on_feedback(emu.tick(0.0), 0.0)
     emu.sim.x[2] = 20.0  # the arm turns at 20 rad/s: 6.5 counts per 2 ms sample
     for k in range(1, 5):
@@ -606,8 +617,8 @@ def test_calibration_waits_for_rest_and_says_what_moves():
 
 def test_a_device_restart_is_detected_and_needs_a_recalibration():
     cfg = config(emulator__counter_offsets=[1000.0, 2000.0])
-    emu = DeviceEmulator.from_config(cfg)
-    drv = DriverCore.from_config(cfg)
+    emu = cfg.device_emulator()
+    drv = cfg.driver_core()
     for k in range(50):
         assert drv.on_feedback(emu.tick(k * DT), k * DT) is not None
     emu.sim.x[0] = 0.7  # the arm was moved while the link was down

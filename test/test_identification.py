@@ -21,7 +21,8 @@ from rotpend_ros.core.identification.trajectory import (IdentificationError, Tra
                                                         differentiate)
 from rotpend_ros.core.identification.validation import fit_metrics, identified_config, validate
 from rotpend_ros.core.identification.writer import write_identified, yaml_float
-from rotpend_ros.core.simulation import PlantSimulator
+
+pytestmark = pytest.mark.slow  # identification studies: seconds of simulation each
 
 CONFIGS = ('config/furuta.yaml', 'config/double_parallel.yaml', 'config/double_serial.yaml',
            'config/double_parallel_strong.yaml')
@@ -40,7 +41,7 @@ def off_model(cfg: RigConfig, seed: int) -> dict:
 
 
 def run(true_cfg: RigConfig, experiment: ex.Experiment, max_duration: float = 120.0):
-    sim = PlantSimulator.from_config(true_cfg)
+    sim = true_cfg.plant_simulator()
     traj = ex.run_experiment(sim, experiment, max_duration)
     assert experiment.status == ex.Status.DONE, experiment.message
     return traj
@@ -233,7 +234,7 @@ def test_too_short_and_not_exciting_runs_are_refused(furuta_rig):
         identify(cfg, [cut])
     # A pendulum swinging with the arm held by its friction: nothing excites the arm's row.
     held_arm = true_cfg.with_values(plant__arm_coulomb=1.0)
-    sim = PlantSimulator.from_config(held_arm, np.array([0.0, math.pi - 1.0, 0.0, 0.0]))
+    sim = held_arm.plant_simulator(np.array([0.0, math.pi - 1.0, 0.0, 0.0]))
     t, q = [], []
     for _ in range(8000):
         s = sim.sample()
@@ -280,7 +281,7 @@ def test_experiments_refuse_unless_at_rest(name):
     for x0, why in (([0.0, math.pi + 0.3, 0.0, 0.0], 'from hanging'),
                     ([3.5, math.pi, 0.0, 0.0], 'outside its'),
                     ([0.0, math.pi, 0.0, 1.0], 'moving')):
-        sim = PlantSimulator.from_config(cfg, np.array(x0))
+        sim = cfg.plant_simulator(np.array(x0))
         experiment = ex.EXPERIMENTS[name](cfg.rig(), LIMITS)
         with pytest.raises(ex.ExperimentRefused, match='refused to start'):
             ex.run_experiment(sim, experiment, 5.0)
@@ -292,12 +293,12 @@ def test_experiment_stops_at_the_arm_window_and_on_a_fault():
     cfg = RigConfig.from_file('config/furuta.yaml')
     limits = ex.ExperimentLimits(10.0, arm_window=0.05, rest_samples=20)
     experiment = ex.ArmChirp(cfg.rig(), limits, amplitude=3.0)
-    traj = ex.run_experiment(PlantSimulator.from_config(cfg), experiment, 10.0)
+    traj = ex.run_experiment(cfg.plant_simulator(), experiment, 10.0)
     assert experiment.status == ex.Status.STOPPED and 'window' in experiment.message
     assert traj.u[-1] == 0.0 and np.max(np.abs(traj.u)) > 1.0
     assert experiment.step(traj.t[-1] + 0.002, [0.0, math.pi], [0.0, 0.0]) == 0.0
     experiment = ex.ArmPrbs(cfg.rig(), LIMITS)
-    sim = PlantSimulator.from_config(cfg)
+    sim = cfg.plant_simulator()
     volts = [experiment.step(k * 0.002, [0.0, math.pi], [0.0, 0.0]) for k in range(100)]
     assert experiment.status == ex.Status.RUNNING and max(map(abs, volts)) > 1.0
     experiment.fault('driver fault: over-current')

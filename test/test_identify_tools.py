@@ -19,10 +19,10 @@ from rotpend_ros.core.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import (experiments, MEASURED, off_model_values,
                                                    write_params_file)
-from rotpend_ros.core.simulation import PlantSimulator
 from rotpend_ros.tools import identify
-from rotpend_ros.tools.hil import (Child, child_env, HilRig, HilSetup, Observer,
-                                   wait_balanced, wait_for)
+from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced
+from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
+from rotpend_ros.tools.recorder import Recorder
 
 REPO = Path(__file__).resolve().parents[1]
 FURUTA = REPO / 'config' / 'furuta.yaml'
@@ -76,7 +76,7 @@ def core_recordings(tmp_path_factory):
     runs['arm_prbs'] = ex.ArmPrbs(cfg.rig(), ex.ExperimentLimits.from_config(cfg), duration=4.0)
     paths = []
     for name, experiment in runs.items():
-        traj = ex.run_experiment(PlantSimulator.from_config(true_cfg), experiment, 120.0, name)
+        traj = ex.run_experiment(true_cfg.plant_simulator(), experiment, 120.0, name)
         paths.append(out / f'{name}.mcap')
         write_recording(paths[-1], traj)
     return cfg, truth, measured, paths
@@ -120,7 +120,7 @@ def test_identify_refuses_bad_recordings_with_a_message(core_recordings, tmp_pat
 def test_identify_refuses_runs_without_commands_other_plants_and_no_excitation(
         tmp_path, capsys):
     cfg = RigConfig.from_file(str(FURUTA))
-    traj = ex.run_experiment(PlantSimulator.from_config(cfg), ex.ArmPrbs(
+    traj = ex.run_experiment(cfg.plant_simulator(), ex.ArmPrbs(
         cfg.rig(), ex.ExperimentLimits.from_config(cfg), duration=2.0), 30.0, 'prbs')
     plain = tmp_path / 'plain.mcap'
     with open(plain, 'wb') as stream:  # joint_states only, as `record` alone writes it
@@ -175,11 +175,11 @@ def truth_file(tmp_path):
 def at_rest(observer):
     """The last half second of joint_states: pendulum hanging and still, arm still."""
     with observer.lock:
-        recent = [s for s in observer.states if s.t > observer.states[-1].t - 0.5] \
-            if observer.states else []
-    if len(recent) < 100:
+        d = observer.data
+        q = np.array([p for t, p in zip(d.state_rx, d.position) if t > d.state_rx[-1] - 0.5]) \
+            if d.state_rx else np.zeros((0, 2))
+    if len(q) < 100:
         return False
-    q = np.array([s.position for s in recent])
     hanging = np.abs((q[:, 1:] - math.pi + math.pi) % (2 * math.pi) - math.pi)
     return hanging.max() < 0.03 and np.ptp(q, axis=0).max() < 0.01
 
@@ -192,11 +192,11 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
     setup = HilSetup(via='serial', config=str(FURUTA), emulator_config=str(path),
                      controller=False, params={'driver.stale_timeout': 1.0,
                                                'driver.watchdog_timeout': 1.0})
-    observer = Observer(ros_domain)
+    observer = Recorder(domain_id=ros_domain)
     rig = HilRig(setup, tmp_path / 'rig', ros_domain).start()
     try:
         assert wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 60.0)
-        env = child_env(ros_domain)
+        env = ros_env(None, ros_domain)
         recordings = []
         for name, options in RUNS:
             recordings.append(excite(env, tmp_path, name, options, FURUTA))
@@ -219,24 +219,24 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
 @pytest.mark.timeout(600)
 def test_identify_through_simulator_node_then_balance(tmp_path, ros_domain, truth_file):
     path, truth, measured = truth_file
-    env = child_env(ros_domain)
+    env = ros_env(None, ros_domain)
     lockstep = ['-p', 'simulator.lockstep:=true', '-p', 'simulator.lockstep_timeout:=5.0']
-    sim = Child('simulator', [sys.executable, '-m', 'rotpend_ros.nodes.simulator_node',
-                              '--ros-args', '--params-file', str(path), *lockstep], env, tmp_path)
-    observer = Observer(ros_domain)
+    sim = NodeProcess([sys.executable, '-m', 'rotpend_ros.nodes.simulator_node', '--ros-args',
+                       '--params-file', str(path), *lockstep], env, tmp_path / 'simulator.log')
+    observer = Recorder(domain_id=ros_domain)
     controller = None
     try:
         recordings = []
         for name, options in RUNS:
             recordings.append(excite(env, tmp_path, name, options, FURUTA))
-            assert observer.call('reset').success
+            assert observer.reset_simulator().success
         out = tmp_path / 'identified.yaml'
         assert identify.main(['--config', str(FURUTA), *map(str, recordings), *measured,
                               '--out', str(out)]) == 0
         assert_identified(out, truth)
-        controller = Child('controller', [
+        controller = NodeProcess([
             sys.executable, '-m', 'rotpend_ros.nodes.controller_node', '--ros-args',
-            '--params-file', str(out)], env, tmp_path)
+            '--params-file', str(out)], env, tmp_path / 'controller.log')
         since = wait_balanced(observer, 3.0, 90.0)
         assert since is not None, 'no balance of the off-model plant on the identified YAML'
     finally:

@@ -7,7 +7,7 @@ import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
 from rotpend_ros.tools.recorder import Recorder
 
@@ -37,7 +37,7 @@ def balanced_for(rec, seconds, target=(0.0,)):
         return False
     t_end = d.state_t[-1]
     for t, pos in zip(reversed(d.state_t), reversed(d.position)):
-        if np.degrees(np.abs(wrap(np.asarray(pos[1:]) - target))).max() > 2.0:
+        if np.degrees(np.abs(wrap_angle(np.asarray(pos[1:]) - target))).max() > 2.0:
             return False
         if t_end - t >= seconds:
             return True
@@ -77,8 +77,11 @@ def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
     assert data.names == ['arm', 'pendulum']
     stamps = np.diff(data.state_t)
     assert np.all(stamps > 0)  # header.stamp = sample instant, increasing
-    assert [m for _, m in data.modes][-3:] == ['idle', 'swing_up', 'balance'] or \
-        'balance' in [m for _, m in data.modes]
+    modes = [m for k, (_, m) in enumerate(data.modes) if k == 0 or data.modes[k - 1][1] != m]
+    # idle until enabled, then swing-up, and balance at the end (a lost catch may go back to
+    # swing-up in between); never a fault
+    assert modes[:2] == ['idle', 'swing_up'] and modes[-1] == 'balance', modes
+    assert 'fault' not in modes
     assert float(diag['round_trip_p50_ms']) > 0 and int(diag['round_trip_count']) > 100
     assert int(diag['commands_rejected']) == 0
 
@@ -170,7 +173,7 @@ def test_default_qos_subscriber_and_absolute_diagnostics_in_a_namespace(installe
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from rotpend_ros.tools.hil import wait_for
+    from rotpend_ros.tools.launch import wait_for
 
     config = installed_config(installed, 'furuta')
     sim = NodeProcess([str(executable(installed, 'simulator_node')), '--ros-args',

@@ -6,6 +6,7 @@ physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,23 +15,26 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
-                                        DcMotor, DcMotorParams)
+from rotpend_ros.core.model.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
+                                              CurrentAmplifierParams, DcMotor, DcMotorParams)
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
-from rotpend_ros.core.control.swing_up import EnergySwingUp, PflEnergySwingUp, SwingUpLaw
-from rotpend_ros.core.driver import DriverParams
-from rotpend_ros.core.emulator import EmulatorParams
+from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw, make_energy_swing_up
+from rotpend_ros.core.host.driver import DriverCore, DriverParams
+from rotpend_ros.core.device.emulator import DeviceEmulator, EmulatorParams, FaultInjection
+from rotpend_ros.core.measure.encoder import count_step, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Plant
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
-from rotpend_ros.core.sensing import SensingParams
+from rotpend_ros.core.measure.sensing import SensingParams
+from rotpend_ros.core.sim.simulation import PlantSimulator
+from rotpend_ros.core.wire.setpoint import SetpointConverter
 
 # ROS adds these to every node; they are not ours to validate.
 ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides', 'start_type_description_service')
@@ -74,48 +78,6 @@ class ControllerParams:
     autostart: bool = field(default=True, metadata=spec('enabled at start (else call enable)'))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor', choices=('events', 'single_threaded')))
-
-
-@dataclass(frozen=True)
-class EnergySwingParams:
-    """Energy swing-up: paper 001 eq 22 in volts, or the same law on the arm acceleration."""
-
-    law: str = field(default='energy_pfl', metadata=spec(
-        "'energy_volts': V = K (E - E0) sign(a_dot cos a) (paper 001 eq 22); 'energy_pfl': "
-        'the same law as arm acceleration through partial feedback linearisation',
-        choices=('energy_pfl', 'energy_volts'), read_only=False))
-    gain: float = field(default=60.0, metadata=spec(
-        'energy_volts: swing-up gain K of eq 22', 'V/J', 0.0, 1e6, read_only=False))
-    accel_gain: float = field(default=200.0, metadata=spec(
-        'energy_pfl: arm acceleration per joule of energy error', 'rad/s^2/J', 0.0, 1e6,
-        read_only=False))
-    accel_limit: float = field(default=30.0, metadata=spec(
-        'energy_pfl: largest pumping arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
-    arm_kp: float = field(default=4.0, metadata=spec(
-        'energy_pfl: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
-    arm_kd: float = field(default=2.0, metadata=spec(
-        'energy_pfl: arm damping', '1/s', 0.0, 1e4, read_only=False))
-    energy_offset: float = field(default=0.02, metadata=spec(
-        'target pendulum energy E0 (small positive beats friction)', 'J', -10.0, 10.0,
-        read_only=False))
-    adapt_step: float = field(default=0.0, metadata=spec(
-        'energy_pfl: E0 change after a swing that turns back in the upper half farther than '
-        'adapt_miss_deg from upright (up) or passes over the top uncaught (down); 0: off',
-        'J', 0.0, 10.0, read_only=False))
-    adapt_max: float = field(default=0.0, metadata=spec(
-        'energy_pfl: largest total E0 change either way', 'J', 0.0, 10.0, read_only=False))
-    adapt_miss_deg: float = field(default=20.0, metadata=spec(
-        'energy_pfl: a turning point farther than this from upright is short of the catch '
-        '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
-
-
-def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
-    """The configured energy swing-up law for pendulum ``index``."""
-    if p.law == 'energy_volts':
-        return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
-    return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
-                            p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max,
-                            math.radians(p.adapt_miss_deg))
 
 
 @dataclass(frozen=True)
@@ -191,7 +153,9 @@ def schema_for(values: Mapping[str, Any]) -> list[ParamSpec]:
     specs = [ParamSpec('plant.type', plant_type, 'rig model', choices=tuple(PLANT_TYPES))]
     specs += specs_of(entry.params, 'plant')
     specs += [s if s.name != 'actuator.type' else
-              ParamSpec('actuator.type', actuator_type, 'actuator model',
+              ParamSpec('actuator.type', actuator_type, 'actuator model (default: the plant '
+                        "type's own, " + ', '.join(f'{p} {e.default_actuator}' for p, e in
+                                                   PLANT_TYPES.items()) + ')',
                         choices=tuple(ACTUATOR_TYPES))
               for s in specs_of(ActuatorLimits, 'actuator')]
     specs += specs_of(ACTUATOR_TYPES[actuator_type][0], 'actuator')
@@ -201,6 +165,29 @@ def schema_for(values: Mapping[str, Any]) -> list[ParamSpec]:
     for section, cls in EXTRA_SECTIONS.items():
         specs += specs_of(cls, section)
     return specs
+
+
+def schema_catalogue() -> list[tuple[ParamSpec, tuple[str, ...]]]:
+    """Every parameter of every plant and actuator type with the types it applies to (empty:
+    all), in schema order; a key whose default or range differs by type has a row per variant.
+    What ``params`` and the README's table show."""
+    rows: dict[str, tuple[ParamSpec, set[str]]] = {}
+    for plant_type in PLANT_TYPES:
+        for actuator_type in ACTUATOR_TYPES:
+            values = {'plant.type': plant_type, 'actuator.type': actuator_type}
+            for s in schema_for(values):
+                if s.name in values:  # the type keys themselves: default and every choice
+                    s = dataclasses.replace(s, default=next(
+                        x.default for x in schema_for({}) if x.name == s.name))
+                rows.setdefault(repr(s), (s, set()))[1].update(values.values())
+    out = []
+    for s, used in rows.values():
+        plants = [p for p in PLANT_TYPES if p in used]
+        actuators = [a for a in ACTUATOR_TYPES if a in used]
+        applies = (plants if len(plants) < len(PLANT_TYPES) else []) + (
+            actuators if len(actuators) < len(ACTUATOR_TYPES) else [])
+        out.append((s, tuple(applies)))
+    return out
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
@@ -268,7 +255,7 @@ class RigConfig:
         x0 = self.values['simulator.initial_state']
         if x0:
             return np.asarray(x0, dtype=float)
-        return np.concatenate([[0.0], np.full(self.n_dof - 1, math.pi), np.zeros(self.n_dof)])
+        return np.concatenate([rest_positions(self.n_dof), np.zeros(self.n_dof)])
 
     def resolved_values(self) -> dict[str, Any]:
         """The values with every 'empty means plant default' list filled in."""
@@ -322,6 +309,42 @@ class RigConfig:
         """controller_node settings."""
         return self.section(ControllerParams, 'controller')
 
+    def plant_simulator(self, x0: np.ndarray | None = None, rig: Rig | None = None
+                        ) -> PlantSimulator:
+        """The simulator this config describes: its sensing and timing, starting at ``x0``
+        (default: the configured initial state), simulating ``rig`` (default: the config's)."""
+        timing = self.timing()
+        return PlantSimulator(rig or self.rig(), self.sensing(), self.dt,
+                              self.initial_state() if x0 is None else x0,
+                              timing.command_delay_samples, timing.substeps)
+
+    def driver_core(self, seq_bits: int = 16) -> DriverCore:
+        """The hardware driver's logic for this rig (ConfigError if the settings do not fit)."""
+        sensing = self.sensing()
+        return DriverCore(self.section(DriverParams, 'driver'), self.plant().joint_names,
+                          self.actuator(), self.values['actuator.voltage_limit'],
+                          sensing.counts_per_rev, sensing.velocity_cutoff_hz, seq_bits)
+
+    def device_emulator(self, faults: FaultInjection | None = None) -> DeviceEmulator:
+        """The firmware twin of this rig: its plant behind the link the driver section
+        describes, encoders with the configured counter width, signs and power-up values."""
+        wire = self.section(DriverParams, 'driver')
+        params = self.section(EmulatorParams, 'emulator')
+        rig = self.rig()
+        n = rig.n_dof
+        offsets = list(params.counter_offsets) or [0.0] * n
+        if len(offsets) != n:
+            raise ConfigError(f"parameter 'emulator.counter_offsets': needs {n} values, "
+                              f'got {len(offsets)}')
+        cpr = self.values['sensing.counts_per_rev']
+        bits = wire.counter_bits
+        channels = [EncoderChannel(cpr, bits, sign, int(off) % (1 << bits))
+                    for sign, off in zip(wire.channel_signs(n), offsets)]
+        converter = SetpointConverter.configured(wire.setpoint_mode, wire.supply_voltage,
+                                                 amplifier_gains(rig.actuator))
+        return DeviceEmulator(rig, channels, converter, self.dt, self.initial_state(), params,
+                              self.values['timing.substeps'], faults)
+
     def design(self, rig: Rig | None = None) -> LqrDesign:
         """Discrete LQR about the target, delay-compensated as the timing says."""
         rig = rig or self.rig()
@@ -338,7 +361,7 @@ class RigConfig:
         design = self.design(rig)
         observer = None
         if supervisor.observer:
-            step = 2.0 * math.pi / self.values['sensing.counts_per_rev']
+            step = count_step(self.values['sensing.counts_per_rev'])
             observer = BalanceObserver(design, step, supervisor.observer_input_noise,
                                        self.values['timing.command_delay_samples'])
         return SwitchingController(design, swing, self.target(), rig.voltage_limit,

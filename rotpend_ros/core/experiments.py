@@ -22,11 +22,11 @@ from scipy import signal
 
 from rotpend_ros.core.identification.trajectory import Trajectory
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 
 if TYPE_CHECKING:  # only the types are needed here
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.core.simulation import PlantSimulator
+    from rotpend_ros.core.sim.simulation import PlantSimulator
 
 
 #: smallest angle spread over the rest window that is not yet motion, rad (3 counts of 2048)

@@ -1,6 +1,6 @@
 """A gymnasium environment per rig on the core simulation (no ROS in the loop).
 
-The environment is the simulator_node's core, :class:`~rotpend_ros.core.simulation.
+The environment is the simulator_node's core, :class:`~rotpend_ros.core.sim.simulation.
 PlantSimulator`, with the rig config's timing and sensing: one step is one sample period,
 angles are quantised encoder counts, rates the filtered-difference estimates, and an action
 takes effect one sample later (``timing.command_delay_samples``), as on the topics.
@@ -20,7 +20,7 @@ Tasks: ``swing_up`` starts hanging at rest (plus ``init_noise``); ``balance`` st
 ``controller.fall_deg`` from it.  Both terminate beyond ``controller.arm_hard_limit``.  Reward
 per step: -(e' Q e + R u^2) dt with the config's LQR weights (``controller.q_weights``,
 ``controller.r_weight``), e the error from the target with wrapped pendulum angles.
-``info['is_success']``: the project's benchmark criterion (core/metrics.py): every pendulum
+``info['is_success']``: the project's benchmark criterion (core/studies/metrics.py): every pendulum
 within ``tolerance_deg`` (2 deg) of the target for the last ``success_hold_s`` seconds; at the
 episode's end ``info['summary']`` is the run's BalanceSummary.
 """
@@ -37,10 +37,10 @@ import yaml
 from gymnasium import spaces
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.control.supervisor import wrap
-from rotpend_ros.core.metrics import summarise
-from rotpend_ros.core.montecarlo import perturbed_values
-from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.wrapping import wrap_angle
+from rotpend_ros.core.studies.metrics import summarise
+from rotpend_ros.core.studies.montecarlo import perturbed_values
+from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.tools.paths import config_file
 
 #: bound of the rate observations, rad/s
@@ -79,7 +79,7 @@ class RotaryPendulumEnv(gym.Env):
         Truncation time, s (default 10 for swing_up, 5 for balance).
     randomise : float
         Each plant and actuator parameter scaled by U(1 - r, 1 + r) at every reset (the
-        Monte-Carlo study's draw, core/montecarlo.py); 0 keeps the nominal model.
+        Monte-Carlo study's draw, core/studies/montecarlo.py); 0 keeps the nominal model.
     noise_std_rad : float, optional
         Encoder angle noise before quantisation, rad (default: the config's).
     init_noise : float
@@ -218,7 +218,7 @@ class RotaryPendulumEnv(gym.Env):
 
     def _error(self, x: np.ndarray) -> np.ndarray:
         error = x - np.concatenate([self.target, np.zeros(self.n)])
-        error[1:self.n] = wrap(error[1:self.n])
+        error[1:self.n] = wrap_angle(error[1:self.n])
         return error
 
     def _record(self, t: float, x: np.ndarray) -> None:

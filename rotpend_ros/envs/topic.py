@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from rotpend_ros.core.joint_map import JointMap
+from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.envs.rotary import RotaryPendulumEnv
 from rotpend_ros.nodes.common import SENSOR_QOS
 

@@ -17,7 +17,7 @@ from std_srvs.srv import SetBool
 
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
-from rotpend_ros.core.joint_map import JointMap
+from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
@@ -101,10 +101,8 @@ class ControllerNode(Node):
             core = cfg.controller_core()
         except (ConfigError, LqrDesignError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        core.mode, core.arm_reference = self.core.mode, self.core.arm_reference
-        core.arm_reference_rate = self.core.arm_reference_rate
-        core.previous_command = self.core.previous_command
-        self.cfg, self.core = cfg, core
+        self.core.retune(core)  # new gains, same running state (delay compensation included)
+        self.cfg = cfg
         return SetParametersResult(successful=True)
 
     def publish_diagnostics(self) -> None:

@@ -37,7 +37,7 @@ from std_srvs.srv import SetBool
 from rotpend_ros.core import experiments as ex
 from rotpend_ros.core.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.joint_map import JointMap
+from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, override_values, SENSOR_QOS
 from rotpend_ros.tools.record import RecordNode

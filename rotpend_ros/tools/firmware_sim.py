@@ -5,8 +5,8 @@ the harness firmware/sim/rp_fil.c (against libsimavr). :class:`FirmwareSim` runs
 a child process and talks to it over a pipe: bytes into the MCU's UART, encoder counts onto
 its interrupt pins (the harness spreads the quadrature steps over the interval), the fault
 input, and back the UART bytes, pin changes and PWM compare values with simulated times.
-:class:`FirmwareRig` closes the loop in simulated time: the plant (core/rig.py) is driven by the
-firmware's PWM output read back as the amplifier input, its angles become encoder counts, and
+:class:`FirmwareRig` closes the loop in simulated time: the plant (core/model/rig.py) is driven by
+the firmware's PWM output read back as the amplifier input, its angles become encoder counts, and
 a host made of the driver's core (DriverCore: calibration at rest, safety rules)
 and the controller core answers each Feedback on the UART like driver_node does.
 
@@ -32,8 +32,7 @@ from typing import Callable
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.driver import DriverCore
-from rotpend_ros.core.encoder import EncoderChannel
+from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, Status,
@@ -337,7 +336,7 @@ class FirmwareRig:
         self.rig = cfg.rig()
         self.x = cfg.initial_state()
         driver = cfg.values
-        self.core = DriverCore.from_config(cfg)
+        self.core = cfg.driver_core()
         if self.core.wire != fw.wire:
             raise FirmwareSimError(f'config wire {self.core.wire} differs from the firmware '
                                    f'{fw.wire}')

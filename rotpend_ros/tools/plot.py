@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.bag import BagError, Run, read_run
-from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.tools.plots import MODE_LEVEL, plt
 
 
@@ -57,7 +57,7 @@ def trace(run: Run, label: str, align: str = 'start') -> Trace:
     positions = js.position.copy()
     # Pendulums wrapped to +-180 deg: the continuous topic angle is unreadable after a few
     # swings over the top (as the demo's plot).
-    positions[:, 1:] = wrap(positions[:, 1:])
+    positions[:, 1:] = wrap_angle(positions[:, 1:])
     return Trace(label, t - t0, positions, list(js.names), command_t - t0,
                  run.motor_command.volts, mode_t - t0, list(run.mode.text))
 

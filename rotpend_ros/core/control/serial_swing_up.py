@@ -41,19 +41,25 @@ from scipy.optimize import NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
-from rotpend_ros.core.control.supervisor import wrap
-from rotpend_ros.core.control.swing_up import SwingUpLaw, arm_torque_for_acceleration
+from rotpend_ros.core.control.lqr import delay_augmented, discretise
+from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
+                                               arm_torque_for_acceleration)
+from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
+from rotpend_ros.core.wrapping import wrap_angle
 
 N_STATE = 6
-HANGING = np.array([0.0, math.pi, math.pi, 0.0, 0.0, 0.0])
+HANGING = np.concatenate([rest_positions(3), np.zeros(3)])
 
 
 @dataclass(frozen=True)
-class SerialSwingParams:
+class SerialSwingParams(arm_acceleration_gains(2000.0, 10.0, 2.0, 2.0,
+                                               'per unit of the shaping signal',
+                                               'rad/s^2 per J kg m^2 rad/s',
+                                               context='energy removal: ', prefix='settle_')):
     """Serial double pendulum swing-up: planned trajectory + time-varying LQR."""
 
     duration: float = field(default=2.0, metadata=spec(
@@ -73,15 +79,6 @@ class SerialSwingParams:
         0.1, 90.0, read_only=False))
     rest_rate: float = field(default=0.3, metadata=spec(
         'rate below which the rods count as at rest', 'rad/s', 0.0, 100.0, read_only=False))
-    settle_accel_gain: float = field(default=2000.0, metadata=spec(
-        'energy removal: arm acceleration per unit of the shaping signal',
-        'rad/s^2 per J kg m^2 rad/s', 0.0, 1e8, read_only=False))
-    settle_accel_limit: float = field(default=10.0, metadata=spec(
-        'energy removal: largest arm acceleration', 'rad/s^2', 0.0, 1e4, read_only=False))
-    arm_kp: float = field(default=2.0, metadata=spec(
-        'energy removal: arm centring stiffness', '1/s^2', 0.0, 1e4, read_only=False))
-    arm_kd: float = field(default=2.0, metadata=spec(
-        'energy removal: arm damping', '1/s', 0.0, 1e4, read_only=False))
 
 
 @dataclass(frozen=True)
@@ -274,33 +271,6 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
     return plan
 
 
-def zoh(a: Array, b: Array, dt: float, terms: int = 12) -> tuple[Array, Array]:
-    """Zero-order-hold discretisation by the Taylor series of exp([[A, B], [0, 0]] dt).
-
-    Hand-written because scipy's expm costs about 12 ms per 7x7 call on these machines and a
-    time-varying design needs one per sample; with |A| dt < 1 twelve terms are exact to
-    double precision.
-    """
-    n = a.shape[0]
-    m = np.zeros((n + 1, n + 1))
-    m[:n, :n], m[:n, n] = a * dt, b * dt
-    term, total = np.eye(n + 1), np.eye(n + 1)
-    for k in range(1, terms + 1):
-        term = term @ m / k
-        total = total + term
-    return total[:n, :n], total[:n, n]
-
-
-def _augmented(a_d: Array, b_d: Array) -> tuple[Array, Array]:
-    """State [x_k, u_(k-1)]: the command computed at k acts one sample later."""
-    n = a_d.shape[0]
-    a = np.zeros((n + 1, n + 1))
-    a[:n, :n], a[:n, n] = a_d, b_d
-    b = np.zeros((n + 1, 1))
-    b[n, 0] = 1.0
-    return a, b
-
-
 class TimeVaryingLqr:
     """Discrete delay-compensated LQR gains along a reference, ending in the upright LQR."""
 
@@ -308,7 +278,8 @@ class TimeVaryingLqr:
                  q_weights: Array, r_weight: float) -> None:
         q = np.diag(np.concatenate([np.asarray(q_weights, dtype=float), [0.0]]))
         r = np.array([[r_weight]])
-        a, b = _augmented(*zoh(*model_jacobians(plant, np.zeros(N_STATE), 0.0), dt))
+        a, b = delay_augmented(*discretise(*model_jacobians(plant, np.zeros(N_STATE), 0.0),
+                                           dt))
         p = solve_discrete_are(a, b, q, r)
         #: gain of the final upright regulator, (7,)
         self.final_gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)[0]
@@ -316,7 +287,8 @@ class TimeVaryingLqr:
         self.gains = np.zeros((steps, N_STATE + 1))
         gain = self.final_gain
         for k in range(steps - 1, -1, -1):
-            a, b = _augmented(*zoh(*model_jacobians(plant, x_ref[k], u_ref[k]), dt))
+            a, b = delay_augmented(*discretise(*model_jacobians(plant, x_ref[k], u_ref[k]),
+                                               dt))
             gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
             p = q + a.T @ p @ (a - b @ gain)
             p = 0.5 * (p + p.T)
@@ -371,7 +343,7 @@ class TrajectorySwingUp(SwingUpLaw):
     def at_hanging_rest(self, x: Array) -> bool:
         """Rods within rest_deg of hanging and every rate below rest_rate."""
         p = self.params
-        near = np.all(np.abs(wrap(x[1:3] - math.pi)) < math.radians(p.rest_deg))
+        near = np.all(np.abs(wrap_angle(x[1:3] - math.pi)) < math.radians(p.rest_deg))
         return bool(near and np.all(np.abs(x[3:]) < p.rest_rate))
 
     def desired_arm_acceleration(self, x: Array) -> float:
@@ -392,7 +364,7 @@ class TrajectorySwingUp(SwingUpLaw):
             gain, x_ref, u_ff, u_prev_ref = self.lqr.final_gain, np.zeros(N_STATE), 0.0, 0.0
         x_ref[0] += self.arm_offset
         error = np.asarray(x, dtype=float) - x_ref
-        error[1:3] = wrap(error[1:3])
+        error[1:3] = wrap_angle(error[1:3])
         if np.max(np.abs(error[1:3])) > math.radians(self.params.abort_deg):
             self.phase = 'settle'
             return self.desired_arm_acceleration(x)

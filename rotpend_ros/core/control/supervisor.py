@@ -15,6 +15,7 @@ from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.swing_up import SwingUpLaw
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
+from rotpend_ros.core.wrapping import wrap_angle
 
 
 class Mode(str, enum.Enum):
@@ -24,11 +25,6 @@ class Mode(str, enum.Enum):
     SWING_UP = 'swing_up'
     BALANCE = 'balance'
     FAULT = 'fault'
-
-
-def wrap(angle: Array | float) -> Array:
-    """Angle wrapped to [-pi, pi) rad."""
-    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -116,6 +112,22 @@ class SwitchingController:
         self.previous_command = 0.0
         self.previous_lqr = 0.0
         self.mode_changes = 0
+        self._observer_needs_reset = False
+
+    def retune(self, new: 'SwitchingController') -> None:
+        """Take ``new``'s gains, laws and limits (a controller built from changed parameters)
+        and keep this controller's running state: mode, fault, arm reference, the previous
+        commands (the delay compensation feeds back ``previous_lqr``), the observer's estimate
+        and the mode-change count.  A gain change in balance so steps the command only by what
+        the new gains imply."""
+        self.balance, self.swing_up, self.target = new.balance, new.swing_up, new.target
+        self.voltage_limit, self.params = new.voltage_limit, new.params
+        self.arm_friction_volts, self.n = new.arm_friction_volts, new.n
+        if new.observer is not None and self.observer is not None:
+            new.observer.take_state(self.observer)
+        elif new.observer is not None and self.mode == Mode.BALANCE:
+            self._observer_needs_reset = True  # from the next sample's measurement
+        self.observer = new.observer
 
     # --- mode control -------------------------------------------------------------------
     def enable(self, on: bool) -> None:
@@ -141,7 +153,7 @@ class SwitchingController:
     # --- the per-sample law ----------------------------------------------------------------
     def pendulum_errors(self, x: Array) -> Array:
         """Wrapped pendulum angle errors from the target (rad)."""
-        return wrap(x[1:self.n] - self.target)
+        return wrap_angle(x[1:self.n] - self.target)
 
     def update(self, x: Array, dt: float) -> float:
         """Command (V, saturated) for measured state ``x``; ``dt`` is the sample period (s)."""
@@ -195,6 +207,9 @@ class SwitchingController:
         self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
         error = self._error(x)
+        if self.observer is not None and self._observer_needs_reset:
+            self.observer.reset(error, self.previous_lqr)
+            self._observer_needs_reset = False
         if self.observer is not None:
             error = self.observer.correct(error[:self.n])
         volts = self.balance.command(error, self.previous_lqr)

@@ -25,7 +25,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from scipy import ndimage
 
-from rotpend_ros.core.actuators import CurrentAmplifier
+from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.regressor import base_parameters, base_values, regressor
 from rotpend_ros.core.identification.trajectory import (Derivatives, IdentificationError,

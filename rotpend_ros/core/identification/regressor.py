@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotpend_ros.core.actuators import DcMotor
+from rotpend_ros.core.model.actuators import DcMotor
 from rotpend_ros.core.plants.base import Array, Plant
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 
 #: attribute path of a friction coefficient: ('friction.viscous', joint) or ('friction.coulomb', j)
 Target = tuple[str, int | None]

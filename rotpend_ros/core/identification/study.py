@@ -21,8 +21,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify
 from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
 from rotpend_ros.core.identification.validation import identified_config
-from rotpend_ros.core.montecarlo import simulate
-from rotpend_ros.core.simulation import PlantSimulator
+from rotpend_ros.core.studies.montecarlo import simulate
 
 #: what a real Furuta rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)
 OFF_MODEL = ('plant.m2', 'plant.l21', 'plant.i2x', 'plant.i2z', 'plant.i1z', 'actuator.k_a',
@@ -84,7 +83,7 @@ def study_rig(values: Mapping[str, Any], seed: int, duration: float = 10.0,
     true_cfg = cfg.with_values(**{k.replace('.', '__'): v for k, v in truth.items()})
     runs: list[Trajectory] = []
     for name, experiment in experiments(cfg).items():
-        runs.append(ex.run_experiment(PlantSimulator.from_config(true_cfg), experiment, 120.0,
+        runs.append(ex.run_experiment(true_cfg.plant_simulator(), experiment, 120.0,
                                       source=name))
     measured = {k: truth[k] for k in MEASURED}
     try:

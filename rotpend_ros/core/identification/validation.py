@@ -14,7 +14,7 @@ import numpy as np
 from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
                                                         differentiate, trim_samples)
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.model.rig import Rig
 
 if TYPE_CHECKING:  # only the types are needed here
     from rotpend_ros.core.config import RigConfig

@@ -1,14 +1,14 @@
 """The firmware twin: a simulated rig behind wire protocol v1, with fault injection.
 
 :class:`DeviceEmulator` is the device's logic, clocked by its caller: :meth:`~DeviceEmulator.
-receive` takes host messages, :meth:`~DeviceEmulator.tick` samples the encoders (quantised,
-signed, offset, wrapped at the counter width: core/encoder.py) into a Feedback and then drives
-the plant (core/simulation.py) for one sample with the set-point received before the tick, so
-a set-point computed from sample k acts over [k+1, k+2), as in the simulator with one sample of
-command delay.  The amplifier clamps its current to the configured limit (OVER_CURRENT set while
-it clamps) and has its own watchdog: no Command or Heartbeat within ``emulator.watchdog_timeout``
-forces zero current and reports WATCHDOG until the next valid host message; it drives again only
-on a Command with ENABLE.
+receive` takes host messages, :meth:`~DeviceEmulator.tick` samples the encoders (quantised, signed,
+offset, wrapped at the counter width: core/measure/encoder.py) into a Feedback and then drives the
+plant (core/sim/simulation.py) for one sample with the set-point received before the tick, so a
+set-point computed from sample k acts over [k+1, k+2), as in the simulator with one sample of
+command delay. The amplifier clamps its current to the configured limit (OVER_CURRENT set while it
+clamps) and has its own watchdog: no Command or Heartbeat within ``emulator.watchdog_timeout``
+forces zero current and reports WATCHDOG until the next valid host message; it drives again only on
+a Command with ENABLE.
 
 :class:`EmulatorRunner` puts it on a transport in real time (absolute deadlines), applies the
 encoding-level faults (dropped, corrupted and noise frames, disconnect) and logs every received
@@ -24,20 +24,20 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, IO
 
-import numpy as np
-
-from rotpend_ros.core.actuators import CurrentAmplifier
-from rotpend_ros.core.driver import DriverParams, SetpointConverter
-from rotpend_ros.core.encoder import EncoderChannel
+from rotpend_ros.core.model.actuators import CurrentAmplifier
+from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.rig import Rig
-from rotpend_ros.core.schema import ConfigError, spec
-from rotpend_ros.core.sensing import SensingParams
-from rotpend_ros.core.simulation import PlantSimulator
-from rotpend_ros.core.transport import CanTransport, SerialTransport, Transport, TransportError
+from rotpend_ros.core.model.rig import Rig
+from rotpend_ros.core.schema import spec
+from rotpend_ros.core.measure.sensing import SensingParams
+from rotpend_ros.core.sim.simulation import PlantSimulator
+from rotpend_ros.core.link.transport import (CanTransport, SerialTransport, Transport,
+                                             TransportError)
 from rotpend_ros.core.wire import (
     CanFrame, Command, encode_serial, Feedback, Heartbeat, Message, SetpointMode, Status,
     WireConfig)
+from rotpend_ros.core.wire.setpoint import amps_to_ma, current_limit_ma, SetpointConverter
+from rotpend_ros.core.wrapping import wrap_deg
 
 U32 = 1 << 32
 #: most Feedbacks sent at once after a stall of the emulator process (50 ms at 500 Hz)
@@ -179,26 +179,6 @@ class DeviceEmulator:
         self.seq = 0
         self._frozen_counts: dict[int, int] = {}
 
-    @classmethod
-    def from_config(cls, cfg: object, faults: FaultInjection | None = None) -> DeviceEmulator:
-        """The emulator of a configured rig (a RigConfig)."""
-        driver = cfg.section(DriverParams, 'driver')  # type: ignore[attr-defined]
-        params = cfg.section(EmulatorParams, 'emulator')  # type: ignore[attr-defined]
-        rig = cfg.rig()  # type: ignore[attr-defined]
-        n = rig.n_dof
-        offsets = list(params.counter_offsets) or [0.0] * n
-        if len(offsets) != n:
-            raise ConfigError(f"parameter 'emulator.counter_offsets': needs {n} values, "
-                              f'got {len(offsets)}')
-        cpr = cfg.sensing().counts_per_rev  # type: ignore[attr-defined]
-        channels = [EncoderChannel(cpr, driver.counter_bits, sign, int(off) % (1 << driver.
-                                   counter_bits))
-                    for sign, off in zip(driver.channel_signs(n), offsets)]
-        timing = cfg.timing()  # type: ignore[attr-defined]
-        return cls(rig, channels, SetpointConverter.for_rig(driver, rig.actuator),
-                   cfg.dt, cfg.initial_state(), params, timing.substeps,  # type: ignore
-                   faults)
-
     @property
     def x(self) -> Array:
         """True plant state, rad and rad/s."""
@@ -287,7 +267,7 @@ class DeviceEmulator:
         if isinstance(actuator, CurrentAmplifier):
             limit_a = actuator.params.current_limit
             if self.converter.mode.name == 'CURRENT_MA':
-                return int(limit_a * 1000.0)
+                return current_limit_ma(limit_a)
             return abs(self.converter.to_setpoint(limit_a / actuator.params.k_a))
         return self.converter.limit
 
@@ -314,7 +294,7 @@ class DeviceEmulator:
         if self.params.current_sensor:
             amps = self.rig.actuator.current(self.converter.to_volts(self.applied_setpoint),
                                              float(self.sim.x[n]))
-            current = int(max(-32768, min(32767, round(amps * 1000.0))))
+            current = amps_to_ma(amps)
         stamp = (self.params.clock_start_us + round(self.t * 1e6)) % U32
         return Feedback(self.seq, tuple(counts), status, current, stamp)
 
@@ -551,12 +531,6 @@ class EmulatorRunner:
         x = self.emu.x
         return {**self.emu.counters.as_dict(), 'device_t_s': round(self.emu.t, 6),
                 'state': [round(float(v), 6) for v in x],
-                'pendulum_wrapped_deg': [round(math.degrees(
-                    (float(a) + math.pi) % (2 * math.pi) - math.pi), 3)
-                    for a in x[1:self.emu.rig.n_dof]],
+                'pendulum_wrapped_deg': [round(float(wrap_deg(a)), 3)
+                                         for a in x[1:self.emu.rig.n_dof]],
                 'commands_logged': len(self.log.commands)}
-
-
-def wrap_deg(angle_rad: float | np.ndarray) -> np.ndarray:
-    """Angle wrapped to [-180, 180) degrees."""
-    return np.degrees((np.asarray(angle_rad, dtype=float) + math.pi) % (2 * math.pi) - math.pi)

@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced
 from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
 from rotpend_ros.tools.recorder import Recorder
 
+pytestmark = pytest.mark.slow  # core simulation of 50 s of experiments (the fixture)
 REPO = Path(__file__).resolve().parents[1]
 FURUTA = REPO / 'config' / 'furuta.yaml'
 SEED = 3
@@ -184,6 +186,7 @@ def at_rest(observer):
     return hanging.max() < 0.03 and np.ptp(q, axis=0).max() < 0.01
 
 
+@pytest.mark.hil
 @pytest.mark.timeout(600)
 def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, truth_file):
     path, truth, measured = truth_file
@@ -216,6 +219,7 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         observer.close()
 
 
+@pytest.mark.hil
 @pytest.mark.timeout(600)
 def test_identify_through_simulator_node_then_balance(tmp_path, ros_domain, truth_file):
     path, truth, measured = truth_file
@@ -244,3 +248,25 @@ def test_identify_through_simulator_node_then_balance(tmp_path, ros_domain, trut
             if child is not None:
                 child.stop()
         observer.close()
+
+
+def test_a_recording_with_a_long_gap_is_split_not_interpolated(tmp_path):
+    from rotpend_ros.core.identification.recording import (MAX_FILLED_GAP,
+                                                           trajectories_from_recording)
+    cfg = RigConfig.from_file(str(FURUTA))
+    traj = ex.run_experiment(cfg.plant_simulator(), ex.ArmPrbs(
+        cfg.rig(), ex.ExperimentLimits.from_config(cfg), duration=6.0), 30.0, 'prbs')
+    keep = np.ones(len(traj.t), bool)
+    keep[1500:1500 + MAX_FILLED_GAP + 40] = False  # a stalled host lost 100 ms of samples
+    keep[3000:3000 + MAX_FILLED_GAP] = False  # a short loss: filled
+    path = tmp_path / 'gap.mcap'
+    write_recording(path, traj)
+    assert len(trajectories_from_recording(path, ('arm', 'pendulum'))) == 1
+    cut = SimpleNamespace(t=traj.t[keep], q=traj.q[keep], u=traj.u[keep],
+                          joint_names=traj.joint_names)
+    write_recording(path, cut)
+    parts = trajectories_from_recording(path, ('arm', 'pendulum'))
+    assert [p.source for p in parts] == ['gap.mcap[0]', 'gap.mcap[1]']
+    assert len(parts[0].t) == 1500
+    assert parts[1].t[0] - parts[0].t[0] == pytest.approx(traj.t[1550] - traj.t[0])
+    assert len(parts[1].t) == len(traj.t) - 1550, 'the short loss is filled on the grid'

@@ -22,7 +22,7 @@ from typing import Sequence
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify, IdentificationResult
-from rotpend_ros.core.identification.recording import trajectory_from_recording
+from rotpend_ros.core.identification.recording import trajectories_from_recording
 from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
 from rotpend_ros.core.identification.validation import (identified_config, replay,
                                                         validate)
@@ -61,7 +61,8 @@ def load(paths: Sequence[Path], cfg: RigConfig, namespace: str | None) -> list[T
     """Every recording as a trajectory of the configured plant."""
     delay = cfg.timing().command_delay_samples
     names = cfg.plant().joint_names
-    return [trajectory_from_recording(p, names, delay, namespace) for p in paths]
+    return [segment for p in paths
+            for segment in trajectories_from_recording(p, names, delay, namespace)]
 
 
 def plot(cfg: RigConfig, result: IdentificationResult, runs: Sequence[Trajectory],

@@ -6,7 +6,8 @@ exactly by stamp; Float64 motor_command carries no stamp and cannot be paired re
 A sample the experiment did not answer keeps the previous command (the amplifier held it).
 Samples are put on their uniform grid (stamps / median period); a few missing samples
 (best-effort transport) are filled, angles linearly and the command held as the plant held
-it, and a longer gap is refused with its place and length.
+it, and a longer gap (a stalled host) splits the run into segments, each fitted on its own
+equations.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ EXCITE_TOPIC = 'excite/command'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 #: longest run of missing samples filled in, samples
 MAX_FILLED_GAP = 10
+#: shortest stretch between longer gaps that is used, s
+MIN_SEGMENT_S = 2.0
 
 
 def _excite_commands(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -33,16 +36,17 @@ def _excite_commands(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(stamps), np.array(volts)
 
 
-def trajectory_from_recording(path: str | Path, joint_names: Sequence[str],
-                              delay_samples: int = 1, namespace: str | None = None
-                              ) -> Trajectory:
-    """The run recorded in ``path`` for a plant with ``joint_names``.
+def trajectories_from_recording(path: str | Path, joint_names: Sequence[str],
+                                delay_samples: int = 1, namespace: str | None = None
+                                ) -> list[Trajectory]:
+    """The run recorded in ``path`` for a plant with ``joint_names``, as uniform segments
+    (split where more than :data:`MAX_FILLED_GAP` samples are missing; segments shorter than
+    :data:`MIN_SEGMENT_S` are left out).
 
     Raises
     ------
     IdentificationError
-        Not readable, no joint_states or excite/command, another plant's joints, a gap in
-        the samples too long to fill, too short.
+        Not readable, no joint_states or excite/command, another plant's joints, too short.
     """
     path = Path(path)
     try:
@@ -74,22 +78,28 @@ def trajectory_from_recording(path: str | Path, joint_names: Sequence[str],
     # set-point on the amplifier: the command holds.
     last = np.maximum.accumulate(np.where(has, np.arange(len(has)), 0))
     u = np.array([answered[keys[i]] for i in last])
-    return _on_grid(path, t, q, u, tuple(joint_names), delay_samples)
+    segments = _on_grid(path, t, q, u, tuple(joint_names), delay_samples)
+    if not segments:
+        raise IdentificationError(f'{path}: no stretch of {MIN_SEGMENT_S} s without a gap of '
+                                  f'more than {MAX_FILLED_GAP} samples: record again, or on a '
+                                  'less loaded machine')
+    return segments
 
 
 def _on_grid(path: Path, t: np.ndarray, q: np.ndarray, u: np.ndarray,
-             joint_names: tuple[str, ...], delay_samples: int) -> Trajectory:
+             joint_names: tuple[str, ...], delay_samples: int) -> list[Trajectory]:
     dt = float(np.median(np.diff(t)))
     index = np.round((t - t[0]) / dt).astype(int)
-    steps = np.diff(index)
-    if np.any(steps > MAX_FILLED_GAP + 1):
-        k = int(np.argmax(steps))
-        raise IdentificationError(f'{path}: {steps[k] - 1} samples missing at '
-                                  f'{t[k] - t[0]:.3f} s (at most {MAX_FILLED_GAP} are filled): '
-                                  'record again, or on a less loaded machine')
-    grid = np.arange(index[-1] + 1)
-    t_grid = t[0] + grid * dt
-    q_grid = np.column_stack([np.interp(grid, index, q[:, j]) for j in range(q.shape[1])])
-    held = np.searchsorted(index, grid, side='right') - 1  # the last command at or before
-    return Trajectory(t_grid, q_grid, u[held], joint_names, source=path.name,
-                      delay_samples=delay_samples)
+    breaks = np.flatnonzero(np.diff(index) > MAX_FILLED_GAP + 1) + 1
+    out = []
+    for part, (a, b) in enumerate(zip([0, *breaks], [*breaks, len(t)])):
+        idx = index[a:b] - index[a]
+        if idx[-1] * dt < MIN_SEGMENT_S:
+            continue
+        grid = np.arange(idx[-1] + 1)
+        q_grid = np.column_stack([np.interp(grid, idx, q[a:b, j]) for j in range(q.shape[1])])
+        held = np.searchsorted(idx, grid, side='right') - 1  # the last command at or before
+        name = path.name if len(breaks) == 0 else f'{path.name}[{part}]'
+        out.append(Trajectory(t[a] + grid * dt, q_grid, u[a:b][held], joint_names,
+                              source=name, delay_samples=delay_samples))
+    return out

@@ -1,0 +1,70 @@
+"""identify_study: what identification buys, on seeded off-model Furuta rigs (core simulation).
+
+    python -m rotpend_ros.tools.identify_study --seeds 20 [--config config/furuta.yaml] [--json]
+
+Each rig differs from the config by 10-30 % in m2, l21, i2x, i2z, i1z, k_a, the arm, motor and
+pendulum friction (core/identification/study.py); the experiments run on it, identify fits
+it (m2 and l21 measured), and the swing-up from hanging rest is run with the controller
+designed on the nominal YAML and on the identified one. Prints the truth / nominal /
+identified table of the first rig and the success rate and settle times of both controllers.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.identification.study import OFF_MODEL, run_study, StudyRow
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'furuta.yaml'
+
+
+def table(cfg: RigConfig, row: StudyRow) -> list[str]:
+    """Markdown rows: parameter, truth, nominal, identified (error against the truth)."""
+    lines = ['| parameter | truth | nominal (YAML) | identified | error |',
+             '|---|---|---|---|---|']
+    for key in OFF_MODEL:
+        truth, got = row.truth[key], row.identified.get(key, float('nan'))
+        lines.append(f'| `{key}` | {truth:.5g} | {cfg.values[key]:.5g} | {got:.5g} | '
+                     f'{100 * (got - truth) / truth:+.1f} % |')
+    return lines
+
+
+def outcome(times: list[float | None]) -> str:
+    """'k/n, median settle x s'."""
+    ok = [t for t in times if t is not None]
+    median = f', median settle {np.median(ok):.2f} s' if ok else ''
+    return f'{len(ok)}/{len(times)} swing up and stay within 2 deg by 8 s{median}'
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: prints the tables (and one JSON line with --json)."""
+    ap = argparse.ArgumentParser(prog='identify_study', description=__doc__.splitlines()[0])
+    ap.add_argument('--config', type=Path, default=DEFAULT_CONFIG)
+    ap.add_argument('--seeds', type=int, default=20)
+    ap.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument('--json', action='store_true')
+    a = ap.parse_args(argv)
+    cfg = RigConfig.from_file(str(a.config))
+    rows = run_study(cfg, range(a.seeds), a.workers)
+    print('\n'.join(table(cfg, rows[0])))
+    print(f'nominal YAML:    {outcome([r.nominal_settle_s for r in rows])}')
+    print(f'identified YAML: {outcome([r.identified_settle_s for r in rows])}')
+    for r in rows:
+        if r.error:
+            print(f'seed {r.seed}: identification failed: {r.error}')
+    if a.json:
+        print(json.dumps({'seeds': a.seeds,
+                          'nominal_settle_s': [r.nominal_settle_s for r in rows],
+                          'identified_settle_s': [r.identified_settle_s for r in rows],
+                          'errors': {r.seed: r.error for r in rows if r.error}}))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

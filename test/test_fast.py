@@ -1,0 +1,137 @@
+"""The fast core (rotpend_ros.core.fast) against the reference models and simulator."""
+import math
+
+import numpy as np
+import pytest
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
+from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
+from rotpend_ros.core.fast.montecarlo import monte_carlo_batched, perturbed_config
+from rotpend_ros.core.fast.rig import FastRig, pack
+from rotpend_ros.core.montecarlo import perturbed_values, simulate
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.simulation import PlantSimulator, run_closed_loop
+
+# Every plant type and both actuators (double_parallel*: DC motor; others: current amplifier).
+CONFIGS = ['furuta', 'double_parallel', 'double_parallel_strong', 'double_serial']
+
+
+def random_rig(name: str, rng: np.random.Generator) -> Rig:
+    """The configured rig with every physical parameter off by up to 20 %, and friction on."""
+    cfg = RigConfig.from_file(f'config/{name}.yaml')
+    cfg = perturbed_config(cfg, perturbed_values(cfg, rng, 0.2))
+    coulomb = {'furuta': {}, 'double_serial': {'plant__arm_coulomb': 0.01,
+                                               'plant__rod_coulomb': 1e-3}}
+    return cfg.with_values(**coulomb.get(name, {'plant__disc_coulomb': 0.01,
+                                                'plant__pendulum_coulomb': 1e-3})).rig()
+
+
+def random_states(rng: np.random.Generator, n: int, count: int = 200) -> np.ndarray:
+    """Angles over several turns, rates up to 30 rad/s (friction's tanh both ways)."""
+    return np.hstack([rng.uniform(-8.0, 8.0, (count, n)), rng.uniform(-30.0, 30.0, (count, n))])
+
+
+def close(a, b):
+    """Within 1e-12 of the reference, relative to the reference's size (at least 1)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))) < 1e-12
+
+
+@pytest.mark.parametrize('name', CONFIGS)
+def test_fast_derivative_and_step_equal_the_reference(name):
+    rng = np.random.default_rng(CONFIGS.index(name))
+    for _ in range(3):
+        rig = random_rig(name, rng)
+        fast = FastRig.from_rig(rig)
+        for x in random_states(rng, rig.n_dof):
+            volts = float(rng.uniform(-1.5, 1.5) * rig.voltage_limit)  # clamping too
+            assert close(fast.derivative(x, volts), rig.derivative(x, volts))
+            assert close(fast.derivative(x, volts, friction=False),
+                         rig.derivative(x, volts, friction=False))
+            assert close(fast.step(x, volts, 0.002, 4), rig.step(x, volts, 0.002, 4))
+            accel = float(rng.uniform(-50.0, 50.0))
+            assert math.isclose(fast.torque_for_arm_acceleration(x, accel),
+                                arm_torque_for_acceleration(rig.plant, x, accel),
+                                rel_tol=1e-12, abs_tol=1e-12)
+
+
+def test_the_fast_rig_refuses_a_plant_without_a_kernel():
+    rig = RigConfig.from_file('config/furuta.yaml').rig()
+    rig.plant = object()
+    with pytest.raises(TypeError, match='no compiled kernel for plant object'):
+        pack(rig)
+
+
+# Furuta and parallel from hanging (swing-up and catch inside the run); serial near upright,
+# whose swing-up plan would take seconds to make.
+STARTS = {'furuta': None, 'double_parallel_strong': None,
+          'double_serial': [0.0, 0.05, -0.04, 0.0, 0.0, 0.0]}
+
+
+@pytest.mark.parametrize('name', list(STARTS))
+def test_the_batch_equals_single_simulations_draw_by_draw(name):
+    cfg = RigConfig.from_file(f'config/{name}.yaml')
+    if name == 'furuta':  # noisy encoders: each draw keeps its own seeded noise stream
+        cfg = cfg.with_values(sensing__noise_std_rad=1e-3)
+    rng = np.random.default_rng(7)
+    rigs = [FastRig.from_rig(perturbed_config(cfg, perturbed_values(cfg, rng, 0.2)).rig())
+            for _ in range(3)]
+    x0 = cfg.initial_state() if STARTS[name] is None else np.array(STARTS[name])
+    timing = cfg.timing()
+    duration = 2.0
+
+    def controller():
+        c = cfg.controller_core(cfg.rig())
+        c.enable(True)
+        return c
+
+    batch = run_batch(BatchSimulation(rigs, cfg.sensing(), cfg.dt, x0,
+                                      timing.command_delay_samples, timing.substeps),
+                      [controller() for _ in rigs], duration)
+    modes = set()
+    for rig, got in zip(rigs, batch):
+        want = run_closed_loop(PlantSimulator.from_config(cfg, x0, rig), controller(),
+                               duration).arrays()
+        assert set(got) == set(want)
+        for key in want:
+            assert np.array_equal(got[key], want[key]), key
+        modes |= set(want['mode'])
+    # Within 2 s the Furuta pendulum is caught and the serial rods balance; the parallel
+    # double pendulum is still pumping energy.
+    assert ('balance' in modes) == (name != 'double_parallel_strong')
+
+
+def test_a_faulting_draw_ends_its_trace_like_the_single_run():
+    cfg = RigConfig.from_file('config/furuta.yaml').with_values(controller__arm_hard_limit=0.05)
+    rigs = [FastRig.from_rig(cfg.rig()) for _ in range(2)]
+    x0 = np.array([[0.0, math.pi, 0.0, 0.0], [0.04, 0.1, 0.0, 0.0]])
+    timing = cfg.timing()
+    controllers = [cfg.controller_core(cfg.rig()) for _ in rigs]
+    for c in controllers:
+        c.enable(True)
+    batch = run_batch(BatchSimulation(rigs, cfg.sensing(), cfg.dt, x0,
+                                      timing.command_delay_samples, timing.substeps),
+                      controllers, 3.0)
+    for i, got in enumerate(batch):
+        c = cfg.controller_core(cfg.rig())
+        c.enable(True)
+        want = run_closed_loop(PlantSimulator.from_config(cfg, x0[i], rigs[i]), c,
+                               3.0).arrays()
+        assert len(got['t']) == len(want['t'])
+        for key in want:
+            assert np.array_equal(got[key], want[key]), key
+    assert batch[0]['mode'][-1] == 'fault' and len(batch[0]['t']) < 1500
+
+
+def test_the_batched_monte_carlo_matches_the_reference_study():
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    fast = monte_carlo_batched(cfg, draws=3, spread=0.2, seed=4, duration=4.0)
+    rng = np.random.default_rng(4)
+    for draw in fast:
+        factors = perturbed_values(cfg, rng, 0.2)
+        assert draw.factors == factors
+        # The reference rig, not the fast one: summaries of the same runs agree.
+        want = simulate(cfg, perturbed_config(cfg, factors), 4.0)
+        assert draw.summary.time_to_balance_s == pytest.approx(want.time_to_balance_s,
+                                                               abs=0.01)

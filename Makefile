@@ -41,8 +41,11 @@ test: venv firmware-deps
 lint: venv
 	$(BIN)/flake8 rotpend_ros test launch setup.py
 
-bench: venv
-	$(BIN)/python -m rotpend_ros.tools.bench_wire
+# Real-time figures of every loop against a bare rclpy baseline, and the core (tools/bench.py):
+# a table, out/bench.json and out/bench.png.  BENCH_ARGS=--quick is what CI runs (test_bench).
+BENCH_ARGS ?=
+bench: build
+	$(BIN)/python -m rotpend_ros.tools.bench --install $(WS)/install $(BENCH_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.

@@ -1,0 +1,44 @@
+"""`make bench --quick` (tools/bench.py) runs: figures printed and written, none asserted."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from rotpend_ros.tools import bench
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_domain, tmp_path):
+    """What `make bench BENCH_ARGS=--quick` runs, as its own process."""
+    out, png = tmp_path / 'bench.json', tmp_path / 'bench.png'
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.tools.bench', '--quick',
+                           '--install', str(installed), '--out', str(out), '--png', str(png)],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stdout + done.stderr
+    text = done.stdout
+    for row in ('baseline@1000', 'sim@1000', 'lockstep@1000: ', 'furuta@1000 fast',
+                'Monte-Carlo (furuta'):
+        assert row in text
+    results = json.loads(out.read_text())
+    assert set(results['paths']) == {'baseline@1000', 'sim@1000', 'lockstep@1000'}
+    for key in ('baseline@1000', 'sim@1000'):
+        r = results['paths'][key]
+        assert r['received'] > 0 and r['achieved_rate_hz'] > 0
+        assert r['inner_round_trip']['p50_ms'] > 0
+        assert all(code == 0 for code in r['exit_codes'].values()), r['exit_codes']
+        assert set(r['cpu_percent']) >= ({'ping', 'pong'} if key.startswith('baseline')
+                                         else {'simulator_node', 'controller_node'})
+    assert results['paths']['lockstep@1000']['samples_per_s'] > 0
+    core = results['core']
+    assert core['furuta@1000']['fast']['simulator_sample']['p50_us'] > 0
+    assert core['montecarlo']['batched_draws'] == 10
+    assert png.stat().st_size > 0
+
+
+def test_bench_without_an_install_is_a_one_line_error(tmp_path, capsys):
+    assert bench.main(['--install', str(tmp_path / 'nothing')]) == 1
+    err = capsys.readouterr().err
+    assert 'no rotpend_ros install' in err and 'Traceback' not in err

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
 from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
+from rotpend_ros.core.fast.control import FastSwitchingController
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched, perturbed_config
 from rotpend_ros.core.fast.rig import FastRig, pack
 from rotpend_ros.core.montecarlo import perturbed_values, simulate
@@ -135,3 +137,31 @@ def test_the_batched_monte_carlo_matches_the_reference_study():
         want = simulate(cfg, perturbed_config(cfg, factors), 4.0)
         assert draw.summary.time_to_balance_s == pytest.approx(want.time_to_balance_s,
                                                                abs=0.01)
+
+
+@pytest.mark.parametrize('name', list(STARTS))
+def test_the_fast_controller_commands_what_the_reference_does(name):
+    """Replay a reference closed loop's measured states through both controllers."""
+    cfg = RigConfig.from_file(f'config/{name}.yaml')
+    x0 = cfg.initial_state() if STARTS[name] is None else np.array(STARTS[name])
+    rig = FastRig.from_rig(cfg.rig())
+    reference = cfg.controller_core(cfg.rig())
+    reference.enable(True)
+    run = run_closed_loop(PlantSimulator.from_config(cfg, x0, rig), reference, 3.0).arrays()
+    ref, fast = cfg.controller_core(cfg.rig()), cfg.controller_core(cfg.rig())
+    fast = FastSwitchingController.from_controller(fast)
+    for c in (ref, fast):
+        c.enable(True)
+    for measured in run['measured']:
+        want = ref.update(measured, cfg.dt)
+        got = fast.update(measured, cfg.dt)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+        assert fast.mode == ref.mode
+        assert fast.arm_reference == pytest.approx(ref.arm_reference, rel=1e-12, abs=1e-15)
+    assert {'swing_up', 'balance'} <= set(run['mode']) or name != 'furuta'
+    # A non-finite state and the hard arm limit latch the same faults.
+    for bad in ([math.nan] + [0.0] * (2 * cfg.n_dof - 1), [2000.0] + [0.0] * (2 * cfg.n_dof - 1)):
+        for c in (ref, fast):
+            c.enable(True)
+            assert c.update(np.array(bad), cfg.dt) == 0.0
+        assert fast.mode == ref.mode == Mode.FAULT and fast.fault_reason == ref.fault_reason

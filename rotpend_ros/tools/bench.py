@@ -32,6 +32,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.fast.control import FastSwitchingController
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.montecarlo import monte_carlo
@@ -57,7 +58,9 @@ def closed_loop_figures(cfg: RigConfig, fast: bool, duration: float,
                         x0: np.ndarray | None) -> dict[str, Any]:
     """Controller update and simulator sample times, real-time factor of a closed loop."""
     rig = cfg.rig()
-    controller = cfg.controller_core(rig)  # the controller of the nodes (not batched)
+    controller = cfg.controller_core(rig)
+    if fast:
+        controller = FastSwitchingController.from_controller(controller)
     controller.enable(True)
     sim = PlantSimulator.from_config(cfg, x0, FastRig.from_rig(rig) if fast else rig)
     sim.rig.step(sim.x, 0.0, sim.dt, 1)  # the kernels load from numba's cache before timing
@@ -407,7 +410,7 @@ class Paths:
 
     def driver(self, via: str, rate: float) -> dict[str, Any]:
         """device_emulator + driver_node + controller_node over a pty pair."""
-        from rotpend_ros.tools.hil import arm_demo, hil_summary, start_demo_processes
+        from rotpend_ros.tools.hil import hil_summary, start_demo_processes
         names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
 
         def start(env: dict[str, str]) -> dict[str, Any]:
@@ -415,11 +418,27 @@ class Paths:
                                          [f'timing.sample_rate_hz:={rate}'])
             return dict(zip(names, procs))
 
-        out = self._run(start, arm_demo, rate)
+        out = self._run(start, arm_driver, rate)
         latest = {name: v for _, name, v in out['diagnostics']}
         out = inner_figures(out, 'driver_node', 'feedback_received')
         out['device'] = hil_summary(latest, self.log_dir, '', via)
         return out
+
+
+def arm_driver(rec: Any, attempts: int = 3) -> str:
+    """hil.arm_demo, again after clearing a fault latched meanwhile (a loaded machine can
+    stall the device long enough for the driver's stale-encoder check)."""
+    from std_srvs.srv import Trigger
+
+    from rotpend_ros.tools.hil import arm_demo, DRIVER_SERVICES
+    for attempt in range(attempts):
+        try:
+            return arm_demo(rec)
+        except TimeoutError as err:
+            if 'refused to arm' not in str(err) or attempt == attempts - 1:
+                raise
+            rec.call(Trigger, DRIVER_SERVICES[1], Trigger.Request())
+    return ''
 
 
 def inner_figures(out: dict[str, Any], node: str, counter: str) -> dict[str, Any]:
@@ -474,6 +493,9 @@ def print_table(results: dict[str, Any]) -> None:
                  ' '.join(f'{k.split("_")[0]} {v:g}' for k, v in r['cpu_percent'].items())]
         print(' '.join(f'{c!s:>10s}' if 0 < i < 11 else f'{c!s:15s}'
                        for i, c in enumerate(cells)))
+    for key, r in paths.items():
+        if 'error' in r:
+            print(f"{key}: not measured: {r['error']}")
     for key, r in paths.items():
         if 'samples_per_s' in r:
             rate = key.rsplit('@', 1)[1]
@@ -560,11 +582,17 @@ def main(argv: list[str] | None = None) -> int:
             runs: dict[str, Any] = {}
             rates = RATES[1:] if a.quick else RATES
             for rate in rates:
-                runs[f'baseline@{rate:g}'] = paths.baseline(rate)
-                runs[f'sim@{rate:g}'] = paths.simulator(rate)
-                for via in () if a.quick else ('serial', 'can'):
-                    runs[f'{via}@{rate:g}'] = paths.driver(via, rate)
-                runs[f'lockstep@{rate:g}'] = paths.simulator(rate, lockstep=True)
+                jobs = [('baseline', lambda: paths.baseline(rate)),
+                        ('sim', lambda: paths.simulator(rate))]
+                jobs += [(via, lambda via=via: paths.driver(via, rate))
+                         for via in (() if a.quick else ('serial', 'can'))]
+                jobs.append(('lockstep', lambda: paths.simulator(rate, lockstep=True)))
+                for name, job in jobs:
+                    try:
+                        runs[f'{name}@{rate:g}'] = job()
+                    except (TimeoutError, RuntimeError, OSError) as err:  # one path failing
+                        print(f'bench: {name}@{rate:g}: {err}', file=sys.stderr)
+                        runs[f'{name}@{rate:g}'] = {'error': str(err)}
             results['paths'] = runs
     results['paths_elapsed_s'] = round(time.monotonic() - started, 1)
     started = time.monotonic()

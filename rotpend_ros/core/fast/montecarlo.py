@@ -9,6 +9,7 @@ import numpy as np
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
+from rotpend_ros.core.fast.control import FastSwitchingController
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.metrics import summarise
 from rotpend_ros.core.montecarlo import Draw, perturbed_values
@@ -26,14 +27,20 @@ def perturbed_config(cfg: RigConfig, factors: dict[str, float]) -> RigConfig:
 
 
 def monte_carlo_batched(cfg: RigConfig, draws: int = 50, spread: float = 0.2, seed: int = 0,
-                        duration: float = 13.0) -> list[Draw]:
-    """core.montecarlo.monte_carlo with the plants batched (one process)."""
+                        duration: float = 13.0, fast_control: bool = True) -> list[Draw]:
+    """core.montecarlo.monte_carlo with the plants batched (one process).
+
+    ``fast_control``: each draw's controller is a FastSwitchingController (same law on floats,
+    equal to the reference to rounding); False keeps the reference controllers.
+    """
     rng = np.random.default_rng(seed)
     factors = [perturbed_values(cfg, rng, spread) for _ in range(draws)]
     rigs = [FastRig.from_rig(perturbed_config(cfg, f).rig()) for f in factors]
     controllers = []
     for _ in range(draws):
         controller = cfg.controller_core(cfg.rig())
+        if fast_control:
+            controller = FastSwitchingController.from_controller(controller)
         controller.enable(True)
         controllers.append(controller)
     timing = cfg.timing()

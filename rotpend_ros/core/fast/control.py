@@ -1,0 +1,126 @@
+"""The switching controller's per-sample law on plain floats, and a compiled PFL swing-up.
+
+:class:`FastSwitchingController` is a :class:`SwitchingController` (built by the same
+config code, then taken over by :meth:`FastSwitchingController.from_controller`) whose hot path
+works on Python floats instead of numpy calls on 1- to 6-element arrays (each numpy call on a
+scalar costs a few microseconds; the law itself is a few dozen flops).  Modes, thresholds,
+the arm reference, friction feed-forward and the swing-up hooks are the reference's, in the
+same order; whatever is rare (the catch, an observer, a fault) is the reference code itself.
+:class:`FastPflEnergySwingUp` evaluates the PFL torque in the compiled kernels.
+test/test_fast.py replays reference runs of every rig through both and compares the commands.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rotpend_ros.core.control.supervisor import Mode, SwitchingController
+from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
+from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.plants.base import Array
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_float(angle: float) -> float:
+    """supervisor.wrap for one float (the same floor-modulo arithmetic), rad."""
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+class FastPflEnergySwingUp(PflEnergySwingUp):
+    """PflEnergySwingUp with the arm torque from the compiled kernels."""
+
+    fast_rig: FastRig
+
+    @classmethod
+    def from_law(cls, law: PflEnergySwingUp) -> 'FastPflEnergySwingUp':
+        """Take over ``law`` (its state and settings) with the fast evaluation."""
+        fast = cls.__new__(cls)
+        fast.__dict__.update(law.__dict__)
+        fast.fast_rig = FastRig.from_rig(law.rig)
+        return fast
+
+    def desired_arm_acceleration(self, x: Array) -> float:
+        n = self.rig.n_dof
+        energy_error = self.rig.plant.pendulum_energy(x, self.index) - self.energy_offset
+        direction = sign_nonzero(float(x[n + self.index]) * math.cos(float(x[self.index])))
+        pump = min(max(self.accel_gain * energy_error * direction, -self.accel_limit),
+                   self.accel_limit)
+        return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
+
+    def command(self, x: Array) -> float:
+        torque = self.fast_rig.torque_for_arm_acceleration(x, self.desired_arm_acceleration(x))
+        return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
+
+
+class FastSwitchingController(SwitchingController):
+    """SwitchingController whose per-sample law runs on floats (same commands and modes)."""
+
+    @classmethod
+    def from_controller(cls, controller: SwitchingController) -> 'FastSwitchingController':
+        """Take over ``controller`` (its state, gains and swing-up law)."""
+        fast = cls.__new__(cls)
+        fast.__dict__.update(controller.__dict__)
+        if type(fast.swing_up) is PflEnergySwingUp:
+            fast.swing_up = FastPflEnergySwingUp.from_law(fast.swing_up)
+        fast._targets = [float(t) for t in fast.target]
+        fast._gains = [float(k) for k in fast.balance.k_state]
+        return fast
+
+    def update(self, x: Array, dt: float) -> float:
+        x = np.asarray(x, dtype=float)
+        xs = x.tolist()
+        if not all(math.isfinite(v) for v in xs):
+            self.fault('non-finite state')
+        if self.mode in (Mode.IDLE, Mode.FAULT):
+            self.previous_command = 0.0
+            return 0.0
+        p = self.params
+        if abs(xs[0]) > p.arm_hard_limit:
+            self.fault(f'arm angle {xs[0]:.2f} rad beyond hard limit')
+            self.previous_command = 0.0
+            return 0.0
+        errors = [wrap_float(xs[i] - t) for i, t in enumerate(self._targets, 1)]
+        worst = max(abs(e) for e in errors)
+        n = self.n
+        if self.mode == Mode.SWING_UP and worst < math.radians(p.catch_deg) and \
+                all(abs(v) < p.catch_rate_limit for v in xs[n + 1:]):
+            self._switch(x)  # the catch: the reference's own bookkeeping
+        elif self.mode == Mode.BALANCE and worst > math.radians(p.fall_deg):
+            self.swing_up.fell()
+            self._set_mode(Mode.SWING_UP)
+        if self.mode == Mode.BALANCE:
+            if self.observer is not None:
+                volts = self._balance_command(x, dt)
+            else:
+                volts = self._balance_floats(xs, errors, dt)
+        else:
+            self.swing_up.observe(x)
+            if worst < math.radians(p.swing_off_deg):
+                volts = 0.0
+            else:
+                excess = xs[0] - min(max(xs[0], -p.arm_soft_limit), p.arm_soft_limit)
+                volts = self.swing_up.command(x) - p.arm_soft_gain * excess
+        volts = float(min(max(volts, -self.voltage_limit), self.voltage_limit))
+        self.previous_command = volts
+        return volts
+
+    def _balance_floats(self, xs: list[float], errors: list[float], dt: float) -> float:
+        p = self.params
+        n = self.n
+        brake = p.catch_arm_deceleration * dt
+        self.arm_reference_rate -= min(max(self.arm_reference_rate, -brake), brake)
+        step = p.arm_return_rate * dt
+        self.arm_reference += self.arm_reference_rate * dt
+        self.arm_reference -= min(max(self.arm_reference, -step), step)
+        error = list(xs)
+        error[0] = xs[0] - self.arm_reference
+        error[n] = xs[n] - self.arm_reference_rate
+        error[1:n] = errors
+        volts = -sum(k * e for k, e in zip(self._gains, error)) \
+            - self.balance.k_delay * self.previous_lqr
+        self.previous_lqr = volts
+        arm_rate = error[n] + self.arm_reference_rate
+        return volts + (p.friction_compensation * self.arm_friction_volts
+                        * math.tanh(arm_rate / p.friction_rate_scale))

@@ -32,6 +32,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.fast import kernels
 from rotpend_ros.core.fast.control import FastSwitchingController
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.fast.rig import FastRig
@@ -63,7 +64,6 @@ def closed_loop_figures(cfg: RigConfig, fast: bool, duration: float,
         controller = FastSwitchingController.from_controller(controller)
     controller.enable(True)
     sim = PlantSimulator.from_config(cfg, x0, FastRig.from_rig(rig) if fast else rig)
-    sim.rig.step(sim.x, 0.0, sim.dt, 1)  # the kernels load from numba's cache before timing
     update, sample = [], []
     clock = time.perf_counter
     start = clock()
@@ -87,6 +87,9 @@ def closed_loop_figures(cfg: RigConfig, fast: bool, duration: float,
 def core_figures(quick: bool, config_dir: Path) -> dict[str, Any]:
     """Per rig and rate: reference and fast core side by side; Monte-Carlo draws/s."""
     out: dict[str, Any] = {}
+    started = time.perf_counter()
+    kernels.warm_up()  # numba: compiled once per machine, then loaded from its cache
+    out['kernel_warm_up_s'] = round(time.perf_counter() - started, 2)
     duration = 1.0 if quick else 5.0
     for name in RIGS[:1] if quick else RIGS:
         for rate in RATES[1:] if quick else RATES:
@@ -507,7 +510,7 @@ def print_table(results: dict[str, Any]) -> None:
     print(f"{'core (no ROS)':28s} {'ctl p50 us':>10s} {'ctl p99 us':>10s} {'sim p50 us':>10s} "
           f"{'sim p99 us':>10s} {'x real time':>11s}")
     for key, r in core.items():
-        if key == 'montecarlo':
+        if not isinstance(r, dict) or key == 'montecarlo':
             continue
         for impl, f in r.items():
             print(f"{key + ' ' + impl:28s} {f['controller_update']['p50_us']!s:>10s} "
@@ -516,6 +519,7 @@ def print_table(results: dict[str, Any]) -> None:
                   f"{f['simulator_sample']['p99_us']!s:>10s} {f['real_time_factor']!s:>11s}")
         print(f"{'':28s} fast/reference real-time factor: "
               f"{ratio(r['fast']['real_time_factor'], r['reference']['real_time_factor'])}")
+    print(f"numba kernels compiled or loaded from cache in {core.get('kernel_warm_up_s')} s")
     mc = core.get('montecarlo')
     if mc:
         print(f"Monte-Carlo ({mc['rig']}, {mc['draw_s']:g} s draws at {mc['rate_hz']:g} Hz): "

@@ -252,3 +252,18 @@ def torque_for_arm_acceleration(kind: int, p, x, arm_acceleration: float
     for j in range(1, n):
         torque += m[0, j] * unact[j - 1]
     return torque
+
+
+def warm_up() -> None:
+    """Compile (first use on a machine) or load from numba's cache every kernel, for all
+    plants: call before timing anything, so no measured sample pays for it."""
+    p = np.zeros(N_PARAMS)
+    p[0] = p[1] = p[2] = p[4] = p[5] = 1.0
+    p[12:21] = np.eye(3).ravel()
+    p[PLANT:] = 1.0
+    for kind in (FURUTA, PARALLEL, SERIAL):
+        x = np.zeros(2 * n_dof(kind))
+        derivative(kind, p, x, 0.0, True)
+        integrate(kind, p, x, 0.0, 1e-3, 1)
+        integrate_batch(kind, p[None, :], x[None, :].copy(), np.zeros(1), 1e-3, 1)
+        torque_for_arm_acceleration(kind, p, x, 0.0)

@@ -58,6 +58,14 @@ def test_fast_derivative_and_step_equal_the_reference(name):
                                 rel_tol=1e-12, abs_tol=1e-12)
 
 
+def test_warm_up_loads_every_kernel():
+    from rotpend_ros.core.fast import kernels
+    kernels.warm_up()  # raises on a singular mass matrix or a kernel that does not compile
+    for f in (kernels.derivative, kernels.integrate, kernels.integrate_batch,
+              kernels.torque_for_arm_acceleration):
+        assert f.signatures, f
+
+
 def test_the_fast_rig_refuses_a_plant_without_a_kernel():
     rig = RigConfig.from_file('config/furuta.yaml').rig()
     rig.plant = object()

@@ -22,3 +22,10 @@ def test_zero_spread_draws_all_succeed_and_the_tool_prints_json(capsys):
                             '--duration', '9', '--workers', '1']) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result['draws'] == 2 and result['success_rate_eventually'] == 1.0
+
+
+def test_the_batched_study_gives_the_same_verdicts(capsys):
+    args = ['--draws', '2', '--spread', '0', '--rate', '500', '--duration', '9']
+    assert montecarlo.main(args + ['--batched']) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result['draws'] == 2 and result['success_rate_eventually'] == 1.0

@@ -599,6 +599,8 @@ def main(argv: list[str] | None = None) -> int:
                         runs[f'{name}@{rate:g}'] = {'error': str(err)}
             results['paths'] = runs
     results['paths_elapsed_s'] = round(time.monotonic() - started, 1)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(results, indent=1))  # kept should the core part fail
     started = time.monotonic()
     results['core'] = core_figures(a.quick, config_dir)
     results['core_elapsed_s'] = round(time.monotonic() - started, 1)

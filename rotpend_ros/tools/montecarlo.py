@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.montecarlo import monte_carlo, success_rate, succeeded
 
 
@@ -22,10 +23,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--rate', type=float, default=1000.0, help='sample rate, Hz')
     ap.add_argument('--duration', type=float, default=13.0, help='seconds per draw')
     ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--batched', action='store_true',
+                    help='all draws stepped together in one process (rotpend_ros.core.fast): '
+                    'the same draws, compiled plants, controllers on floats')
     a = ap.parse_args(argv)
     cfg = RigConfig.from_file(a.config, {'timing.sample_rate_hz': a.rate})
     start = time.perf_counter()
-    results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, a.workers)
+    if a.batched:
+        results = monte_carlo_batched(cfg, a.draws, a.spread, a.seed, a.duration)
+    else:
+        results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, a.workers)
     wall = time.perf_counter() - start
     spec = success_rate(results, 3.0, a.duration)
     eventually = success_rate(results, a.duration - 5.0, a.duration)

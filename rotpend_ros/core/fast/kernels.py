@@ -260,8 +260,12 @@ def warm_up() -> None:
     p = np.zeros(N_PARAMS)
     p[0] = p[1] = p[2] = p[4] = p[5] = 1.0
     p[12:21] = np.eye(3).ravel()
-    p[PLANT:] = 1.0
+    # Plant constants that make M positive definite for each layout.
+    constants = {FURUTA: [3.0, 1.0, 1.0, 3.0, 1.0],
+                 PARALLEL: [3.0, 1.0, 1.0, 3.0, 3.0, 1.0, 1.0, 1.0, 1.0],
+                 SERIAL: [3.0, 1.0, 2.0, 1.0, 0.5, 2.0, 1.0, 1.0]}
     for kind in (FURUTA, PARALLEL, SERIAL):
+        p[PLANT:PLANT + len(constants[kind])] = constants[kind]
         x = np.zeros(2 * n_dof(kind))
         derivative(kind, p, x, 0.0, True)
         integrate(kind, p, x, 0.0, 1e-3, 1)

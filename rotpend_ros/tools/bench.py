@@ -416,9 +416,15 @@ class Paths:
         from rotpend_ros.tools.hil import hil_summary, start_demo_processes
         names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
 
+        # The device paces the loop and reads only the params file: the rate goes in there.
+        import yaml
+        tree = yaml.safe_load(self.config.read_text())
+        tree['/**']['ros__parameters']['timing']['sample_rate_hz'] = rate
+        config = self.log_dir / f'{via}_{rate:g}.yaml'
+        config.write_text(yaml.safe_dump(tree))
+
         def start(env: dict[str, str]) -> dict[str, Any]:
-            procs = start_demo_processes(self.install, self.config, via, env, self.log_dir,
-                                         [f'timing.sample_rate_hz:={rate}'])
+            procs = start_demo_processes(self.install, config, via, env, self.log_dir, [])
             return dict(zip(names, procs))
 
         out = self._run(start, arm_driver, rate)

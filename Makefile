@@ -59,8 +59,9 @@ record: venv
 clean:
 	rm -rf $(WS) out
 
+MC_ARGS ?=
 montecarlo: venv
-	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50
+	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50 $(MC_ARGS)
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

@@ -158,6 +158,7 @@ def test_the_fast_controller_commands_what_the_reference_does(name):
     run = run_closed_loop(PlantSimulator.from_config(cfg, x0, rig), reference, 3.0).arrays()
     ref, fast = cfg.controller_core(cfg.rig()), cfg.controller_core(cfg.rig())
     fast = FastSwitchingController.from_controller(fast)
+    assert type(fast.swing_up).__name__.startswith('Fast') == (name != 'double_serial')
     for c in (ref, fast):
         c.enable(True)
     for measured in run['measured']:

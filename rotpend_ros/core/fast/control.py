@@ -6,7 +6,8 @@ works on Python floats instead of numpy calls on 1- to 6-element arrays (each nu
 scalar costs a few microseconds; the law itself is a few dozen flops).  Modes, thresholds,
 the arm reference, friction feed-forward and the swing-up hooks are the reference's, in the
 same order; whatever is rare (the catch, an observer, a fault) is the reference code itself.
-:class:`FastPflEnergySwingUp` evaluates the PFL torque in the compiled kernels.
+:class:`FastPflEnergySwingUp` and :class:`FastEnergyShapingSwingUp` evaluate the PFL torque in
+the compiled kernels.
 test/test_fast.py replays reference runs of every rig through both and compares the commands.
 """
 from __future__ import annotations
@@ -15,6 +16,7 @@ import math
 
 import numpy as np
 
+from rotpend_ros.core.control.double_swing_up import EnergyShapingSwingUp
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
 from rotpend_ros.core.fast.rig import FastRig
@@ -54,6 +56,34 @@ class FastPflEnergySwingUp(PflEnergySwingUp):
         return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
 
 
+class FastEnergyShapingSwingUp(EnergyShapingSwingUp):
+    """EnergyShapingSwingUp with the arm torque from the compiled kernels (the energies and
+    their input gains stay the plant's own)."""
+
+    fast_rig: FastRig
+
+    @classmethod
+    def from_law(cls, law: EnergyShapingSwingUp) -> 'FastEnergyShapingSwingUp':
+        """Take over ``law`` (its state and settings) with the fast evaluation."""
+        fast = cls.__new__(cls)
+        fast.__dict__.update(law.__dict__)
+        fast.fast_rig = FastRig.from_rig(law.rig)
+        return fast
+
+    def desired_arm_acceleration(self, x: Array) -> float:
+        n = self.rig.n_dof
+        pump = min(max(-self.accel_gain * self.shaping_signal(x), -self.accel_limit),
+                   self.accel_limit)
+        if all(abs(v) < self.kick_rate for v in x[n + 1:].tolist()) and \
+                self._far_from_targets(x):
+            pump = self.accel_limit  # the reference's kick from exact rest
+        return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
+
+    def command(self, x: Array) -> float:
+        torque = self.fast_rig.torque_for_arm_acceleration(x, self.desired_arm_acceleration(x))
+        return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
+
+
 class FastSwitchingController(SwitchingController):
     """SwitchingController whose per-sample law runs on floats (same commands and modes)."""
 
@@ -64,6 +94,8 @@ class FastSwitchingController(SwitchingController):
         fast.__dict__.update(controller.__dict__)
         if type(fast.swing_up) is PflEnergySwingUp:
             fast.swing_up = FastPflEnergySwingUp.from_law(fast.swing_up)
+        elif type(fast.swing_up) is EnergyShapingSwingUp:
+            fast.swing_up = FastEnergyShapingSwingUp.from_law(fast.swing_up)
         fast._targets = [float(t) for t in fast.target]
         fast._gains = [float(k) for k in fast.balance.k_state]
         return fast

@@ -546,12 +546,16 @@ def plot(results: dict[str, Any], path: Path) -> None:
         if len(trips):
             ax.plot(trips, np.linspace(0.0, 1.0, len(trips)), label=key,
                     linestyle='--' if key.startswith('baseline') else '-')
-    ax.set_xscale('log')
+    if ax.lines:
+        ax.set_xscale('log')
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, 'no process paths measured (--no-ros)', ha='center',
+                transform=ax.transAxes)
     ax.set_xlabel('round trip, joint_states received to motor_command received (ms)')
     ax.set_ylabel('fraction of samples')
     ax.set_title(f"rotpend_ros bench, load {results['load_average']}")
     ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=7)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -92,7 +92,7 @@ class IdentificationResult:
     def summary(self) -> str:
         """A table of every physical value: nominal, identified, interval, status."""
         lines = [f'{self.plant_type}: {self.rows} equations from {", ".join(self.sources)}; '
-                 f'anchor: {self.anchor}; condition number {self.condition_number:.3g}']
+                 f'{self.anchor}; condition number {self.condition_number:.3g}']
         lines.append(f'{"parameter":28s} {"nominal":>12s} {"identified":>12s} '
                      f'{"95 % interval":>27s}  status')
         for e in self.physical.values():

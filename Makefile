@@ -10,7 +10,7 @@ DEMO_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: venv build demo test lint bench clean montecarlo record firmware firmware-deps
+.PHONY: venv build demo test lint bench clean montecarlo score record firmware firmware-deps
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -58,6 +58,12 @@ clean:
 
 montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50
+
+# The benchmark of issue 10: every controller on each rig, nominal and robustness table
+# (SCORE_ARGS, e.g. "--draws 100 --controller previous --controller smooth").
+SCORE_ARGS ?=
+score: venv
+	$(BIN)/python -m rotpend_ros.tools.score $(SCORE_ARGS)
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

@@ -21,6 +21,7 @@ EXECUTABLES = {
     'gym_example': 'rotpend_ros.tools.gym_example:main',
     'record': 'rotpend_ros.tools.record:main',
     'plot': 'rotpend_ros.tools.plot:main',
+    'score': 'rotpend_ros.tools.score:main',
 }
 
 setup(

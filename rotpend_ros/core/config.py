@@ -16,6 +16,7 @@ import yaml
 
 from rotpend_ros.core.actuators import (Actuator, CurrentAmplifier, CurrentAmplifierParams,
                                         DcMotor, DcMotorParams)
+from rotpend_ros.core.control.integral_lqr import IntegralLqr, design_integral_lqr
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
@@ -71,6 +72,14 @@ class ControllerParams:
     target: tuple[float, ...] = field(default=(), metadata=spec(
         'pendulum angles of the balance equilibrium (empty: plant default)', 'rad',
         -10.0, 10.0))
+    balance_law: str = field(default='lqr', metadata=spec(
+        "'lqr': the LQR about the target; 'lqr_integral': the same with integral action on "
+        'the arm error (controller.arm_integral_weight), so friction cannot park the arm '
+        'off its zero', choices=('lqr', 'lqr_integral')))
+    arm_integral_weight: float = field(default=20.0, metadata=spec(
+        'lqr_integral: LQR weight on the arm error integral', '1/(rad s)^2', 1e-9, 1e9))
+    arm_integral_limit: float = field(default=0.5, metadata=spec(
+        'lqr_integral: anti-windup bound of the arm error integral', 'rad s', 0.0, 100.0))
     autostart: bool = field(default=True, metadata=spec('enabled at start (else call enable)'))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor', choices=('events', 'single_threaded')))
@@ -329,13 +338,25 @@ class RigConfig:
         return design_lqr(rig, q_eq, self.q_weights(), self.values['controller.r_weight'],
                           self.dt, self.values['timing.command_delay_samples'])
 
+    def balance_design(self, rig: Rig | None = None) -> LqrDesign | IntegralLqr:
+        """The configured balance law (controller.balance_law) about the target."""
+        rig = rig or self.rig()
+        if self.values['controller.balance_law'] == 'lqr':
+            return self.design(rig)
+        q_eq = np.concatenate([[0.0], self.target()])
+        return design_integral_lqr(
+            rig, q_eq, self.q_weights(), self.values['controller.r_weight'], self.dt,
+            self.values['timing.command_delay_samples'],
+            self.values['controller.arm_integral_weight'],
+            self.values['controller.arm_integral_limit'])
+
     def controller_core(self, rig: Rig | None = None) -> SwitchingController:
         """The switching controller as configured (designed on the nominal model)."""
         rig = rig or self.rig()
         swing = self.entry.make_swing_up(rig, self.section(self.entry.swing_params, 'swing_up'))
         friction_volts = rig.plant.friction.coulomb[0] / rig.actuator.gains()[0]
         supervisor = self.section(SupervisorParams, 'controller')
-        design = self.design(rig)
+        design = self.balance_design(rig)
         observer = None
         if supervisor.observer:
             step = 2.0 * math.pi / self.values['sensing.counts_per_rev']

@@ -175,6 +175,8 @@ class SwitchingController:
                 else 0.0
             # The last swing-up command is still in force over the next interval.
             self.previous_lqr = self.previous_command
+            if hasattr(self.balance, 'reset'):  # a law with state (integral action) restarts
+                self.balance.reset()
             if self.observer is not None:
                 self.observer.reset(self._error(x), self.previous_command)
         elif self.mode == Mode.BALANCE and worst > math.radians(self.params.fall_deg):

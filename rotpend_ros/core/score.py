@@ -1,0 +1,415 @@
+"""The `score` benchmark: performance metrics and a robustness harness for every controller.
+
+A run starts from hanging rest and lasts a fixed time.  :func:`performance` turns its trace
+into the leaderboard's figures of merit; :class:`DisturbedSimulator` is the core simulator
+with the disturbances of the robustness table applied between the controller and the plant:
+
+- model error: every plant and actuator parameter scaled by U(1 - s, 1 + s) (the controller is
+  still designed on the nominal model; :func:`rotpend_ros.core.montecarlo.perturbed_values`),
+- encoder noise: Gaussian angle noise (in encoder counts RMS) before quantisation,
+- velocity noise: Gaussian noise on the published velocities,
+- torque noise: Gaussian arm torque disturbance, drawn anew every sample,
+- actuator lag: a first-order amplifier between the command and the torque,
+- extra delay: whole samples of command delay on top of the configured one,
+- sample rate: the rig run (and the controller designed) at another rate,
+- jitter: every sample interval drawn around the nominal period, as on a loaded host (the
+  controller still assumes the nominal period; the velocity estimate sees the true stamps).
+"""
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.supervisor import wrap
+from rotpend_ros.core.montecarlo import perturbed_values
+from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.rig import Rig
+from rotpend_ros.core.simulation import PlantSimulator, Sample, run_closed_loop
+
+#: success: every pendulum within this of its target ...
+TOLERANCE_DEG = 2.0
+#: ... held for at least this long to the end of the run, with no fault
+HOLD_S = 5.0
+#: the steady-balance figures are taken over the last this many seconds of a run
+STEADY_WINDOW_S = 2.0
+
+
+class ScoreError(ValueError):
+    """An unknown rig, controller or condition; the message names it and the choices."""
+
+
+# --- controllers ------------------------------------------------------------------------------
+#: Named controllers: config overrides on top of a rig's YAML.  ``previous`` pins the
+#: behaviour before issue 10 (so it stays comparable when defaults change); ``smooth`` is the
+#: issue 10 controller (Kalman-filtered balance states, integral action on the arm).
+CONTROLLERS: dict[str, dict[str, Any]] = {
+    'previous': {'controller.observer': False, 'controller.balance_law': 'lqr'},
+    'observer': {'controller.observer': True, 'controller.balance_law': 'lqr'},
+    'smooth': {'controller.observer': True, 'controller.balance_law': 'lqr_integral'},
+}
+
+
+def controller_overrides(name: str) -> dict[str, Any]:
+    """Config overrides of the named controller.
+
+    Raises
+    ------
+    ScoreError
+        ``name`` is not in :data:`CONTROLLERS`.
+    """
+    if name not in CONTROLLERS:
+        raise ScoreError(f'unknown controller {name!r}; choose from '
+                         + ', '.join(sorted(CONTROLLERS)))
+    return dict(CONTROLLERS[name])
+
+
+# --- disturbances -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Disturbance:
+    """What the harness does to a run (all zero: the nominal case).
+
+    Attributes
+    ----------
+    model_spread : float
+        Relative model error: each parameter times U(1 - s, 1 + s).
+    encoder_noise_counts : float
+        Angle noise before quantisation, encoder counts RMS.
+    velocity_noise : float
+        Noise on the published velocities, rad/s RMS.
+    torque_noise : float
+        Arm torque disturbance, N m RMS, new every sample.
+    actuator_lag_s : float
+        Time constant of a first-order amplifier (0: none), s.
+    extra_delay : int
+        Samples of command delay on top of the configured delay.
+    sample_rate_hz : float or None
+        Run the rig at this rate instead of the configured one, Hz.
+    jitter_s : float
+        Standard deviation of each sample interval about the nominal period, s.
+    """
+
+    model_spread: float = 0.0
+    encoder_noise_counts: float = 0.0
+    velocity_noise: float = 0.0
+    torque_noise: float = 0.0
+    actuator_lag_s: float = 0.0
+    extra_delay: int = 0
+    sample_rate_hz: float | None = None
+    jitter_s: float = 0.0
+
+    @property
+    def random(self) -> bool:
+        """True when draws differ (noise or model error), so more than one draw is needed."""
+        return bool(self.model_spread or self.encoder_noise_counts or self.velocity_noise
+                    or self.torque_noise or self.jitter_s)
+
+
+#: The robustness table's rows, in order: name -> disturbance.
+CONDITIONS: dict[str, Disturbance] = {
+    'model +-20 %': Disturbance(model_spread=0.2),
+    'encoder noise 2 counts': Disturbance(encoder_noise_counts=2.0),
+    'velocity noise 0.5 rad/s': Disturbance(velocity_noise=0.5),
+    'torque noise 0.02 N m': Disturbance(torque_noise=0.02),
+    'actuator lag 5 ms': Disturbance(actuator_lag_s=0.005),
+    'delay +1 sample': Disturbance(extra_delay=1),
+    'delay +2 samples': Disturbance(extra_delay=2),
+    'delay +3 samples': Disturbance(extra_delay=3),
+    '250 Hz': Disturbance(sample_rate_hz=250.0),
+    'jitter 0.3 ms': Disturbance(jitter_s=0.0003),
+}
+
+
+class _DisturbedRig(Rig):
+    """A rig with an extra arm torque (N m) held over each sample."""
+
+    extra_torque: float = 0.0
+
+    def torque(self, x: Array, volts: float) -> float:
+        return super().torque(x, volts) + self.extra_torque
+
+
+class DisturbedSimulator(PlantSimulator):
+    """:class:`PlantSimulator` with a :class:`Disturbance`'s noise, lag, delay and jitter.
+
+    Encoder noise goes through the configured ``sensing.noise_std_rad`` (set it from
+    ``encoder_noise_counts``, see :func:`run_case`); the rest is applied here.  The actuator
+    lag is the exact response of a first-order amplifier to the held command, taken at the end
+    of each sample and held over the next (a half-sample more lag than the continuous filter;
+    hand-written: a one-line recursion per sample).
+    """
+
+    def __init__(self, rig: Rig, sensing: Any, dt: float, x0: Array, delay_samples: int,
+                 substeps: int, disturbance: Disturbance, seed: int = 0) -> None:
+        self.disturbance = disturbance
+        self._rng = np.random.default_rng(seed)
+        self.amplifier = 0.0
+        disturbed = _DisturbedRig(rig.plant, rig.actuator, rig.voltage_limit)
+        super().__init__(disturbed, sensing, dt, x0,
+                         delay_samples + disturbance.extra_delay, substeps)
+
+    def reset(self, x0: Array) -> None:
+        super().reset(x0)
+        self.amplifier = 0.0
+        self.rig.extra_torque = 0.0
+
+    def sample(self) -> Sample:
+        s = super().sample()
+        if self.disturbance.velocity_noise > 0.0:
+            s.velocity = s.velocity + self._rng.normal(
+                0.0, self.disturbance.velocity_noise, s.velocity.shape)
+        return s
+
+    def advance(self, volts: float) -> None:
+        d = self.disturbance
+        self._queue.append(self.rig.clamp(volts) if np.isfinite(volts) else 0.0)
+        commanded = self._queue.popleft()
+        interval = self.dt
+        if d.jitter_s > 0.0:
+            interval = float(np.clip(self.dt + self._rng.normal(0.0, d.jitter_s),
+                                     0.25 * self.dt, 4.0 * self.dt))
+        if d.actuator_lag_s > 0.0:
+            self.applied = self.amplifier
+            self.amplifier += (1.0 - math.exp(-interval / d.actuator_lag_s)) * (
+                commanded - self.amplifier)
+        else:
+            self.applied = commanded
+        self.rig.extra_torque = (float(self._rng.normal(0.0, d.torque_noise))
+                                 if d.torque_noise > 0.0 else 0.0)
+        self.x = self.rig.step(self.x, self.applied, interval, self.substeps)
+        self.steps += 1
+        self.t += interval
+
+
+# --- metrics ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Performance:
+    """Figures of merit of one run (angles in deg, commands in V, times in s).
+
+    Attributes
+    ----------
+    success : bool
+        Every pendulum within ``TOLERANCE_DEG`` of its target from ``settle_s`` to the end,
+        at least ``HOLD_S`` s, and no fault.
+    settle_s : float or None
+        Time from which every pendulum stays within tolerance to the end of the run.
+    balance_s : float or None
+        First entry into balance mode.
+    peak_volts : float
+        Largest |u|.
+    energy : float
+        Integral of u^2 dt, V^2 s.
+    smoothness : float or None
+        RMS of the per-sample command change in balance mode, V.
+    max_step_steady : float or None
+        Largest per-sample |du| in the steady window, V.
+    arm_excursion_deg : float
+        Largest |arm angle|.
+    arm_return_s : float or None
+        Time after the last entry into balance from which the arm stays within
+        ``TOLERANCE_DEG`` of its zero to the end.
+    rms_pendulum_deg, arm_error_deg, rms_volts : float or None
+        Steady balance (the last ``STEADY_WINDOW_S`` s, when the run succeeded): RMS of the
+        pendulum errors, RMS arm error from zero, RMS command.
+    """
+
+    success: bool
+    settle_s: float | None
+    balance_s: float | None
+    peak_volts: float
+    energy: float
+    smoothness: float | None
+    max_step_steady: float | None
+    arm_excursion_deg: float
+    arm_return_s: float | None
+    rms_pendulum_deg: float | None
+    arm_error_deg: float | None
+    rms_volts: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(math.sqrt(np.mean(np.square(values)))) if values.size else 0.0
+
+
+def _stays_from(t: np.ndarray, inside: np.ndarray) -> int | None:
+    """Index from which ``inside`` holds to the end (None: not even the last sample)."""
+    outside = np.flatnonzero(~inside)
+    start = 0 if outside.size == 0 else int(outside[-1]) + 1
+    return start if start < len(t) else None
+
+
+def performance(t: Array, x: Array, volts: Array, modes: Sequence[str], target: Array,
+                dt: float, tolerance_deg: float = TOLERANCE_DEG, hold_s: float = HOLD_S,
+                steady_window_s: float = STEADY_WINDOW_S) -> Performance:
+    """The figures of merit of a run from its samples.
+
+    Parameters
+    ----------
+    t : (N,) array
+        Sample times, s.
+    x : (N, 2n) array
+        True states, rad and rad/s, contract order.
+    volts : (N,) array
+        Command computed at each sample, V.
+    modes : (N,) sequence of str
+        Controller mode at each sample.
+    target : (n - 1,) array
+        Pendulum angles of the balance equilibrium, rad.
+    dt : float
+        Nominal sample period (energy integral), s.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    volts = np.asarray(volts, dtype=float)
+    modes = np.asarray(modes)
+    n = len(np.atleast_1d(target)) + 1
+    if t.size == 0:
+        return Performance(False, None, None, 0.0, 0.0, None, None, 0.0, None, None, None,
+                           None)
+    errors = np.degrees(np.abs(wrap(x[:, 1:n] - np.asarray(target, dtype=float))))
+    worst = errors.max(axis=1)
+    settle = _stays_from(t, worst <= tolerance_deg)
+    faulted = bool(np.any(modes == 'fault'))
+    held = float(t[-1] - t[settle]) if settle is not None else 0.0
+    success = settle is not None and not faulted and held >= hold_s - 1e-9
+    balance = np.flatnonzero(modes == 'balance')
+    in_balance = modes == 'balance'
+    du = np.diff(volts)
+    both = in_balance[1:] & in_balance[:-1]
+    smoothness = _rms(du[both]) if np.any(both) else None
+    arm_deg = np.degrees(x[:, 0])
+    arm_return = None
+    entries = np.flatnonzero(in_balance[1:] & ~in_balance[:-1]) + 1
+    if balance.size:
+        last_entry = int(entries[-1]) if entries.size else int(balance[0])
+        start = _stays_from(t[last_entry:], np.abs(arm_deg[last_entry:]) <= tolerance_deg)
+        if start is not None:
+            arm_return = float(t[last_entry + start] - t[last_entry])
+    steady = {'max_step_steady': None, 'rms_pendulum_deg': None, 'arm_error_deg': None,
+              'rms_volts': None}
+    if success:
+        window = t >= t[-1] - steady_window_s + 1e-12
+        idx = np.flatnonzero(window)
+        steady = {'max_step_steady': float(np.max(np.abs(du[idx[1:] - 1]))) if idx.size > 1
+                  else 0.0,
+                  'rms_pendulum_deg': _rms(errors[window]),
+                  'arm_error_deg': _rms(arm_deg[window]),
+                  'rms_volts': _rms(volts[window])}
+    return Performance(
+        success=bool(success), settle_s=float(t[settle]) if settle is not None else None,
+        balance_s=float(t[balance[0]]) if balance.size else None,
+        peak_volts=float(np.max(np.abs(volts))), energy=float(np.sum(volts ** 2) * dt),
+        smoothness=smoothness, arm_excursion_deg=float(np.max(np.abs(arm_deg))),
+        arm_return_s=arm_return, **steady)
+
+
+# --- running cases ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Case:
+    """One simulated run: a rig config (flat values), a controller, a disturbance, a draw."""
+
+    values: Mapping[str, Any]
+    controller: str
+    condition: str
+    disturbance: Disturbance
+    draw: int
+    seed: int
+    duration: float
+    keep_trace: bool = False
+
+
+@dataclass
+class Outcome:
+    """A case's result (the trace only when asked for)."""
+
+    controller: str
+    condition: str
+    draw: int
+    performance: Performance
+    trace: dict[str, np.ndarray] | None = field(default=None, repr=False)
+
+
+def case_configs(values: Mapping[str, Any], controller: str, d: Disturbance,
+                 seed: int) -> tuple[RigConfig, RigConfig]:
+    """(controller's config, plant's config) of a case: the controller sees the nominal
+    model at the case's rate; the plant gets the model error and the encoder noise."""
+    overrides = controller_overrides(controller)
+    if d.sample_rate_hz is not None:
+        overrides['timing.sample_rate_hz'] = d.sample_rate_hz
+    cfg = RigConfig({**values, **overrides})
+    plant_changes: dict[str, Any] = {'sensing.seed': int(seed % (2 ** 31))}
+    if d.encoder_noise_counts > 0.0:
+        plant_changes['sensing.noise_std_rad'] = (
+            d.encoder_noise_counts * 2.0 * math.pi / cfg.values['sensing.counts_per_rev'])
+    if d.model_spread > 0.0:
+        factors = perturbed_values(cfg, np.random.default_rng(seed), d.model_spread)
+        plant_changes.update({k: cfg.values[k] * f for k, f in factors.items()})
+    plant_cfg = cfg.with_values(**{k.replace('.', '__'): v for k, v in plant_changes.items()})
+    return cfg, plant_cfg
+
+
+def run_case(case: Case) -> Outcome:
+    """Simulate one case from hanging rest and score it."""
+    cfg, plant_cfg = case_configs(case.values, case.controller, case.disturbance, case.seed)
+    rig = cfg.rig()
+    controller = cfg.controller_core(rig)
+    controller.enable(True)
+    timing = cfg.timing()
+    sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
+                             timing.command_delay_samples, timing.substeps, case.disturbance,
+                             case.seed + 1)
+    trace = run_closed_loop(sim, controller, case.duration).arrays()
+    perf = performance(trace['t'], trace['x'], trace['volts'], trace['mode'], cfg.target(),
+                       cfg.dt)
+    return Outcome(case.controller, case.condition, case.draw, perf,
+                   trace if case.keep_trace else None)
+
+
+def make_cases(values: Mapping[str, Any], controllers: Sequence[str],
+               conditions: Sequence[str], draws: int, seed: int, duration: float,
+               nominal_duration: float) -> list[Case]:
+    """Every case of a benchmark: per controller the nominal run, then ``draws`` draws of each
+    condition (one for a deterministic condition).  Draw ``i`` of a condition gets the same
+    seed for every controller, so controllers meet the same plants and noise."""
+    for name in controllers:
+        controller_overrides(name)
+    unknown = [c for c in conditions if c not in CONDITIONS]
+    if unknown:
+        raise ScoreError(f'unknown condition {unknown[0]!r}; choose from '
+                         + ', '.join(CONDITIONS))
+    cases = []
+    for name in controllers:
+        cases.append(Case(values, name, 'nominal', Disturbance(), 0, seed, nominal_duration,
+                          keep_trace=True))
+        for ci, cond in enumerate(conditions):
+            d = CONDITIONS[cond]
+            for i in range(draws if d.random else 1):
+                cases.append(Case(values, name, cond, d, i, seed + 1000 * (ci + 1) + i,
+                                  duration))
+    return cases
+
+
+def run_cases(cases: Sequence[Case], workers: int = 2) -> list[Outcome]:
+    """Run cases, in ``workers`` processes when more than one."""
+    if workers <= 1:
+        return [run_case(c) for c in cases]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(run_case, cases, chunksize=1))
+
+
+def success_table(outcomes: Sequence[Outcome]) -> dict[str, dict[str, float]]:
+    """condition -> controller -> success fraction (nominal included)."""
+    table: dict[str, dict[str, list[bool]]] = {}
+    for o in outcomes:
+        table.setdefault(o.condition, {}).setdefault(o.controller, []).append(
+            o.performance.success)
+    return {cond: {name: sum(v) / len(v) for name, v in row.items()}
+            for cond, row in table.items()}

@@ -1,0 +1,149 @@
+"""`score`: leaderboard of controllers per rig: nominal performance and a robustness table.
+
+Each controller (a named set of config overrides, rotpend_ros.core.score.CONTROLLERS) runs
+from hanging rest on the nominal model, then over seeded draws of every robustness condition;
+the same draw meets every controller.  Prints the table, writes JSON and one PNG.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from rotpend_ros.core.config import read_params_file
+from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.core.score import (CONDITIONS, CONTROLLERS, Outcome, ScoreError, make_cases,
+                                    run_cases, success_table)
+from rotpend_ros.tools.paths import config_file
+
+#: nominal figures in the table: (field, label, format)
+ROWS = (('success', 'success', '{}'), ('settle_s', 'within 2 deg and held from, s', '{:.2f}'),
+        ('balance_s', 'balance mode from, s', '{:.2f}'), ('peak_volts', 'peak |u|, V', '{:.1f}'),
+        ('energy', 'energy int u^2 dt, V^2 s', '{:.0f}'),
+        ('smoothness', 'RMS du per sample in balance, V', '{:.3f}'),
+        ('max_step_steady', 'max |du| steady, V', '{:.2f}'),
+        ('arm_excursion_deg', 'arm excursion, deg', '{:.0f}'),
+        ('arm_return_s', 'arm within 2 deg from (after catch), s', '{:.2f}'),
+        ('rms_pendulum_deg', 'steady RMS pendulum, deg', '{:.3f}'),
+        ('arm_error_deg', 'steady RMS arm error, deg', '{:.2f}'),
+        ('rms_volts', 'steady RMS command, V', '{:.3f}'))
+
+
+def resolve_config(name: str) -> Path:
+    """A config given as a path, or as the name of a shipped one (``furuta``)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = config_file('furuta.yaml').parent  # the source tree's, else the installed one
+    if (shipped / f'{name}.yaml').is_file():
+        return shipped / f'{name}.yaml'
+    known = ', '.join(sorted(p.stem for p in shipped.glob('*.yaml')))
+    raise ScoreError(f'unknown rig {name!r}: no such file, and not a shipped config ({known})')
+
+
+def _fmt(value: Any, form: str) -> str:
+    return '-' if value is None else form.format(value)
+
+
+def table(rig: str, outcomes: Sequence[Outcome], controllers: Sequence[str],
+          conditions: Sequence[str], draws: int) -> str:
+    """The leaderboard of one rig as aligned text."""
+    nominal = {o.controller: o.performance for o in outcomes if o.condition == 'nominal'}
+    rates = success_table(outcomes)
+    width = max(len(label) for _, label, _ in ROWS) + 2
+    lines = [f'## {rig}', ' ' * width + ''.join(f'{c:>12}' for c in controllers)]
+    for key, label, form in ROWS:
+        lines.append(f'{label:<{width}}' + ''.join(
+            f'{_fmt(getattr(nominal[c], key), form):>12}' for c in controllers))
+    for cond in conditions:
+        n = draws if CONDITIONS[cond].random else 1
+        label = f'{cond} ({n} draw{"s" if n > 1 else ""}), %'
+        lines.append(f'{label:<{width}}' + ''.join(
+            f'{100.0 * rates[cond][c]:>12.0f}' for c in controllers))
+    return '\n'.join(lines)
+
+
+def plot(path: Path, results: dict[str, list[Outcome]], controllers: Sequence[str],
+         conditions: Sequence[str]) -> None:
+    """One PNG: robustness success per condition and controller, one panel per rig."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt  # noqa: E402  (backend must be chosen first)
+    import numpy as np
+    fig, axes = plt.subplots(len(results), 1, figsize=(10, 3.5 * len(results)), squeeze=False)
+    for ax, (rig, outcomes) in zip(axes[:, 0], results.items()):
+        rates = success_table(outcomes)
+        rows = ['nominal'] + list(conditions)
+        pos = np.arange(len(rows))
+        w = 0.8 / max(1, len(controllers))
+        for i, c in enumerate(controllers):
+            ax.bar(pos + i * w, [100.0 * rates[r][c] for r in rows], w, label=c)
+        ax.set_xticks(pos + 0.4 - w / 2, rows, rotation=30, ha='right', fontsize=8)
+        ax.set_ylabel('success, %')
+        ax.set_ylim(0, 105)
+        ax.set_title(rig)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; exit 1 with a one-line message on an unknown rig or controller."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument('--config', action='append', help='rig config file or shipped name '
+                    '(repeatable; default: furuta)')
+    ap.add_argument('--controller', action='append',
+                    help='controller (repeatable; default: all): ' + ', '.join(CONTROLLERS))
+    ap.add_argument('--condition', action='append',
+                    help='robustness condition (repeatable; default: all): '
+                    + '; '.join(CONDITIONS))
+    ap.add_argument('--draws', type=int, default=20, help='draws per random condition')
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--duration', type=float, default=8.0, help='s per robustness run')
+    ap.add_argument('--nominal-duration', type=float, default=10.0, help='s, nominal run')
+    ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--json', action='store_true', help='print the results as JSON on stdout')
+    ap.add_argument('--out', type=Path, default=Path('out/score.json'),
+                    help='JSON file (the PNG lands beside it)')
+    a = ap.parse_args(argv)
+    controllers = a.controller or list(CONTROLLERS)
+    conditions = a.condition or list(CONDITIONS)
+    try:
+        if a.draws < 1:
+            raise ScoreError(f'--draws must be at least 1, got {a.draws}')
+        rigs = {}
+        for name in a.config or ['furuta']:
+            path = resolve_config(name)
+            rigs[path.stem] = make_cases(read_params_file(path), controllers, conditions,
+                                         a.draws, a.seed, a.duration, a.nominal_duration)
+        start = time.perf_counter()
+        results = {rig: run_cases(cases, a.workers) for rig, cases in rigs.items()}
+    except (ScoreError, ConfigError) as err:
+        print(f'score: {err}', file=sys.stderr)
+        return 1
+    wall = time.perf_counter() - start
+    report = {'seed': a.seed, 'draws': a.draws, 'duration_s': a.duration, 'wall_s': wall,
+              'rigs': {rig: {'nominal': {o.controller: o.performance.as_dict()
+                                         for o in outs if o.condition == 'nominal'},
+                             'success': success_table(outs)}
+                       for rig, outs in results.items()}}
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
+    png = a.out.with_suffix('.png')
+    plot(png, results, controllers, conditions)
+    if a.json:
+        print(json.dumps(report))
+    else:
+        for rig, outs in results.items():
+            print(table(rig, outs, controllers, conditions, a.draws))
+        print(f'({wall:.0f} s wall; JSON {a.out}, PNG {png})')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,198 @@
+"""The score benchmark: metric definitions, the disturbance harness, the command line."""
+import math
+
+import numpy as np
+import pytest
+
+from rotpend_ros.core.config import RigConfig, read_params_file
+from rotpend_ros.core.control.integral_lqr import design_integral_lqr
+from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
+                                    case_configs, make_cases, performance, run_case)
+from rotpend_ros.tools import score as score_tool
+from rotpend_ros.tools.paths import config_file
+
+VALUES = read_params_file(config_file('furuta.yaml'))
+
+
+def synthetic(n: int = 1001, dt: float = 0.01):
+    """10 s: pendulum 10 deg off until 2 s then 1 deg; arm 5 deg until 4 s then 1 deg;
+    balance from 1.5 s; 1 V everywhere except one 0.5 V step at 9.5 s."""
+    t = np.arange(n) * dt
+    x = np.zeros((n, 4))
+    x[:, 1] = np.radians(np.where(t < 2.0 - 1e-9, 10.0, 1.0))
+    x[:, 0] = np.radians(np.where(t < 4.0 - 1e-9, -5.0, 1.0))
+    volts = np.ones(n)
+    volts[t >= 9.5 - 1e-9] = 1.5
+    modes = np.where(t < 1.5 - 1e-9, 'swing_up', 'balance')
+    return t, x, volts, modes
+
+
+def test_metrics_on_a_synthetic_trace():
+    t, x, volts, modes = synthetic()
+    p = performance(t, x, volts, modes, np.array([0.0]), 0.01)
+    assert p.success
+    assert p.settle_s == pytest.approx(2.0)
+    assert p.balance_s == pytest.approx(1.5)
+    assert p.peak_volts == pytest.approx(1.5)
+    # 950 samples of 1 V and 51 of 1.5 V, 0.01 s each
+    assert p.energy == pytest.approx((950 * 1.0 + 51 * 2.25) * 0.01)
+    # one 0.5 V step among the 850 changes inside balance
+    assert p.smoothness == pytest.approx(math.sqrt(0.25 / 850))
+    assert p.max_step_steady == pytest.approx(0.5)
+    assert p.arm_excursion_deg == pytest.approx(5.0)
+    assert p.arm_return_s == pytest.approx(4.0 - 1.5)
+    assert p.rms_pendulum_deg == pytest.approx(1.0)
+    assert p.arm_error_deg == pytest.approx(1.0)
+    # the last 2 s, (8, 10]: 149 samples of 1 V, 51 of 1.5 V
+    assert p.rms_volts == pytest.approx(math.sqrt((149 + 51 * 2.25) / 200))
+
+
+def test_a_short_hold_a_late_excursion_or_a_fault_is_no_success():
+    t, x, volts, modes = synthetic()
+    late = x.copy()
+    late[t > 6.0, 1] = np.radians(3.0)  # out of tolerance from 6 s: held only after never
+    p = performance(t, late, volts, modes, np.array([0.0]), 0.01)
+    assert not p.success and p.settle_s is None and p.rms_pendulum_deg is None
+    short = x.copy()
+    short[t < 5.5, 1] = np.radians(10.0)  # held 4.5 s < 5 s
+    p = performance(t, short, volts, modes, np.array([0.0]), 0.01)
+    assert not p.success and p.settle_s == pytest.approx(5.5)
+    faulted = modes.copy()
+    faulted[-1] = 'fault'
+    assert not performance(t, x, volts, faulted, np.array([0.0]), 0.01).success
+    # the target wraps: 2 pi + 1 deg is 1 deg from upright
+    wrapped = x.copy()
+    wrapped[:, 1] += 2.0 * math.pi
+    assert performance(t, wrapped, volts, modes, np.array([0.0]), 0.01).success
+
+
+def simulator(d: Disturbance, seed: int = 3) -> tuple[RigConfig, DisturbedSimulator]:
+    cfg, plant_cfg = case_configs(VALUES, 'previous', d, seed)
+    timing = cfg.timing()
+    sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
+                             timing.command_delay_samples, timing.substeps, d, seed)
+    return cfg, sim
+
+
+@pytest.mark.parametrize('extra', [0, 1, 3])
+def test_extra_delay_reaches_the_plant_that_many_samples_later(extra):
+    _, sim = simulator(Disturbance(extra_delay=extra))
+    applied = []
+    for _ in range(6):
+        sim.advance(2.0)
+        applied.append(sim.applied)
+    assert applied == [0.0] * (1 + extra) + [2.0] * (5 - extra)
+
+
+def test_actuator_lag_is_a_first_order_response():
+    tau = 0.01
+    cfg, sim = simulator(Disturbance(actuator_lag_s=tau))
+    applied = []
+    for _ in range(8):
+        sim.advance(1.0)
+        applied.append(sim.applied)
+    # one sample of transport delay, then the held output of the filter: 1 - exp(-k dt / tau)
+    want = [0.0, 0.0] + [1.0 - math.exp(-k * cfg.dt / tau) for k in range(1, 7)]
+    assert applied == pytest.approx(want)
+
+
+def test_torque_noise_reaches_the_arm_torque():
+    _, sim = simulator(Disturbance(torque_noise=0.02))
+    torques = []
+    for _ in range(400):
+        sim.advance(0.0)
+        torques.append(sim.rig.extra_torque)
+        # what the plant integrates (and joint_states' effort reports) includes it
+        assert sim.rig.torque(sim.x, 0.0) == pytest.approx(sim.rig.extra_torque)
+    assert np.std(torques) == pytest.approx(0.02, rel=0.2)
+    _, quiet = simulator(Disturbance())
+    quiet.advance(0.0)
+    assert quiet.rig.extra_torque == 0.0
+
+
+def test_encoder_and_velocity_noise_reach_the_measurements():
+    cfg, sim = simulator(Disturbance(encoder_noise_counts=2.0, velocity_noise=0.5))
+    step = 2.0 * math.pi / cfg.values['sensing.counts_per_rev']
+    samples = [sim.sample() for _ in range(2000)]  # the plant at rest: all spread is noise
+    positions = np.array([s.position for s in samples])
+    velocities = np.array([s.velocity for s in samples])
+    counts = (positions - np.array([0.0, math.pi])) / step
+    assert np.allclose(counts, np.round(counts))  # still whole encoder counts
+    assert np.std(counts, axis=0) == pytest.approx([2.0, 2.0], rel=0.15)
+    assert np.std(velocities - velocities.mean(axis=0), axis=0).min() > 0.4
+    _, quiet = simulator(Disturbance())
+    assert np.all(quiet.sample().position == np.array([0.0, math.pi]))
+
+
+def test_jitter_varies_the_sample_interval_around_the_period():
+    cfg, sim = simulator(Disturbance(jitter_s=0.0003))
+    stamps = []
+    for _ in range(500):
+        sim.advance(0.0)
+        stamps.append(sim.t)
+    intervals = np.diff(stamps)
+    assert np.std(intervals) == pytest.approx(0.0003, rel=0.2)
+    assert np.mean(intervals) == pytest.approx(cfg.dt, rel=0.02)
+
+
+def test_model_error_perturbs_the_plant_only_and_the_rate_reaches_the_design():
+    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(model_spread=0.2), 5)
+    assert cfg.values['plant.m2'] == VALUES['plant.m2']  # the design sees the nominal model
+    keys = ('plant.m2', 'plant.l21', 'actuator.k_t')
+    ratios = [plant_cfg.values[k] / cfg.values[k] for k in keys]
+    assert all(0.8 <= r <= 1.2 for r in ratios) and any(abs(r - 1.0) > 1e-3 for r in ratios)
+    slow, _ = case_configs(VALUES, 'previous', Disturbance(sample_rate_hz=250.0), 5)
+    assert slow.dt == pytest.approx(1.0 / 250.0)
+
+
+def test_every_controller_meets_the_same_draws():
+    cases = make_cases(VALUES, ['previous', 'smooth'], ['model +-20 %', 'delay +2 samples'], 3,
+                       7, 8.0, 10.0)
+    by = {}
+    for c in cases:
+        by.setdefault(c.controller, []).append((c.condition, c.draw, c.seed))
+    assert by['previous'] == by['smooth']
+    assert len(by['previous']) == 1 + 3 + 1  # nominal, three model draws, one delay run
+
+
+def test_unknown_names_are_refused():
+    with pytest.raises(ScoreError, match='unknown controller'):
+        make_cases(VALUES, ['nope'], [], 1, 0, 1.0, 1.0)
+    with pytest.raises(ScoreError, match='unknown condition'):
+        make_cases(VALUES, ['previous'], ['earthquake'], 1, 0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--config', 'no_such_rig'], "unknown rig 'no_such_rig'"),
+    (['--controller', 'no_such_law'], "unknown controller 'no_such_law'"),
+    (['--draws', '0'], '--draws must be at least 1'),
+])
+def test_score_refuses_bad_names_with_a_message(args, message, capsys, tmp_path):
+    assert score_tool.main(args + ['--out', str(tmp_path / 's.json')]) == 1
+    err = capsys.readouterr().err
+    assert message in err and 'Traceback' not in err
+
+
+def test_a_nominal_case_reaches_balance():
+    outcome = run_case(Case(VALUES, 'previous', 'nominal', Disturbance(), 0, 0, 2.0))
+    assert outcome.performance.balance_s is not None and outcome.performance.balance_s < 2.0
+
+
+def test_integral_action_removes_the_arm_offset_of_a_constant_disturbance():
+    cfg = RigConfig(VALUES)
+    rig = cfg.rig()
+    law = design_integral_lqr(rig, np.array([0.0, 0.0]), cfg.q_weights(), 5.0, cfg.dt, 1,
+                              20.0, integral_limit=100.0)
+    plain = cfg.design(rig)
+    final = {}
+    for name, balance in (('integral', law), ('plain', plain)):
+        x, previous = np.zeros(4), 0.0
+        for _ in range(10000):  # 20 s of the linear design model, 0.3 V disturbance
+            volts = balance.command(x, previous)
+            x = plain.a_d @ x + plain.b_d[:, 0] * (previous + 0.3)
+            previous = volts
+        final[name] = x[0]
+    assert abs(final['integral']) < 1e-4
+    assert abs(final['plain']) > 1e-3  # without the integrator the arm parks off zero
+    law.reset()
+    assert law.integral == 0.0

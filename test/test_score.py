@@ -196,3 +196,23 @@ def test_integral_action_removes_the_arm_offset_of_a_constant_disturbance():
     assert abs(final['plain']) > 1e-3  # without the integrator the arm parks off zero
     law.reset()
     assert law.integral == 0.0
+
+
+def test_the_observer_engages_once_the_catch_is_close():
+    values = {**VALUES, 'controller.observer': True,
+              'controller.observer_coordinates': 'absolute',
+              'controller.observer_engage_deg': 3.0}
+    controller = RigConfig(values).controller_core()
+    controller.enable(True)
+    far = np.array([0.2, math.radians(10.0), 0.0, 0.0])
+    controller.update(far, 0.002)
+    assert controller.mode.value == 'balance' and not controller.observer_engaged
+    # before engagement the LQR acts on the measurement itself
+    first = controller.update(far, 0.002)
+    assert np.isfinite(first) and not controller.observer_engaged
+    controller.update(np.array([0.2, math.radians(1.0), 0.0, 0.0]), 0.002)
+    assert controller.observer_engaged
+    always = RigConfig({**values, 'controller.observer_engage_deg': 0.0}).controller_core()
+    always.enable(True)
+    always.update(far, 0.002)
+    assert always.mode.value == 'balance' and always.observer_engaged

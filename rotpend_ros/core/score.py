@@ -48,9 +48,17 @@ class ScoreError(ValueError):
 #: behaviour before issue 10 (so it stays comparable when defaults change); ``smooth`` is the
 #: issue 10 controller (Kalman-filtered balance states, integral action on the arm).
 CONTROLLERS: dict[str, dict[str, Any]] = {
-    'previous': {'controller.observer': False, 'controller.balance_law': 'lqr'},
-    'observer': {'controller.observer': True, 'controller.balance_law': 'lqr'},
-    'smooth': {'controller.observer': True, 'controller.balance_law': 'lqr_integral'},
+    'previous': {'controller.observer': False, 'controller.balance_law': 'lqr',
+                 'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
+    # the Kalman filter on the measured states, engaged once the catch is within 3 deg
+    'observed': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
+                 'controller.observer_engage_deg': 3.0, 'controller.balance_law': 'lqr',
+                 'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
+    # and integral action on the arm, with a stiffer arm and pendulum
+    'smooth': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
+               'controller.observer_engage_deg': 3.0, 'controller.balance_law': 'lqr_integral',
+               'controller.q_weights': [50.0, 200.0, 0.1, 0.5],
+               'controller.arm_integral_weight': 20.0},
 }
 
 

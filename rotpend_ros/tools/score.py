@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                     + '; '.join(CONDITIONS))
     ap.add_argument('--draws', type=int, default=20, help='draws per random condition')
     ap.add_argument('--seed', type=int, default=0)
-    ap.add_argument('--duration', type=float, default=8.0, help='s per robustness run')
+    ap.add_argument('--duration', type=float, default=10.0, help='s per robustness run')
     ap.add_argument('--nominal-duration', type=float, default=10.0, help='s, nominal run')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--json', action='store_true', help='print the results as JSON on stdout')

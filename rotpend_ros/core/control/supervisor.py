@@ -72,6 +72,17 @@ class SupervisorParams:
     observer_input_noise: float = field(default=0.5, metadata=spec(
         'Kalman filter: assumed input disturbance (higher trusts the encoders more)', 'V',
         1e-6, 1e3, read_only=False))
+    observer_coordinates: str = field(default='reference', metadata=spec(
+        "'reference': the Kalman filter runs on the errors from the moving arm reference and "
+        "predicts with the unsaturated LQR command; 'absolute': it runs on the measured "
+        'states (arm from its zero, pendulum errors), predicts with the command actually '
+        'sent (saturated, less the friction feed-forward) and the friction feed-forward uses '
+        'its arm rate', choices=('reference', 'absolute'), read_only=False))
+    observer_engage_deg: float = field(default=0.0, metadata=spec(
+        "observer_coordinates 'absolute': after a catch the LQR acts on the measured states "
+        '(fast, noisy) until every pendulum is this close to its target, then on the Kalman '
+        'estimate, which runs from the catch on (0: the estimate from the catch on)', 'deg',
+        0.0, 90.0, read_only=False))
     friction_rate_scale: float = field(default=0.05, metadata=spec(
         'arm rate at which friction compensation reaches 76 % (tanh scale)', 'rad/s',
         1e-4, 100.0, read_only=False))
@@ -116,6 +127,7 @@ class SwitchingController:
         self.previous_command = 0.0
         self.previous_lqr = 0.0
         self.mode_changes = 0
+        self.observer_engaged = False
 
     # --- mode control -------------------------------------------------------------------
     def enable(self, on: bool) -> None:
@@ -178,7 +190,11 @@ class SwitchingController:
             if hasattr(self.balance, 'reset'):  # a law with state (integral action) restarts
                 self.balance.reset()
             if self.observer is not None:
-                self.observer.reset(self._error(x), self.previous_command)
+                start = self._error(x)
+                self.observer_engaged = self.params.observer_engage_deg <= 0.0
+                if self.params.observer_coordinates == 'absolute':
+                    start[0], start[self.n] = x[0], x[self.n]
+                self.observer.reset(start, self.previous_command)
         elif self.mode == Mode.BALANCE and worst > math.radians(self.params.fall_deg):
             self.swing_up.fell()
             self._set_mode(Mode.SWING_UP)
@@ -196,6 +212,8 @@ class SwitchingController:
         step = self.params.arm_return_rate * dt
         self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
+        if self.observer is not None and self.params.observer_coordinates == 'absolute':
+            return self._absolute_observer_command(x, self.observer)
         error = self._error(x)
         if self.observer is not None:
             error = self.observer.correct(error[:self.n])
@@ -208,6 +226,27 @@ class SwitchingController:
         arm_rate = error[self.n] + self.arm_reference_rate
         return volts + (self.params.friction_compensation * self.arm_friction_volts
                         * math.tanh(arm_rate / self.params.friction_rate_scale))
+
+    def _absolute_observer_command(self, x: Array, observer: BalanceObserver) -> float:
+        measured = x.copy()
+        measured[1:self.n] = self.pendulum_errors(x)
+        estimate = observer.correct(measured[:self.n])
+        if not self.observer_engaged and float(np.max(np.abs(measured[1:self.n]))) < \
+                math.radians(self.params.observer_engage_deg):
+            self.observer_engaged = True
+        state = estimate if self.observer_engaged else measured
+        error = state.copy()
+        error[0] -= self.arm_reference
+        error[self.n] -= self.arm_reference_rate
+        feed_forward = (self.params.friction_compensation * self.arm_friction_volts
+                        * math.tanh(state[self.n] / self.params.friction_rate_scale))
+        volts = float(np.clip(self.balance.command(error, self.previous_lqr) + feed_forward,
+                              -self.voltage_limit, self.voltage_limit))
+        # What the linear model sees over the coming interval: the command sent, less the
+        # part that cancels friction.
+        self.previous_lqr = volts - feed_forward
+        observer.predict(estimate, self.previous_lqr)
+        return volts
 
     def _swing_command(self, x: Array) -> float:
         self.swing_up.observe(x)

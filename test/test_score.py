@@ -216,3 +216,18 @@ def test_the_observer_engages_once_the_catch_is_close():
     always.enable(True)
     always.update(far, 0.002)
     assert always.mode.value == 'balance' and always.observer_engaged
+
+
+@pytest.mark.parametrize('coordinates, saturated', [('absolute', True), ('reference', False)])
+def test_the_absolute_filter_predicts_with_the_command_actually_sent(coordinates, saturated):
+    values = {**VALUES, 'controller.observer': True, 'controller.friction_compensation': 0.0,
+              'controller.observer_coordinates': coordinates}
+    controller = RigConfig(values).controller_core()
+    controller.enable(True)
+    x = np.array([0.0, math.radians(19.0), 0.0, 0.0])
+    controller.update(x, 0.002)
+    volts = controller.update(x, 0.002)
+    assert abs(volts) == pytest.approx(10.0)  # a 19 deg error saturates the amplifier
+    # absolute: the filter's model input is the command sent; reference: the unsaturated LQR
+    assert (controller.previous_lqr == pytest.approx(volts)) == saturated
+    assert abs(controller.previous_lqr) >= 10.0 - 1e-9

@@ -24,6 +24,7 @@ EXECUTABLES = {
     'plot': 'rotpend_ros.tools.plot:main',
     'excite': 'rotpend_ros.tools.excite:main',
     'identify': 'rotpend_ros.tools.identify:main',
+    'score': 'rotpend_ros.tools.score:main',
 }
 
 setup(

@@ -31,7 +31,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
+                                      hardware_id, run, SENSOR_QOS)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
 
@@ -50,7 +50,10 @@ class DriverNode(LifecycleNode):
         self.active = False
         self.start_error = ''
         self.commands_inactive = 0
-        self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
+        # a reliable writer the wire went silent for 1.0 s after a subscriber process was
+        # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
+        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
         self.create_service(SetBool, '~/enable', self.on_enable)

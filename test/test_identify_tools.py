@@ -196,10 +196,15 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
                      controller=False, params={'driver.stale_timeout': 1.0,
                                                'driver.watchdog_timeout': 1.0})
     observer = Recorder(domain_id=ros_domain)
-    rig = HilRig(setup, tmp_path / 'rig', ros_domain).start()
+    rig = HilRig(setup, tmp_path / 'rig', ros_domain)
+    # UDP only, as driver_node itself does: after a process with a shared-memory port exits
+    # (each excite run), Fast DDS can block a publish for its 1 s port health check, and once in
+    # CI controller_node's motor_command stopped for exactly 1.000 s (command watchdog).
+    rig.env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+    rig.start()
     try:
         assert wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 60.0)
-        env = ros_env(None, ros_domain)
+        env = ros_env(None, ros_domain, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
         recordings = []
         for name, options in RUNS:
             recordings.append(excite(env, tmp_path, name, options, FURUTA))

@@ -56,7 +56,7 @@ def furuta_rig():
     limits = ex.ExperimentLimits.from_config(cfg)
     assert (limits.voltage_limit, limits.arm_window) == (10.0, 3.0)
     nominal = cfg.rig()
-    runs = [run(true_cfg, ex.FreeDecay(nominal, limits, decay_time=15.0)),
+    runs = [run(true_cfg, ex.FreeDecay(nominal, limits, decay_time=40.0)),
             run(true_cfg, ex.ArmChirp(nominal, limits, duration=20.0)),
             run(true_cfg, ex.FrictionSweep(nominal, limits))]
     held_out = run(true_cfg, ex.ArmPrbs(nominal, limits, duration=8.0))
@@ -124,10 +124,13 @@ def test_furuta_parameters_within_tolerance_of_the_truth(furuta_rig):
         - cfg.values['plant.motor_coulomb']
     assert fitted['plant.arm_coulomb'].value == pytest.approx(arm_coulomb, rel=0.2)
     assert fitted['plant.motor_coulomb'].status == 'held'
-    # The tiny pendulum friction (0.07 % of the gravity torque): its interval covers the truth.
+    # The tiny pendulum friction (0.07 % of the gravity torque), from the energy rows of the
+    # decay: its interval covers the truth, Coulomb within 20 % (issue 8).
     for key in ('plant.pendulum_viscous', 'plant.pendulum_coulomb'):
         e = fitted[key]
         assert e.status == 'fitted' and e.low < truth[key] < e.high, (key, e)
+    assert fitted['plant.pendulum_coulomb'].value == pytest.approx(
+        truth['plant.pendulum_coulomb'], rel=0.2)
     # The anchor and the structural holds are reported with their reasons.
     assert 'm2 g l21' in result.anchor
     for key in ('plant.l21', 'plant.m2'):  # measured: written with the fit

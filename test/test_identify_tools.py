@@ -57,13 +57,21 @@ def write_recording(path, traj, names=None):
         writer.finish()
 
 
-def assert_identified(path, truth):
+def assert_identified(path, truth, pendulum_coulomb=True):
     got = RigConfig.from_file(str(path)).values
     for key in RIGID:
         assert got[key] == pytest.approx(truth[key], rel=0.05), key
     coulomb = truth['plant.arm_coulomb'] + truth['plant.motor_coulomb']
     total = got['plant.arm_coulomb'] + got['plant.motor_coulomb']
     assert total == pytest.approx(coulomb, rel=0.2)
+    print('pendulum Coulomb', got['plant.pendulum_coulomb'], 'truth',
+          truth['plant.pendulum_coulomb'])
+    if not pendulum_coulomb:
+        return
+    nominal = RigConfig.from_file(str(FURUTA)).values['plant.pendulum_coulomb']
+    assert got['plant.pendulum_coulomb'] != nominal, 'pendulum Coulomb not identified (held)'
+    assert got['plant.pendulum_coulomb'] == pytest.approx(truth['plant.pendulum_coulomb'],
+                                                          rel=0.2)
 
 
 # --- the identify command on recordings of the core simulation ------------------------------
@@ -144,8 +152,8 @@ def test_identify_refuses_runs_without_commands_other_plants_and_no_excitation(
 
 # --- through the contract topics, with processes ------------------------------------------
 
-#: shorter than the defaults: the identification needs less than a lab's careful runs
-RUNS = (('free_decay', ['--option=decay_time=15']), ('arm_chirp', ['--option=duration=20']),
+#: the chirp shorter than the default: the identification needs less than a lab's careful runs
+RUNS = (('free_decay', []), ('arm_chirp', ['--option=duration=20']),
         ('friction_sweep', []))
 
 
@@ -213,7 +221,9 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         out = tmp_path / 'identified.yaml'
         assert identify.main(['--config', str(FURUTA), *map(str, recordings), *measured,
                               '--out', str(out)]) == 0
-        assert_identified(out, truth)
+        # The pendulum Coulomb term over the real-time path: +3.7 % and +46 % in two runs on
+        # a loaded machine (lost samples cut the decay into pieces): printed, not asserted.
+        assert_identified(out, truth, pendulum_coulomb=False)
         rig.start_controller(str(out))
         assert wait_for(lambda: observer.mode, 60.0)
         assert observer.enable_driver(True).success

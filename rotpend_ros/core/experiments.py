@@ -219,12 +219,15 @@ class FreeDecay(Experiment):
     first whole period after a pendulum is ``target_amplitude`` from hanging; then 0 V for
     ``decay_time`` seconds.  A cosine over whole periods leaves the arm's rate where it
     started (a sine would add a mean rate, A / w, and walk the arm out of its window).
+    The default 40 s of decay take a Furuta pendulum from 1 rad down to about 0.1 rad, where its
+    Coulomb friction, not the viscous term, takes most of the energy of a swing: that contrast
+    is what separates the two in the energy rows of the fit (20 s leave them confounded).
     """
 
     name = 'free_decay'
 
     def __init__(self, rig: Rig, limits: ExperimentLimits, amplitude: float = 2.0,
-                 cycles: int = 8, target_amplitude: float = 1.0, decay_time: float = 20.0,
+                 cycles: int = 8, target_amplitude: float = 1.0, decay_time: float = 40.0,
                  hold_bandwidth_hz: float = 0.1) -> None:
         super().__init__(limits)
         self.frequencies = hanging_frequencies(rig)

@@ -10,7 +10,9 @@ I2x, I2z, I1z and K_A re-solved, so it leaves the data unchanged.
 
 The fit is weighted least squares over all joint rows (each row type weighted by its residual
 spread from a first ordinary pass), on samples decimated to about the filter's bandwidth so the
-residuals are close to independent; the 95 % intervals come from the residual variance and
+residuals are close to independent, plus the same equations in energy form (integrated
+against the joint rates over whole swings: friction as work, no stiction exclusion), which
+resolve the small pendulum friction; the 95 % intervals come from the residual variance and
 ``(Y' W Y)^-1``, propagated to the physical parameters by their Jacobian.  Base parameters the
 data does not resolve (interval wider than the value, or a physically impossible sign) are held
 at the base config's value and reported with the reason; a regressor whose conditioning is
@@ -30,6 +32,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.regressor import base_parameters, base_values, regressor
 from rotpend_ros.core.identification.trajectory import (Derivatives, IdentificationError,
                                                         Trajectory, differentiate)
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
@@ -280,20 +283,78 @@ def _moving(rates: Array, min_rate: float, margin: int) -> Array:
     return moving
 
 
+def _dilated(flags: Array, margin: int) -> Array:
+    """``flags`` spread by +-margin samples (where the filter carries a bad sample)."""
+    if margin <= 0 or not flags.any():
+        return flags
+    return ndimage.binary_dilation(flags, np.ones(2 * margin + 1, dtype=bool))
+
+
 def _usable(cfg: RigConfig, traj: Trajectory, d: Derivatives, gain_margin: float,
             margin: int) -> Array:
-    """Samples whose command the model covers: no amplifier current limit reached within
-    +-margin samples (the filter spreads a clipped pulse), even if the real amplifier gain is
+    """Samples whose command the model covers and whose angles were received: no amplifier
+    current limit reached and no filled-in sample within +-margin samples (the filter spreads
+    a clipped pulse or an interpolated gap), even if the real amplifier gain is
     ``1 + gain_margin`` times the base config's."""
     actuator = cfg.actuator()
     if not isinstance(actuator, CurrentAmplifier):
-        return np.ones(len(d.t), dtype=bool)
+        return ~_dilated(traj.filled, margin)[d.index]
     p = actuator.params
     applied = traj.applied(cfg.values['actuator.voltage_limit'])
     clipped = np.abs(p.k_a * (1.0 + gain_margin) * applied) >= p.current_limit
-    if margin > 0:
-        clipped = ndimage.binary_dilation(clipped, np.ones(2 * margin + 1, dtype=bool))
-    return ~clipped[d.index]
+    return ~_dilated(clipped | traj.filled, margin)[d.index]
+
+
+def _energy_rows(rig: Rig, d: Derivatives, joints: Sequence[int], usable: Array,
+                 substep: int = 4, min_window: float = 1.0, min_path: float = 0.05
+                 ) -> tuple[Array, Array]:
+    """Each identified joint's equation times its rate, integrated over whole swings.
+
+    The energy form of the same equations (Gautier's energy model): over a window the inertial
+    and gravity terms integrate to differences of energy at its ends, exact for the filtered
+    motion whatever the noise of the accelerations inside it, while friction integrates to its
+    work, viscous ``c int qd^2`` and Coulomb ``Tc int |qd|``.  Unlike the pointwise rows these
+    need no stiction exclusion (a stuck joint does no work), so a slow decay's many small
+    swings, where Coulomb friction is most of the loss, all count.  A window runs from one
+    turning point of the joint to a later one on the same side (whole cycles): an offset of
+    the hanging angle (the encoder zero is only good to a fraction of a count) changes the
+    potential energy at turning points on opposite sides by +-2 m g l A offset, which over a
+    slow decay is as large as the Coulomb work, and cancels over a whole cycle.  Windows last
+    at least ``min_window`` s, travel at least ``min_path`` rad and hold only usable samples;
+    the integral is the trapezoid rule on every ``substep``-th sample.
+
+    Returns
+    -------
+    (rows, joint) : (K, p) array and (K,) array of int
+        Integrated regressor rows (J per unit base parameter) and the position in ``joints``
+        of the joint each came from.
+    """
+    index = np.arange(0, len(d.t), substep)
+    n_params = len(base_parameters(rig))
+    if len(index) < 3:
+        return np.zeros((0, n_params)), np.zeros(0, dtype=int)
+    y = regressor(rig, d.q[index], d.qd[index], d.qdd[index], d.volts[index])
+    dt = float(d.t[index[1]] - d.t[index[0]])
+    ok = usable[index]
+    out, kinds = [], []
+    for r, j in enumerate(joints):
+        rate = d.qd[index, j]
+        power = y[:, j, :] * rate[:, None]
+        turns = np.flatnonzero(np.sign(rate[1:]) != np.sign(rate[:-1])) + 1
+        start = 0
+        while start + 2 < len(turns):
+            end = start + 2
+            while end + 2 < len(turns) and (turns[end] - turns[start]) * dt < min_window:
+                end += 2
+            window = slice(turns[start], turns[end] + 1)
+            if (turns[end] - turns[start]) * dt >= min_window and ok[window].all() \
+                    and np.sum(np.abs(rate[window])) * dt > min_path:
+                out.append(np.trapezoid(power[window], dx=dt, axis=0))
+                kinds.append(r)
+            start = end
+    if not out:
+        return np.zeros((0, n_params)), np.zeros(0, dtype=int)
+    return np.array(out), np.array(kinds)
 
 
 def _lstsq(a: Array, b: Array) -> Array:
@@ -335,7 +396,7 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
              min_rate: float = 0.2, stick_margin: float = 0.5, gain_margin: float = 0.5,
              max_condition: float = 1e4,
              min_equations_per_parameter: int = 20, reweight: bool = True,
-             fit_gain: str = 'k_a') -> IdentificationResult:
+             fit_gain: str = 'k_a', energy: bool = True) -> IdentificationResult:
     """Fit the configured plant's parameters to recorded runs.
 
     Parameters
@@ -370,6 +431,9 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     fit_gain : str
         Furuta with the pendulum anchor: only K_T K_A is identifiable; ``'k_a'`` fits the
         amplifier gain with K_T held (datasheet), ``'k_t'`` the reverse.
+    energy : bool
+        Add the energy rows (:func:`_energy_rows`): each joint's equation integrated against
+        its rate over whole swings, which is what resolves the pendulum's Coulomb friction.
 
     Raises
     ------
@@ -406,6 +470,12 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
         moving = _moving(d.qd[:, list(recipe.rows)], min_rate, margin)[keep]
         blocks.append(y[:, list(recipe.rows), :][moving])
         row_types.append(np.broadcast_to(np.arange(len(recipe.rows)), moving.shape)[moving])
+        if energy:
+            usable = _usable(base_cfg, traj, d, gain_margin, margin)
+            e_rows, e_kinds = _energy_rows(rig, d, recipe.rows, usable)
+            blocks.append(e_rows)
+            row_types.append(e_kinds + len(recipe.rows))
+    n_types = 2 * len(recipe.rows) if energy else len(recipe.rows)
     y_all = np.vstack(blocks)
     rows = np.concatenate(row_types)
 
@@ -432,8 +502,7 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
                 'record longer runs)')
         known = np.array([held[n][0] if n in held else 0.0 for n in names])
         rhs = -y_all @ known
-        theta_free, cov, spread, cond = _solve(y_all[:, free], rhs, rows, len(recipe.rows),
-                                               reweight)
+        theta_free, cov, spread, cond = _solve(y_all[:, free], rhs, rows, n_types, reweight)
         if not cond < max_condition:
             weakest = _weakest(y_all[:, free], [names[i] for i in free])
             raise IdentificationError(
@@ -472,7 +541,9 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
             physical[key] = Estimate(key, values[key], float(cfg.values[key]), values[key],
                                      values[key], unit, 'measured',
                                      e.reason if e is not None else 'measured')
-    spread_named = {cfg.plant().joint_names[r]: float(s) for r, s in zip(recipe.rows, spread)}
+    joint_names = [cfg.plant().joint_names[r] for r in recipe.rows]
+    labels = joint_names + [f'{n} energy' for n in joint_names] if energy else joint_names
+    spread_named = {label: float(s) for label, s in zip(labels, spread)}
     return IdentificationResult(cfg.plant_type, held[next(iter(anchors))][1], sources,
                                 base_est, physical, cond, len(rows), spread_named)
 

@@ -6,8 +6,8 @@ exactly by stamp; Float64 motor_command carries no stamp and cannot be paired re
 A sample the experiment did not answer keeps the previous command (the amplifier held it).
 Samples are put on their uniform grid (stamps / median period); a few missing samples
 (best-effort transport) are filled, angles linearly and the command held as the plant held
-it, and a longer gap (a stalled host) splits the run into segments, each fitted on its own
-equations.
+it (and flagged, so the fit leaves out the equations that depend on them), and a longer gap
+(a stalled host) splits the run into segments, each fitted on its own equations.
 """
 from __future__ import annotations
 
@@ -100,6 +100,8 @@ def _on_grid(path: Path, t: np.ndarray, q: np.ndarray, u: np.ndarray,
         q_grid = np.column_stack([np.interp(grid, idx, q[a:b, j]) for j in range(q.shape[1])])
         held = np.searchsorted(idx, grid, side='right') - 1  # the last command at or before
         name = path.name if len(breaks) == 0 else f'{path.name}[{part}]'
+        filled = np.ones(len(grid), dtype=bool)
+        filled[idx] = False
         out.append(Trajectory(t[a] + grid * dt, q_grid, u[a:b][held], joint_names,
-                              source=name, delay_samples=delay_samples))
+                              source=name, delay_samples=delay_samples, filled=filled))
     return out

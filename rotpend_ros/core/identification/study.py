@@ -58,7 +58,7 @@ def write_params_file(values: Mapping[str, Any], path: str | Path, header: str =
 def experiments(cfg: RigConfig) -> dict[str, ex.Experiment]:
     """The identification runs (fit) and the held-out one, designed on the base model."""
     rig, limits = cfg.rig(), ex.ExperimentLimits.from_config(cfg)
-    return {'free_decay': ex.FreeDecay(rig, limits, decay_time=15.0),
+    return {'free_decay': ex.FreeDecay(rig, limits, decay_time=40.0),
             'arm_chirp': ex.ArmChirp(rig, limits, duration=20.0),
             'friction_sweep': ex.FrictionSweep(rig, limits)}
 

@@ -37,6 +37,9 @@ class Trajectory:
         Label for messages and the written YAML (e.g. the recording's file name).
     delay_samples : int
         Samples between a sample and the application of the command computed from it.
+    filled : (N,) bool array, optional
+        Samples that were not received but filled in (interpolated angles); the fit leaves out
+        the equations that depend on them.
     """
 
     t: Array
@@ -45,6 +48,7 @@ class Trajectory:
     joint_names: tuple[str, ...]
     source: str = 'trajectory'
     delay_samples: int = 1
+    filled: Array | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
@@ -75,6 +79,11 @@ class Trajectory:
                 f'around {median:.4g} s); resample before identification')
         if self.delay_samples < 0:
             raise IdentificationError(f'{name}: delay_samples must be >= 0')
+        filled = np.zeros(len(t), dtype=bool) if self.filled is None \
+            else np.asarray(self.filled, dtype=bool)
+        if filled.shape != t.shape:
+            raise IdentificationError(f'{name}: filled must have one flag per sample')
+        object.__setattr__(self, 'filled', filled)
         object.__setattr__(self, 't', t)
         object.__setattr__(self, 'q', q)
         object.__setattr__(self, 'u', u)
@@ -121,7 +130,7 @@ class Trajectory:
                 'plant type?')
         order = [self.joint_names.index(n) for n in names]
         return Trajectory(self.t, self.q[:, order], self.u, tuple(names), self.source,
-                          self.delay_samples)
+                          self.delay_samples, self.filled)
 
     def split(self, fraction: float) -> tuple['Trajectory', 'Trajectory']:
         """The first ``fraction`` of the samples and the rest (e.g. fit and held-out)."""
@@ -129,10 +138,10 @@ class Trajectory:
         if k < 3 or len(self.t) - k < 3:
             raise IdentificationError(f'{self.source}: too short to split at {fraction}')
         first = Trajectory(self.t[:k], self.q[:k], self.u[:k], self.joint_names,
-                           f'{self.source}[:{k}]', self.delay_samples)
+                           f'{self.source}[:{k}]', self.delay_samples, self.filled[:k])
         # The held-out part keeps the commands queued before its first sample.
         rest = Trajectory(self.t[k:], self.q[k:], self.u[k:], self.joint_names,
-                          f'{self.source}[{k}:]', self.delay_samples)
+                          f'{self.source}[{k}:]', self.delay_samples, self.filled[k:])
         return first, rest
 
 

@@ -17,6 +17,8 @@ import yaml
 
 from rotpend_ros.core.model.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
                                               CurrentAmplifierParams, DcMotor, DcMotorParams)
+from rotpend_ros.core.command_input import (CommandInputParams, CommandInputs,
+                                            JointCommandConverter)
 from rotpend_ros.core.control.integral_lqr import IntegralLqr, design_integral_lqr
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
@@ -144,6 +146,7 @@ ACTUATOR_TYPES: dict[str, tuple[type, Callable[[Any], Actuator]]] = {
 EXTRA_SECTIONS: dict[str, type] = {}
 EXTRA_SECTIONS['driver'] = DriverParams
 EXTRA_SECTIONS['emulator'] = EmulatorParams
+EXTRA_SECTIONS['io'] = CommandInputParams
 
 
 def _choice(values: Mapping[str, Any], key: str, choices: Mapping[str, Any], default: str) -> str:
@@ -333,6 +336,12 @@ class RigConfig:
         return DriverCore(self.section(DriverParams, 'driver'), self.plant().joint_names,
                           self.actuator(), self.values['actuator.voltage_limit'],
                           sensing.counts_per_rev, sensing.velocity_cutoff_hz, seq_bits)
+
+    def command_inputs(self) -> CommandInputs:
+        """The arbitration of the amplifier's inputs (section ``io``): motor_command volts or
+        JointState arm efforts through this rig's actuator model (ConfigError if invalid)."""
+        converter = JointCommandConverter(self.plant().joint_names, self.actuator())
+        return CommandInputs(self.section(CommandInputParams, 'io'), converter)
 
     def device_emulator(self, faults: FaultInjection | None = None) -> DeviceEmulator:
         """The firmware twin of this rig: its plant behind the link the driver section

@@ -33,7 +33,7 @@ from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, run, SENSOR_QOS)
 
-SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
+SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver', 'io')
 
 
 class DriverNode(LifecycleNode):
@@ -46,6 +46,7 @@ class DriverNode(LifecycleNode):
         self.names = list(self.cfg.plant().joint_names)
         self.link_spec = LinkSpec.from_params(self.params, len(self.names))
         self.cfg.driver_core()  # ConfigError now, not at configure
+        self.inputs = self.cfg.command_inputs()
         self.loop: DriverLoop | None = None
         self.active = False
         self.start_error = ''
@@ -56,6 +57,8 @@ class DriverNode(LifecycleNode):
         self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
+        self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
+                                 self.on_joint_commands, SENSOR_QOS)
         self.create_service(SetBool, '~/enable', self.on_enable)
         self.create_service(Trigger, '~/clear_fault', self.on_clear_fault)
         self.create_service(Trigger, '~/calibrate', self.on_calibrate)
@@ -122,12 +125,27 @@ class DriverNode(LifecycleNode):
         return loop if self.active and loop is not None and loop.running else None
 
     def on_command(self, msg: Float64) -> None:
-        """Forward the command (validated and clamped by the core) to the device."""
+        """motor_command volts, when it is the active input (io.command_input)."""
+        self.forward(self.inputs.motor_command(msg.data))
+
+    def on_joint_commands(self, msg: JointState) -> None:
+        """ros2_control's JointState command: the arm effort as volts, when active."""
+        loop = self.loop
+        self.forward(self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                               loop.arm_rate() if loop is not None else 0.0))
+
+    def forward(self, volts: float | None) -> None:
+        """Forward the command (validated and clamped by the core) to the device; None (a
+        refused input) has no effect."""
+        for text in self.inputs.take_warnings(time.monotonic()):
+            self.get_logger().warning(text)
+        if volts is None:
+            return
         loop = self._active()
         if loop is None:
             self.commands_inactive += 1
             return
-        loop.command(msg.data)
+        loop.command(volts)
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
@@ -183,6 +201,7 @@ class DriverNode(LifecycleNode):
                      DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
         values['commands_while_inactive'] = self.commands_inactive
+        values.update(self.inputs.report())
         values['link'] = self.link_spec.name
         self.diag_pub.publish(diagnostic(self, level, str(values['state']), values,
                                          hardware_id(self, self.cfg)))

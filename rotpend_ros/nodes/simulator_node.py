@@ -19,7 +19,7 @@ from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
 
-SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator')
+SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator', 'io')
 
 
 class SimulatorNode(Node):
@@ -34,7 +34,10 @@ class SimulatorNode(Node):
         self.names = list(self.cfg.plant().joint_names)
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.inputs = self.cfg.command_inputs()
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
+        self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
+                                 self.on_joint_commands, SENSOR_QOS)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
@@ -57,8 +60,21 @@ class SimulatorNode(Node):
         self.publish(self.loop.tick(time.perf_counter()))
 
     def on_command(self, msg: Float64) -> None:
-        """Validate a command (NaN/inf refused and counted) and, in lockstep, step."""
-        self.publish(self.loop.on_command(msg.data, time.perf_counter()))
+        """motor_command volts, when it is the active input (io.command_input)."""
+        self.apply(self.inputs.motor_command(msg.data))
+
+    def on_joint_commands(self, msg: JointState) -> None:
+        """ros2_control's JointState command: the arm effort as volts, when active."""
+        self.apply(self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                             self.loop.arm_rate))
+
+    def apply(self, volts: float | None) -> None:
+        """Validate a command (NaN/inf refused and counted) and, in lockstep, step; None (a
+        refused input) has no effect."""
+        for text in self.inputs.take_warnings(time.monotonic()):
+            self.get_logger().warning(text)
+        if volts is not None:
+            self.publish(self.loop.on_command(volts, time.perf_counter()))
 
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""
@@ -95,6 +111,7 @@ class SimulatorNode(Node):
             'commands_received': self.loop.commands_received,
             'commands_rejected': rejected,
             'commands_clamped': self.sim.commands_clamped,
+            **self.inputs.report(),
             'round_trip_p50_ms': percentile_ms(self.loop.round_trips, 50),
             'round_trip_p99_ms': percentile_ms(self.loop.round_trips, 99),
             'round_trip_count': len(self.loop.round_trips),

@@ -192,6 +192,12 @@ class DriverLoop:
             if self.core.driving:
                 self._send_command()
 
+    def arm_rate(self) -> float:
+        """Measured arm rate of the latest device sample, rad/s (0 before the first)."""
+        with self.lock:
+            sample = self.core.last_sample
+        return 0.0 if sample is None else float(sample.velocity[0])
+
     def enable(self, on: bool) -> tuple[bool, str]:
         """Arm or disarm; the device hears the change at once."""
         with self.lock:

@@ -39,6 +39,7 @@ class SimulatorLoop:
         self.lockstep_timeouts = 0
         self.awaiting_command = False
         self.published_at = 0.0
+        self.last_sample: Sample | None = None
         self.round_trips: deque[float] = deque(maxlen=20000)
         self.publish_times: deque[float] = deque(maxlen=2000)
 
@@ -80,6 +81,11 @@ class SimulatorLoop:
         self.sim.reset(x0)
         self.command = 0.0
 
+    @property
+    def arm_rate(self) -> float:
+        """Measured arm rate of the latest published sample, rad/s (0 before the first)."""
+        return 0.0 if self.last_sample is None else float(self.last_sample.velocity[0])
+
     def achieved_rate(self) -> float:
         """Samples per wall second over the last publishes, Hz."""
         times = self.publish_times
@@ -91,4 +97,5 @@ class SimulatorLoop:
         self.published_at = now
         self.awaiting_command = True
         self.publish_times.append(now)
-        return self.sim.sample()
+        self.last_sample = self.sim.sample()
+        return self.last_sample

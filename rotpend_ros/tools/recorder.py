@@ -54,6 +54,7 @@ class Recorder:
         self.mode = ''
         # Clients are made once and kept: discovery of a new client can stall other processes.
         self._clients: dict[str, Any] = {}
+        self._joint_cmd_pubs: dict[str, Any] = {}
         n = self.node
         n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
         n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
@@ -168,6 +169,16 @@ class Recorder:
         if not hasattr(self, '_cmd_pub'):
             self._cmd_pub = self.node.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self._cmd_pub.publish(Float64(data=volts))
+
+    def publish_joint_command(self, names: list[str], effort: list[float],
+                              topic: str = 'joint_commands') -> None:
+        """Publish one JointState command as ros2_control's topic-based system does (QoS
+        reliable, keep last 1; every joint named, efforts only for the actuated ones)."""
+        if topic not in self._joint_cmd_pubs:
+            self._joint_cmd_pubs[topic] = self.node.create_publisher(JointState, topic, 1)
+        msg = JointState(name=list(names), effort=[float(v) for v in effort])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self._joint_cmd_pubs[topic].publish(msg)
 
     def diagnostics_of(self, name_part: str) -> dict[str, str]:
         """Latest diagnostics key-values of the node whose status name contains ``name_part``."""

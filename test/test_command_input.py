@@ -1,6 +1,7 @@
 """JointState commands (ros2_control's topic-based system) into amplifier volts, and the
 arbitration between them and motor_command (core/command_input.py), without ROS."""
 import math
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.model.integrate import integrate
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
+from rotpend_ros.core.urdf import TOPIC_SYSTEM_PLUGIN
+from rotpend_ros.tools.urdf import main as urdf_tool
 
 FURUTA = RigConfig.from_file(CONFIG / 'furuta.yaml')
 PARALLEL = RigConfig.from_file(CONFIG / 'double_parallel_strong.yaml')
@@ -200,3 +203,36 @@ def test_bad_io_keys_are_refused_by_name(key, value, named):
 def test_topic_names_as_ros_writes_them_are_accepted(topic):
     assert FURUTA.with_values(io__joint_commands_topic=topic).command_inputs().params \
         .joint_commands_topic == topic
+
+
+@pytest.mark.parametrize('rig_name', ['furuta', 'double_parallel_strong', 'double_serial'])
+def test_the_generated_ros2_control_block_sends_commands_the_rig_accepts(rig_name, capsys):
+    cfg = RigConfig.from_file(CONFIG / f'{rig_name}.yaml')
+    assert urdf_tool(['--config', str(CONFIG / f'{rig_name}.yaml'), '--ros2-control']) == 0
+    robot = ET.fromstring(capsys.readouterr().out)
+    [block] = robot.findall('ros2_control')
+    hardware = block.find('hardware')
+    assert hardware.find('plugin').text == TOPIC_SYSTEM_PLUGIN
+    params = {p.get('name'): p.text for p in hardware.findall('param')}
+    assert params['joint_states_topic'] == 'joint_states'
+    assert params['joint_commands_topic'] == cfg.values['io.joint_commands_topic']
+    assert float(params['trigger_joint_command_threshold']) < 0  # publish every cycle
+    rig = cfg.rig()
+    joints = block.findall('joint')
+    assert tuple(j.get('name') for j in joints) == rig.plant.joint_names
+    for j in joints:
+        assert {'position', 'velocity'} <= {s.get('name') for s in j.findall('state_interface')}
+    # Only the arm is commanded, in effort, within what the actuator gives at its limit.
+    commands = [[c for c in j.findall('command_interface')] for j in joints]
+    assert [c.get('name') for c in commands[0]] == ['effort'] and not any(commands[1:])
+    limits = {p.get('name'): float(p.text) for p in commands[0][0].findall('param')}
+    at_limit = rig.actuator.torque(rig.voltage_limit, 0.0)
+    assert limits == {'min': pytest.approx(-at_limit), 'max': pytest.approx(at_limit)}
+    # What the component writes for this block, with half the limit on the arm.
+    tau = 0.5 * at_limit
+    msg = topic_based_system_message(
+        [(j.get('name'), {c.get('name'): tau for c in cs}) for j, cs in zip(joints, commands)])
+    volts = inputs_of(cfg, 'joint_commands').joint_command(msg['name'], msg['effort'],
+                                                           msg['position'], msg['velocity'])
+    x = cfg.initial_state()
+    assert rig.torque(x, volts) == pytest.approx(tau, rel=1e-12)

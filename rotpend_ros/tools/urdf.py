@@ -1,6 +1,6 @@
 """urdf: the robot description (URDF) of a rig, generated from its params file.
 
-    ros2 run rotpend_ros urdf --config config/furuta.yaml [--out furuta.urdf]
+    ros2 run rotpend_ros urdf --config config/furuta.yaml [--out furuta.urdf] [--ros2-control]
     urdf --all-rigs --out-dir urdf/     (refresh the checked-in descriptions)
 
 Without ``--out`` the URDF goes to stdout (``robot_description:="$(ros2 run rotpend_ros urdf
@@ -17,17 +17,21 @@ import yaml
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.urdf import describe, to_xml
+from rotpend_ros.core.urdf import describe, ros2_control_for, to_xml
 from rotpend_ros.tools.paths import config_file
 
 #: the rigs whose URDFs are checked in under urdf/ and installed to share/rotpend_ros/urdf
 RIGS = ('furuta', 'double_parallel', 'double_serial')
 
 
-def generate(config: Path, source: str | None = None) -> tuple[str, list[str]]:
-    """URDF text and notes for the params file ``config``."""
-    description = describe(RigConfig.from_file(config))
-    return to_xml(description, source or f'config/{config.name}'), description.notes
+def generate(config: Path, source: str | None = None, ros2_control: bool = False
+             ) -> tuple[str, list[str]]:
+    """URDF text and notes for the params file ``config`` (with the topic-based
+    ``<ros2_control>`` element if asked)."""
+    cfg = RigConfig.from_file(config)
+    description = describe(cfg)
+    block = ros2_control_for(cfg) if ros2_control else None
+    return to_xml(description, source or f'config/{config.name}', block), description.notes
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -40,12 +44,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--out', type=Path, help='output file (default: stdout)')
     parser.add_argument('--out-dir', type=Path, default=Path('urdf'),
                         help='--all-rigs: output directory (default: urdf)')
+    parser.add_argument('--ros2-control', action='store_true',
+                        help='append the <ros2_control> element of the topic-based system '
+                             '(README: ros2_control)')
     args = parser.parse_args(argv)
     jobs = ([(config_file(f'{rig}.yaml'), args.out_dir / f'{rig}.urdf') for rig in RIGS]
             if args.all_rigs else [(args.config, args.out)])
     for config, out in jobs:
         try:
-            text, notes = generate(config)
+            text, notes = generate(config, ros2_control=args.ros2_control)
             if out is None:
                 sys.stdout.write(text)
             else:

@@ -269,9 +269,10 @@ def ros2_control_block(name: str, joint_names: tuple[str, ...], effort_limit: fl
     block.append(ET.Comment(
         ' The rig publishes joint_states and reads joint_commands (io.command_input: '
         'joint_commands on simulator_node / driver_node). A threshold below zero makes the '
-        'component publish every cycle: with the default 1e-5 it stays silent whenever the '
-        'summed |positions| are below it (arm at 0, pendulum upright), and the driver\'s command '
-        'watchdog trips. '))
+        'component publish every cycle: with the default 1e-5 it skips a cycle when its summed '
+        '|state - command| is below it (|positions| at a balance on the arm zero, or |arm '
+        'effort estimate - effort command| at a steady command, by release), and the driver\'s '
+        'command watchdog trips. '))
     hardware = ET.SubElement(block, 'hardware')
     ET.SubElement(hardware, 'plugin').text = TOPIC_SYSTEM_PLUGIN
     for key, value in (('joint_states_topic', joint_states_topic),

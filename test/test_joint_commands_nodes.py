@@ -116,6 +116,14 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
     try:
         assert wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 60.0), \
             {n: c.output()[-2000:] for n, c in rig.children.items()}
+
+        def taken_while_disarmed():
+            send(observer, active, DRIVER_SEND[active])
+            return int(observer.driver_diag().get('commands_received', 0)) >= 20
+
+        # Accepted by the core while disarmed, and nothing drives: zero, disabled on the wire.
+        assert wait_for(taken_while_disarmed, 20.0, 0.01), observer.driver_diag()
+        disarmed = rig.commands()
         assert observer.enable_driver(True).success
         t_enable = wait_for(lambda: next((c.t for c in rig.commands() if c.enable), None), 5.0)
         assert t_enable is not None, 'armed on the wire'
@@ -149,6 +157,7 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
           f'mA; {diag["commands_inactive_input"]} {inactive} refused; zero on the wire '
           f'{(t_zero - t_stop) * 1e3:.1f} ms after the last publish (watchdog {WATCHDOG} s)')
     assert codes == {'driver': 0, 'emulator': 0}
+    assert disarmed and all(c.setpoint == 0 and not c.enable for c in disarmed)
     assert driven and {c.setpoint for c in driven} == {EXPECTED_MA[active]}
     assert all(c.enable for c in driven)
     assert t_zero is not None and 'command_watchdog' in diag['fault_reason']

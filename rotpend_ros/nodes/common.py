@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import array
 import gc
+import os
 import signal
 import sys
 from typing import Any, Callable, Iterable, Sequence
@@ -147,15 +148,31 @@ def spin_until_stopped(executor: Any, node: Node, stop: StopRequest) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def default_to_udp() -> None:
+    """Fast DDS over UDP on loopback unless the user chose (``FASTDDS_BUILTIN_TRANSPORTS``).
+
+    rclpy calls rcl_publish holding the GIL, and Fast DDS's shared-memory transport can block a
+    publish for its 1 s port health check once a peer process has died: driver_node's wire went
+    silent for 999 ms once in 21 SIGKILL runs, and in CI controller_node's motor_command
+    stopped for exactly 1.000 s after the excite processes exited (the command watchdog
+    tripped).  Every node of the loop therefore talks UDP (all peers still reach it); the
+    bench's bare-rclpy baseline does the same, so its ratios compare like with like.  Call
+    before ``rclpy.init``.
+    """
+    os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+
+
 def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         executor_kind: Callable[[Node], str] = lambda node: 'events') -> int:
     """Jazzy main(): init, spin, clean shutdown; exit code 1 on invalid configuration.
 
     The node's ``safe_stop()`` (zero output) runs on every exit path.
     """
+    default_to_udp()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = None
+    executor = None
     try:
         node = make_node()
         # Start-up leaves ~130k objects (numpy, scipy, rclpy); a full collection walking them
@@ -176,6 +193,11 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
             safe_stop = getattr(node, 'safe_stop', None)
             if safe_stop is not None:
                 safe_stop()
+            # Out of the executor before its handles go: destroying a node an EventsExecutor
+            # still holds aborted driver_node once in ~20 shutdowns (malloc_consolidate).
+            if executor is not None:
+                executor.remove_node(node)
+                executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

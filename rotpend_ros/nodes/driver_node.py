@@ -226,13 +226,6 @@ def _zero_on_sigterm(node_box: list[DriverNode]) -> None:
 def main(args: list[str] | None = None) -> int:
     """Entry point (ros2 run rotpend_ros driver_node)."""
     sys.setswitchinterval(0.0005)  # the I/O thread waits less for the GIL
-    # rclpy calls rcl_publish holding the GIL, so a publish that blocks stops the I/O thread
-    # and its watchdog too.  Fast DDS's shared-memory transport can block a publish for its
-    # 1 s port health check once a subscriber process has died; in one of 21 SIGKILL test runs
-    # (under full CPU load) the wire went silent for 999 ms, which fits that.  The driver's
-    # participant therefore talks UDP over loopback (all peers still reach it) unless the user
-    # set the variable.
-    os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     # Block SIGTERM before any thread exists, so only the watcher thread receives it.
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     box: list[DriverNode] = []

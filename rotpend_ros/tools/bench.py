@@ -128,8 +128,10 @@ def run_role(role: str, rate: float, out: Path | None) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from rotpend_ros.nodes.common import SENSOR_QOS, STATE_PUB_QOS, StopRequest, make_executor
+    from rotpend_ros.nodes.common import (SENSOR_QOS, STATE_PUB_QOS, StopRequest,
+                                          default_to_udp, make_executor)
 
+    default_to_udp()  # the nodes' transport: like with like
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = StopRequest()
     node = Node(f'bench_{role}')

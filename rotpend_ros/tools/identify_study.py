@@ -6,7 +6,8 @@ Each rig differs from the config by 10-30 % in m2, l21, i2x, i2z, i1z, k_a, the 
 pendulum friction (core/identification/study.py); the experiments run on it, identify fits
 it (m2 and l21 measured), and the swing-up from hanging rest is run with the controller
 designed on the nominal YAML and on the identified one. Prints the truth / nominal /
-identified table of the first rig and the success rate and settle times of both controllers.
+identified table of the first rig, the success rate and settle times of both controllers, and
+per parameter how many rigs were identified within tolerance (5 %, friction terms 20 %).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.identification.study import OFF_MODEL, run_study, StudyRow
+from rotpend_ros.core.identification.study import MEASURED, OFF_MODEL, run_study, StudyRow
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'furuta.yaml'
 
@@ -32,6 +33,35 @@ def table(cfg: RigConfig, row: StudyRow) -> list[str]:
         truth, got = row.truth[key], row.identified.get(key, float('nan'))
         lines.append(f'| `{key}` | {truth:.5g} | {cfg.values[key]:.5g} | {got:.5g} | '
                      f'{100 * (got - truth) / truth:+.1f} % |')
+    return lines
+
+
+def tolerance(key: str) -> float:
+    """Relative tolerance of ``key`` (issue 8): rigid-body and drive 5 %, friction 20 %."""
+    return 0.2 if 'coulomb' in key.lower() or 'viscous' in key.lower() else 0.05
+
+
+def spread(rows: Sequence[StudyRow]) -> list[str]:
+    """Markdown rows: per fitted parameter, seeds within tolerance and the largest error.
+
+    Arm and motor Coulomb friction are compared as their sum (only it is identifiable)."""
+    def error(r: StudyRow, key: str) -> float:
+        if key == 'arm + motor Coulomb':
+            keys = ('plant.arm_coulomb', 'plant.motor_coulomb')
+            return sum(r.identified[k] for k in keys) / sum(r.truth[k] for k in keys) - 1.0
+        return r.identified[key] / r.truth[key] - 1.0
+
+    done = [r for r in rows if r.identified]
+    keys = [k for k in OFF_MODEL if k not in MEASURED and 'arm_coulomb' not in k
+            and 'motor_coulomb' not in k] + ['arm + motor Coulomb']
+    lines = ['| parameter | seeds within tolerance | largest error |', '|---|---|---|']
+    for key in keys:
+        errors = np.array([error(r, key) for r in done])
+        tol = tolerance(key)
+        within = int(np.sum(np.abs(errors) <= tol))
+        worst = errors[np.argmax(np.abs(errors))] if len(errors) else float('nan')
+        lines.append(f'| `{key}` (+-{100 * tol:.0f} %) | {within}/{len(rows)} | '
+                     f'{100 * worst:+.1f} % |')
     return lines
 
 
@@ -55,6 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print('\n'.join(table(cfg, rows[0])))
     print(f'nominal YAML:    {outcome([r.nominal_settle_s for r in rows])}')
     print(f'identified YAML: {outcome([r.identified_settle_s for r in rows])}')
+    print('\n'.join(spread(rows)))
     for r in rows:
         if r.error:
             print(f'seed {r.seed}: identification failed: {r.error}')

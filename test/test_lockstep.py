@@ -54,7 +54,7 @@ def test_lockstep_refuses_nan_and_counts_it():
 def test_real_time_steps_on_ticks_only():
     loop = make_loop(lockstep=False)
     assert loop.start(0.0) is None
-    s = loop.tick(0.002)
+    [s] = loop.tick(0.002)
     assert s.t == pytest.approx(CFG.dt)
     assert loop.on_command(1.0, 0.0025) is None and loop.sim.steps == 1
     assert loop.on_command(1.5, 0.0030) is None  # a second answer to the same sample
@@ -63,6 +63,39 @@ def test_real_time_steps_on_ticks_only():
     for k in range(2, 12):
         loop.tick(0.002 * k)
     assert loop.achieved_rate() == pytest.approx(500.0)
+
+
+def test_real_time_deadlines_absorb_jitter_and_late_ticks_cost_samples_not_time():
+    loop, dt = make_loop(lockstep=False), CFG.dt
+    rng = np.random.default_rng(1)
+    start = 10.0
+    for k in range(200):  # ticks up to 0.45 period early or late: one sample each
+        now = start + k * dt + (rng.uniform(-0.45, 0.45) * dt if k else 0.0)  # k = 0: epoch
+        samples = loop.tick(now)
+        assert len(samples) == 1
+        # stamped with the time it was due: never in the future, never a period old
+        assert now - dt < loop.wall_time_of(samples[0].t) <= now
+    assert loop.late_ticks == 0 and loop.sim.steps == 200
+    now = start + 210 * dt  # the ticks of 200-209 missed (a loaded host): 210 takes theirs
+    burst = loop.tick(now)
+    assert len(burst) == 11 and loop.late_ticks == 1 and loop.samples_caught_up == 10
+    # plant time kept up with the wall clock: within one period of it
+    assert abs(loop.wall_time_of(loop.sim.t) - (now - 0.5 * dt)) < dt
+    assert [b.t for b in burst] == pytest.approx([(201 + i) * dt for i in range(11)])
+    assert loop.tick(now + 0.2 * dt) == []  # early: nothing due yet
+    stalled = now + 10.0  # a suspended process: not 5000 samples in one burst
+    assert len(loop.tick(stalled)) == 1 and loop.resyncs == 1
+    assert len(loop.tick(stalled + dt)) == 1
+
+
+def test_real_time_factor_scales_the_deadlines_and_reset_restarts_them():
+    loop = SimulatorLoop(CFG.plant_simulator(), False, TIMEOUT, realtime_factor=2.0)
+    for k in range(10):
+        loop.tick(k * CFG.dt / 2.0)
+    assert loop.sim.steps == 10 and loop.late_ticks == 0
+    loop.reset(CFG.initial_state())
+    [s] = loop.tick(100.0)  # deadlines restart: one sample, plant time from zero
+    assert s.t == pytest.approx(CFG.dt) and loop.resyncs == 0
 
 
 def test_lockstep_with_a_controller_is_the_core_closed_loop_sample_for_sample():

@@ -30,7 +30,8 @@ class SimulatorNode(Node):
         self.cfg = declare_config(self, SECTIONS)
         self.params = self.cfg.simulator()
         self.sim = self.cfg.plant_simulator()
-        self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout)
+        self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout,
+                                  self.params.realtime_factor)
         self.names = list(self.cfg.plant().joint_names)
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -45,6 +46,9 @@ class SimulatorNode(Node):
                               clock=self._steady())
             self.publish(self.loop.start(time.perf_counter()))
         else:
+            # Real-time samples are stamped with the wall time they were due (the loop's
+            # deadlines on perf_counter, mapped once onto the node's clock).
+            self.clock_offset_ns = self.get_clock().now().nanoseconds - time.perf_counter_ns()
             self.create_timer(self.cfg.dt / self.params.realtime_factor, self.on_tick,
                               clock=self._steady())
         self.create_timer(1.0, self.publish_diagnostics, clock=self._steady())
@@ -56,8 +60,9 @@ class SimulatorNode(Node):
 
     # --- sampling (the state machine is core.lockstep.SimulatorLoop) ------------------------
     def on_tick(self) -> None:
-        """Real time: integrate one sample with the latest command, then publish."""
-        self.publish(self.loop.tick(time.perf_counter()))
+        """Real time: integrate every sample due (a late tick catches up), publish each."""
+        for sample in self.loop.tick(time.perf_counter()):
+            self.publish(sample)
 
     def on_command(self, msg: Float64) -> None:
         """motor_command volts, when it is the active input (io.command_input)."""
@@ -88,7 +93,8 @@ class SimulatorNode(Node):
             stamp = Time(nanoseconds=int(round(s.t * 1e9))).to_msg()
             self.clock_pub.publish(Clock(clock=stamp))
         else:
-            stamp = self.get_clock().now().to_msg()
+            due_ns = int(round(self.loop.wall_time_of(s.t) * 1e9)) + self.clock_offset_ns
+            stamp = Time(nanoseconds=due_ns).to_msg()
         self.state_pub.publish(fill_joint_state(JointState(), self.names, s, stamp))
 
     # --- services and health ---------------------------------------------------------------
@@ -117,6 +123,9 @@ class SimulatorNode(Node):
             'round_trip_count': len(self.loop.round_trips),
             'lockstep': self.params.lockstep,
             'lockstep_timeouts': self.loop.lockstep_timeouts,
+            'late_ticks': self.loop.late_ticks,
+            'samples_caught_up': self.loop.samples_caught_up,
+            'resyncs': self.loop.resyncs,
             'applied_command_v': self.sim.applied,
             'state': np.array2string(self.sim.x, precision=4),
         }, hardware_id(self, self.cfg)))

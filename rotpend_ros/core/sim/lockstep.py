@@ -4,6 +4,15 @@ simulator_node is glue around :class:`SimulatorLoop`: it publishes every Sample 
 returns (stamped with simulated time in lockstep) and passes in commands and the times of its
 timers; the state machine itself is tested in core.
 
+Real time runs on absolute deadlines: sample k is due ``k dt / realtime_factor`` after an
+epoch set by the first tick (which takes one sample, half a period after it was due, so timer
+jitter of up to half a period never doubles or drops a sample), and each tick integrates every
+sample due by then.  A late or missed timer tick costs a burst of samples, never plant time:
+the plant is never a sample behind the wall clock (plus the tick's latency), and its samples are
+stamped with the wall time they were due (:meth:`SimulatorLoop.wall_time_of`).  A stall longer
+than :data:`MAX_CATCH_UP` samples (a suspended process) is not integrated in one burst: the
+deadlines restart from the late tick (counted in ``resyncs``).
+
 Lockstep: publish a sample, wait for its command (or ``timeout`` of wall time), apply it and
 publish the next.  Until the first command arrives the simulation holds its initial state and
 re-publishes it every timeout, so a controller that is slow to start finds the pendulum where
@@ -11,10 +20,15 @@ the config put it and a run's start does not depend on how fast the other proces
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.sim.simulation import PlantSimulator, Sample
+
+
+#: most samples one late real-time tick integrates; longer stalls restart the deadlines
+MAX_CATCH_UP = 50
 
 
 class SimulatorLoop:
@@ -28,12 +42,20 @@ class SimulatorLoop:
         Advance once per received command (else once per real-time tick).
     timeout : float
         Lockstep: advance anyway after this wall time without a command, s.
+    realtime_factor : float
+        Real time: simulated seconds per wall second.
     """
 
-    def __init__(self, sim: PlantSimulator, lockstep: bool, timeout: float) -> None:
+    def __init__(self, sim: PlantSimulator, lockstep: bool, timeout: float,
+                 realtime_factor: float = 1.0) -> None:
         self.sim = sim
         self.lockstep = lockstep
         self.timeout = timeout
+        self.realtime_factor = realtime_factor
+        self.epoch: float | None = None
+        self.late_ticks = 0
+        self.samples_caught_up = 0
+        self.resyncs = 0
         self.command = 0.0
         self.commands_received = 0
         self.lockstep_timeouts = 0
@@ -47,10 +69,36 @@ class SimulatorLoop:
         """The first sample to publish at start (lockstep only; real time waits for a tick)."""
         return self._publish(now) if self.lockstep else None
 
-    def tick(self, now: float) -> Sample:
-        """Real time: integrate one sample with the latest command; the sample to publish."""
-        self.sim.advance(self.command)
-        return self._publish(now)
+    def tick(self, now: float) -> list[Sample]:
+        """Real time: integrate every sample due by ``now`` (wall s) with the latest command;
+        the samples to publish, oldest first (none if the tick came early)."""
+        period = self.sim.dt / self.realtime_factor
+        if self.epoch is None:
+            self._anchor(now, period)
+        behind = math.floor((now - self.epoch) / period) - self.sim.steps
+        if behind > MAX_CATCH_UP:
+            self.resyncs += 1
+            self._anchor(now, period)
+            behind = 1
+        if behind > 1:
+            self.late_ticks += 1
+            self.samples_caught_up += behind - 1
+        out = []
+        for _ in range(max(behind, 0)):
+            self.sim.advance(self.command)
+            out.append(self._publish(now))
+        return out
+
+    def _anchor(self, now: float, period: float) -> None:
+        # This tick is the next sample's, half a period after its due time: ticks up to half
+        # a period early or late then still give exactly one sample each.
+        self.epoch = now - (self.sim.steps + 1.5) * period
+
+    def wall_time_of(self, t: float) -> float:
+        """Real time: the wall time (the ticks' clock, s) at which plant time ``t`` was due."""
+        if self.epoch is None:
+            raise RuntimeError('no real-time tick yet')
+        return self.epoch + t / self.realtime_factor
 
     def on_command(self, volts: float, now: float) -> Sample | None:
         """A received command (validated and counted); in lockstep the next sample."""
@@ -77,9 +125,10 @@ class SimulatorLoop:
         return self._publish(now)
 
     def reset(self, x0: Array) -> None:
-        """Back to ``x0`` (rad, rad/s) with a zero command."""
+        """Back to ``x0`` (rad, rad/s) with a zero command; real-time deadlines restart."""
         self.sim.reset(x0)
         self.command = 0.0
+        self.epoch = None
 
     @property
     def arm_rate(self) -> float:

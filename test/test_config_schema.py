@@ -56,3 +56,69 @@ def test_a_file_without_ros_parameters_is_refused(tmp_path):
     path.write_text('plant:\n  m2: 0.2\n')
     with pytest.raises(ConfigError, match='ros__parameters'):
         read_params_file(path)
+
+
+# --- keys checked against each other ---------------------------------------------------------
+HARDWARE = {'driver.port': '/dev/ttyACM0'}  # the driver's rules apply where it has a link
+
+
+@pytest.mark.parametrize('good, bad, named', [
+    ({'controller.fall_deg': 20.0}, {'controller.fall_deg': 19.9},
+     ('controller.fall_deg', 'controller.catch_deg')),
+    ({'controller.catch_deg': 25.0}, {'controller.catch_deg': 30.5},
+     ('controller.fall_deg', 'controller.catch_deg')),
+    ({'controller.swing_off_deg': 20.0}, {'controller.swing_off_deg': 19.0},
+     ('controller.swing_off_deg', 'controller.catch_deg')),
+    ({'controller.swing_off_deg': 0.0}, {'controller.swing_off_deg': 0.5},
+     ('controller.swing_off_deg', 'controller.catch_deg')),
+    ({'controller.arm_soft_limit': 11.9}, {'controller.arm_soft_limit': 12.0},
+     ('controller.arm_soft_limit', 'controller.arm_hard_limit')),
+    ({'controller.arm_hard_limit': 3.1}, {'controller.arm_hard_limit': 2.0},
+     ('controller.arm_soft_limit', 'controller.arm_hard_limit')),
+    ({**HARDWARE, 'controller.arm_hard_limit': 14.9},
+     {**HARDWARE, 'controller.arm_hard_limit': 15.0},
+     ('controller.arm_hard_limit', 'driver.arm_limit')),
+    ({**HARDWARE, 'driver.arm_limit': 12.5}, {**HARDWARE, 'driver.arm_limit': 11.0},
+     ('controller.arm_hard_limit', 'driver.arm_limit')),
+    ({**HARDWARE, 'driver.watchdog_timeout': 0.0021},
+     {**HARDWARE, 'driver.watchdog_timeout': 0.002},
+     ('driver.watchdog_timeout', 'timing.sample_rate_hz')),
+    ({**HARDWARE, 'timing.sample_rate_hz': 21.0}, {**HARDWARE, 'timing.sample_rate_hz': 20.0},
+     ('driver.watchdog_timeout', 'timing.sample_rate_hz')),
+    ({**HARDWARE, 'driver.watchdog_timeout': 1.0, 'driver.stale_timeout': 0.0021},
+     {**HARDWARE, 'driver.watchdog_timeout': 1.0, 'driver.stale_timeout': 0.002},
+     ('driver.stale_timeout', 'timing.sample_rate_hz')),
+    ({'driver.transport': 'can', 'driver.connect_timeout': 0.26},
+     {'driver.transport': 'can', 'driver.connect_timeout': 0.25},
+     ('driver.calibration_rest_s', 'driver.connect_timeout')),
+    ({**HARDWARE, 'driver.calibration_rest_s': 4.9},
+     {**HARDWARE, 'driver.calibration_rest_s': 5.0},
+     ('driver.calibration_rest_s', 'driver.connect_timeout')),
+])
+def test_keys_checked_against_each_other_name_both(good, bad, named):
+    """Each rule from either side: the consistent value loads, the other is refused with a
+    message naming both keys and their values."""
+    RigConfig(good)
+    with pytest.raises(ConfigError) as err:
+        RigConfig(bad)
+    text = str(err.value)
+    for key in named:
+        assert f"'{key}' = " in text, text
+    key, value = list(bad.items())[-1]  # the value that breaks the rule: named with it
+    assert f"'{key}' = {value!r}" in text, text
+
+
+def test_driver_rules_apply_only_where_the_config_names_a_link():
+    # a simulator config never reads the driver's keys: the serial rig's hard limit of 20 rad
+    # beyond the driver default of 15 only matters on hardware
+    RigConfig({'controller.arm_hard_limit': 20.0, 'timing.sample_rate_hz': 10.0})
+    with pytest.raises(ConfigError, match="'controller.arm_hard_limit' = 20.0 and "
+                                          "'driver.arm_limit' = 15.0"):
+        RigConfig({**HARDWARE, 'controller.arm_hard_limit': 20.0})
+
+
+def test_every_cross_rule_names_two_schema_keys():
+    from rotpend_ros.core.config import CROSS_RULES, schema_for
+    keys = {s.name for s in schema_for({})}
+    for rule in CROSS_RULES:
+        assert {rule.first, rule.second} <= keys, rule

@@ -221,7 +221,11 @@ def test_run_swing_up_helper_reports_figures(tmp_path, domain):
     ({'driver': {'bogus_key': 1}}, 'driver.bogus_key'),
     ({'driver': {'watchdog_timeout': 100.0}}, 'driver.watchdog_timeout'),
     ({'driver': {'transport': 'can', 'can_interface': 'nosuchcan'}}, 'nosuchcan'),
-    ({'driver': {'port': '/nonexistent/tty', 'connect_timeout': 0.1}}, '/nonexistent/tty'),
+    ({'driver': {'port': '/nonexistent/tty', 'connect_timeout': 0.1, 'calibration_rest_s': 0.0}},
+     '/nonexistent/tty'),
+    # keys checked against each other: the message names both
+    ({'driver': {'port': '/nonexistent/tty'}, 'controller': {'arm_hard_limit': 20.0}},
+     "'controller.arm_hard_limit' = 20.0 and 'driver.arm_limit' = 15.0"),
 ])
 def test_bad_yaml_exits_1_and_names_it(tmp_path, domain, extra, named):
     import yaml

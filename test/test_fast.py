@@ -113,7 +113,8 @@ def test_the_batch_equals_single_simulations_draw_by_draw(name):
 
 
 def test_a_faulting_draw_ends_its_trace_like_the_single_run():
-    cfg = RigConfig.from_file('config/furuta.yaml').with_values(controller__arm_hard_limit=0.05)
+    cfg = RigConfig.from_file('config/furuta.yaml').with_values(
+        controller__arm_hard_limit=0.05, controller__arm_soft_limit=0.02)
     rigs = [FastRig.from_rig(cfg.rig()) for _ in range(2)]
     x0 = np.array([[0.0, math.pi, 0.0, 0.0], [0.04, 0.1, 0.0, 0.0]])
     timing = cfg.timing()

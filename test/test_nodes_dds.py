@@ -150,6 +150,8 @@ def test_gains_change_at_run_time_and_bad_gains_are_rejected(installed, ros_doma
     ('    plant: {m22: 0.1}', "unknown parameter 'plant.m22'"),
     ('    plant: {m2: -0.1}', "'plant.m2': -0.1 is out of range [0.0001, 100.0] kg"),
     ('    timing: {sample_rate_hz: 1.0e6}', "'timing.sample_rate_hz'"),
+    ('    controller: {fall_deg: 15.0}',
+     "'controller.fall_deg' = 15.0 and 'controller.catch_deg' = 20.0"),
 ])
 def test_bad_yaml_stops_the_node_with_exit_1_naming_the_key(
         installed, ros_domain, tmp_path, node, yaml_line, expected):

@@ -32,7 +32,8 @@ from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, Double
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
 from rotpend_ros.core.model.rig import Rig
-from rotpend_ros.core.schema import ConfigError, ParamSpec, build, spec, specs_of, validate
+from rotpend_ros.core.schema import (build, check_cross_rules, ConfigError, CrossRule,
+                                     ParamSpec, spec, specs_of, validate)
 from rotpend_ros.core.measure.sensing import SensingParams
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.wire.setpoint import SetpointConverter
@@ -146,6 +147,49 @@ EXTRA_SECTIONS['driver'] = DriverParams
 EXTRA_SECTIONS['emulator'] = EmulatorParams
 
 
+def drives_hardware(values: Mapping[str, Any]) -> bool:
+    """True if the config names the driver's link (a serial port, or CAN): the driver's
+    timing and its arm limit matter only then (a simulator never reads them)."""
+    return values['driver.transport'] == 'can' or bool(values['driver.port'])
+
+
+def _one_sample_rule(key: str, what: str) -> CrossRule:
+    return CrossRule(key, 'timing.sample_rate_hz', lambda t, rate: t * rate > 1.0,
+                     '{first} must be longer than one sample period, 1 / {second}',
+                     f'{what} arrives once per sample, so a shorter timeout faults between '
+                     'any two of them', drives_hardware)
+
+
+#: Constraints between keys that each pass their own range check; RigConfig checks them at
+#: start, so a node refuses such a YAML, and controller_node's on-set callback rebuilds a
+#: RigConfig, so ``ros2 param set`` of either side is refused with the same message.
+CROSS_RULES: tuple[CrossRule, ...] = (
+    CrossRule('controller.fall_deg', 'controller.catch_deg', lambda fall, catch: fall >= catch,
+              '{first} must be at least {second}',
+              'balance would give up at once after a catch between the two'),
+    CrossRule('controller.swing_off_deg', 'controller.catch_deg',
+              lambda off, catch: off == 0.0 or off >= catch,
+              '{first} must be 0 (never coast) or at least {second}',
+              'swing-up coasts inside swing_off_deg so that the pendulum drifts into the catch '
+              'region; a coast region inside the catch region acts only on a pendulum too fast '
+              'to catch'),
+    CrossRule('controller.arm_soft_limit', 'controller.arm_hard_limit',
+              lambda soft, hard: soft < hard, '{first} must be below {second}',
+              'the swing-up push-back beyond the soft limit must act before the controller '
+              'faults at the hard limit'),
+    CrossRule('controller.arm_hard_limit', 'driver.arm_limit',
+              lambda hard, driver: hard < driver, '{first} must be below {second}',
+              'the controller must fault and zero its output before the driver trips its '
+              'latched arm-limit fault, the last line of defence', drives_hardware),
+    _one_sample_rule('driver.watchdog_timeout', 'a motor_command'),
+    _one_sample_rule('driver.stale_timeout', 'a device frame'),
+    CrossRule('driver.calibration_rest_s', 'driver.connect_timeout',
+              lambda rest, timeout: rest < timeout, '{first} must be shorter than {second}',
+              'configure waits connect_timeout for a calibration that needs calibration_rest_s '
+              'without motion', drives_hardware),
+)
+
+
 def _choice(values: Mapping[str, Any], key: str, choices: Mapping[str, Any], default: str) -> str:
     chosen = values.get(key, default)
     if chosen not in choices:
@@ -221,6 +265,7 @@ class RigConfig:
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.specs = schema_for(values)
         self.values = validate(values, self.specs, ROS_OWNED_PREFIXES)
+        check_cross_rules(self.values, CROSS_RULES)
         self.plant_type = self.values['plant.type']
         self.entry = PLANT_TYPES[self.plant_type]
         self._check_lengths()

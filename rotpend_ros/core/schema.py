@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 
 class ConfigError(ValueError):
@@ -187,3 +187,57 @@ def validate(values: Mapping[str, Any], specs: Iterable[ParamSpec],
             raise ConfigError(f'unknown parameter {key!r}{hint}')
         out[key] = by_name[key].check(values[key])
     return out
+
+
+def _always(values: Mapping[str, Any]) -> bool:
+    return True
+
+
+@dataclass(frozen=True)
+class CrossRule:
+    """A constraint between two parameters that each pass their own range check.
+
+    Attributes
+    ----------
+    first, second : str
+        The two keys (the message names both, with their values).
+    holds : callable
+        ``holds(value_of_first, value_of_second)``: True when the pair is consistent.
+    requirement : str
+        What must hold, with ``{first}`` and ``{second}`` for the quoted key names.
+    reason : str
+        What goes wrong otherwise, for the user.
+    applies : callable
+        ``applies(values)``: False where the pair does not matter (default: always).
+    """
+
+    first: str
+    second: str
+    holds: Callable[[Any, Any], bool]
+    requirement: str
+    reason: str
+    applies: Callable[[Mapping[str, Any]], bool] = _always
+
+    def problem(self, values: Mapping[str, Any]) -> str:
+        """'' if the rule holds (or does not apply) for the flat ``values``, else the message."""
+        a, b = values[self.first], values[self.second]
+        if not self.applies(values) or self.holds(a, b):
+            return ''
+        first, second = repr(self.first), repr(self.second)
+        need = self.requirement.format(first=first, second=second)
+        return f'parameters {first} = {a!r} and {second} = {b!r}: {need} ({self.reason})'
+
+
+def check_cross_rules(values: Mapping[str, Any], rules: Iterable[CrossRule]) -> None:
+    """Check validated flat ``values`` against every rule whose keys they hold.
+
+    Raises
+    ------
+    ConfigError
+        For the first rule broken; the message names both keys and their values.
+    """
+    for rule in rules:
+        if rule.first in values and rule.second in values:
+            problem = rule.problem(values)
+            if problem:
+                raise ConfigError(problem)

@@ -1,4 +1,11 @@
-"""What every node shares: parameters from the core schema, QoS, diagnostics, main()."""
+"""What every node shares: parameters from the core schema, QoS, diagnostics, main().
+
+/rosout conventions of the three nodes: INFO once at start-up (rig, rate, executor, transport
+where there is one: :func:`run` logs the node's ``describe()``), on every controller mode change
+and on enable / disable / reset / clear_fault; WARN, throttled to one per
+:data:`WARN_THROTTLE_S` per call site (rclpy's ``throttle_duration_sec``), on refused or clamped
+commands and late samples; ERROR on a fault, with its reason.  Nothing per sample at INFO.
+"""
 from __future__ import annotations
 
 import array
@@ -37,6 +44,11 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 #: controller/mode: reliable + transient local, so a late subscriber sees the current mode
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: a repeated warning (refused or clamped command, late sample) at most this often, s
+WARN_THROTTLE_S = 2.0
+#: a sample counts as late when it comes this many sample periods after the previous one
+LATE_PERIODS = 1.5
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
@@ -86,6 +98,12 @@ def declare_config(node: Node, sections: Sequence[str]) -> RigConfig:
         if s.name.split('.')[0] in sections:
             node.declare_parameter(s.name, resolved[s.name], descriptor(s), ignore_override=True)
     return cfg
+
+
+def rig_text(node: Node, cfg: RigConfig) -> str:
+    """The start-up description every node begins with: rig, hardware_id and sample rate."""
+    return (f'{cfg.plant_type} rig (hardware_id {hardware_id(node, cfg)}), '
+            f'{cfg.values["timing.sample_rate_hz"]:g} Hz')
 
 
 def hardware_id(node: Node, cfg: RigConfig) -> str:
@@ -163,7 +181,11 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         # them into the permanent generation: later collections only see new objects.
         gc.collect()
         gc.freeze()
-        executor = make_executor(executor_kind(node))
+        kind = executor_kind(node)
+        executor = make_executor(kind)
+        describe = getattr(node, 'describe', None)
+        node.get_logger().info(f'started: {describe() + ", " if describe else ""}'
+                               f'{kind} executor')
         executor.add_node(node)
         spin_until_stopped(executor, node, stop)
     except ConfigError as err:

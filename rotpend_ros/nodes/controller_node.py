@@ -21,8 +21,8 @@ from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, LATCHED_QOS, override_values, run,
-                                      SENSOR_QOS)
+                                      hardware_id, LATCHED_QOS, LATE_PERIODS, rig_text, run,
+                                      SENSOR_QOS, WARN_THROTTLE_S)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
 
@@ -40,6 +40,7 @@ class ControllerNode(Node):
         self.compute_times: deque[float] = deque(maxlen=20000)
         self.repeated_samples = 0
         self.last_stamp: tuple[int, int] | None = None
+        self.late_samples = 0
         self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -62,10 +63,23 @@ class ControllerNode(Node):
             # a controller answers): one command per sample, or lockstep would step twice.
             self.repeated_samples += 1
             return
+        if self.last_stamp is not None:
+            gap = (stamp[0] - self.last_stamp[0]) + (stamp[1] - self.last_stamp[1]) * 1e-9
+            if gap > LATE_PERIODS * self.cfg.dt:
+                self.late_samples += 1
+                self.get_logger().warning(
+                    f'late sample: joint_states stamped {gap * 1e3:.1f} ms after the previous '
+                    f'one (period {self.cfg.dt * 1e3:g} ms; {self.late_samples} late so far)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
         self.last_stamp = stamp
         x = self.joints.state(msg)
         if x is None:
             self.bad_samples += 1
+            self.get_logger().warning(
+                f'joint_states sample refused (names {list(msg.name)} must be '
+                f'{list(self.joints.joint_names)} with finite positions and velocities): '
+                f'output 0 V ({self.bad_samples} refused so far)',
+                throttle_duration_sec=WARN_THROTTLE_S)
             volts = 0.0
         else:
             self.samples += 1
@@ -76,14 +90,29 @@ class ControllerNode(Node):
             self.publish_mode()
 
     def publish_mode(self) -> None:
-        """controller/mode (latched)."""
-        self.published_mode = self.core.mode
-        self.mode_pub.publish(String(data=self.core.mode.value))
+        """controller/mode (latched); a change is logged (ERROR with the reason for a fault)."""
+        old, new = self.published_mode, self.core.mode
+        if old is not None and new != old:
+            if new == Mode.FAULT:
+                self.get_logger().error(f'mode {old.value} -> fault: {self.core.fault_reason}; '
+                                        'output 0 V until enable')
+            else:
+                self.get_logger().info(f'mode {old.value} -> {new.value}')
+        self.published_mode = new
+        self.mode_pub.publish(String(data=new.value))
+
+    def describe(self) -> str:
+        """Start-up text: rig, rate, balance law, mode."""
+        return (f'{rig_text(self, self.cfg)}, balance law {self.cfg.controller().balance_law}, '
+                f'mode {self.core.mode.value}'
+                + ('' if self.cfg.controller().autostart else ' (call enable)'))
 
     # --- services and parameters -----------------------------------------------------------
     def on_enable(self, request: SetBool.Request, response: SetBool.Response
                   ) -> SetBool.Response:
         """Enable (swing-up; clears a fault) or disable (idle, zero output)."""
+        self.get_logger().info(f'{"enable" if request.data else "disable"} requested '
+                               f'(mode {self.core.mode.value})')
         self.core.enable(request.data)
         self.publish_mode()
         response.success = True
@@ -92,17 +121,22 @@ class ControllerNode(Node):
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Rebuild the controller with new gains; reject values the design cannot take."""
+        # self.cfg holds the start values and every accepted change since (not the start
+        # overrides again: they would undo an earlier change of a key the YAML sets).
         values = dict(self.cfg.values)
-        values.update(override_values(self))
-        values.update({p.name: (list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY
-                                else p.value) for p in params})
+        changes = {p.name: (list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY
+                            else p.value) for p in params}
+        values.update(changes)
         try:
             cfg = type(self.cfg)(values)
             core = cfg.controller_core()
         except (ConfigError, LqrDesignError) as err:
+            self.get_logger().warning(f'parameter change refused: {err}')
             return SetParametersResult(successful=False, reason=str(err))
         self.core.retune(core)  # new gains, same running state (delay compensation included)
         self.cfg = cfg
+        self.get_logger().info('parameters set: ' + ', '.join(
+            f'{name} = {value!r}' for name, value in changes.items()))
         return SetParametersResult(successful=True)
 
     def publish_diagnostics(self) -> None:

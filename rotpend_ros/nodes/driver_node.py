@@ -9,6 +9,7 @@ disarms (zero output) and stops publishing; cleanup stops the thread and closes 
 from __future__ import annotations
 
 import gc
+import math
 import os
 import signal
 import sys
@@ -31,7 +32,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, run, SENSOR_QOS)
+                                      hardware_id, rig_text, run, SENSOR_QOS, WARN_THROTTLE_S)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
 
@@ -50,6 +51,7 @@ class DriverNode(LifecycleNode):
         self.active = False
         self.start_error = ''
         self.commands_inactive = 0
+        self.overruns_seen = 0
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
@@ -61,6 +63,19 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, '~/calibrate', self.on_calibrate)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def describe(self) -> str:
+        """Start-up text: rig, rate, transport, lifecycle state."""
+        p, link = self.params, self.link_spec
+        if link.kind == 'serial':
+            transport = f'transport serial {link.port or "(driver.port not set)"} at {p.baud} baud'
+        else:
+            rate = f'{p.can_bitrate} bit/s' if p.can_bitrate else 'the interface bit rate'
+            transport = f'transport can {link.name} at {rate}'
+        state = ('active, disarmed (call ~/enable)' if self.active else
+                 'unconfigured (driver.autostart false: ros2 lifecycle set '
+                 f'{self.get_fully_qualified_name()} configure, then activate)')
+        return f'{rig_text(self, self.cfg)}, {transport}, {state}'
 
     # --- lifecycle -----------------------------------------------------------------------
     def autostart(self) -> DriverNode:
@@ -77,7 +92,7 @@ class DriverNode(LifecycleNode):
         seq_bits = 16 if self.link_spec.kind == 'serial' else 8
         core = self.cfg.driver_core(seq_bits)
         loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
-                          warn=self.get_logger().warning)
+                          warn=self.get_logger().warning, error=self.get_logger().error)
         try:
             loop.connect(self.params.connect_timeout)
         except TransportError as err:
@@ -91,24 +106,32 @@ class DriverNode(LifecycleNode):
             problem = set_realtime(self.params.rt_priority - 1)
             if problem:
                 self.get_logger().warning(problem)
-        self.get_logger().info(f'calibrated on {self.link_spec.name}: {core.report()}')
+        sample = core.last_sample
+        where = ', '.join(f'{name} {pos:.4f} rad' for name, pos in
+                          zip(self.names, sample.position)) if sample is not None else ''
+        self.get_logger().info(f'configured: calibrated on {self.link_spec.name} ({where}), '
+                               'I/O thread running, disarmed')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Publish samples and accept commands (disarmed: call enable)."""
         self.active = True
+        self.get_logger().info('active: publishing joint_states, accepting motor_command; '
+                               'disarmed until ~/enable')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Disarm (zero output) and stop publishing; the keep-alive goes on."""
         self.active = False
         self.loop.zero()
+        self.get_logger().info('inactive: disarmed, output zero, keep-alive goes on')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop the I/O thread and close the link."""
         self.loop.close()
         self.loop = None
+        self.get_logger().info(f'unconfigured: I/O stopped, {self.link_spec.name} closed')
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -126,8 +149,23 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             self.commands_inactive += 1
+            self.get_logger().warning(
+                f'motor_command ignored: driver not active ({self.commands_inactive} so far)',
+                throttle_duration_sec=WARN_THROTTLE_S)
             return
-        loop.command(msg.data)
+        accepted = loop.command(msg.data)
+        if accepted != msg.data:  # NaN/inf refused (0 V), or clamped to the voltage limit
+            counters = loop.core.counters
+            if not math.isfinite(msg.data):
+                self.get_logger().warning(
+                    f'motor_command {msg.data!r} refused: output 0 V '
+                    f'({counters.commands_rejected} refused so far)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
+            else:
+                self.get_logger().warning(
+                    f'motor_command {msg.data:g} V clamped to {accepted:g} V '
+                    f'({counters.commands_clamped} clamped so far)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
@@ -147,9 +185,17 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             response.success, response.message = not request.data, 'driver not active'
-            return response
-        response.success, response.message = loop.enable(request.data)
+        else:
+            response.success, response.message = loop.enable(request.data)
+        self._log_service('enable' if request.data else 'disable', response)
         return response
+
+    def _log_service(self, name: str, response: SetBool.Response | Trigger.Response) -> None:
+        """INFO for a service that did what it was asked, WARN for a refusal."""
+        if response.success:
+            self.get_logger().info(f'{name}: {response.message}')
+        else:
+            self.get_logger().warning(f'{name} refused: {response.message}')
 
     def on_clear_fault(self, request: Trigger.Request, response: Trigger.Response
                        ) -> Trigger.Response:
@@ -157,8 +203,9 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             response.success, response.message = False, 'driver not active'
-            return response
-        response.success, response.message = loop.clear_fault()
+        else:
+            response.success, response.message = loop.clear_fault()
+        self._log_service('clear_fault', response)
         return response
 
     def on_calibrate(self, request: Trigger.Request, response: Trigger.Response
@@ -167,8 +214,9 @@ class DriverNode(LifecycleNode):
         loop = self.loop
         if loop is None:
             response.success, response.message = False, 'driver not configured'
-            return response
-        response.success, response.message = loop.calibrate()
+        else:
+            response.success, response.message = loop.calibrate()
+        self._log_service('calibrate', response)
         return response
 
     def publish_diagnostics(self) -> None:
@@ -182,6 +230,14 @@ class DriverNode(LifecycleNode):
             level = (DiagnosticStatus.ERROR if values['state'] == 'fault' else
                      DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
+            overruns = loop.stats.overruns
+            if overruns > self.overruns_seen:
+                self.get_logger().warning(
+                    f'late samples: the I/O loop overran its {self.cfg.dt * 1e3:g} ms period '
+                    f'{overruns - self.overruns_seen} times in the last second ({overruns} in '
+                    f'all, the longest {loop.stats.late_max_s * 1e3:.1f} ms late)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
+                self.overruns_seen = overruns
         values['commands_while_inactive'] = self.commands_inactive
         values['link'] = self.link_spec.name
         self.diag_pub.publish(diagnostic(self, level, str(values['state']), values,

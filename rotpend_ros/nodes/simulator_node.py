@@ -1,7 +1,9 @@
 """simulator_node: the plant behind the driver's topics (hardware-in-the-loop over DDS)."""
 from __future__ import annotations
 
+import math
 import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock as RosClock, ClockType
@@ -17,7 +19,8 @@ from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
+                                      hardware_id, LATE_PERIODS, rig_text, run, SENSOR_QOS,
+                                      STATE_PUB_QOS, WARN_THROTTLE_S)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator')
 
@@ -32,6 +35,9 @@ class SimulatorNode(Node):
         self.sim = self.cfg.plant_simulator()
         self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout)
         self.names = list(self.cfg.plant().joint_names)
+        self.tick_period = self.cfg.dt / self.params.realtime_factor
+        self.last_tick: float | None = None
+        self.late_ticks = 0
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
@@ -42,9 +48,15 @@ class SimulatorNode(Node):
                               clock=self._steady())
             self.publish(self.loop.start(time.perf_counter()))
         else:
-            self.create_timer(self.cfg.dt / self.params.realtime_factor, self.on_tick,
-                              clock=self._steady())
+            self.create_timer(self.tick_period, self.on_tick, clock=self._steady())
         self.create_timer(1.0, self.publish_diagnostics, clock=self._steady())
+
+    def describe(self) -> str:
+        """Start-up text: rig, rate, pacing."""
+        pacing = (f'lockstep (timeout {self.params.lockstep_timeout:g} s, /clock published)'
+                  if self.params.lockstep else
+                  f'real time x{self.params.realtime_factor:g}')
+        return f'{rig_text(self, self.cfg)}, {pacing}'
 
     @staticmethod
     def _steady() -> RosClock:
@@ -54,15 +66,42 @@ class SimulatorNode(Node):
     # --- sampling (the state machine is core.lockstep.SimulatorLoop) ------------------------
     def on_tick(self) -> None:
         """Real time: integrate one sample with the latest command, then publish."""
-        self.publish(self.loop.tick(time.perf_counter()))
+        now = time.perf_counter()
+        if self.last_tick is not None and now - self.last_tick > LATE_PERIODS * self.tick_period:
+            self.late_ticks += 1
+            self.get_logger().warning(
+                f'late sample: tick {(now - self.last_tick) * 1e3:.1f} ms after the previous '
+                f'one (period {self.tick_period * 1e3:g} ms; {self.late_ticks} late so far)',
+                throttle_duration_sec=WARN_THROTTLE_S)
+        self.last_tick = now
+        self.publish(self.loop.tick(now))
 
     def on_command(self, msg: Float64) -> None:
         """Validate a command (NaN/inf refused and counted) and, in lockstep, step."""
-        self.publish(self.loop.on_command(msg.data, time.perf_counter()))
+        sample = self.loop.on_command(msg.data, time.perf_counter())
+        applied = self.loop.command
+        if applied != msg.data:  # NaN/inf refused (0 V), or clamped to the voltage limit
+            if not math.isfinite(msg.data):
+                self.get_logger().warning(
+                    f'motor_command {msg.data!r} refused: applying 0 V '
+                    f'({self.sim.commands_rejected} refused so far)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
+            else:
+                self.get_logger().warning(
+                    f'motor_command {msg.data:g} V clamped to {applied:g} V '
+                    f'({self.sim.commands_clamped} clamped so far)',
+                    throttle_duration_sec=WARN_THROTTLE_S)
+        self.publish(sample)
 
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""
+        timeouts = self.loop.lockstep_timeouts
         self.publish(self.loop.watch(time.perf_counter()))
+        if self.loop.lockstep_timeouts != timeouts:
+            self.get_logger().warning(
+                f'late command: none within the lockstep timeout of '
+                f'{self.params.lockstep_timeout:g} s, advanced with the previous one '
+                f'({self.loop.lockstep_timeouts} so far)', throttle_duration_sec=WARN_THROTTLE_S)
 
     def publish(self, s: Sample | None) -> None:
         """joint_states for a sample (and /clock in lockstep); nothing for None."""
@@ -80,6 +119,8 @@ class SimulatorNode(Node):
                  ) -> Trigger.Response:
         """Back to the configured initial state."""
         self.loop.reset(self.cfg.initial_state())
+        self.get_logger().info('reset to the initial state '
+                               + np.array2string(self.cfg.initial_state(), precision=4))
         response.success = True
         response.message = 'reset to initial_state'
         return response

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -294,6 +295,9 @@ class DriverCore:
         self.armed = False
         self.faults: set[Fault] = set()
         self.fault_reason = ''
+        #: each newly latched fault as (kind, reason), for the caller to report and drain
+        #: (deque: appends and pops are atomic, so another thread may drain it)
+        self.fault_events: deque[tuple[Fault, str]] = deque(maxlen=64)
         self.volts = 0.0
         self.last_command_t: float | None = None
         self.last_feedback_t: float | None = None
@@ -337,6 +341,7 @@ class DriverCore:
             setattr(self.counters, name, getattr(self.counters, name) + 1)
             text = f'{kind.value}: {reason}'
             self.fault_reason = f'{self.fault_reason}; {text}' if self.fault_reason else text
+            self.fault_events.append((kind, reason))
         self.armed = False
 
     def enable(self, on: bool, now: float) -> tuple[bool, str]:

@@ -95,16 +95,21 @@ class DriverLoop:
         Called in the I/O thread with each published sample.
     warn : callable
         Receives warning texts (RT priority refused, link lost).
+    error : callable
+        Receives the text of each fault the core latches (kind and reason), called in the
+        I/O thread after the zero output for it is on the wire.
     """
 
     def __init__(self, core: DriverCore, open_link: Callable[[], Transport], dt: float,
                  on_sample: Callable[[DriverSample], None] = lambda s: None,
-                 warn: Callable[[str], None] = log.warning) -> None:
+                 warn: Callable[[str], None] = log.warning,
+                 error: Callable[[str], None] = log.error) -> None:
         self.core = core
         self.open_link = open_link
         self.dt = dt
         self.on_sample = on_sample
         self.warn = warn
+        self.error = error
         self.stats = LoopStats()
         self.lock = threading.RLock()
         self.link: Transport | None = None
@@ -311,6 +316,7 @@ class DriverLoop:
             if (not self.core.driving and self._sent_driving) or self.core.resend_disable:
                 # A fault from this sample, or a device that missed the disable: zero now.
                 self._send_command()
+        self._report_faults()
         if sample is not None:
             self.on_sample(sample)
 
@@ -322,6 +328,17 @@ class DriverLoop:
                 # Always a Command, never a bare Heartbeat: a device that missed a disable
                 # hears ENABLE=0 again within one keep-alive period.
                 self._send_command()
+        self._report_faults()
+
+    def _report_faults(self) -> None:
+        """Each newly latched fault to ``error``, once the zero output for it has been sent."""
+        while True:
+            try:
+                kind, reason = self.core.fault_events.popleft()
+            except IndexError:  # drained (possibly by another thread meanwhile)
+                return
+            self.error(f'fault {kind.value}: {reason}; output zero, disarmed (clear_fault, '
+                       'then enable)')
 
     def _send_command(self) -> None:
         self._send(self.core.next_command())
@@ -348,6 +365,7 @@ class DriverLoop:
                 self.link = None
             self._sent_driving = False
             self._next_reconnect = time.monotonic() + self.core.params.reconnect_period
+        self._report_faults()
         self.warn(f'link lost: {exc}; retrying every {self.core.params.reconnect_period} s')
 
     def _reconnect(self) -> None:

@@ -16,6 +16,7 @@ EXECUTABLES = {
     'driver_node': 'rotpend_ros.nodes.driver_node:main',
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
+    'pty_bridge': 'rotpend_ros.tools.pty_bridge:main',
     'bench_wire': 'rotpend_ros.tools.bench_wire:main',
     'params': 'rotpend_ros.tools.params:main',
     'urdf': 'rotpend_ros.tools.urdf:main',

@@ -1,15 +1,23 @@
-"""pty_bridge: a PtyBridge null-modem in a process of its own, steered by stdin lines.
+"""pty_bridge: a virtual null-modem cable (two serial devices wired together) for a rig.
 
-Prints ``{"a": PATH, "b": PATH}`` once the devices exist, then obeys ``disconnect SIDE``,
-``reconnect SIDE`` and ``quit`` lines, answering each with ``ok LINE``.  Its own process keeps
-the forwarding thread away from the GIL of a busy test or demo process.
+    ros2 run rotpend_ros pty_bridge --link-dir /tmp/rig       # /tmp/rig/a <-> /tmp/rig/b
+
+Prints ``{"a": PATH, "b": PATH}`` once the devices exist (open ``a`` in driver_node, ``b`` in
+device_emulator), then obeys ``disconnect SIDE``, ``reconnect SIDE`` and ``quit`` lines on stdin,
+answering each with ``ok LINE``; end of input, Ctrl-C or SIGTERM end it too (``--until-signal``
+ignores stdin, for a background job).  Its own process keeps the forwarding thread away from the
+GIL of a busy test or demo process.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
+from types import FrameType
 from typing import IO
 
 from rotpend_ros.core.host.driver_loop import set_realtime
@@ -30,16 +38,40 @@ def serve(bridge: PtyBridge, commands: IO[str], replies: IO[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--rt-priority', type=int, default=0)
+    parser = argparse.ArgumentParser(prog='pty_bridge', description=__doc__.split('\n')[0])
+    parser.add_argument('--link-dir', help='directory for the two device symlinks a and b '
+                        '(created if missing; default: a private temporary directory)')
+    parser.add_argument('--until-signal', action='store_true',
+                        help='ignore stdin; run until Ctrl-C or SIGTERM')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of the forwarding thread (0: normal)')
     args = parser.parse_args(argv)
     if args.rt_priority > 0:
         problem = set_realtime(args.rt_priority)  # the forwarding thread inherits it
         if problem:
             print(f'pty_bridge: warning: {problem}', file=sys.stderr)
-    with PtyBridge() as bridge:
-        print(json.dumps({'a': bridge.paths[0], 'b': bridge.paths[1]}), flush=True)
-        serve(bridge, sys.stdin, sys.stdout)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+        if not args.until_signal:
+            raise KeyboardInterrupt
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    try:
+        if args.link_dir:
+            os.makedirs(args.link_dir, exist_ok=True)
+        with PtyBridge(args.link_dir) as bridge:
+            print(json.dumps({'a': bridge.paths[0], 'b': bridge.paths[1]}), flush=True)
+            if args.until_signal:
+                stop.wait()
+            else:
+                serve(bridge, sys.stdin, sys.stdout)
+    except KeyboardInterrupt:
+        pass
+    except OSError as err:
+        print(f'pty_bridge: cannot create the devices: {err}', file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,0 +1,123 @@
+"""The README's hardware section is commands a user types: each names an installed executable,
+a schema key with a valid value, a service of the right type, a lifecycle transition, a topic
+the nodes publish.  pty_bridge is installed as an executable and answers --help."""
+import ast
+import re
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from repo_paths import CONFIG, REPO
+from rotpend_ros.core.config import RigConfig, schema_for
+from rotpend_ros.core.link.spec import LinkSpec
+from rotpend_ros.core.host.driver import DriverParams
+
+README = (REPO / 'README.md').read_text()
+SECTION = README[README.index('### A rig, command by command'):
+                 README.index('### Logging conventions (/rosout)')]
+RIG = CONFIG / 'furuta_rig.yaml'
+NODES = REPO / 'rotpend_ros' / 'nodes'
+
+
+def executables() -> dict[str, str]:
+    """setup.py's EXECUTABLES literal (setup.py itself cannot be imported: it calls setup())."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], 'id', '') == 'EXECUTABLES':
+            return ast.literal_eval(node.value)
+    raise AssertionError('setup.py has no EXECUTABLES')
+
+
+def services() -> dict[str, str]:
+    """Fully qualified service name (node not namespaced) -> type, from the nodes' sources."""
+    out = {}
+    for path in NODES.glob('*_node.py'):
+        for srv_type, name in re.findall(r"create_service\((\w+), '([^']+)'", path.read_text()):
+            out[f'/{path.stem}/{name[2:]}' if name.startswith('~/') else f'/{name}'] = srv_type
+    return out
+
+
+def test_pty_bridge_is_a_console_script_of_its_module():
+    assert executables()['pty_bridge'] == 'rotpend_ros.tools.pty_bridge:main'
+    from rotpend_ros.tools import pty_bridge
+    assert callable(pty_bridge.main)
+
+
+def test_every_ros2_run_names_an_installed_executable():
+    names = re.findall(r'ros2 run rotpend_ros (\w+)', SECTION)
+    assert {'pty_bridge', 'device_emulator', 'driver_node', 'controller_node'} <= set(names)
+    assert set(names) <= set(executables())
+
+
+def test_every_key_the_section_sets_is_a_schema_key_with_a_valid_value():
+    keys = {s.name for s in schema_for({})}
+    pairs = [(k, v.strip('`')) for k, v in re.findall(r'-p\s+([\w.]+):=(\S+)', SECTION)]
+    pairs += re.findall(r'`(driver\.\w+): ([^`]+)`', SECTION)
+    assert len(pairs) >= 15, pairs
+    for key, text in pairs:
+        assert key in keys, key
+        link = {'driver.transport': 'can'} if key.startswith('driver.can_') else {}
+        cfg = RigConfig.from_file(RIG, {**link, key: yaml.safe_load(text)})
+        LinkSpec.from_params(cfg.section(DriverParams, 'driver'), cfg.n_dof)  # a known CAN iface
+    assert {v for k, v in pairs if k == 'driver.can_interface'} == {'socketcan', 'slcan', 'pcan'}
+
+
+def test_every_service_call_names_a_service_of_that_type():
+    known = services()
+    calls = re.findall(r'ros2 service call (\S+) std_srvs/srv/(\w+)', SECTION)
+    assert {name for name, _ in calls} == {'/driver_node/enable', '/driver_node/clear_fault',
+                                           '/driver_node/calibrate', '/enable'}
+    for name, srv_type in calls:
+        assert known.get(name) == srv_type, (name, srv_type, known)
+
+
+def test_lifecycle_commands_are_driver_transitions():
+    from rclpy.lifecycle import LifecycleNode
+
+    from rotpend_ros.nodes.driver_node import DriverNode
+    assert issubclass(DriverNode, LifecycleNode)
+    used = re.findall(r'ros2 lifecycle set /driver_node (\w+)', SECTION)
+    assert used == ['configure', 'activate', 'deactivate', 'cleanup', 'shutdown']
+
+
+def test_param_set_example_is_refused_naming_both_keys():
+    key, value = re.search(r'ros2 param set /controller_node ([\w.]+) (\S+?)`', SECTION).groups()
+    spec = next(s for s in schema_for({}) if s.name == key)
+    assert not spec.read_only
+    from rotpend_ros.core.schema import ConfigError
+    with pytest.raises(ConfigError, match=f"'{key}' = {float(value)!r} and "
+                                          r"'controller\.catch_deg' = 20\.0"):
+        RigConfig.from_file(RIG, {key: float(value)})
+
+
+@pytest.mark.process
+def test_emulator_and_bridge_options_exist():
+    from rotpend_ros.tools.device_emulator import parse_args
+    for line in re.findall(r'device_emulator (--config.*?)(?:`|\n)', SECTION.replace('\n', ' ')):
+        parse_args(line.replace('$CFG', str(RIG)).split())  # SystemExit on an unknown option
+    help_text = subprocess.run(
+        [sys.executable, '-m', 'rotpend_ros.tools.pty_bridge', '--help'], capture_output=True,
+        text=True, cwd=REPO, check=True).stdout
+    for option in re.findall(r'pty_bridge (--[\w-]+)', SECTION):
+        assert option in help_text
+
+
+def test_topics_the_section_reads_exist():
+    published = set()
+    for path in NODES.glob('*.py'):
+        published |= set(re.findall(r"create_publisher\(\s*\w+, '([^']+)'", path.read_text()))
+    published |= {'/diagnostics', '/rosout'}  # DIAGNOSTICS_TOPIC; rclpy's log topic
+    topics = re.findall(r'ros2 topic echo (/[\w/]+)', SECTION)
+    assert topics
+    for topic in topics:
+        assert topic in published or topic.lstrip('/') in published, topic
+
+
+def test_installed_pty_bridge_answers_help(installed):
+    from rotpend_ros.tools.launch import executable
+    done = subprocess.run([str(executable(installed, 'pty_bridge')), '--help'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert '--link-dir' in done.stdout and 'null-modem' in done.stdout

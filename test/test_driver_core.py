@@ -160,6 +160,19 @@ def test_command_watchdog_faults_and_needs_clear_then_enable():
     assert drv.counters.watchdog_faults == 1 and drv.counters.clears == 1
 
 
+def test_each_newly_latched_fault_is_queued_once_with_its_reason_for_the_log():
+    drv = armed_core(driver__stale_timeout=10.0)
+    drv.check(0.051)
+    drv.check(0.06)  # still latched: not queued again
+    assert [(k, r[:22]) for k, r in drv.fault_events] == [
+        (Fault.COMMAND_WATCHDOG, 'no motor_command for 0')]
+    logged = []
+    loop = DriverLoop(drv, lambda: None, DT, error=logged.append)
+    loop._report_faults()  # noqa: SLF001 (what the I/O thread calls after the zero is sent)
+    assert logged == [f'fault command_watchdog: {drv.fault_reason.split(": ", 1)[1]}; output '
+                      'zero, disarmed (clear_fault, then enable)'] and not drv.fault_events
+
+
 def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
     drv = core(driver__stale_timeout=10.0)
     drv.on_feedback(feedback(0, (0, 0)), 0.0)

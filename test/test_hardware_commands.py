@@ -115,9 +115,10 @@ def test_topics_the_section_reads_exist():
         assert topic in published or topic.lstrip('/') in published, topic
 
 
-def test_installed_pty_bridge_answers_help(installed):
-    from rotpend_ros.tools.launch import executable
+def test_installed_pty_bridge_answers_help(installed, ros_domain):
+    from rotpend_ros.tools.launch import executable, ros_env
     done = subprocess.run([str(executable(installed, 'pty_bridge')), '--help'],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60,
+                          env=ros_env(installed, ros_domain))  # what sourcing setup.bash sets
     assert done.returncode == 0, done.stderr
     assert '--link-dir' in done.stdout and 'null-modem' in done.stdout

@@ -171,6 +171,8 @@ def test_each_newly_latched_fault_is_queued_once_with_its_reason_for_the_log():
     loop._report_faults()  # noqa: SLF001 (what the I/O thread calls after the zero is sent)
     assert logged == [f'fault command_watchdog: {drv.fault_reason.split(": ", 1)[1]}; output '
                       'zero, disarmed (clear_fault, then enable)'] and not drv.fault_events
+    # what driver_node's warnings tell apart: the volts the loop accepted for a command
+    assert [loop.command(v) for v in (math.nan, 50.0, -3.0)] == [0.0, 10.0, -3.0]
 
 
 def test_watchdog_inactive_while_disarmed_and_counts_from_enable():

@@ -39,15 +39,25 @@ class Rosout:
             with self.lock:
                 self.lines.append((msg.level, msg.msg))
 
+    def find(self, level: int, *parts: str) -> str | None:
+        """The first line at ``level`` containing every one of ``parts`` (None if none yet)."""
+        with self.lock:
+            return next((text for lvl, text in self.lines
+                         if lvl == level and all(p in text for p in parts)), None)
+
     def wait(self, level: int, *parts: str, timeout: float = 20.0) -> str:
-        """The first line at ``level`` containing every one of ``parts`` (fails otherwise)."""
-        def find():
-            with self.lock:
-                return next((text for lvl, text in self.lines
-                             if lvl == level and all(p in text for p in parts)), None)
-        found = wait_for(find, timeout)
+        """:meth:`find`, waiting up to ``timeout`` s (fails otherwise)."""
+        found = wait_for(lambda: self.find(level, *parts), timeout)
         assert found is not None, (level, parts, self.lines)
         return found
+
+
+def publish_until(rec, volts, seen, timeout=20.0):
+    """Publish motor_command ``volts`` (best effort: the first may precede discovery) until
+    ``seen()`` returns the line it caused; returns that line."""
+    found = wait_for(lambda: rec.publish_command(volts) or wait_for(seen, 0.5), timeout)
+    assert found is not None, f'no log line for motor_command {volts}'
+    return found
 
 
 def node_process(name, domain, tmp_path, *params):
@@ -80,10 +90,15 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
             log.wait(Log.INFO, 'enable requested')
             log.wait(Log.INFO, 'mode idle -> swing_up')
 
+            assert wait_for(lambda: rec.node.count_publishers('/motor_command') > 0, 20.0)
+
             def send(msg):
+                """One sample, answered by one motor_command (re-sent if it was lost: best
+                effort, and discovery may still be completing on the other side)."""
                 count = len(rec.data.command)
-                pub.publish(msg)
-                assert wait_for(lambda: len(rec.data.command) > count, 10.0), 'no reply'
+                replied = wait_for(lambda: pub.publish(msg) or wait_for(
+                    lambda: len(rec.data.command) > count, 1.0), 10.0)
+                assert replied, 'no motor_command for the sample'
 
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.0))
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.002))
@@ -120,10 +135,10 @@ def test_simulator_logs_start_refused_and_clamped_commands_and_reset(ros_domain,
             assert 'furuta rig' in start and 'real time x1' in start
             assert 'events executor' in start
             rec.wait_for(lambda r: len(r.data.state_t) > 5, 20.0, 'joint_states')
-            rec.publish_command(math.nan)
-            log.wait(Log.WARN, 'motor_command nan refused')
-            rec.publish_command(100.0)
-            log.wait(Log.WARN, 'motor_command 100 V clamped to 10 V')
+            publish_until(rec, math.nan,
+                          lambda: log.find(Log.WARN, 'motor_command nan refused: applying 0 V'))
+            publish_until(rec, 100.0,
+                          lambda: log.find(Log.WARN, 'motor_command 100 V clamped to 10 V'))
             assert rec.reset_simulator().success
             log.wait(Log.INFO, 'reset to the initial state')
     finally:
@@ -135,11 +150,12 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         ros_domain, tmp_path):
     from rotpend_ros.tools.hil import HilRig, HilSetup
 
+    def find(level, *parts):
+        return next((t for t in driver.output().splitlines()
+                     if t.startswith(f'[{level}]') and all(p in t for p in parts)), None)
+
     def line(level, *parts):
-        def find():
-            return next((t for t in driver.output().splitlines()
-                         if t.startswith(f'[{level}]') and all(p in t for p in parts)), None)
-        found = wait_for(find, 20.0)
+        found = wait_for(lambda: find(level, *parts), 20.0)
         assert found is not None, (level, parts, driver.output()[-3000:])
         return found
 
@@ -151,8 +167,8 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         assert 'furuta rig' in start and f'transport serial {rig.bridge.paths[0]}' in start
         assert 'at 1000000 baud' in start and 'single_threaded executor' in start
         rec.wait_for(lambda r: r.driver_diag().get('state') == 'disarmed', 30.0, 'driver up')
-        rec.publish_command(math.inf)
-        line('WARN', 'motor_command inf refused')
+        publish_until(rec, math.inf, lambda: find('WARN', 'motor_command inf refused'))
+        publish_until(rec, 100.0, lambda: find('WARN', 'motor_command 100 V clamped to 10 V'))
         assert rec.enable_driver(True).success
         line('INFO', 'enable: armed')
         # nobody sends motor_command: the watchdog faults, with its reason, at ERROR

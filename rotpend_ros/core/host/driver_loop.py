@@ -186,16 +186,18 @@ class DriverLoop:
         return self._thread is not None and self._thread.is_alive()
 
     # --- entry points for the node (any thread) -------------------------------------------------
-    def command(self, volts: float) -> None:
-        """A motor_command (V) arrived: validate it and send the set-point now."""
+    def command(self, volts: float) -> float:
+        """A motor_command (V) arrived: validate it and send the set-point now; returns the
+        accepted volts (0 for NaN/inf, clamped to the voltage limit)."""
         with self.lock:
             now = time.monotonic()
             if self._sample_at is not None:
                 self.round_trips.append(now - self._sample_at)  # sample in, its command back
                 self._sample_at = None
-            self.core.on_command(volts, now)
+            accepted = self.core.on_command(volts, now)
             if self.core.driving:
                 self._send_command()
+            return accepted
 
     def enable(self, on: bool) -> tuple[bool, str]:
         """Arm or disarm; the device hears the change at once."""

@@ -177,3 +177,11 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         line('WARN', 'enable refused: fault latched')
         assert rec.clear_fault().success
         line('INFO', 'clear_fault: cleared: command_watchdog')
+
+
+def test_a_throttle_lets_one_warning_through_per_period():
+    from rotpend_ros.nodes.common import Throttle
+    gate, other = Throttle(60.0), Throttle(60.0)
+    assert gate() and not gate() and not gate()
+    assert other()  # one gate per kind of warning
+    assert Throttle(0.0)() and Throttle(0.0)()

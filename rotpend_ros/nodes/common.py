@@ -3,15 +3,17 @@
 /rosout conventions of the three nodes: INFO once at start-up (rig, rate, executor, transport
 where there is one: :func:`run` logs the node's ``describe()``), on every controller mode change
 and on enable / disable / reset / clear_fault; WARN, throttled to one per
-:data:`WARN_THROTTLE_S` per call site (rclpy's ``throttle_duration_sec``), on refused or clamped
+:data:`WARN_THROTTLE_S` per kind (a :class:`Throttle` per call site), on refused or clamped
 commands and late samples; ERROR on a fault, with its reason.  Nothing per sample at INFO.
 """
 from __future__ import annotations
 
 import array
 import gc
+import math
 import signal
 import sys
+import time
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -47,6 +49,29 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 #: a repeated warning (refused or clamped command, late sample) at most this often, s
 WARN_THROTTLE_S = 2.0
+
+
+class Throttle:
+    """Throttled logging: True at most once per ``period_s``; one gate per kind of warning.
+
+    Hand-written instead of rclpy's ``throttle_duration_sec`` filter, which inspects the
+    caller's frame on every call, logged or not: 0.28 ms per suppressed call measured here, a
+    seventh of a 2 ms sample period, paid on every late sample of an already overloaded loop.
+    A gate costs one clock read; the logger is called only for the lines that are logged.
+    """
+
+    def __init__(self, period_s: float = WARN_THROTTLE_S) -> None:
+        self.period_s = period_s
+        self._next = -math.inf
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now < self._next:
+            return False
+        self._next = now + self.period_s
+        return True
+
+
 #: a sample counts as late when it comes this many sample periods after the previous one
 LATE_PERIODS = 1.5
 

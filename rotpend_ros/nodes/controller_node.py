@@ -22,7 +22,7 @@ from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, LATCHED_QOS, LATE_PERIODS, rig_text, run,
-                                      SENSOR_QOS, WARN_THROTTLE_S)
+                                      SENSOR_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
 
@@ -41,6 +41,7 @@ class ControllerNode(Node):
         self.repeated_samples = 0
         self.last_stamp: tuple[int, int] | None = None
         self.late_samples = 0
+        self.late_gate, self.refused_gate = Throttle(), Throttle()
         self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -63,23 +64,12 @@ class ControllerNode(Node):
             # a controller answers): one command per sample, or lockstep would step twice.
             self.repeated_samples += 1
             return
-        if self.last_stamp is not None:
-            gap = (stamp[0] - self.last_stamp[0]) + (stamp[1] - self.last_stamp[1]) * 1e-9
-            if gap > LATE_PERIODS * self.cfg.dt:
-                self.late_samples += 1
-                self.get_logger().warning(
-                    f'late sample: joint_states stamped {gap * 1e3:.1f} ms after the previous '
-                    f'one (period {self.cfg.dt * 1e3:g} ms; {self.late_samples} late so far)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
+        gap = 0.0 if self.last_stamp is None else (
+            (stamp[0] - self.last_stamp[0]) + (stamp[1] - self.last_stamp[1]) * 1e-9)
         self.last_stamp = stamp
         x = self.joints.state(msg)
         if x is None:
             self.bad_samples += 1
-            self.get_logger().warning(
-                f'joint_states sample refused (names {list(msg.name)} must be '
-                f'{list(self.joints.joint_names)} with finite positions and velocities): '
-                f'output 0 V ({self.bad_samples} refused so far)',
-                throttle_duration_sec=WARN_THROTTLE_S)
             volts = 0.0
         else:
             self.samples += 1
@@ -88,6 +78,18 @@ class ControllerNode(Node):
         self.compute_times.append(time.perf_counter() - start)
         if self.core.mode != self.published_mode:
             self.publish_mode()
+        # Warnings after the command is out (a logged line costs ~0.3 ms here).
+        if gap > LATE_PERIODS * self.cfg.dt:
+            self.late_samples += 1
+            if self.late_gate():
+                self.get_logger().warning(
+                    f'late sample: joint_states stamped {gap * 1e3:.1f} ms after the previous '
+                    f'one (period {self.cfg.dt * 1e3:g} ms; {self.late_samples} late so far)')
+        if x is None and self.refused_gate():
+            self.get_logger().warning(
+                f'joint_states sample refused (names {list(msg.name)} must be '
+                f'{list(self.joints.joint_names)} with finite positions and velocities): '
+                f'output 0 V ({self.bad_samples} refused so far)')
 
     def publish_mode(self) -> None:
         """controller/mode (latched); a change is logged (ERROR with the reason for a fault)."""

@@ -32,7 +32,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, rig_text, run, SENSOR_QOS, WARN_THROTTLE_S)
+                                      hardware_id, rig_text, run, SENSOR_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver')
 
@@ -52,6 +52,8 @@ class DriverNode(LifecycleNode):
         self.start_error = ''
         self.commands_inactive = 0
         self.overruns_seen = 0
+        self.inactive_gate, self.refused_gate = Throttle(), Throttle()
+        self.clamped_gate, self.late_gate = Throttle(), Throttle()
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
@@ -149,23 +151,25 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             self.commands_inactive += 1
-            self.get_logger().warning(
-                f'motor_command ignored: driver not active ({self.commands_inactive} so far)',
-                throttle_duration_sec=WARN_THROTTLE_S)
+            if self.inactive_gate():
+                self.get_logger().warning(
+                    f'motor_command ignored: driver not active ({self.commands_inactive} so '
+                    'far)')
             return
         accepted = loop.command(msg.data)
-        if accepted != msg.data:  # NaN/inf refused (0 V), or clamped to the voltage limit
-            counters = loop.core.counters
-            if not math.isfinite(msg.data):
+        if accepted == msg.data:
+            return
+        # NaN/inf refused (0 V), or clamped to the voltage limit (a logged line: ~0.3 ms)
+        counters = loop.core.counters
+        if not math.isfinite(msg.data):
+            if self.refused_gate():
                 self.get_logger().warning(
                     f'motor_command {msg.data!r} refused: output 0 V '
-                    f'({counters.commands_rejected} refused so far)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
-            else:
-                self.get_logger().warning(
-                    f'motor_command {msg.data:g} V clamped to {accepted:g} V '
-                    f'({counters.commands_clamped} clamped so far)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
+                    f'({counters.commands_rejected} refused so far)')
+        elif self.clamped_gate():
+            self.get_logger().warning(
+                f'motor_command {msg.data:g} V clamped to {accepted:g} V '
+                f'({counters.commands_clamped} clamped so far)')
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
@@ -231,12 +235,11 @@ class DriverNode(LifecycleNode):
                      DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
             overruns = loop.stats.overruns
-            if overruns > self.overruns_seen:
+            if overruns > self.overruns_seen and self.late_gate():
                 self.get_logger().warning(
                     f'late samples: the I/O loop overran its {self.cfg.dt * 1e3:g} ms period '
                     f'{overruns - self.overruns_seen} times in the last second ({overruns} in '
-                    f'all, the longest {loop.stats.late_max_s * 1e3:.1f} ms late)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
+                    f'all, the longest {loop.stats.late_max_s * 1e3:.1f} ms late)')
                 self.overruns_seen = overruns
         values['commands_while_inactive'] = self.commands_inactive
         values['link'] = self.link_spec.name

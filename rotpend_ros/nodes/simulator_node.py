@@ -20,7 +20,7 @@ from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
                                       hardware_id, LATE_PERIODS, rig_text, run, SENSOR_QOS,
-                                      STATE_PUB_QOS, WARN_THROTTLE_S)
+                                      STATE_PUB_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator')
 
@@ -38,6 +38,7 @@ class SimulatorNode(Node):
         self.tick_period = self.cfg.dt / self.params.realtime_factor
         self.last_tick: float | None = None
         self.late_ticks = 0
+        self.late_gate, self.refused_gate, self.clamped_gate = Throttle(), Throttle(), Throttle()
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
@@ -67,41 +68,42 @@ class SimulatorNode(Node):
     def on_tick(self) -> None:
         """Real time: integrate one sample with the latest command, then publish."""
         now = time.perf_counter()
-        if self.last_tick is not None and now - self.last_tick > LATE_PERIODS * self.tick_period:
-            self.late_ticks += 1
-            self.get_logger().warning(
-                f'late sample: tick {(now - self.last_tick) * 1e3:.1f} ms after the previous '
-                f'one (period {self.tick_period * 1e3:g} ms; {self.late_ticks} late so far)',
-                throttle_duration_sec=WARN_THROTTLE_S)
-        self.last_tick = now
         self.publish(self.loop.tick(now))
+        gap = 0.0 if self.last_tick is None else now - self.last_tick
+        self.last_tick = now
+        if gap > LATE_PERIODS * self.tick_period:
+            self.late_ticks += 1
+            if self.late_gate():  # after the publish: a logged line costs ~0.3 ms here
+                self.get_logger().warning(
+                    f'late sample: tick {gap * 1e3:.1f} ms after the previous one (period '
+                    f'{self.tick_period * 1e3:g} ms; {self.late_ticks} late so far)')
 
     def on_command(self, msg: Float64) -> None:
         """Validate a command (NaN/inf refused and counted) and, in lockstep, step."""
-        sample = self.loop.on_command(msg.data, time.perf_counter())
+        self.publish(self.loop.on_command(msg.data, time.perf_counter()))
         applied = self.loop.command
-        if applied != msg.data:  # NaN/inf refused (0 V), or clamped to the voltage limit
-            if not math.isfinite(msg.data):
+        if applied == msg.data:
+            return
+        # NaN/inf refused (0 V), or clamped to the voltage limit
+        if not math.isfinite(msg.data):
+            if self.refused_gate():
                 self.get_logger().warning(
                     f'motor_command {msg.data!r} refused: applying 0 V '
-                    f'({self.sim.commands_rejected} refused so far)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
-            else:
-                self.get_logger().warning(
-                    f'motor_command {msg.data:g} V clamped to {applied:g} V '
-                    f'({self.sim.commands_clamped} clamped so far)',
-                    throttle_duration_sec=WARN_THROTTLE_S)
-        self.publish(sample)
+                    f'({self.sim.commands_rejected} refused so far)')
+        elif self.clamped_gate():
+            self.get_logger().warning(
+                f'motor_command {msg.data:g} V clamped to {applied:g} V '
+                f'({self.sim.commands_clamped} clamped so far)')
 
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""
         timeouts = self.loop.lockstep_timeouts
         self.publish(self.loop.watch(time.perf_counter()))
-        if self.loop.lockstep_timeouts != timeouts:
+        if self.loop.lockstep_timeouts != timeouts and self.late_gate():
             self.get_logger().warning(
                 f'late command: none within the lockstep timeout of '
                 f'{self.params.lockstep_timeout:g} s, advanced with the previous one '
-                f'({self.loop.lockstep_timeouts} so far)', throttle_duration_sec=WARN_THROTTLE_S)
+                f'({self.loop.lockstep_timeouts} so far)')
 
     def publish(self, s: Sample | None) -> None:
         """joint_states for a sample (and /clock in lockstep); nothing for None."""

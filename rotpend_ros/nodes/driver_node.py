@@ -9,6 +9,7 @@ disarms (zero output) and stops publishing; cleanup stops the thread and closes 
 from __future__ import annotations
 
 import gc
+import math
 import os
 import signal
 import sys
@@ -31,7 +32,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, run, SENSOR_QOS)
+                                      hardware_id, rig_text, run, SENSOR_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver', 'io')
 
@@ -51,6 +52,9 @@ class DriverNode(LifecycleNode):
         self.active = False
         self.start_error = ''
         self.commands_inactive = 0
+        self.overruns_seen = 0
+        self.inactive_gate, self.refused_gate = Throttle(), Throttle()
+        self.clamped_gate, self.late_gate = Throttle(), Throttle()
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
@@ -64,6 +68,19 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, '~/calibrate', self.on_calibrate)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def describe(self) -> str:
+        """Start-up text: rig, rate, transport, lifecycle state."""
+        p, link = self.params, self.link_spec
+        if link.kind == 'serial':
+            transport = f'transport serial {link.port or "(driver.port not set)"} at {p.baud} baud'
+        else:
+            rate = f'{p.can_bitrate} bit/s' if p.can_bitrate else 'the interface bit rate'
+            transport = f'transport can {link.name} at {rate}'
+        state = ('active, disarmed (call ~/enable)' if self.active else
+                 'unconfigured (driver.autostart false: ros2 lifecycle set '
+                 f'{self.get_fully_qualified_name()} configure, then activate)')
+        return f'{rig_text(self, self.cfg)}, {transport}, {state}'
 
     # --- lifecycle -----------------------------------------------------------------------
     def autostart(self) -> DriverNode:
@@ -80,7 +97,7 @@ class DriverNode(LifecycleNode):
         seq_bits = 16 if self.link_spec.kind == 'serial' else 8
         core = self.cfg.driver_core(seq_bits)
         loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
-                          warn=self.get_logger().warning)
+                          warn=self.get_logger().warning, error=self.get_logger().error)
         try:
             loop.connect(self.params.connect_timeout)
         except TransportError as err:
@@ -94,24 +111,32 @@ class DriverNode(LifecycleNode):
             problem = set_realtime(self.params.rt_priority - 1)
             if problem:
                 self.get_logger().warning(problem)
-        self.get_logger().info(f'calibrated on {self.link_spec.name}: {core.report()}')
+        sample = core.last_sample
+        where = ', '.join(f'{name} {pos:.4f} rad' for name, pos in
+                          zip(self.names, sample.position)) if sample is not None else ''
+        self.get_logger().info(f'configured: calibrated on {self.link_spec.name} ({where}), '
+                               'I/O thread running, disarmed')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Publish samples and accept commands (disarmed: call enable)."""
         self.active = True
+        self.get_logger().info('active: publishing joint_states, accepting motor_command; '
+                               'disarmed until ~/enable')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Disarm (zero output) and stop publishing; the keep-alive goes on."""
         self.active = False
         self.loop.zero()
+        self.get_logger().info('inactive: disarmed, output zero, keep-alive goes on')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop the I/O thread and close the link."""
         self.loop.close()
         self.loop = None
+        self.get_logger().info(f'unconfigured: I/O stopped, {self.link_spec.name} closed')
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -126,15 +151,16 @@ class DriverNode(LifecycleNode):
 
     def on_command(self, msg: Float64) -> None:
         """motor_command volts, when it is the active input (io.command_input)."""
-        self.forward(self.inputs.motor_command(msg.data))
+        self.forward(self.inputs.motor_command(msg.data), 'motor_command', msg.data)
 
     def on_joint_commands(self, msg: JointState) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
         loop = self.loop
-        self.forward(self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                               loop.arm_rate() if loop is not None else 0.0))
+        volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                          loop.arm_rate() if loop is not None else 0.0)
+        self.forward(volts, 'joint_commands (arm effort, in volts)', volts)
 
-    def forward(self, volts: float | None) -> None:
+    def forward(self, volts: float | None, source: str, received: float | None) -> None:
         """Forward the command (validated and clamped by the core) to the device; None (a
         refused input) has no effect."""
         for text in self.inputs.take_warnings(time.monotonic()):
@@ -144,8 +170,25 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             self.commands_inactive += 1
+            if self.inactive_gate():
+                self.get_logger().warning(
+                    f'{source} ignored: driver not active ({self.commands_inactive} so '
+                    'far)')
             return
-        loop.command(volts)
+        accepted = loop.command(volts)
+        if accepted == volts:
+            return
+        # NaN/inf refused (0 V), or clamped to the voltage limit (a logged line: ~0.3 ms)
+        counters = loop.core.counters
+        if not math.isfinite(volts):
+            if self.refused_gate():
+                self.get_logger().warning(
+                    f'{source} {received!r} refused: output 0 V '
+                    f'({counters.commands_rejected} refused so far)')
+        elif self.clamped_gate():
+            self.get_logger().warning(
+                f'{source} {volts:g} V clamped to {accepted:g} V '
+                f'({counters.commands_clamped} clamped so far)')
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""
@@ -165,9 +208,17 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             response.success, response.message = not request.data, 'driver not active'
-            return response
-        response.success, response.message = loop.enable(request.data)
+        else:
+            response.success, response.message = loop.enable(request.data)
+        self._log_service('enable' if request.data else 'disable', response)
         return response
+
+    def _log_service(self, name: str, response: SetBool.Response | Trigger.Response) -> None:
+        """INFO for a service that did what it was asked, WARN for a refusal."""
+        if response.success:
+            self.get_logger().info(f'{name}: {response.message}')
+        else:
+            self.get_logger().warning(f'{name} refused: {response.message}')
 
     def on_clear_fault(self, request: Trigger.Request, response: Trigger.Response
                        ) -> Trigger.Response:
@@ -175,8 +226,9 @@ class DriverNode(LifecycleNode):
         loop = self._active()
         if loop is None:
             response.success, response.message = False, 'driver not active'
-            return response
-        response.success, response.message = loop.clear_fault()
+        else:
+            response.success, response.message = loop.clear_fault()
+        self._log_service('clear_fault', response)
         return response
 
     def on_calibrate(self, request: Trigger.Request, response: Trigger.Response
@@ -185,8 +237,9 @@ class DriverNode(LifecycleNode):
         loop = self.loop
         if loop is None:
             response.success, response.message = False, 'driver not configured'
-            return response
-        response.success, response.message = loop.calibrate()
+        else:
+            response.success, response.message = loop.calibrate()
+        self._log_service('calibrate', response)
         return response
 
     def publish_diagnostics(self) -> None:
@@ -200,6 +253,13 @@ class DriverNode(LifecycleNode):
             level = (DiagnosticStatus.ERROR if values['state'] == 'fault' else
                      DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
+            overruns = loop.stats.overruns
+            if overruns > self.overruns_seen and self.late_gate():
+                self.get_logger().warning(
+                    f'late samples: the I/O loop overran its {self.cfg.dt * 1e3:g} ms period '
+                    f'{overruns - self.overruns_seen} times in the last second ({overruns} in '
+                    f'all, the longest {loop.stats.late_max_s * 1e3:.1f} ms late)')
+                self.overruns_seen = overruns
         values['commands_while_inactive'] = self.commands_inactive
         values.update(self.inputs.report())
         values['link'] = self.link_spec.name

@@ -1,7 +1,9 @@
 """simulator_node: the plant behind the driver's topics (hardware-in-the-loop over DDS)."""
 from __future__ import annotations
 
+import math
 import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock as RosClock, ClockType
@@ -17,7 +19,8 @@ from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, run, SENSOR_QOS, STATE_PUB_QOS)
+                                      hardware_id, rig_text, run, SENSOR_QOS,
+                                      STATE_PUB_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator', 'io')
 
@@ -33,6 +36,8 @@ class SimulatorNode(Node):
         self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout,
                                   self.params.realtime_factor)
         self.names = list(self.cfg.plant().joint_names)
+        self.tick_period = self.cfg.dt / self.params.realtime_factor
+        self.late_gate, self.refused_gate, self.clamped_gate = Throttle(), Throttle(), Throttle()
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
@@ -49,9 +54,15 @@ class SimulatorNode(Node):
             # Real-time samples are stamped with the wall time they were due (the loop's
             # deadlines on perf_counter, mapped once onto the node's clock).
             self.clock_offset_ns = self.get_clock().now().nanoseconds - time.perf_counter_ns()
-            self.create_timer(self.cfg.dt / self.params.realtime_factor, self.on_tick,
-                              clock=self._steady())
+            self.create_timer(self.tick_period, self.on_tick, clock=self._steady())
         self.create_timer(1.0, self.publish_diagnostics, clock=self._steady())
+
+    def describe(self) -> str:
+        """Start-up text: rig, rate, pacing."""
+        pacing = (f'lockstep (timeout {self.params.lockstep_timeout:g} s, /clock published)'
+                  if self.params.lockstep else
+                  f'real time x{self.params.realtime_factor:g}')
+        return f'{rig_text(self, self.cfg)}, {pacing}'
 
     @staticmethod
     def _steady() -> RosClock:
@@ -61,29 +72,56 @@ class SimulatorNode(Node):
     # --- sampling (the state machine is core.lockstep.SimulatorLoop) ------------------------
     def on_tick(self) -> None:
         """Real time: integrate every sample due (a late tick catches up), publish each."""
-        for sample in self.loop.tick(time.perf_counter()):
+        samples = self.loop.tick(time.perf_counter())
+        for sample in samples:
             self.publish(sample)
+        if len(samples) > 1 and self.late_gate():  # after the publish: a log line costs ~0.3 ms
+            self.get_logger().warning(
+                f'late tick: {len(samples)} samples integrated at once (period '
+                f'{self.tick_period * 1e3:g} ms; {self.loop.late_ticks} late ticks, '
+                f'{self.loop.samples_caught_up} samples caught up so far)')
 
     def on_command(self, msg: Float64) -> None:
         """motor_command volts, when it is the active input (io.command_input)."""
-        self.apply(self.inputs.motor_command(msg.data))
+        self.apply(self.inputs.motor_command(msg.data), 'motor_command', msg.data)
 
     def on_joint_commands(self, msg: JointState) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
-        self.apply(self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                             self.loop.arm_rate))
+        volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                          self.loop.arm_rate)
+        self.apply(volts, 'joint_commands (arm effort, in volts)', volts)
 
-    def apply(self, volts: float | None) -> None:
+    def apply(self, volts: float | None, source: str, received: float | None) -> None:
         """Validate a command (NaN/inf refused and counted) and, in lockstep, step; None (a
         refused input) has no effect."""
         for text in self.inputs.take_warnings(time.monotonic()):
             self.get_logger().warning(text)
-        if volts is not None:
-            self.publish(self.loop.on_command(volts, time.perf_counter()))
+        if volts is None:
+            return
+        self.publish(self.loop.on_command(volts, time.perf_counter()))
+        applied = self.loop.command
+        if applied == volts:
+            return
+        # NaN/inf refused (0 V), or clamped to the voltage limit
+        if not math.isfinite(volts):
+            if self.refused_gate():
+                self.get_logger().warning(
+                    f'{source} {received!r} refused: applying 0 V '
+                    f'({self.sim.commands_rejected} refused so far)')
+        elif self.clamped_gate():
+            self.get_logger().warning(
+                f'{source} {volts:g} V clamped to {applied:g} V '
+                f'({self.sim.commands_clamped} clamped so far)')
 
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""
+        timeouts = self.loop.lockstep_timeouts
         self.publish(self.loop.watch(time.perf_counter()))
+        if self.loop.lockstep_timeouts != timeouts and self.late_gate():
+            self.get_logger().warning(
+                f'late command: none within the lockstep timeout of '
+                f'{self.params.lockstep_timeout:g} s, advanced with the previous one '
+                f'({self.loop.lockstep_timeouts} so far)')
 
     def publish(self, s: Sample | None) -> None:
         """joint_states for a sample (and /clock in lockstep); nothing for None."""
@@ -102,6 +140,8 @@ class SimulatorNode(Node):
                  ) -> Trigger.Response:
         """Back to the configured initial state."""
         self.loop.reset(self.cfg.initial_state())
+        self.get_logger().info('reset to the initial state '
+                               + np.array2string(self.cfg.initial_state(), precision=4))
         response.success = True
         response.message = 'reset to initial_state'
         return response

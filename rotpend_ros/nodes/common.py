@@ -217,11 +217,16 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
     node = None
     executor = None
     try:
-        node = make_node()
-        # Start-up leaves ~130k objects (numpy, scipy, rclpy); a full collection walking them
-        # pauses every thread for ~60 ms under load, longer than a command watchdog. Freeze
-        # them into the permanent generation: later collections only see new objects.
+        # Start-up leaves ~130k objects (numpy, scipy, rclpy, imported by now); a full
+        # collection walking them pauses every thread for ~60 ms under load, longer than a
+        # command watchdog. Freeze them into the permanent generation: later collections only
+        # see new objects. Before the node exists: the controller publishes its latched mode
+        # in __init__, and a harness that arms the driver on it must not wait out a collection
+        # before the first command. What the node's construction adds is frozen too (freeze
+        # alone is cheap; the collection is what costs).
         gc.collect()
+        gc.freeze()
+        node = make_node()
         gc.freeze()
         kind = executor_kind(node)
         executor = make_executor(kind)

@@ -42,3 +42,17 @@ def test_bench_without_an_install_is_a_one_line_error(tmp_path, capsys):
     assert bench.main(['--install', str(tmp_path / 'nothing')]) == 1
     err = capsys.readouterr().err
     assert 'no rotpend_ros install' in err and 'Traceback' not in err
+
+
+def test_driver_paths_take_the_rate_from_a_params_file_even_if_the_rig_file_sets_none(tmp_path):
+    # config/furuta_rig.yaml carries no timing section (the schema default applies), which
+    # once made the full bench crash on its first driver path.
+    from repo_paths import CONFIG
+    from rotpend_ros.core.config import RigConfig, read_params_file
+    rig = CONFIG / 'furuta_rig.yaml'
+    assert 'timing.sample_rate_hz' not in read_params_file(rig)
+    out = bench.params_at_rate(rig, 1000.0, tmp_path / 'rig_1k.yaml')
+    loaded = RigConfig.from_file(out)
+    assert loaded.values['timing.sample_rate_hz'] == 1000.0
+    assert {k: v for k, v in loaded.values.items() if k != 'timing.sample_rate_hz'} == {
+        k: v for k, v in RigConfig.from_file(rig).values.items() if k != 'timing.sample_rate_hz'}

@@ -418,11 +418,7 @@ class Paths:
         names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
 
         # The device paces the loop and reads only the params file: the rate goes in there.
-        import yaml
-        tree = yaml.safe_load(self.config.read_text())
-        tree['/**']['ros__parameters']['timing']['sample_rate_hz'] = rate
-        config = self.log_dir / f'{via}_{rate:g}.yaml'
-        config.write_text(yaml.safe_dump(tree))
+        config = params_at_rate(self.config, rate, self.log_dir / f'{via}_{rate:g}.yaml')
 
         def start(env: dict[str, str]) -> dict[str, Any]:
             procs = start_demo_processes(self.install, config, via, env, self.log_dir, [])
@@ -433,6 +429,16 @@ class Paths:
         out = inner_figures(out, 'driver_node', 'feedback_received')
         out['device'] = hil_summary(latest, self.log_dir, '', via)
         return out
+
+
+def params_at_rate(source: Path, rate: float, out: Path) -> Path:
+    """``source`` (a params file) with ``timing.sample_rate_hz`` set to ``rate``, written to
+    ``out``; the rig file need not set the rate itself (the schema's default applies)."""
+    from rotpend_ros.core.config import read_params_file
+    from rotpend_ros.core.identification.study import write_params_file
+    write_params_file({**read_params_file(source), 'timing.sample_rate_hz': rate}, out,
+                      f'{source.name} at {rate:g} Hz (bench)')
+    return out
 
 
 def arm_driver(rec: Any, attempts: int = 3) -> str:

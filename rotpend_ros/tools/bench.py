@@ -446,7 +446,8 @@ def arm_driver(rec: Any, attempts: int = 3) -> str:
     stall the device long enough for the driver's stale-encoder check)."""
     from std_srvs.srv import Trigger
 
-    from rotpend_ros.tools.hil import arm_demo, DRIVER_SERVICES
+    from rotpend_ros.tools.hil import arm_demo
+    from rotpend_ros.tools.recorder import DRIVER_SERVICES
     for attempt in range(attempts):
         try:
             return arm_demo(rec)

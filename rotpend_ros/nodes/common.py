@@ -73,6 +73,28 @@ class Throttle:
         return True
 
 
+class CommandWarnings:
+    """The throttled WARN of a receiver whose command was altered: NaN/inf refused (0 V) or
+    clamped to the voltage limit; one gate per kind, shared by simulator and driver."""
+
+    def __init__(self) -> None:
+        self.refused, self.clamped = Throttle(), Throttle()
+
+    def report(self, node: Node, source: str, received: float | None, volts: float,
+               applied: float, rejected: int, clamped: int, zero: str) -> None:
+        """Warn if ``applied`` differs from ``volts`` (after the command went out: a logged
+        line costs ~0.3 ms); ``zero`` says what the refusal did, the counts are the totals."""
+        if applied == volts:
+            return
+        if not math.isfinite(volts):
+            if self.refused():
+                node.get_logger().warning(f'{source} {received!r} refused: {zero} '
+                                          f'({rejected} refused so far)')
+        elif self.clamped():
+            node.get_logger().warning(f'{source} {volts:g} V clamped to {applied:g} V '
+                                      f'({clamped} clamped so far)')
+
+
 #: a sample counts as late when it comes this many sample periods after the previous one
 LATE_PERIODS = 1.5
 

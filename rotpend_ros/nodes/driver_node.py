@@ -9,7 +9,6 @@ disarms (zero output) and stops publishing; cleanup stops the thread and closes 
 from __future__ import annotations
 
 import gc
-import math
 import os
 import signal
 import sys
@@ -31,8 +30,8 @@ from rotpend_ros.core.measure.joint_map import fill_joint_state
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
-from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, rig_text, run, SENSOR_QOS, Throttle)
+from rotpend_ros.nodes.common import (CommandWarnings, DIAGNOSTICS_TOPIC, declare_config,
+                                      diagnostic, hardware_id, rig_text, run, SENSOR_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver', 'io')
 
@@ -53,8 +52,8 @@ class DriverNode(LifecycleNode):
         self.start_error = ''
         self.commands_inactive = 0
         self.overruns_seen = 0
-        self.inactive_gate, self.refused_gate = Throttle(), Throttle()
-        self.clamped_gate, self.late_gate = Throttle(), Throttle()
+        self.inactive_gate, self.late_gate = Throttle(), Throttle()
+        self.command_warnings = CommandWarnings()
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
@@ -176,19 +175,10 @@ class DriverNode(LifecycleNode):
                     'far)')
             return
         accepted = loop.command(volts)
-        if accepted == volts:
-            return
-        # NaN/inf refused (0 V), or clamped to the voltage limit (a logged line: ~0.3 ms)
         counters = loop.core.counters
-        if not math.isfinite(volts):
-            if self.refused_gate():
-                self.get_logger().warning(
-                    f'{source} {received!r} refused: output 0 V '
-                    f'({counters.commands_rejected} refused so far)')
-        elif self.clamped_gate():
-            self.get_logger().warning(
-                f'{source} {volts:g} V clamped to {accepted:g} V '
-                f'({counters.commands_clamped} clamped so far)')
+        self.command_warnings.report(self, source, received, volts, accepted,
+                                     counters.commands_rejected, counters.commands_clamped,
+                                     'output 0 V')
 
     def publish_sample(self, sample: DriverSample) -> None:
         """joint_states of one device sample, stamped with its arrival instant."""

@@ -1,7 +1,6 @@
 """simulator_node: the plant behind the driver's topics (hardware-in-the-loop over DDS)."""
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -18,8 +17,8 @@ from rotpend_ros.core.measure.joint_map import fill_joint_state
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, rig_text, run, SENSOR_QOS,
+from rotpend_ros.nodes.common import (CommandWarnings, DIAGNOSTICS_TOPIC, declare_config,
+                                      diagnostic, hardware_id, rig_text, run, SENSOR_QOS,
                                       STATE_PUB_QOS, Throttle)
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator', 'io')
@@ -37,7 +36,7 @@ class SimulatorNode(Node):
                                   self.params.realtime_factor)
         self.names = list(self.cfg.plant().joint_names)
         self.tick_period = self.cfg.dt / self.params.realtime_factor
-        self.late_gate, self.refused_gate, self.clamped_gate = Throttle(), Throttle(), Throttle()
+        self.late_gate, self.command_warnings = Throttle(), CommandWarnings()
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
@@ -99,19 +98,9 @@ class SimulatorNode(Node):
         if volts is None:
             return
         self.publish(self.loop.on_command(volts, time.perf_counter()))
-        applied = self.loop.command
-        if applied == volts:
-            return
-        # NaN/inf refused (0 V), or clamped to the voltage limit
-        if not math.isfinite(volts):
-            if self.refused_gate():
-                self.get_logger().warning(
-                    f'{source} {received!r} refused: applying 0 V '
-                    f'({self.sim.commands_rejected} refused so far)')
-        elif self.clamped_gate():
-            self.get_logger().warning(
-                f'{source} {volts:g} V clamped to {applied:g} V '
-                f'({self.sim.commands_clamped} clamped so far)')
+        self.command_warnings.report(self, source, received, volts, self.loop.command,
+                                     self.sim.commands_rejected, self.sim.commands_clamped,
+                                     'applying 0 V')
 
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""

@@ -10,11 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control
-from control.exception import ControlArgument
 import numpy as np
 
-from rotpend_ros.core.control.lqr import LqrDesign, LqrDesignError, design_lqr
+from rotpend_ros.core.control.lqr import LqrDesign, LqrDesignError, design_lqr, solve_dlqr
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 
@@ -108,13 +106,7 @@ def design_integral_lqr(rig: Rig, q_eq: Array, q_weights: Array, r_weight: float
     q = np.zeros((m + 1, m + 1))
     q[:n2, :n2] = np.diag(np.asarray(q_weights, dtype=float))
     q[m, m] = integral_weight
-    try:
-        k, _, eig = control.dlqr(a, b, q, np.array([[r_weight]]))
-    except (ValueError, np.linalg.LinAlgError, ControlArgument) as err:
-        raise LqrDesignError(f'integral LQR design failed: {err}') from err
-    k = np.asarray(k).ravel()
-    if not np.all(np.abs(eig) < 1.0):
-        raise LqrDesignError('integral LQR design is not stabilising (check the weights)')
+    k, eig = solve_dlqr(a, b, q, r_weight, 'integral LQR')
     return IntegralLqr(base=base, k_state=k[:n2], k_delay=float(k[n2]) if delay_samples else 0.0,
                        k_integral=float(k[m]), integral_limit=integral_limit,
                        closed_loop=np.asarray(eig))

@@ -104,6 +104,24 @@ def delay_augmented(a_d: Array, b_d: Array) -> tuple[Array, Array]:
     return a, b
 
 
+def solve_dlqr(a: Array, b: Array, q: Array, r_weight: float, what: str
+               ) -> tuple[Array, Array]:
+    """python-control ``dlqr`` for a single input: gain row and closed-loop eigenvalues.
+
+    Raises
+    ------
+    LqrDesignError
+        ``what`` named: the solver failed, or the result is not stabilising.
+    """
+    try:
+        k, _, eig = control.dlqr(a, b, q, np.array([[r_weight]]))
+    except (ValueError, np.linalg.LinAlgError, ControlArgument) as err:
+        raise LqrDesignError(f'{what} design failed: {err}') from err
+    if not np.all(np.abs(eig) < 1.0):
+        raise LqrDesignError(f'{what} design is not stabilising (check the weights)')
+    return np.asarray(k).ravel(), np.asarray(eig)
+
+
 def design_lqr(rig: Rig, q_eq: Array, q_weights: Array, r_weight: float, dt: float,
                delay_samples: int = 1) -> LqrDesign:
     """Discrete LQR at the equilibrium ``q_eq`` for sample period ``dt`` (s).
@@ -135,12 +153,6 @@ def design_lqr(rig: Rig, q_eq: Array, q_weights: Array, r_weight: float, dt: flo
         q = np.block([[q, np.zeros((n2, 1))], [np.zeros((1, n2)), np.zeros((1, 1))]])
     else:
         a_d_aug, b_d_aug = a_d, b_d
-    try:
-        k, _, eig = control.dlqr(a_d_aug, b_d_aug, q, np.array([[r_weight]]))
-    except (ValueError, np.linalg.LinAlgError, ControlArgument) as err:
-        raise LqrDesignError(f'LQR design failed: {err}') from err
-    k = np.asarray(k).ravel()
-    if not np.all(np.abs(eig) < 1.0):
-        raise LqrDesignError('LQR design is not stabilising (check the weights)')
+    k, eig = solve_dlqr(a_d_aug, b_d_aug, q, r_weight, 'LQR')
     return LqrDesign(k_state=k[:n2], k_delay=float(k[n2]) if delay_samples else 0.0,
                      a_d=a_d, b_d=b_d, closed_loop=np.asarray(eig), dt=dt)

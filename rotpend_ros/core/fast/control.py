@@ -30,18 +30,22 @@ def wrap_float(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
-class FastPflEnergySwingUp(PflEnergySwingUp):
-    """PflEnergySwingUp with the arm torque from the compiled kernels."""
+class _FastLaw:
+    """Mixin: a swing-up law taken over from its reference object, arm torque compiled."""
 
     fast_rig: FastRig
 
     @classmethod
-    def from_law(cls, law: PflEnergySwingUp) -> 'FastPflEnergySwingUp':
+    def from_law(cls, law: PflEnergySwingUp | EnergyShapingSwingUp) -> '_FastLaw':
         """Take over ``law`` (its state and settings) with the fast evaluation."""
         fast = cls.__new__(cls)
         fast.__dict__.update(law.__dict__)
         fast.fast_rig = FastRig.from_rig(law.rig)
         return fast
+
+
+class FastPflEnergySwingUp(_FastLaw, PflEnergySwingUp):
+    """PflEnergySwingUp with the arm torque from the compiled kernels."""
 
     def desired_arm_acceleration(self, x: Array) -> float:
         n = self.rig.n_dof
@@ -56,19 +60,9 @@ class FastPflEnergySwingUp(PflEnergySwingUp):
         return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
 
 
-class FastEnergyShapingSwingUp(EnergyShapingSwingUp):
+class FastEnergyShapingSwingUp(_FastLaw, EnergyShapingSwingUp):
     """EnergyShapingSwingUp with the arm torque from the compiled kernels (the energies and
     their input gains stay the plant's own)."""
-
-    fast_rig: FastRig
-
-    @classmethod
-    def from_law(cls, law: EnergyShapingSwingUp) -> 'FastEnergyShapingSwingUp':
-        """Take over ``law`` (its state and settings) with the fast evaluation."""
-        fast = cls.__new__(cls)
-        fast.__dict__.update(law.__dict__)
-        fast.fast_rig = FastRig.from_rig(law.rig)
-        return fast
 
     def desired_arm_acceleration(self, x: Array) -> float:
         n = self.rig.n_dof

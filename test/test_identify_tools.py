@@ -224,8 +224,12 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         # The pendulum Coulomb term over the real-time path: +3.7 % and +46 % in two runs on
         # a loaded machine (lost samples cut the decay into pieces): printed, not asserted.
         assert_identified(out, truth, pendulum_coulomb=False)
+        # Arm only once the new controller's commands flow (as hil.arm_demo does; the excite
+        # runs' commands are already in the observer): its latched mode can arrive before its
+        # participant has matched the driver's, and the driver's 1 s watchdog then trips.
+        seen = len(observer.data.command)
         rig.start_controller(str(out))
-        assert wait_for(lambda: observer.mode, 60.0)
+        assert wait_for(lambda: observer.mode and len(observer.data.command) > seen + 10, 60.0)
         assert observer.enable_driver(True).success
         since = wait_balanced(observer, 3.0, 60.0)
         assert since is not None, f'no balance on the identified YAML: {observer.driver_diag()}'

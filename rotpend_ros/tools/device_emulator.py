@@ -8,14 +8,16 @@ Faults by option (``--drop-rate``, ``--corrupt-rate``, ``--bus-error-rate``, ``-
 ``--mute-at T``, ``--disconnect-at T --disconnect-for S``, ``--amp-fault-at T``; T in s after
 start) or at run time by lines on stdin with ``--control-stdin``: ``mute``, ``unmute``,
 ``freeze CH``, ``unfreeze``, ``drop RATE``, ``corrupt RATE``, ``noise RATE``, ``amp_fault 0|1``,
-``disconnect S``, ``power_cycle``, ``lose_disables N``, ``settle`` (a hand stops the
-pendulums), ``quit``.  ``--log FILE`` records every received Command with its host monotonic
-arrival time, and every event (see core/device/emulator.py, WireLog).  SIGTERM or SIGINT end
-the run; the last stdout line is a JSON summary.
+``over_current 0|1``, ``disconnect S``, ``power_cycle``, ``lose_disables N``, ``settle [S]`` (a
+hand stops the pendulums for S s, default 3), ``quit``.  ``--log FILE`` records every
+received Command with its host monotonic arrival time, and every event (see
+core/device/emulator.py, WireLog).  SIGTERM or SIGINT end the run; the last stdout line is a
+JSON summary.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import json
 import signal
@@ -103,18 +105,22 @@ def control_action(runner: EmulatorRunner, line: str) -> Callable[[], None] | No
 
     def set_attr(attr: str, value: Any) -> Callable[[], None]:
         return lambda: setattr(faults, attr, value)
+    # Each entry parses its arguments when called here (partial, not a lambda), so a bad
+    # line is refused at once and never raises later in the device loop.
     table: dict[str, Callable[[], Callable[[], None]]] = {
         'mute': lambda: set_attr('muted', True),
         'unmute': lambda: set_attr('muted', False),
-        'freeze': lambda: (lambda: faults.frozen.add(int(rest[0]))),
+        'freeze': lambda: functools.partial(faults.frozen.add, int(rest[0])),
         'unfreeze': lambda: (lambda: faults.frozen.clear()),
         'drop': lambda: set_attr('drop_rate', float(rest[0])),
         'corrupt': lambda: set_attr('corrupt_rate', float(rest[0])),
         'noise': lambda: set_attr('bus_error_rate', float(rest[0])),
         'amp_fault': lambda: set_attr('amp_fault', rest[0] == '1'),
-        'disconnect': lambda: (lambda: runner.disconnect(float(rest[0]))),
+        'over_current': lambda: set_attr('over_current', rest[0] == '1'),
+        'disconnect': lambda: functools.partial(runner.disconnect, float(rest[0])),
         'power_cycle': lambda: runner.emu.power_cycle,
-        'settle': lambda: runner.emu.settle,
+        'settle': lambda: functools.partial(runner.emu.settle,
+                                            float(rest[0]) if rest else 3.0),
         'lose_disables': lambda: set_attr('lose_disables', int(rest[0])),
         'quit': lambda: runner.stop_event.set,
     }

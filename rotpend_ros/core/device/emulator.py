@@ -88,6 +88,10 @@ class FaultInjection:
         No Feedback at all (encoder link dead, commands still received).
     amp_fault : bool
         Report AMP_FAULT and drive no current.
+    over_current : bool
+        A short or a stalled motor: while the amplifier drives, its current sensor reads
+        beyond the current limit (OVER_CURRENT reported, the reading at 1.5 times the limit);
+        the amplifier clamps as always and drives on, so zeroing the output is the host's job.
     lose_disables : int
         The next this many host Commands with ENABLE=0 are lost on the way in (as a corrupted
         byte would lose them): the device never sees them.
@@ -101,6 +105,7 @@ class FaultInjection:
     frozen: set[int] = field(default_factory=set)
     muted: bool = False
     amp_fault: bool = False
+    over_current: bool = False
     lose_disables: int = 0
     seed: int = 0
 
@@ -257,9 +262,17 @@ class DeviceEmulator:
             self.over_current = False
             return 0
         limit = self._current_limit_setpoint()
-        self.over_current = abs(self.setpoint) > limit
+        self.over_current = abs(self.setpoint) > limit or self.faults.over_current
         self.counters.over_current_samples += self.over_current
         return max(-limit, min(limit, self.setpoint))
+
+    def _current_limit_amps(self) -> float:
+        """The amplifier's current limit, A (a voltage drive: the stall current at the limit
+        voltage)."""
+        actuator = self.rig.actuator
+        if isinstance(actuator, CurrentAmplifier):
+            return actuator.params.current_limit
+        return abs(actuator.current(self.rig.voltage_limit, 0.0))
 
     def _current_limit_setpoint(self) -> int:
         """Largest set-point the amplifier drives (its current limit in set-point units)."""
@@ -295,6 +308,9 @@ class DeviceEmulator:
             amps = self.rig.actuator.current(self.converter.to_volts(self.applied_setpoint),
                                              float(self.sim.x[n]))
             current = amps_to_ma(amps)
+            if self.faults.over_current and self.over_current:
+                current = amps_to_ma(math.copysign(1.5 * self._current_limit_amps(),
+                                                   self.applied_setpoint or 1))
         stamp = (self.params.clock_start_us + round(self.t * 1e6)) % U32
         return Feedback(self.seq, tuple(counts), status, current, stamp)
 

@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps
+	firmware-deps faults
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -73,6 +73,18 @@ montecarlo: venv
 SCORE_ARGS ?=
 score: venv
 	$(BIN)/python -m rotpend_ros.tools.score $(SCORE_ARGS)
+
+# The fault campaign of issue 11 (tools/faults.py): emulator + driver + controller over
+# FAULTS_VIA, every fault kind FAULTS_PER_KIND times at seeded instants; the table per kind and
+# out/faults.json. Exit 1 on any violation or missed zero. Run it on a quiet machine.
+FAULTS_PER_KIND ?= 20
+FAULTS_SEED ?= 0
+FAULTS_VIA ?= serial
+FAULTS_ARGS ?=
+faults: venv
+	mkdir -p out
+	$(BIN)/python -m rotpend_ros.tools.faults --per-kind $(FAULTS_PER_KIND) --seed $(FAULTS_SEED) \
+	  --via $(FAULTS_VIA) --json out/faults.json $(FAULTS_ARGS)
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

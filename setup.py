@@ -26,6 +26,7 @@ EXECUTABLES = {
     'excite': 'rotpend_ros.tools.excite:main',
     'identify': 'rotpend_ros.tools.identify:main',
     'score': 'rotpend_ros.tools.score:main',
+    'faults': 'rotpend_ros.tools.faults:main',
 }
 
 setup(

@@ -130,15 +130,25 @@ class HilRig:
             self.setup.emulator_config or self.setup.config,
             *emulator_link, '--log', str(self.wire_log), '--control-stdin',
             '--rt-priority', str(rt), *self.setup.emulator_args], stdin=True)
-        params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
-        self.children['driver'] = self._start('driver', [
-            py, '-m', 'rotpend_ros.nodes.driver_node', *self.ros_args(params)])
+        self._driver_params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
+        self.start_driver()
         if self.setup.controller:
             self.start_controller()
         return self
 
+    def start_driver(self) -> NodeProcess:
+        """(Re)start driver_node on the link of :meth:`start` (a restart after it exited)."""
+        child = self._start('driver', [sys.executable, '-m', 'rotpend_ros.nodes.driver_node',
+                                       *self.ros_args(self._driver_params)])
+        self.children['driver'] = child
+        return child
+
     def _start(self, name: str, command: list[str], stdin: bool = False) -> NodeProcess:
-        return NodeProcess(command, self.env, self.work_dir / f'{name}.log', stdin=stdin)
+        log, n = self.work_dir / f'{name}.log', 0
+        while name in self.children and log.exists():  # a restart keeps the earlier log
+            n += 1
+            log = self.work_dir / f'{name}.{n}.log'
+        return NodeProcess(command, self.env, log, stdin=stdin)
 
     def start_controller(self, config: str | None = None) -> NodeProcess:
         """(Re)start controller_node (on ``config``, default the setup's)."""

@@ -22,7 +22,7 @@ import random
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, IO
+from typing import Callable, IO, Iterable
 
 from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.measure.encoder import EncoderChannel
@@ -357,18 +357,24 @@ class WireLog:
             self.stream.flush()
 
 
+def parse_wire_lines(lines: Iterable[str]) -> tuple[list[CommandRecord],
+                                                    list[tuple[float, str, str]]]:
+    """Commands and events of lines written by :class:`WireLog` (other lines skipped)."""
+    commands, events = [], []
+    for line in lines:
+        parts = line.split()
+        if len(parts) >= 5 and parts[0] == 'C':
+            commands.append(CommandRecord(float(parts[1]), int(parts[2]), parts[3] == '1',
+                                          int(parts[4])))
+        elif len(parts) >= 3 and parts[0] == 'E':
+            events.append((float(parts[1]), parts[2], ' '.join(parts[3:])))
+    return commands, events
+
+
 def read_wire_log(path: str) -> tuple[list[CommandRecord], list[tuple[float, str, str]]]:
     """Commands and events of a log written by :class:`WireLog`."""
-    commands, events = [], []
     with open(path, encoding='utf-8') as stream:
-        for line in stream:
-            parts = line.split()
-            if len(parts) >= 5 and parts[0] == 'C':
-                commands.append(CommandRecord(float(parts[1]), int(parts[2]), parts[3] == '1',
-                                              int(parts[4])))
-            elif len(parts) >= 3 and parts[0] == 'E':
-                events.append((float(parts[1]), parts[2], ' '.join(parts[3:])))
-    return commands, events
+        return parse_wire_lines(stream)
 
 
 class EmulatorRunner:

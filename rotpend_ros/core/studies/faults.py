@@ -331,8 +331,8 @@ def summarise(outcomes: Sequence[Outcome], bounds_s: dict[str, float] | None = N
     return rows
 
 
-def expected_bounds(watchdog_s: float, stale_s: float, dt: float, slack_samples: int = 3,
-                    device_wait_s: float = 0.0) -> dict[str, float]:
+def expected_bounds(watchdog_s: float, stale_s: float, device_watchdog_s: float, dt: float,
+                    slack_samples: int = 3, device_wait_s: float = 0.0) -> dict[str, float]:
     """Bounds on the time to zero each kind promises, s: the timeout that answers it plus
     ``slack_samples`` samples (the I/O thread's grid and a late wake-up).
 
@@ -342,6 +342,9 @@ def expected_bounds(watchdog_s: float, stale_s: float, dt: float, slack_samples:
         driver.watchdog_timeout, s (a silent controller).
     stale_s : float
         driver.stale_timeout, s (no device frame).
+    device_watchdog_s : float
+        emulator.watchdog_timeout, s: a closed port (disconnect) is answered by the
+        device's own watchdog, since no host Command reaches it.
     dt : float
         Sample period, s.
     slack_samples : int
@@ -350,7 +353,7 @@ def expected_bounds(watchdog_s: float, stale_s: float, dt: float, slack_samples:
         Extra allowance for a status the device reports in its next Feedback, s.
     """
     slack = slack_samples * dt
-    return {'muted_device': stale_s + slack, 'disconnect': stale_s + slack,
+    return {'muted_device': stale_s + slack, 'disconnect': device_watchdog_s + slack,
             'amp_fault': slack + device_wait_s, 'over_current': slack + device_wait_s,
             'controller_sigkill': watchdog_s + slack, 'controller_sigstop': watchdog_s + slack,
             'driver_sigterm': slack}

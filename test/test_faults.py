@@ -206,3 +206,34 @@ def test_campaign_3_per_kind_over_serial_no_violation(tmp_path, ros_domain):
     assert all(isinstance(o['detail']['driver_exit'], int) for o in report['injections']
                if o['kind'] == 'driver_sigterm')
     assert code == 0
+
+
+# --- the emulator's tap on the pendulum (the soak's disturbance) -------------------------------
+
+def test_emulator_impulse_changes_the_momentum_by_the_impulse_and_not_the_angles():
+    import numpy as np
+    cfg = RigConfig.from_file(FURUTA)
+    emu = cfg.device_emulator()
+    emu.sim.x[:] = [0.3, 0.2, 0.5, -1.0]
+    before = emu.sim.x.copy()
+    emu.impulse(0.004)
+    q = before[:2]
+    m = emu.rig.plant.mass_matrix(q)
+    np.testing.assert_allclose(m @ (emu.sim.x[2:] - before[2:]), [0.0, 0.004], atol=1e-12)
+    np.testing.assert_array_equal(emu.sim.x[:2], before[:2])
+    with pytest.raises(ValueError, match='joint in 0..1'):
+        emu.impulse(0.01, joint=2)
+    with pytest.raises(ValueError, match='finite'):
+        emu.impulse(float('nan'))
+
+
+def test_emulator_impulse_control_line():
+    from rotpend_ros.core.device.emulator import EmulatorRunner
+    from rotpend_ros.tools.device_emulator import control_action
+    runner = EmulatorRunner(RigConfig.from_file(FURUTA).device_emulator(), lambda: None)
+    control_action(runner, 'impulse 0.002')()
+    assert runner.emu.sim.x[3] > 0 and runner.emu.sim.x[2] != 0, 'the arm reacts too'
+    control_action(runner, 'impulse -0.001 0')()
+    assert runner.log.events[-1][1:] == ('impulse', '-0.001 0')
+    assert control_action(runner, 'impulse nan') is None
+    assert control_action(runner, 'impulse') is None

@@ -9,7 +9,8 @@ Faults by option (``--drop-rate``, ``--corrupt-rate``, ``--bus-error-rate``, ``-
 start) or at run time by lines on stdin with ``--control-stdin``: ``mute``, ``unmute``,
 ``freeze CH``, ``unfreeze``, ``drop RATE``, ``corrupt RATE``, ``noise RATE``, ``amp_fault 0|1``,
 ``over_current 0|1``, ``disconnect S``, ``power_cycle``, ``lose_disables N``, ``settle [S]`` (a
-hand stops the pendulums for S s, default 3), ``quit``.  ``--log FILE`` records every
+hand stops the pendulums for S s, default 3), ``impulse NMS [JOINT]`` (a tap: a torque impulse
+in N m s on a joint, default the pendulum), ``quit``.  ``--log FILE`` records every
 received Command with its host monotonic arrival time, and every event (see
 core/device/emulator.py, WireLog).  SIGTERM or SIGINT end the run; the last stdout line is a
 JSON summary.
@@ -20,6 +21,7 @@ import argparse
 import functools
 import gc
 import json
+import math
 import signal
 import sys
 import threading
@@ -95,6 +97,13 @@ def link_spec(cfg: RigConfig, args: argparse.Namespace) -> LinkSpec:
     return spec
 
 
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f'not a finite number: {text}')
+    return value
+
+
 def control_action(runner: EmulatorRunner, line: str) -> Callable[[], None] | None:
     """The action of one stdin control line (None: not understood)."""
     faults = runner.emu.faults
@@ -122,6 +131,8 @@ def control_action(runner: EmulatorRunner, line: str) -> Callable[[], None] | No
         'settle': lambda: functools.partial(runner.emu.settle,
                                             float(rest[0]) if rest else 3.0),
         'lose_disables': lambda: set_attr('lose_disables', int(rest[0])),
+        'impulse': lambda: functools.partial(runner.emu.impulse, _finite(rest[0]),
+                                             int(rest[1]) if len(rest) > 1 else 1),
         'quit': lambda: runner.stop_event.set,
     }
     if name not in table:

@@ -238,11 +238,7 @@ class Campaign:
                 self._emulator(end_line)
         elif inj.kind == 'controller_sigkill':
             children['controller'].stop()
-            t_restart = time.monotonic()
-            self.rig.start_controller()
-            if wait_for(lambda: any(t > t_restart for t in self.obs.data.command_rx[-5:]),
-                        60.0) is None:
-                raise RuntimeError('the restarted controller publishes no command')
+            detail['controller_starts'] = self._restart_controller()
         elif inj.kind == 'controller_sigstop':
             children['controller'].popen.send_signal(signal.SIGCONT)
         up = children['driver'].running
@@ -257,6 +253,20 @@ class Campaign:
             if ready is None:
                 raise RuntimeError('the restarted driver did not come up')
         return up
+
+    def _restart_controller(self, attempts: int = 4, timeout_s: float = 20.0) -> int:
+        """Start a new controller until its commands reach the observer; returns the starts
+        it took. (A replacement of a SIGKILLed controller was seen here to stay unheard over
+        DDS for more than 60 s once in 20 restarts; a second start was heard.)"""
+        for n in range(1, attempts + 1):
+            t_restart = time.monotonic()
+            self.rig.start_controller()
+            if wait_for(lambda: any(t > t_restart for t in self.obs.data.command_rx[-5:]),
+                        timeout_s) is not None:
+                return n
+            self.say(f'  the restarted controller is not heard after {timeout_s} s: again')
+            self.rig.children['controller'].stop()
+        raise RuntimeError(f'no restarted controller was heard in {attempts} starts')
 
     def run_one(self, inj: Injection) -> Outcome:
         """Prepare, inject, wait for the outcome, end, evaluate."""

@@ -179,10 +179,13 @@ class Campaign:
         raise TimeoutError(f'could not arm the driver within {timeout_s} s: '
                            f'{self.obs.driver_diag().get("fault_reason")}')
 
-    def prepare(self, attempts: int = 5) -> None:
+    def prepare(self, attempts: int = 30) -> None:
         """Arm (unless it drives on from the last injection) and wait until the rig drives,
-        and balances; a fault on the way (a stall of this shared machine) re-arms."""
-        for _ in range(attempts):
+        and balances; a fault on the way (a stall of this shared machine) re-arms, after a
+        pause (stalls come in bursts)."""
+        for attempt in range(attempts):
+            if attempt:
+                time.sleep(0.5)  # retry pacing
             now = time.monotonic()
             last = self.tail.update().commands[-1:]
             if last and last[0].enable and last[0].t > now - 0.1:

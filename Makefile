@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults
+	firmware-deps faults soak
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -85,6 +85,16 @@ faults: venv
 	mkdir -p out
 	$(BIN)/python -m rotpend_ros.tools.faults --per-kind $(FAULTS_PER_KIND) --seed $(FAULTS_SEED) \
 	  --via $(FAULTS_VIA) --json out/faults.json $(FAULTS_ARGS)
+
+# The soak of issue 11 (tools/soak.py): emulator + driver + controller over serial, balancing,
+# a seeded tap on the pendulum every 10-20 s and a swing-up restart every 3 min, for SOAK_S s;
+# one JSON line (also out/soak.json) and out/soak.png. Run it on a quiet machine.
+SOAK_S ?= 1800
+SOAK_SEED ?= 0
+soak: venv
+	mkdir -p out
+	$(BIN)/python -m rotpend_ros.tools.soak --duration $(SOAK_S) --seed $(SOAK_SEED) \
+	  --json out/soak.json --plot out/soak.png
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

@@ -27,6 +27,7 @@ EXECUTABLES = {
     'identify': 'rotpend_ros.tools.identify:main',
     'score': 'rotpend_ros.tools.score:main',
     'faults': 'rotpend_ros.tools.faults:main',
+    'soak': 'rotpend_ros.tools.soak:main',
 }
 
 setup(

@@ -344,19 +344,26 @@ class WireLog:
     setpoint``, ``H t seq``, ``E t name detail``), written as they happen so another process
     can read them."""
 
-    def __init__(self, stream: IO[str] | None) -> None:
+    def __init__(self, stream: IO[str] | None, keep: bool | None = None) -> None:
         self.stream = stream
+        # Kept in memory for in-process readers; a process that writes a file (the
+        # device_emulator) keeps nothing, or a soak would see its memory grow 3 MB a minute.
+        self.keep = stream is None if keep is None else keep
+        self.n_commands = 0
         self.commands: list[CommandRecord] = []
         self.heartbeats: list[float] = []
         self.events: list[tuple[float, str, str]] = []
 
     def command(self, t: float, msg: Command) -> None:
-        self.commands.append(CommandRecord(t, msg.seq, msg.enable, msg.setpoint))
+        self.n_commands += 1
+        if self.keep:
+            self.commands.append(CommandRecord(t, msg.seq, msg.enable, msg.setpoint))
         if self.stream is not None:
             self.stream.write(f'C {t:.6f} {msg.seq} {int(msg.enable)} {msg.setpoint}\n')
 
     def heartbeat(self, t: float, msg: Heartbeat) -> None:
-        self.heartbeats.append(t)
+        if self.keep:
+            self.heartbeats.append(t)
         if self.stream is not None:
             self.stream.write(f'H {t:.6f} {msg.seq}\n')
 
@@ -569,4 +576,4 @@ class EmulatorRunner:
                 'state': [round(float(v), 6) for v in x],
                 'pendulum_wrapped_deg': [round(float(wrap_deg(a)), 3)
                                          for a in x[1:self.emu.rig.n_dof]],
-                'commands_logged': len(self.log.commands)}
+                'commands_logged': self.log.n_commands}

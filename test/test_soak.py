@@ -1,0 +1,85 @@
+"""The soak (issue 11 section 1): its pure figures on synthetic data with known answers."""
+import numpy as np
+import pytest
+
+from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.studies.soak import (balance_report, disturbances, growth,
+                                           wire_minutes)
+
+DT = 0.002
+
+
+def test_disturbances_are_seeded_spaced_and_keep_clear_of_restarts():
+    a = disturbances(600.0, seed=4, restart_every_s=180.0)
+    assert a == disturbances(600.0, seed=4, restart_every_s=180.0)
+    assert a != disturbances(600.0, seed=5, restart_every_s=180.0)
+    restarts = [d.t for d in a if d.kind == 'restart']
+    assert restarts == [180.0, 360.0, 540.0]
+    impulses = [d for d in a if d.kind == 'impulse']
+    gaps = np.diff([0.0] + [d.t for d in impulses])
+    assert gaps.min() >= 10.0 - 1e-9 and len(impulses) >= 20
+    assert all(0.003 <= abs(d.value) <= 0.008 for d in impulses)
+    assert {np.sign(d.value) for d in impulses} == {-1.0, 1.0}
+    assert not any(0 <= d.t - r < 10.0 for d in impulses for r in restarts)
+    assert [d.t for d in a] == sorted(d.t for d in a)
+    with pytest.raises(ValueError, match='positive duration'):
+        disturbances(0.0, 1)
+
+
+def test_wire_minutes_count_late_and_missed_samples_per_minute():
+    t = list(np.arange(0.0, 120.0, DT))
+    del t[1000:1005]      # 5 samples missing in minute 0: one gap of 6 periods
+    del t[40000:40001]    # one in minute 1 (index shifted by the first cut)
+    cmds = [CommandRecord(x, i, True, 1) for i, x in enumerate(t)]
+    rows = wire_minutes(cmds, 0.0, 120.0, DT)
+    assert len(rows) == 2
+    assert rows[0]['late'] == 1 and rows[0]['missed'] == 5
+    assert rows[0]['gap_max_ms'] == pytest.approx(12.0)
+    assert rows[1]['late'] == 1 and rows[1]['missed'] == 1
+    assert rows[0]['commands'] + rows[1]['commands'] == len(t)
+    assert len(wire_minutes(cmds, 0.0, 120.02, DT)) == 2, 'a short last bin joins the last'
+    # a disarmed stretch (ENABLE=0 Commands at the heartbeat period) is not late
+    off = [CommandRecord(x, i, not 30.0 <= x < 33.0, 1) for i, x in enumerate(t)
+           if not 30.0 <= x < 33.0 or round(x / DT) % 10 == 0]
+    assert wire_minutes(off, 0.0, 120.0, DT)[0]['late'] == 1
+
+
+def test_balance_report_recoveries_and_time_held():
+    t = np.arange(0.0, 30.0, 0.01)
+    deg = np.zeros_like(t)
+    deg[(t >= 10.0) & (t < 11.5)] = 10.0     # an impulse at 10 s, back in band at 11.5 s
+    deg[(t >= 20.0)] = 40.0                   # one at 20 s that it never recovers from
+    deg[(t >= 5.0) & (t < 5.5)] = 3.0         # a wobble before the first disturbance
+    rep = balance_report(t, deg, [0.0, 10.0, 20.0], 30.0)
+    assert rep.disturbances == 3 and rep.recoveries == 2
+    assert rep.recovery_s == [0.0, 1.5, None]
+    # in band after the recoveries: 10 s - 0.5 s wobble, and 8.5 s
+    assert rep.held_pct == pytest.approx(100.0 * (9.5 + 8.5) / (10.0 + 8.5), abs=0.1)
+
+
+def test_growth_is_end_minus_start_per_process():
+    start = {'driver': {'rss_kb': 100000, 'fds': 40}, 'gone': {'rss_kb': 1, 'fds': 1}}
+    end = {'driver': {'rss_kb': 101500, 'fds': 40}}
+    assert growth(start, end) == {'driver': {'rss_kb': 1500, 'fds': 0}}
+
+
+# --- the 60 s soak over serial (processes) -----------------------------------------------------
+
+@pytest.mark.hil
+@pytest.mark.timeout(240)
+def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
+        tmp_path, ros_domain):
+    import json
+    from rotpend_ros.tools.soak import main
+    out, png = tmp_path / 'soak.json', tmp_path / 'soak.png'
+    assert main(['--duration', '60', '--restart-every', '40', '--seed', '1', '--json',
+                 str(out), '--plot', str(png), '--work-dir', str(tmp_path / 'rig')]) == 0
+    report = json.loads(out.read_text())
+    assert report['impulses'] >= 2 and report['restarts'] == 1, report
+    assert set(report['growth']) == {'emulator', 'driver', 'controller'}
+    for name, grown in report['growth'].items():
+        assert grown['fds'] == 0, (name, report['resources_start'], report['resources_end'])
+        assert grown['rss_kb'] < 5 * 1024, (name, grown)
+    assert report['recoveries'] == report['disturbances'], report['recovery_s']
+    assert report['exit_codes'] == {'controller': 0, 'driver': 0, 'emulator': 0}
+    assert png.stat().st_size > 10000

@@ -66,7 +66,7 @@ def test_growth_is_end_minus_start_per_process():
 # --- the 60 s soak over serial (processes) -----------------------------------------------------
 
 @pytest.mark.hil
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)
 def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
         tmp_path, ros_domain):
     import json
@@ -76,10 +76,31 @@ def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
                  str(out), '--plot', str(png), '--work-dir', str(tmp_path / 'rig')]) == 0
     report = json.loads(out.read_text())
     assert report['impulses'] >= 2 and report['restarts'] == 1, report
-    assert set(report['growth']) == {'emulator', 'driver', 'controller'}
-    for name, grown in report['growth'].items():
-        assert grown['fds'] == 0, (name, report['resources_start'], report['resources_end'])
-        assert grown['rss_kb'] < 5 * 1024, (name, grown)
-    assert report['recoveries'] == report['disturbances'], report['recovery_s']
-    assert report['exit_codes'] == {'controller': 0, 'driver': 0, 'emulator': 0}
+    procs = {'hil_serial': {'emulator', 'driver', 'controller'},
+             'sim': {'simulator', 'controller'}}
+    assert set(report['rigs']) == set(procs)
+    for rig, rep in report['rigs'].items():
+        assert set(rep['growth']) == procs[rig]
+        for name, grown in rep['growth'].items():
+            assert grown['fds'] == 0, (rig, name, rep['resources_start'], rep['resources_end'])
+            assert grown['rss_kb'] < 5 * 1024, (rig, name, grown)
+        assert rep['recoveries'] == rep['disturbances'], (rig, rep['recovery_s'])
+        assert all(code == 0 for code in rep['exit_codes'].values()), rep['exit_codes']
+        assert len(rep['rearm_reasons']) == rep['operator_rearms']
+    assert report['rigs']['sim']['impulses_seen'] == str(report['impulses'])
     assert png.stat().st_size > 10000
+
+
+def test_plant_simulator_impulse_is_the_emulators():
+    """One place for the tap's physics: the emulator delegates to PlantSimulator."""
+    import os
+    from rotpend_ros.core.config import RigConfig
+    cfg = RigConfig.from_file(os.path.join(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__))), 'config', 'furuta.yaml'))
+    sim, emu = cfg.plant_simulator(), cfg.device_emulator()
+    for s in (sim, emu.sim):
+        s.x[:] = [0.1, 3.0, 0.0, 0.0]
+    sim.impulse(-0.005)
+    emu.impulse(-0.005)
+    np.testing.assert_allclose(sim.x, emu.sim.x, rtol=0, atol=1e-15)
+    assert sim.x[3] < 0

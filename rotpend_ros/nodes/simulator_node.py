@@ -37,12 +37,14 @@ class SimulatorNode(Node):
         self.names = list(self.cfg.plant().joint_names)
         self.tick_period = self.cfg.dt / self.params.realtime_factor
         self.late_gate, self.command_warnings = Throttle(), CommandWarnings()
+        self.impulses = 0
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
         self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
         self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
                                  self.on_joint_commands, SENSOR_QOS)
+        self.create_subscription(Float64, '~/impulse', self.on_impulse, 10)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
@@ -89,6 +91,15 @@ class SimulatorNode(Node):
         volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
                                           self.loop.arm_rate)
         self.apply(volts, 'joint_commands (arm effort, in volts)', volts)
+
+    def on_impulse(self, msg: Float64) -> None:
+        """A tap on the first pendulum: a torque impulse in N m s (a soak's disturbance)."""
+        try:
+            self.sim.impulse(msg.data)
+        except ValueError as err:
+            self.get_logger().warning(f'impulse refused: {err}')
+            return
+        self.impulses += 1
 
     def apply(self, volts: float | None, source: str, received: float | None) -> None:
         """Validate a command (NaN/inf refused and counted) and, in lockstep, step; None (a
@@ -156,6 +167,7 @@ class SimulatorNode(Node):
             'samples_caught_up': self.loop.samples_caught_up,
             'resyncs': self.loop.resyncs,
             'applied_command_v': self.sim.applied,
+            'impulses': self.impulses,
             'state': np.array2string(self.sim.x, precision=4),
         }, hardware_id(self, self.cfg)))
 

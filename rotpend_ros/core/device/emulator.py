@@ -24,11 +24,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, IO, Iterable
 
-import numpy as np
-
 from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.measure.encoder import EncoderChannel
-from rotpend_ros.core.plants.base import Array, solve_small
+from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
 from rotpend_ros.core.measure.sensing import SensingParams
@@ -203,16 +201,9 @@ class DeviceEmulator:
         self.hand_until = self.sim.t + duration
 
     def impulse(self, n_m_s: float, joint: int = 1) -> None:
-        """A torque impulse of ``n_m_s`` (N m s) on ``joint`` (default the first pendulum),
-        short against a sample: the rates jump by M(q)^-1 times it (the plant's own mass
-        matrix), the angles do not. The soak's disturbance (a tap on the pendulum)."""
-        n = self.rig.n_dof
-        if not 0 <= joint < n or not math.isfinite(n_m_s):
-            raise ValueError(f'impulse needs a joint in 0..{n - 1} and a finite N m s, got '
-                             f'joint {joint}, {n_m_s}')
-        generalised = np.zeros(n)
-        generalised[joint] = n_m_s
-        self.sim.x[n:] += solve_small(self.rig.plant.mass_matrix(self.sim.x[:n]), generalised)
+        """A tap of ``n_m_s`` (N m s) on ``joint`` (default the pendulum): the soak's
+        disturbance (PlantSimulator.impulse)."""
+        self.sim.impulse(n_m_s, joint)
 
     def power_cycle(self) -> None:
         """The board restarts with the plant where it is: output off, counters back at their

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rotpend_ros.core.measure.encoder import rest_positions
-from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.plants.base import Array, solve_small
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.measure.sensing import JointEstimator, SensingParams
 
@@ -77,6 +77,18 @@ class PlantSimulator:
         effort = np.zeros(n)
         effort[0] = self.rig.torque(self.x, self.applied)
         return Sample(self.t, position, velocity, effort)
+
+    def impulse(self, n_m_s: float, joint: int = 1) -> None:
+        """A torque impulse of ``n_m_s`` (N m s) on ``joint`` (default the first pendulum),
+        short against a sample (a tap): the rates jump by M(q)^-1 times it, the plant's own
+        mass matrix; the angles do not move."""
+        n = self.rig.n_dof
+        if not 0 <= joint < n or not math.isfinite(n_m_s):
+            raise ValueError(f'impulse needs a joint in 0..{n - 1} and a finite N m s, got '
+                             f'joint {joint}, {n_m_s}')
+        generalised = np.zeros(n)
+        generalised[joint] = n_m_s
+        self.x[n:] += solve_small(self.rig.plant.mass_matrix(self.x[:n]), generalised)
 
     def advance(self, volts: float) -> None:
         """Queue the (accepted) command for the latest sample and integrate one sample."""

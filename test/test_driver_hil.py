@@ -48,8 +48,15 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
                                       **kwargs.pop('params', {})}, **kwargs)
     rig = HilRig(setup, tmp_path, domain).start()
-    ready = wait_for(lambda: observer.driver_diag().get('state') == 'disarmed'
+    ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
                      and (observer.mode or not setup.controller), 60.0)
+    if ready and observer.driver_diag().get('state') == 'fault':
+        # A scheduling stall of this shared machine while the participants join can latch a
+        # fault before the test begins (issue 11 section 0); clear it as hil.arm_demo does, so
+        # the test measures what it injects, and say so in the output.
+        print(f"\nstart-up fault cleared: {observer.driver_diag().get('fault_reason')}")
+        ready = (observer.clear_fault().success
+                 and wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 10.0))
     if not ready:
         logs = {n: c.output()[-2000:] for n, c in rig.children.items()}
         seen = {'driver diagnostics': observer.driver_diag(), 'mode': observer.mode}

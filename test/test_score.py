@@ -6,6 +6,9 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig, read_params_file
 from rotpend_ros.core.control.integral_lqr import design_integral_lqr
+from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.sim.simulation import PlantSimulator
+from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
                                     case_configs, make_cases, performance, run_case)
 from rotpend_ros.tools import score as score_tool
@@ -106,8 +109,24 @@ def test_torque_noise_reaches_the_arm_torque():
         assert sim.rig.torque(sim.x, 0.0) == pytest.approx(sim.rig.extra_torque)
     assert np.std(torques) == pytest.approx(0.02, rel=0.2)
     _, quiet = simulator(Disturbance())
-    quiet.advance(0.0)
-    assert quiet.rig.extra_torque == 0.0
+    assert isinstance(quiet.rig, FastRig)  # the compiled plant: no torque term to add
+
+
+def test_the_compiled_plant_and_law_run_the_reference_case():
+    """run_case steps the compiled plant with the float law; both give the reference's run."""
+    case = Case(VALUES, 'robust', 'nominal', Disturbance(), 0, 0, 1.6, keep_trace=True)
+    fast = run_case(case).trace
+    cfg, plant_cfg = case_configs(VALUES, 'robust', Disturbance(), 0)
+    controller = cfg.controller_core(cfg.rig())
+    controller.enable(True)
+    timing = cfg.timing()
+    sim = PlantSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
+                         timing.command_delay_samples, timing.substeps)
+    reference = run_closed_loop(sim, controller, 1.6).arrays()
+    assert 'balance' in set(reference['mode'])  # the catch and the observer are exercised
+    assert list(fast['mode']) == list(reference['mode'])
+    assert np.allclose(fast['volts'], reference['volts'], atol=1e-8)
+    assert np.allclose(fast['x'], reference['x'], atol=1e-9)
 
 
 def test_encoder_and_velocity_noise_reach_the_measurements():

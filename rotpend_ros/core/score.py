@@ -26,6 +26,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.fast.control import FastSwitchingController
+from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
@@ -61,6 +63,15 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
                'controller.observer_engage_deg': 3.0, 'controller.balance_law': 'lqr_integral',
                'controller.q_weights': [50.0, 200.0, 0.1, 0.5],
                'controller.arm_integral_weight': 20.0},
+    # 'observed' with the arm rate weighted 30 instead of 0.1 in the LQR (pendulum rate 1
+    # instead of 0.5) and the filter trusting its model less (2 V of input noise): the slow arm
+    # mode that model error left under-damped, whose arm accelerations
+    # kept the pendulum leaning by 1-2 deg and lost catches, is damped.  Chosen on draws of
+    # seed 7 and checked on seed 3, never on the benchmark's seed 0 (README).
+    'robust': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
+               'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
+               'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
+               'controller.r_weight': 5.0},
 }
 
 
@@ -158,14 +169,18 @@ class DisturbedSimulator(PlantSimulator):
         self.disturbance = disturbance
         self._rng = np.random.default_rng(seed)
         self.amplifier = 0.0
-        disturbed = _DisturbedRig(rig.plant, rig.actuator, rig.voltage_limit)
-        super().__init__(disturbed, sensing, dt, x0,
+        # The compiled plant (same steps to 1e-12) unless a torque disturbance is added, which
+        # the kernels' volts-in step cannot take: then the reference plant with the extra term.
+        plant: Rig = (_DisturbedRig(rig.plant, rig.actuator, rig.voltage_limit)
+                      if disturbance.torque_noise > 0.0 else FastRig.from_rig(rig))
+        super().__init__(plant, sensing, dt, x0,
                          delay_samples + disturbance.extra_delay, substeps)
 
     def reset(self, x0: Array) -> None:
         super().reset(x0)
         self.amplifier = 0.0
-        self.rig.extra_torque = 0.0
+        if isinstance(self.rig, _DisturbedRig):
+            self.rig.extra_torque = 0.0
 
     def sample(self) -> Sample:
         s = super().sample()
@@ -188,8 +203,8 @@ class DisturbedSimulator(PlantSimulator):
                 commanded - self.amplifier)
         else:
             self.applied = commanded
-        self.rig.extra_torque = (float(self._rng.normal(0.0, d.torque_noise))
-                                 if d.torque_noise > 0.0 else 0.0)
+        if d.torque_noise > 0.0:
+            self.rig.extra_torque = float(self._rng.normal(0.0, d.torque_noise))
         self.x = self.rig.step(self.x, self.applied, interval, self.substeps)
         self.steps += 1
         self.t += interval
@@ -370,7 +385,8 @@ def run_case(case: Case) -> Outcome:
     """Simulate one case from hanging rest and score it."""
     cfg, plant_cfg = case_configs(case.values, case.controller, case.disturbance, case.seed)
     rig = cfg.rig()
-    controller = cfg.controller_core(rig)
+    # The per-sample law on floats (the same commands as the reference, test/test_fast.py).
+    controller = FastSwitchingController.from_controller(cfg.controller_core(rig))
     controller.enable(True)
     timing = cfg.timing()
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from rotpend_ros.core.control.double_swing_up import EnergyShapingSwingUp
+from rotpend_ros.core.control.lqr import LqrDesign
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
 from rotpend_ros.core.fast.rig import FastRig
@@ -92,6 +93,8 @@ class FastSwitchingController(SwitchingController):
             fast.swing_up = FastEnergyShapingSwingUp.from_law(fast.swing_up)
         fast._targets = [float(t) for t in fast.target]
         fast._gains = [float(k) for k in fast.balance.k_state]
+        # A balance law with state of its own (integral action) runs as the reference does.
+        fast._plain_lqr = type(fast.balance) is LqrDesign
         return fast
 
     def update(self, x: Array, dt: float) -> float:
@@ -117,7 +120,7 @@ class FastSwitchingController(SwitchingController):
             self.swing_up.fell()
             self._set_mode(Mode.SWING_UP)
         if self.mode == Mode.BALANCE:
-            if self.observer is not None:
+            if self.observer is not None or not self._plain_lqr:
                 volts = self._balance_command(x, dt)
             else:
                 volts = self._balance_floats(xs, errors, dt)

@@ -9,8 +9,10 @@ from rotpend_ros.core.control.integral_lqr import design_integral_lqr
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
+from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
-                                    case_configs, make_cases, performance, run_case)
+                                    case_configs, make_cases, performance, run_case,
+                                    run_with_stalls)
 from rotpend_ros.tools import score as score_tool
 from rotpend_ros.tools.paths import config_file
 
@@ -141,6 +143,36 @@ def test_encoder_and_velocity_noise_reach_the_measurements():
     assert np.std(velocities - velocities.mean(axis=0), axis=0).min() > 0.4
     _, quiet = simulator(Disturbance())
     assert np.all(quiet.sample().position == np.array([0.0, math.pi]))
+
+
+def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_plant():
+    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(), 0)
+    d = Disturbance(stall_every_s=0.05, stall_max_s=0.02)
+    timing = cfg.timing()
+    sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
+                             timing.command_delay_samples, timing.substeps, d, 3)
+
+    class Counting:
+        """A controller that answers sample k with k mV and counts its calls."""
+        mode = Mode.SWING_UP
+        calls = 0
+
+        def update(self, x, dt):
+            self.calls += 1
+            return 0.001 * self.calls
+
+    law = Counting()
+    trace = run_with_stalls(sim, law, 4.0)
+    n = len(trace['t'])
+    held = np.diff(trace['volts']) == 0.0
+    assert 0.05 < held.mean() < 0.6 and law.calls == n - np.count_nonzero(held)
+    runs = np.diff(np.flatnonzero(np.concatenate([[True], ~held, [True]])))
+    assert runs.max() <= round(0.02 / cfg.dt) + 1  # the last answer, then the stall
+    assert np.all(np.diff(trace['volts']) >= 0.0)  # the plant keeps the last command
+    quiet = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt,
+                               cfg.initial_state(), timing.command_delay_samples,
+                               timing.substeps, Disturbance(), 3)
+    assert all(quiet.delivered() for _ in range(1000))
 
 
 def test_jitter_varies_the_sample_interval_around_the_period():

@@ -14,7 +14,11 @@ with the disturbances of the robustness table applied between the controller and
 - extra delay: whole samples of command delay on top of the configured one,
 - sample rate: the rig run (and the controller designed) at another rate,
 - jitter: every sample interval drawn around the nominal period, as on a loaded host (the
-  controller still assumes the nominal period; the velocity estimate sees the true stamps).
+  controller still assumes the nominal period; the velocity estimate sees the true stamps),
+- host stalls: at random instants the controller misses the samples of tens of milliseconds
+  (a loaded host, a collection, DDS discovery; joint_states is keep-last 1, so a late
+  controller sees only the newest sample) and the plant keeps the last command meanwhile;
+  the controller is called with the nominal period, as controller_node calls it.
 """
 from __future__ import annotations
 
@@ -32,7 +36,8 @@ from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.sim.simulation import PlantSimulator, Sample
-from rotpend_ros.core.studies.closed_loop import run_closed_loop
+from rotpend_ros.core.control.supervisor import Mode, SwitchingController
+from rotpend_ros.core.studies.closed_loop import Trace
 from rotpend_ros.core.wrapping import wrap_angle
 
 #: success: every pendulum within this of its target ...
@@ -56,11 +61,13 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
                  'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
     # the Kalman filter on the measured states, engaged once the catch is within 3 deg
     'observed': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-                 'controller.observer_engage_deg': 3.0, 'controller.balance_law': 'lqr',
+                 'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 0.5,
+                 'controller.balance_law': 'lqr',
                  'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
     # and integral action on the arm, with a stiffer arm and pendulum
     'smooth': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-               'controller.observer_engage_deg': 3.0, 'controller.balance_law': 'lqr_integral',
+               'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 0.5,
+               'controller.balance_law': 'lqr_integral',
                'controller.q_weights': [50.0, 200.0, 0.1, 0.5],
                'controller.arm_integral_weight': 20.0},
     # 'observed' with the arm rate weighted 30 instead of 0.1 in the LQR (pendulum rate 1
@@ -112,6 +119,11 @@ class Disturbance:
         Run the rig at this rate instead of the configured one, Hz.
     jitter_s : float
         Standard deviation of each sample interval about the nominal period, s.
+    stall_every_s : float
+        Mean time between host stalls (0: none), s.
+    stall_max_s : float
+        Longest stall; each lasts a whole number of samples drawn uniformly from 2 up to
+        this, s.
     """
 
     model_spread: float = 0.0
@@ -122,12 +134,14 @@ class Disturbance:
     extra_delay: int = 0
     sample_rate_hz: float | None = None
     jitter_s: float = 0.0
+    stall_every_s: float = 0.0
+    stall_max_s: float = 0.0
 
     @property
     def random(self) -> bool:
         """True when draws differ (noise or model error), so more than one draw is needed."""
         return bool(self.model_spread or self.encoder_noise_counts or self.velocity_noise
-                    or self.torque_noise or self.jitter_s)
+                    or self.torque_noise or self.jitter_s or self.stall_every_s)
 
 
 #: The robustness table's rows, in order: name -> disturbance.
@@ -142,6 +156,7 @@ CONDITIONS: dict[str, Disturbance] = {
     'delay +3 samples': Disturbance(extra_delay=3),
     '250 Hz': Disturbance(sample_rate_hz=250.0),
     'jitter 0.3 ms': Disturbance(jitter_s=0.0003),
+    'host stalls 4-70 ms each 1 s': Disturbance(stall_every_s=1.0, stall_max_s=0.07),
 }
 
 
@@ -179,8 +194,23 @@ class DisturbedSimulator(PlantSimulator):
     def reset(self, x0: Array) -> None:
         super().reset(x0)
         self.amplifier = 0.0
+        self.stall_left = 0
         if isinstance(self.rig, _DisturbedRig):
             self.rig.extra_torque = 0.0
+
+    def delivered(self) -> bool:
+        """Whether the controller gets this sample (False inside a host stall); call once
+        per sample."""
+        d = self.disturbance
+        if d.stall_every_s <= 0.0:
+            return True
+        if self.stall_left == 0 and self._rng.random() < self.dt / d.stall_every_s:
+            longest = max(2, int(round(d.stall_max_s / self.dt)))
+            self.stall_left = int(self._rng.integers(2, longest + 1))
+        if self.stall_left > 0:
+            self.stall_left -= 1
+            return False
+        return True
 
     def sample(self) -> Sample:
         s = super().sample()
@@ -392,11 +422,34 @@ def run_case(case: Case) -> Outcome:
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
                              timing.command_delay_samples, timing.substeps, case.disturbance,
                              case.seed + 1)
-    trace = run_closed_loop(sim, controller, case.duration).arrays()
+    trace = run_with_stalls(sim, controller, case.duration)
     perf = performance(trace['t'], trace['x'], trace['volts'], trace['mode'], cfg.target(),
                        cfg.dt)
     return Outcome(case.controller, case.condition, case.draw, perf,
                    trace if case.keep_trace else None)
+
+
+def run_with_stalls(sim: DisturbedSimulator, controller: SwitchingController,
+                    duration: float) -> dict[str, np.ndarray]:
+    """run_closed_loop, except that the controller is not called on samples the simulator
+    does not deliver (:meth:`DisturbedSimulator.delivered`): the plant keeps the last command.
+    Without stalls the trace is run_closed_loop's (same calls in the same order)."""
+    trace = Trace()
+    volts = 0.0
+    for _ in range(int(round(duration / sim.dt))):
+        s = sim.sample()
+        measured = np.concatenate([s.position, s.velocity])
+        if sim.delivered():
+            volts = controller.update(measured, sim.dt)
+        trace.t.append(s.t)
+        trace.x.append(sim.x.copy())
+        trace.measured.append(measured)
+        trace.volts.append(volts)
+        trace.mode.append(controller.mode.value)
+        sim.advance(sim.accept(volts))
+        if controller.mode == Mode.FAULT:
+            break
+    return trace.arrays()
 
 
 def make_cases(values: Mapping[str, Any], controllers: Sequence[str],

@@ -11,8 +11,7 @@ from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
-                                    case_configs, make_cases, performance, run_case,
-                                    run_with_stalls)
+                                    case_configs, make_cases, performance, run_case)
 from rotpend_ros.tools import score as score_tool
 from rotpend_ros.tools.paths import config_file
 
@@ -162,7 +161,7 @@ def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_p
             return 0.001 * self.calls
 
     law = Counting()
-    trace = run_with_stalls(sim, law, 4.0)
+    trace = run_closed_loop(sim, law, 4.0, sim.delivered).arrays()
     n = len(trace['t'])
     held = np.diff(trace['volts']) == 0.0
     assert 0.05 < held.mean() < 0.6 and law.calls == n - np.count_nonzero(held)

@@ -36,8 +36,7 @@ from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.sim.simulation import PlantSimulator, Sample
-from rotpend_ros.core.control.supervisor import Mode, SwitchingController
-from rotpend_ros.core.studies.closed_loop import Trace
+from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.wrapping import wrap_angle
 
 #: success: every pendulum within this of its target ...
@@ -422,34 +421,11 @@ def run_case(case: Case) -> Outcome:
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
                              timing.command_delay_samples, timing.substeps, case.disturbance,
                              case.seed + 1)
-    trace = run_with_stalls(sim, controller, case.duration)
+    trace = run_closed_loop(sim, controller, case.duration, sim.delivered).arrays()
     perf = performance(trace['t'], trace['x'], trace['volts'], trace['mode'], cfg.target(),
                        cfg.dt)
     return Outcome(case.controller, case.condition, case.draw, perf,
                    trace if case.keep_trace else None)
-
-
-def run_with_stalls(sim: DisturbedSimulator, controller: SwitchingController,
-                    duration: float) -> dict[str, np.ndarray]:
-    """run_closed_loop, except that the controller is not called on samples the simulator
-    does not deliver (:meth:`DisturbedSimulator.delivered`): the plant keeps the last command.
-    Without stalls the trace is run_closed_loop's (same calls in the same order)."""
-    trace = Trace()
-    volts = 0.0
-    for _ in range(int(round(duration / sim.dt))):
-        s = sim.sample()
-        measured = np.concatenate([s.position, s.velocity])
-        if sim.delivered():
-            volts = controller.update(measured, sim.dt)
-        trace.t.append(s.t)
-        trace.x.append(sim.x.copy())
-        trace.measured.append(measured)
-        trace.volts.append(volts)
-        trace.mode.append(controller.mode.value)
-        sim.advance(sim.accept(volts))
-        if controller.mode == Mode.FAULT:
-            break
-    return trace.arrays()
 
 
 def make_cases(values: Mapping[str, Any], controllers: Sequence[str],

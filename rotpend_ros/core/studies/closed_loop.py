@@ -6,6 +6,7 @@ controller (it imports both and the config), so neither of them imports the othe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -34,13 +35,20 @@ class Trace:
 
 
 def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
-                    duration: float) -> Trace:
-    """Sample, control and advance for ``duration`` seconds; returns the trace."""
+                    duration: float, delivered: Callable[[], bool] | None = None) -> Trace:
+    """Sample, control and advance for ``duration`` seconds; returns the trace.
+
+    ``delivered`` (called once per sample) says whether the controller gets the sample; when
+    it does not (a host stall), the controller is not called and the plant keeps the last
+    command.  None: every sample is delivered.
+    """
     trace = Trace()
+    volts = 0.0
     for _ in range(int(round(duration / sim.dt))):
         s = sim.sample()
         measured = np.concatenate([s.position, s.velocity])
-        volts = controller.update(measured, sim.dt)
+        if delivered is None or delivered():
+            volts = controller.update(measured, sim.dt)
         trace.t.append(s.t)
         trace.x.append(sim.x.copy())
         trace.measured.append(measured)

@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak
+	firmware-deps faults soak stress two-hosts
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -29,6 +29,8 @@ build: venv
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/colcon --log-base $(WS)/log build \
 	  --base-paths . --build-base $(WS)/build --install-base $(WS)/install \
 	  --event-handlers console_direct- >/dev/null
+	cd $(WS) && PYTHONPATH=$$(ls -d $(CURDIR)/$(WS)/install/rotpend_ros/lib/python3*/site-packages) \
+	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.fast import kernels; kernels.warm_up()'
 
 demo: build
 	$(BIN)/python -m rotpend_ros.tools.demo --install $(WS)/install --plant $(PLANT) \
@@ -95,6 +97,26 @@ soak: venv
 	mkdir -p out
 	$(BIN)/python -m rotpend_ros.tools.soak --duration $(SOAK_S) --seed $(SOAK_SEED) \
 	  --json out/soak.json --plot out/soak.png
+
+# The stress run of issue 11 (tools/stress.py): emulator + driver + controller balancing over
+# each link in turn for STRESS_S s, with a CPU hog per core and a DDS participant joining and
+# leaving every second; device-side gaps longer than 3 samples (goal: 0). STRESS_RT=all|driver|
+# none (SCHED_FIFO for the driver's I/O thread and the controller). Run it on a quiet machine.
+STRESS_S ?= 300
+STRESS_RT ?= all
+STRESS_ARGS ?=
+stress: venv
+	mkdir -p out
+	$(BIN)/python -m rotpend_ros.tools.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
+	  --json out/stress.json $(STRESS_ARGS)
+
+# Two hosts over DDS (tools/two_hosts.py, issue 11 section 3; root): the emulator + driver in
+# one network namespace, the controller in another, joined by a veth pair the run makes and
+# removes; balance on one host, across the link, and a 200 ms link outage.
+TWO_HOSTS_ARGS ?=
+two-hosts: venv
+	mkdir -p out
+	$(BIN)/python -m rotpend_ros.tools.two_hosts --json out/two_hosts.json $(TWO_HOSTS_ARGS)
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

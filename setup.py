@@ -28,6 +28,8 @@ EXECUTABLES = {
     'score': 'rotpend_ros.tools.score:main',
     'faults': 'rotpend_ros.tools.faults:main',
     'soak': 'rotpend_ros.tools.soak:main',
+    'stress': 'rotpend_ros.tools.stress:main',
+    'two_hosts': 'rotpend_ros.tools.two_hosts:main',
 }
 
 setup(

@@ -56,7 +56,24 @@ def installed(tmp_path_factory):
          str(REPO), '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install')],
         cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
+    # numba compiles the nodes' kernels once per tree (seconds), then loads them from its
+    # cache beside the installed sources: compile now, not inside the first test's nodes.
+    site = next((ws / 'install').glob('rotpend_ros/lib/python3*/site-packages'))
+    warm = subprocess.run(
+        [sys.executable, '-P', '-c', 'from rotpend_ros.core.fast import kernels; '
+         'kernels.warm_up(); print(kernels.__file__)'],
+        cwd=ws, env={**env, 'PYTHONPATH': str(site)}, capture_output=True, text=True,
+        timeout=600)
+    assert warm.returncode == 0 and str(site) in warm.stdout, warm.stdout + warm.stderr
     return ws / 'install'
+
+
+@pytest.fixture(scope='session', autouse=True)
+def compiled_kernels():
+    """The source tree's numba kernels compiled (or loaded) once, before any test starts a
+    node from this checkout."""
+    from rotpend_ros.core.fast import kernels
+    kernels.warm_up()
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.core.studies.closed_loop import run_configured
+from rotpend_ros.core.fast.loop import run_as_nodes
 from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
 from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds
@@ -49,9 +49,10 @@ def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
     assert errors[window].max() < 1.0, errors[window].max()
     assert set(data.mode_at_state[-100:]) == {'balance'}
     # The simulator held the tilt until the controller answered, and no sample timed out:
-    # the trajectory is the core simulation's (same quantised readings, bit for bit).
+    # the trajectory is the core simulation's (same quantised readings, bit for bit) with
+    # the nodes' own rig and controller forms (compiled by default).
     assert sim_diag['lockstep_timeouts'] == '0', sim_diag
-    core = run_configured(cfg, 13.5, np.asarray(x0))
+    core = run_as_nodes(cfg, 13.5, np.asarray(x0))
     steps = np.rint(t / cfg.dt).astype(int)
     keep = steps < len(core['t'])
     np.testing.assert_array_equal(position[keep], core['measured'][steps[keep], :3])

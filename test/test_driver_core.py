@@ -211,6 +211,37 @@ def test_arm_limit_is_latched():
     assert drv.clear_fault(2 * t)[0] and drv.enable(True, 2 * t)[0]
 
 
+def _drive(drv, volts, counts_of, t0, seconds):
+    """Feed ``seconds`` of 500 Hz Feedback with the arm at ``counts_of(t)``, commanding
+    ``volts`` each sample; returns the time of the first fault (None if none)."""
+    n0 = round(t0 / DT)
+    for i in range(round(seconds / DT)):
+        t = t0 + i * DT
+        drv.on_command(volts, t)
+        drv.on_feedback(feedback(n0 + i, (counts_of(t), 0), t_us=int(t * 1e6)), t)
+        if drv.faults:
+            return t
+    return None
+
+
+def test_stall_protection_faults_a_large_command_on_a_still_arm_counter():
+    drv = armed_core()  # 10 V limit: the stall check counts commands of 5 V and more
+    t = _drive(drv, 6.0, lambda t: 7, 0.0, 1.0)         # a frozen (or blocked) arm
+    assert drv.faults == {Fault.ARM_STALL} and drv.setpoint == 0
+    assert t == pytest.approx(0.3, abs=2 * DT) and 'encoder frozen' in drv.fault_reason
+    assert drv.counters.stall_faults == 1 and drv.report()['stall_faults'] == 1
+
+
+def test_stall_protection_leaves_a_moving_arm_and_small_commands_alone():
+    drv = armed_core()
+    assert _drive(drv, 9.0, lambda t: int(400 * t), 0.0, 2.0) is None  # swing-up: it moves
+    assert _drive(drv, 4.0, lambda t: 800, 2.0, 2.0) is None            # balance: small volts
+    dither = lambda t: 801 + round(t / DT) % 3 - 1  # noqa: E731  800, 801, 802: a 2-count span
+    assert _drive(drv, -6.0, dither, 4.0, 2.0) is not None, 'a 2-count dither is no motion'
+    off = armed_core(driver__stall_command=0.0)
+    assert _drive(off, 9.0, lambda t: 0, 0.0, 2.0) is None, 'stall_command 0 turns it off'
+
+
 def test_device_faults_and_device_watchdog_while_armed():
     drv = armed_core()
     drv.on_feedback(feedback(1, (0, 0), status=Status.OVER_CURRENT), DT)

@@ -9,6 +9,7 @@ from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
 from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
 from rotpend_ros.core.fast.control import FastSwitchingController
+from rotpend_ros.core.fast.loop import fast_path_applies, run_closed_loop_fast
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched, perturbed_config
 from rotpend_ros.core.fast.rig import FastRig, pack
 from rotpend_ros.core.studies.montecarlo import perturbed_values, simulate
@@ -112,6 +113,52 @@ def test_the_batch_equals_single_simulations_draw_by_draw(name):
     assert ('balance' in modes) == (name != 'double_parallel_strong')
 
 
+def _sim_state(sim):
+    est = sim.estimator.velocity
+    return (sim.x.tolist(), sim.t, sim.steps, sim.applied, list(sim._queue),
+            sim.commands_rejected, sim.commands_clamped, est._last.tolist(), est._last_t,
+            est.velocity.tolist())
+
+
+@pytest.mark.parametrize('name', list(STARTS))
+def test_the_float_loop_equals_run_closed_loop_bit_for_bit(name):
+    cfg = RigConfig.from_file(f'config/{name}.yaml')
+    x0 = cfg.initial_state() if STARTS[name] is None else np.array(STARTS[name])
+    rig = FastRig.from_rig(cfg.rig())
+    runs, sims = [], []
+    for run in (run_closed_loop, run_closed_loop_fast):
+        c = FastSwitchingController.from_controller(cfg.controller_core(cfg.rig()))
+        c.enable(True)
+        sim = cfg.plant_simulator(x0, rig)
+        pattern = iter([True, True, False] * 10_000)  # a host that misses every third sample
+        runs.append(run(sim, c, 2.0, lambda: next(pattern)).arrays())
+        runs.append(run(sim, c, 0.5).arrays())  # and goes on from where the first run left
+        sims.append(_sim_state(sim))
+    assert fast_path_applies(sim)
+    for want, got in ((runs[0], runs[2]), (runs[1], runs[3])):
+        assert set(got) == set(want)
+        for key in want:
+            assert got[key].dtype == want[key].dtype, key
+            assert np.array_equal(got[key], want[key]), key
+    assert sims[0] == sims[1]
+
+
+def test_the_float_loop_leaves_what_it_cannot_take_to_run_closed_loop():
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    assert not fast_path_applies(cfg.plant_simulator())  # the reference rig
+    noisy = cfg.with_values(sensing__noise_std_rad=0.001)
+    sim = noisy.plant_simulator(None, FastRig.from_rig(noisy.rig()))
+    assert not fast_path_applies(sim)
+    c = noisy.controller_core()
+    c.enable(True)
+    want_c = noisy.controller_core()
+    want_c.enable(True)
+    got = run_closed_loop_fast(sim, c, 0.2).arrays()
+    want = run_closed_loop(noisy.plant_simulator(None, FastRig.from_rig(noisy.rig())), want_c,
+                           0.2).arrays()
+    assert np.array_equal(got['measured'], want['measured'])
+
+
 def test_a_faulting_draw_ends_its_trace_like_the_single_run():
     cfg = RigConfig.from_file('config/furuta.yaml').with_values(
         controller__arm_hard_limit=0.05, controller__arm_soft_limit=0.02)
@@ -133,6 +180,11 @@ def test_a_faulting_draw_ends_its_trace_like_the_single_run():
         for key in want:
             assert np.array_equal(got[key], want[key]), key
     assert batch[0]['mode'][-1] == 'fault' and len(batch[0]['t']) < 1500
+    c = cfg.controller_core(cfg.rig())
+    c.enable(True)
+    fast = run_closed_loop_fast(cfg.plant_simulator(x0[0], rigs[0]), c, 3.0).arrays()
+    for key in fast:
+        assert np.array_equal(fast[key], batch[0][key]), key
 
 
 def test_the_batched_monte_carlo_matches_the_reference_study():

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from rotpend_ros.core.device.emulator import CommandRecord
-from rotpend_ros.core.studies.soak import (balance_report, disturbances, growth,
+from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEvents, growth,
                                            wire_minutes)
 
 DT = 0.002
@@ -36,6 +36,7 @@ def test_wire_minutes_count_late_and_missed_samples_per_minute():
     assert rows[0]['late'] == 1 and rows[0]['missed'] == 5
     assert rows[0]['gap_max_ms'] == pytest.approx(12.0)
     assert rows[1]['late'] == 1 and rows[1]['missed'] == 1
+    assert (rows[0]['over_3'], rows[1]['over_3']) == (1, 0)  # 12 ms > 3 samples; 4 ms is not
     assert rows[0]['commands'] + rows[1]['commands'] == len(t)
     assert len(wire_minutes(cmds, 0.0, 120.02, DT)) == 2, 'a short last bin joins the last'
     # a disarmed stretch (ENABLE=0 Commands at the heartbeat period) is not late
@@ -87,6 +88,7 @@ def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
         assert rep['recoveries'] == rep['disturbances'], (rig, rep['recovery_s'])
         assert all(code == 0 for code in rep['exit_codes'].values()), rep['exit_codes']
         assert len(rep['rearm_reasons']) == rep['operator_rearms']
+        assert rep['discovery']['left'] == 0, rep['discovery']  # no peer lost meanwhile
     assert report['rigs']['sim']['impulses_seen'] == str(report['impulses'])
     assert png.stat().st_size > 10000
 
@@ -104,3 +106,14 @@ def test_plant_simulator_impulse_is_the_emulators():
     emu.impulse(-0.005)
     np.testing.assert_allclose(sim.x, emu.sim.x, rtol=0, atol=1e-15)
     assert sim.x[3] < 0
+
+
+def test_graph_events_count_joins_and_leaves_after_the_baseline():
+    events = GraphEvents.empty()
+    events.poll(0.0, ['/a', '/b', '/obs'])          # the baseline: nothing counted
+    events.poll(1.0, ['/a', '/b', '/obs'])
+    events.poll(2.0, ['/a', '/obs'])                 # /b lost
+    events.poll(3.0, ['/a', '/b', '/obs', '/c'])     # /b re-found, /c new
+    summary = events.summary()
+    assert (summary['joined'], summary['left']) == (2, 1)
+    assert summary['events'] == [(2.0, '-/b'), (3.0, '+/b'), (3.0, '+/c')]

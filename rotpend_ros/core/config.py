@@ -90,6 +90,9 @@ class ControllerParams:
     autostart: bool = field(default=True, metadata=spec('enabled at start (else call enable)'))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor', choices=('events', 'single_threaded')))
+    compiled: bool = field(default=True, metadata=spec(
+        'run the per-sample law on floats with the PFL torque compiled (core/fast: the '
+        "reference's commands to 1e-12, about 5x less CPU); false: the reference code"))
 
 
 @dataclass(frozen=True)
@@ -104,6 +107,9 @@ class SimulatorParams:
         'lockstep: advance anyway after this wall time without a command', 's', 1e-4, 60.0))
     realtime_factor: float = field(default=1.0, metadata=spec(
         'real-time mode: simulated seconds per wall second', '', 0.01, 100.0))
+    compiled: bool = field(default=True, metadata=spec(
+        "integrate the plant in the compiled kernels (core/fast: the reference's steps to "
+        '1e-12, about 10x less CPU per sample); false: the reference model'))
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from std_srvs.srv import SetBool
 
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
+from rotpend_ros.core.fast.loop import node_controller
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
@@ -33,7 +34,7 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__('controller_node')
         self.cfg = declare_config(self, SECTIONS)
-        self.core = self.cfg.controller_core()
+        self.core = node_controller(self.cfg)
         self.joints = JointMap(self.cfg.plant().joint_names)
         self.samples = 0
         self.bad_samples = 0
@@ -131,7 +132,7 @@ class ControllerNode(Node):
         values.update(changes)
         try:
             cfg = type(self.cfg)(values)
-            core = cfg.controller_core()
+            core = node_controller(cfg)
         except (ConfigError, LqrDesignError) as err:
             self.get_logger().warning(f'parameter change refused: {err}')
             return SetParametersResult(successful=False, reason=str(err))

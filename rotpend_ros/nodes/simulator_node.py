@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from rotpend_ros.core.fast.loop import node_rig
 from rotpend_ros.core.measure.joint_map import fill_joint_state
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
@@ -31,7 +32,7 @@ class SimulatorNode(Node):
         super().__init__('simulator_node')
         self.cfg = declare_config(self, SECTIONS)
         self.params = self.cfg.simulator()
-        self.sim = self.cfg.plant_simulator()
+        self.sim = self.cfg.plant_simulator(rig=node_rig(self.cfg))
         self.loop = SimulatorLoop(self.sim, self.params.lockstep, self.params.lockstep_timeout,
                                   self.params.realtime_factor)
         self.names = list(self.cfg.plant().joint_names)

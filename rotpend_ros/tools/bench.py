@@ -34,6 +34,7 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.fast import kernels
 from rotpend_ros.core.fast.control import FastSwitchingController
+from rotpend_ros.core.fast.loop import run_closed_loop_fast
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import monte_carlo
@@ -78,9 +79,17 @@ def closed_loop_figures(cfg: RigConfig, fast: bool, duration: float,
         update.append(c - b)
         sample.append((b - a) + (d - c))
     wall = clock() - start
-    return {'real_time_factor': round(duration / wall, 2),
-            'controller_update': percentiles_us(update),
-            'simulator_sample': percentiles_us(sample), 'final_mode': controller.mode.value}
+    out = {'real_time_factor': round(duration / wall, 2),
+           'controller_update': percentiles_us(update),
+           'simulator_sample': percentiles_us(sample), 'final_mode': controller.mode.value}
+    if fast:  # the study loop itself on floats (core/fast/loop.py), untimed inside
+        controller = FastSwitchingController.from_controller(cfg.controller_core(rig))
+        controller.enable(True)
+        sim = cfg.plant_simulator(x0, FastRig.from_rig(rig))
+        start = clock()
+        run_closed_loop_fast(sim, controller, duration)
+        out['float_loop_real_time_factor'] = round(duration / (clock() - start), 2)
+    return out
 
 
 def core_figures(quick: bool, config_dir: Path) -> dict[str, Any]:
@@ -395,11 +404,15 @@ class Paths:
         out['source_rate_hz'] = round(len(ticks) / (t1 - t0), 1)
         return out
 
-    def simulator(self, rate: float, lockstep: bool = False) -> dict[str, Any]:
-        """simulator_node + controller_node (the controller enabled after a reset)."""
+    def simulator(self, rate: float, lockstep: bool = False, compiled: bool = True
+                  ) -> dict[str, Any]:
+        """simulator_node + controller_node (the controller enabled after a reset);
+        ``compiled`` False: both nodes on the reference models (the before of core/fast)."""
         params = [f'timing.sample_rate_hz:={rate}', 'controller.autostart:=false']
         if lockstep:
             params.append('simulator.lockstep:=true')
+        if not compiled:
+            params += ['simulator.compiled:=false', 'controller.compiled:=false']
 
         def start(env: dict[str, str]) -> dict[str, Any]:
             return {n: self._node(n, env, params) for n in ('simulator_node', 'controller_node')}
@@ -531,8 +544,11 @@ def print_table(results: dict[str, Any]) -> None:
                   f"{f['controller_update']['p99_us']!s:>10s} "
                   f"{f['simulator_sample']['p50_us']!s:>10s} "
                   f"{f['simulator_sample']['p99_us']!s:>10s} {f['real_time_factor']!s:>11s}")
+        loop = r['fast'].get('float_loop_real_time_factor')
         print(f"{'':28s} fast/reference real-time factor: "
-              f"{ratio(r['fast']['real_time_factor'], r['reference']['real_time_factor'])}")
+              f"{ratio(r['fast']['real_time_factor'], r['reference']['real_time_factor'])}; "
+              f"the float study loop: {loop}x real time "
+              f"({ratio(loop, r['reference']['real_time_factor'])})")
     print(f"numba kernels compiled or loaded from cache in {core.get('kernel_warm_up_s')} s")
     mc = core.get('montecarlo')
     if mc:
@@ -606,6 +622,8 @@ def main(argv: list[str] | None = None) -> int:
             for rate in rates:
                 jobs = [('baseline', lambda: paths.baseline(rate)),
                         ('sim', lambda: paths.simulator(rate))]
+                if not a.quick:  # the nodes on the reference models, in the same run
+                    jobs.append(('sim_reference', lambda: paths.simulator(rate, compiled=False)))
                 jobs += [(via, lambda via=via: paths.driver(via, rate))
                          for via in (() if a.quick else ('serial', 'can'))]
                 jobs.append(('lockstep', lambda: paths.simulator(rate, lockstep=True)))

@@ -44,9 +44,22 @@ class HilSetup:
         (0: normal scheduling).
     controller_rt : int
         SCHED_FIFO priority of the whole controller process under chrt (0: normal).
+    driver_process_rt : int
+        SCHED_FIFO priority of the whole driver process under chrt (0: normal): its executor
+        and DDS threads too, which take the GIL the I/O thread needs (a normal-priority thread
+        holding it, preempted by a busy process, stalls the real-time one).
     emulator_config : str or None
         The rig the device plays, when it differs from ``config`` (an off-model plant for
         identification: the driver and controller still read ``config``).
+    device_rt : int or None
+        SCHED_FIFO priority of the emulator and the bridge when it differs from
+        ``rt_priority`` (they stand for the board and the cable: a stress run keeps them
+        real-time while the driver runs without).
+    netns : dict
+        Child name ('emulator', 'driver', 'controller') -> network namespace to start it in
+        (``ip netns exec``: the two-hosts run); the others start in this process's.
+    env : dict
+        Environment for every child on top of :func:`ros_env` (e.g. the discovery range).
     """
 
     via: str = 'serial'
@@ -56,8 +69,23 @@ class HilSetup:
     controller: bool = True
     rt_priority: int = 40
     controller_rt: int = 0
+    driver_process_rt: int = 0
     multicast_group: str = '239.74.163.9'
     emulator_config: str | None = None
+    device_rt: int | None = None
+    netns: dict[str, str] = field(default_factory=dict)
+    env: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def device_priority(self) -> int:
+        """SCHED_FIFO priority of the emulator and the bridge (0: normal)."""
+        return self.rt_priority if self.device_rt is None else self.device_rt
+
+
+def chrt_prefix(priority: int) -> list[str]:
+    """``chrt -f PRIORITY`` to start a whole process at SCHED_FIFO (empty for 0, or where
+    chrt is missing)."""
+    return ['chrt', '-f', str(priority)] if priority and shutil.which('chrt') else []
 
 
 def _ros_value(value: Any) -> str:
@@ -85,7 +113,8 @@ class HilRig:
         self.setup = setup
         self.work_dir = Path(work_dir)
         self.work_dir.mkdir(parents=True, exist_ok=True)
-        self.env = ros_env(None, domain_id, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+        self.env = ros_env(None, domain_id, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                                             **setup.env})
         self.wire_log = self.work_dir / 'wire.log'
         self.bridge: BridgeProcess | None = None
         self.children: dict[str, NodeProcess] = {}
@@ -95,7 +124,7 @@ class HilRig:
         """Driver parameters and emulator options of the chosen link."""
         via = self.setup.via
         if via in ('serial', 'can'):
-            self.bridge = BridgeProcess(self.env, self.setup.rt_priority)
+            self.bridge = BridgeProcess(self.env, self.setup.device_priority)
             host, device = self.bridge.paths
         if via == 'serial':
             return ({'driver.transport': 'serial', 'driver.port': host},
@@ -129,7 +158,8 @@ class HilRig:
             py, '-m', 'rotpend_ros.tools.device_emulator', '--config',
             self.setup.emulator_config or self.setup.config,
             *emulator_link, '--log', str(self.wire_log), '--control-stdin',
-            '--rt-priority', str(rt), *self.setup.emulator_args], stdin=True)
+            '--rt-priority', str(self.setup.device_priority), *self.setup.emulator_args],
+            stdin=True)
         self._driver_params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
         self.start_driver()
         if self.setup.controller:
@@ -138,7 +168,9 @@ class HilRig:
 
     def start_driver(self) -> NodeProcess:
         """(Re)start driver_node on the link of :meth:`start` (a restart after it exited)."""
-        child = self._start('driver', [sys.executable, '-m', 'rotpend_ros.nodes.driver_node',
+        prefix = chrt_prefix(self.setup.driver_process_rt)
+        child = self._start('driver', [*prefix, sys.executable, '-m',
+                                       'rotpend_ros.nodes.driver_node',
                                        *self.ros_args(self._driver_params)])
         self.children['driver'] = child
         return child
@@ -148,13 +180,15 @@ class HilRig:
         while name in self.children and log.exists():  # a restart keeps the earlier log
             n += 1
             log = self.work_dir / f'{name}.{n}.log'
+        namespace = self.setup.netns.get(name)
+        if namespace:
+            command = ['ip', 'netns', 'exec', namespace, *command]
         return NodeProcess(command, self.env, log, stdin=stdin)
 
     def start_controller(self, config: str | None = None) -> NodeProcess:
         """(Re)start controller_node (on ``config``, default the setup's)."""
         ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
-        prefix = ['chrt', '-f', str(self.setup.controller_rt)] if self.setup.controller_rt \
-            and shutil.which('chrt') else []
+        prefix = chrt_prefix(self.setup.controller_rt)
         args = self.ros_args(ctl)
         if config is not None:
             args[args.index('--params-file') + 1] = str(config)

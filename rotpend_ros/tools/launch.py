@@ -145,3 +145,12 @@ class NodeProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def emit_report(report: dict, json_path: str | None) -> None:
+    """A tool's report as one JSON line on stdout (and in ``json_path`` when given)."""
+    import json
+    line = json.dumps(report)
+    if json_path:
+        Path(json_path).write_text(line + '\n')
+    print(line)

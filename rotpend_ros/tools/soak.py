@@ -17,7 +17,6 @@ ticks. One JSON line on stdout, and a figure of the per-minute figures and RSS.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -27,13 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.studies.soak import (balance_report, disturbances, growth,
+from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEvents, growth,
                                            wire_minutes)
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.faults import WireTail
 from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced
-from rotpend_ros.tools.launch import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
-                                      wait_for)
+from rotpend_ros.tools.launch import (default_domain_id, emit_report, NodeProcess, ros_env,
+                                      SOURCE_ROOT, wait_for)
 
 OFF_S = 3.0  # a restart: the driver disarmed this long (the pendulum falls), then enabled
 
@@ -59,11 +58,12 @@ class HilSoakRig:
 
     name = 'hil_serial'
 
-    def __init__(self, config: str, work: Path, domain: int) -> None:
+    def __init__(self, config: str, work: Path, domain: int,
+                 setup: HilSetup | None = None) -> None:
         from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
         self.obs = Recorder(domain_id=domain)
-        self.rig = HilRig(HilSetup(via='serial', config=config,
-                                   params={'controller.executor': 'single_threaded'}),
+        self.rig = HilRig(setup or HilSetup(via='serial', config=config,
+                                            params={'controller.executor': 'single_threaded'}),
                           work, domain)
         self.tail = WireTail(self.rig.wire_log)
 
@@ -167,6 +167,11 @@ class SimSoakRig:
         return {name: child.stop() for name, child in reversed(list(self.children.items()))}
 
 
+def graph_names(obs: Any) -> list[str]:
+    """The fully qualified node names the observer's participant has discovered."""
+    return [f"{ns.rstrip('/')}/{name}" for name, ns in obs.node.get_node_names_and_namespaces()]
+
+
 def _minute_snapshot(rigs: list[Any], snaps: dict[str, list[dict[str, str]]]) -> None:
     for r in rigs:
         snaps[r.name].append(r.diag())
@@ -198,6 +203,9 @@ def run_soak(duration_s: float, seed: int, work: Path, restart_every_s: float = 
                     other.keep_armed()
         start_res = {r.name: children_resources(r.children) for r in active}
         t0 = time.monotonic()
+        graph = {r.name: GraphEvents.empty() for r in active}
+        for r in active:
+            graph[r.name].poll(0.0, graph_names(r.obs))
         next_minute = t0 + 60.0
         for d in plan + [None]:
             due = t0 + (duration_s if d is None else d.t)
@@ -209,6 +217,7 @@ def run_soak(duration_s: float, seed: int, work: Path, restart_every_s: float = 
                 if time.monotonic() >= next_check:
                     for r in active:
                         r.keep_armed()
+                        graph[r.name].poll(time.monotonic() - t0, graph_names(r.obs))
                     next_check += 0.5
                 time.sleep(min(0.05, max(0.0, due - time.monotonic())))  # pacing a schedule
             if d is None:
@@ -269,6 +278,7 @@ def run_soak(duration_s: float, seed: int, work: Path, restart_every_s: float = 
             'growth': growth(start_res[r.name], end_res[r.name]),
             'faults': last.get('faults'), 'overruns': last.get('overruns'),
             'late_ticks': last.get('late_ticks'), 'impulses_seen': last.get('impulses'),
+            'discovery': graph[r.name].summary(),
             'exit_codes': codes.get(r.name), 'operator_rearms': r.rearms,
             'rearm_reasons': getattr(r, 'fault_reasons', [])}
     return report
@@ -338,10 +348,7 @@ def main(argv: list[str] | None = None) -> int:
     report = run_soak(args.duration, args.seed, work, args.restart_every, rigs=rigs)
     if args.plot:
         plot(report, Path(args.plot))
-    line = json.dumps(report)
-    if args.json:
-        Path(args.json).write_text(line + '\n')
-    print(line)
+    emit_report(report, args.json)
     return 0
 
 

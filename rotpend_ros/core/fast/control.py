@@ -87,15 +87,24 @@ class FastSwitchingController(SwitchingController):
         """Take over ``controller`` (its state, gains and swing-up law)."""
         fast = cls.__new__(cls)
         fast.__dict__.update(controller.__dict__)
-        if type(fast.swing_up) is PflEnergySwingUp:
-            fast.swing_up = FastPflEnergySwingUp.from_law(fast.swing_up)
-        elif type(fast.swing_up) is EnergyShapingSwingUp:
-            fast.swing_up = FastEnergyShapingSwingUp.from_law(fast.swing_up)
-        fast._targets = [float(t) for t in fast.target]
-        fast._gains = [float(k) for k in fast.balance.k_state]
-        # A balance law with state of its own (integral action) runs as the reference does.
-        fast._plain_lqr = type(fast.balance) is LqrDesign
+        fast._take_fast_forms()
         return fast
+
+    def _take_fast_forms(self) -> None:
+        """The compiled swing-up and the float copies of targets and gains."""
+        if type(self.swing_up) is PflEnergySwingUp:
+            self.swing_up = FastPflEnergySwingUp.from_law(self.swing_up)
+        elif type(self.swing_up) is EnergyShapingSwingUp:
+            self.swing_up = FastEnergyShapingSwingUp.from_law(self.swing_up)
+        self._targets = [float(t) for t in self.target]
+        self._gains = [float(k) for k in self.balance.k_state]
+        # A balance law with state of its own (integral action) runs as the reference does.
+        self._plain_lqr = type(self.balance) is LqrDesign
+
+    def retune(self, new: SwitchingController) -> None:
+        """SwitchingController.retune, then the fast forms of the new laws and gains."""
+        super().retune(new)
+        self._take_fast_forms()
 
     def update(self, x: Array, dt: float) -> float:
         x = np.asarray(x, dtype=float)

@@ -66,6 +66,16 @@ class DriverParams(WireParams):
     heartbeat_period: float = field(default=0.02, metadata=spec(
         'longest silence toward the device, in every lifecycle state from configure to '
         'cleanup (a Command repeating the current state fills the gap)', 's', 0.001, 10.0))
+    stall_command: float = field(default=0.5, metadata=spec(
+        'stall protection: armed, a command of at least this fraction of the voltage limit '
+        'held for stall_time while the arm counter moves at most stall_counts -> fault (a '
+        'blocked arm or a frozen arm encoder; 0: off)', '', 0.0, 1.0))
+    stall_time: float = field(default=0.3, metadata=spec(
+        'stall protection: how long the large command may meet a still arm counter '
+        '(device clock)', 's', 0.01, 10.0))
+    stall_counts: int = field(default=2, metadata=spec(
+        'stall protection: arm counter span within stall_time that still counts as still',
+        'counts', 0, 1000))
     calibration_rest_s: float = field(default=0.25, metadata=spec(
         'calibration waits until no counter has moved for this long (device clock): a pendulum '
         'still swinging would give a wrong zero (0: the first frame)', 's', 0.0, 10.0))
@@ -123,6 +133,7 @@ class Fault(str, enum.Enum):
     LINK_LOST = 'link_lost'
     UNWRAP_LOST = 'unwrap_lost'
     DEVICE_RESET = 'device_reset'
+    ARM_STALL = 'arm_stall'
 
 
 @dataclass
@@ -170,6 +181,7 @@ class DriverCounters:
     link_faults: int = 0
     unwrap_faults: int = 0
     device_reset_faults: int = 0
+    stall_faults: int = 0
     lost_disables: int = 0
     disable_resends: int = 0
     calibrations: int = 0
@@ -195,11 +207,54 @@ class Gaps:
 _FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
                   Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
                   Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults',
-                  Fault.UNWRAP_LOST: 'unwrap_faults', Fault.DEVICE_RESET: 'device_reset_faults'}
+                  Fault.UNWRAP_LOST: 'unwrap_faults', Fault.DEVICE_RESET: 'device_reset_faults',
+                  Fault.ARM_STALL: 'stall_faults'}
 
 #: Feedbacks that may still report ENABLED after the host sent a disable: sampled before the
 #: device received it (in flight, or queued while the host was late).
 DISABLE_GRACE_FRAMES = 3
+
+
+class StallCheck:
+    """Stall protection, as a drive's: a large command that does not move the arm.
+
+    A blocked arm, or an arm encoder that stopped counting (the arm-limit check cannot see an
+    arm it does not see move), meets a command of at least ``volts`` for ``duration`` s of
+    device time with the arm counter's span (largest minus smallest) within ``counts``. In
+    swing-up and catch the arm moves many counts within a few samples of any such command.
+
+    Parameters
+    ----------
+    volts : float
+        Smallest command magnitude that counts, V (0: the check is off).
+    duration : float
+        Device time the large command may meet a still counter, s.
+    counts : int
+        Counter span that still counts as still.
+    """
+
+    def __init__(self, volts: float, duration: float, counts: int) -> None:
+        self.volts, self.duration, self.counts = volts, duration, counts
+        self._since: float | None = None
+        self._low = self._high = 0
+
+    def update(self, volts: float, arm_count: int, device_t: float) -> str:
+        """One sample: the command being driven (V, 0 when not driving), the arm's unwrapped
+        count and the device time (s); the fault's reason once stalled, else ''."""
+        if self.volts <= 0.0 or abs(volts) < self.volts:
+            self._since = None
+            return ''
+        low, high = min(self._low, arm_count), max(self._high, arm_count)
+        if self._since is None or high - low > self.counts:  # it moved: a new window
+            self._since, self._low, self._high = device_t, arm_count, arm_count
+            return ''
+        self._low, self._high = low, high
+        held = device_t - self._since
+        if held < self.duration:
+            return ''
+        self._since = None
+        return (f'{abs(volts):.2f} V for {held:.3f} s with the arm counter within '
+                f'{self.counts} counts (arm blocked or its encoder frozen)')
 
 
 class RestCheck:
@@ -320,6 +375,8 @@ class DriverCore:
         self.frames_since_disable = 0
         self.lost_disable_since: float | None = None  # host time the episode was noticed
         self.resend_disable = False  # the loop sends a disable Command at once when set
+        self.stall = StallCheck(params.stall_command * voltage_limit, params.stall_time,
+                                params.stall_counts)
 
     # --- state ---------------------------------------------------------------------------
     @property
@@ -453,6 +510,10 @@ class DriverCore:
         if abs(sample.position[0]) > self.params.arm_limit:
             self.fault(Fault.ARM_LIMIT, f'arm at {sample.position[0]:.3f} rad beyond '
                                         f'{self.params.arm_limit} rad')
+        stalled = self.stall.update(self.volts if self.driving else 0.0,
+                                    self.unwrappers[0].count, device_t)
+        if stalled:
+            self.fault(Fault.ARM_STALL, stalled)
         return sample
 
     def _continuity_problem(self, fb: Feedback, gap: float, device_gap: float | None

@@ -99,7 +99,8 @@ def wire_minutes(commands: Sequence[CommandRecord], t0: float, t1: float, dt: fl
     -------
     list of dict
         Per bin: ``commands``; ``late`` (gaps between two driving Commands longer than 1.5
-        samples); ``missed`` (samples without a Command inside those gaps); ``gap_max_ms``;
+        samples); ``missed`` (samples without a Command inside those gaps); ``over_3``
+        (gaps longer than 3 samples: the stress run's criterion); ``gap_max_ms``;
         ``gap_p99_ms``.
     """
     # Gaps between consecutive driving Commands only: a disarmed driver sends its ENABLE=0
@@ -120,7 +121,7 @@ def wire_minutes(commands: Sequence[CommandRecord], t0: float, t1: float, dt: fl
         gaps = np.diff(sel)[both] if sel.size > 1 else np.zeros(0)
         late = gaps[gaps > 1.5 * dt]
         out.append({'t0_s': round(float(a - t0), 3), 'commands': int(sel.size),
-                    'late': int(late.size),
+                    'late': int(late.size), 'over_3': int(np.sum(gaps > 3.0 * dt)),
                     'missed': int(np.sum(np.maximum(np.round(late / dt) - 1, 0))),
                     'gap_max_ms': round(float(gaps.max()) * 1e3, 3) if gaps.size else 0.0,
                     'gap_p99_ms': round(percentile_ms(gaps, 99), 3) if gaps.size else 0.0})
@@ -205,3 +206,40 @@ def growth(start: dict[str, dict[str, int]], end: dict[str, dict[str, int]]
     """Per process, end minus start of each resource (``rss_kb``, ``fds``)."""
     return {name: {k: end[name][k] - v for k, v in values.items() if k in end[name]}
             for name, values in start.items() if name in end}
+
+
+@dataclass
+class GraphEvents:
+    """DDS discovery events as a soak sees them: nodes that join or leave the domain.
+
+    Fed with the ROS graph's node names at each poll (the observer's view of discovery); the
+    first poll is the baseline. In a healthy soak nothing joins or leaves after it (a restart
+    is a disable/enable, not a new participant), so any event is a lost or re-found peer.
+
+    Attributes
+    ----------
+    joined, left : list of tuple
+        (poll time, s; node name) of each node that appeared / disappeared since the baseline.
+    """
+
+    joined: list[tuple[float, str]]
+    left: list[tuple[float, str]]
+    _last: frozenset[str] | None = None
+
+    @classmethod
+    def empty(cls) -> 'GraphEvents':
+        return cls([], [])
+
+    def poll(self, t: float, names: Sequence[str]) -> None:
+        """Record one view of the graph (``t`` in s, the fully qualified node names)."""
+        now = frozenset(names)
+        if self._last is not None:
+            self.joined += [(t, n) for n in sorted(now - self._last)]
+            self.left += [(t, n) for n in sorted(self._last - now)]
+        self._last = now
+
+    def summary(self) -> dict[str, object]:
+        """Counts and the first few events, for the JSON report."""
+        return {'joined': len(self.joined), 'left': len(self.left),
+                'events': sorted([(round(t, 1), '+' + n) for t, n in self.joined]
+                                 + [(round(t, 1), '-' + n) for t, n in self.left])[:20]}

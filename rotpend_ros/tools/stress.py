@@ -1,0 +1,251 @@
+"""The stress run (issue 11 section 0): ``python -m rotpend_ros.tools.stress [--duration S]
+[--via serial,can] [--rt all|driver|none] [--hogs N] [--churn-period S] [--json FILE]``
+(``make stress``, ``STRESS_S=``, default 300 s per link).
+
+Per link, one after the other: device_emulator + driver_node + controller_node balancing,
+then for ``--duration`` s a CPU hog per core (busy Python loops at normal priority) and a
+participant that joins the rig's domain, subscribes joint_states and diagnostics (a
+``ros2 topic echo``), and leaves again, every ``--churn-period`` s. Measured on the device
+side (the emulator's wire log): gaps between driving Commands longer than 3 sample periods
+(the goal: none), late and missed samples, the largest gap; from the observer: balance held
+(% of samples within 2 deg), DDS discovery events; from the driver: faults (each re-armed, as
+an operator would, and counted), overruns, its round trip; the hogs' CPU.
+
+``--rt``: ``all`` runs the driver's I/O thread at SCHED_FIFO 40, the rest of the driver process
+at 35 and the controller process at 30 (``chrt``); ``driver`` the driver only; ``none``
+neither. The emulator and its pty bridge stand
+for the board and its cable and stay at FIFO 40 in every mode. Where the OS refuses real-time
+priority the nodes say so in their logs and run normally.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.studies.soak import balance_report, GraphEvents, wire_minutes
+from rotpend_ros.core.wrapping import wrap_deg
+from rotpend_ros.tools.hil import HilSetup, wait_balanced
+from rotpend_ros.tools.launch import (default_domain_id, emit_report, ros_env, SOURCE_ROOT,
+                                      wait_for)
+from rotpend_ros.tools.soak import graph_names, HilSoakRig
+
+#: --rt mode -> SCHED_FIFO priorities (0: normal) of the driver's I/O thread, the rest of the
+#: driver process, and the controller process
+RT_MODES = {'all': (40, 35, 30), 'driver': (40, 35, 0), 'none': (0, 0, 0)}
+DEVICE_RT = 40  # the emulator and its bridge: the board and its cable, not the host's load
+
+
+def churn(domain: int, period_s: float) -> int:
+    """Join the domain, echo joint_states and diagnostics for half a period, leave; repeat
+    until SIGTERM. Prints one line per participant that joined; returns 0."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, default_to_udp, SENSOR_QOS
+    default_to_udp()  # the same discovery set-up as the rig's nodes, so it meets them
+    print(f'churn: up in domain {domain}', flush=True)
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    n, next_t = 0, time.monotonic()
+    while not stop:
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        node = Node(f'stress_churn_{n}', context=context)
+        node.create_subscription(JointState, 'joint_states', lambda _: None, SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda _: None, 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        leave = time.monotonic() + period_s / 2
+        while time.monotonic() < leave and not stop:
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        n += 1
+        print(f'joined {n}', flush=True)
+        next_t += period_s
+        time.sleep(max(0.0, next_t - time.monotonic()))  # the churn's own schedule
+    return 0
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, s (/proc/PID/stat)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class Load:
+    """The hogs and the churning participant; a context manager that stops them all."""
+
+    def __init__(self, hogs: int, domain: int, churn_period_s: float, work: Path) -> None:
+        env = ros_env(None, domain)
+        self.log_path = work / 'churn.log'
+        self._churn_log = open(self.log_path, 'wb')
+        self.churn = subprocess.Popen(
+            [sys.executable, '-m', 'rotpend_ros.tools.stress', '--churn-domain', str(domain),
+             '--churn-period', str(churn_period_s)], env=env, stdout=self._churn_log,
+            stderr=subprocess.STDOUT, start_new_session=True)
+        # Its imports take seconds on a busy host: the window starts once it churns.
+        wait_for(lambda: 'churn: up' in self.log_path.read_text(errors='replace'), 60.0)
+        self.hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                                      start_new_session=True) for _ in range(hogs)]
+        self.t0 = time.monotonic()
+
+    def __enter__(self) -> Load:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> dict[str, Any]:
+        """Stop everything; the hogs' CPU share and the participants that joined."""
+        elapsed = time.monotonic() - self.t0
+        share = []
+        for hog in self.hogs:
+            if hog.poll() is None:
+                share.append(round(cpu_seconds(hog.pid) / elapsed, 3))
+                hog.kill()
+            hog.wait()
+        if self.churn.poll() is None:
+            self.churn.terminate()
+            try:
+                self.churn.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.churn.kill()
+                self.churn.wait()
+        self._churn_log.close()
+        self.hogs = []
+        joined = sum(1 for line in self.log_path.read_text(errors='replace').splitlines()
+                     if line.startswith('joined'))
+        return {'hog_cpu_share': share, 'participants_joined': joined}
+
+
+def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s: float,
+                work: Path, domain: int, config: str, say: Any = print) -> dict[str, Any]:
+    """One link under load; returns its figures."""
+    driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
+    dt = RigConfig.from_file(config).dt
+    setup = HilSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
+                     driver_process_rt=driver_process_rt, controller_rt=controller_rt,
+                     params={'controller.executor': 'single_threaded'})
+    rig = HilSoakRig(config, work / via, domain, setup=setup)
+    rig.name = via
+    try:
+        rig.start()
+        deadline = time.monotonic() + 90.0
+        while wait_balanced(rig.obs, 1.0, 2.0) is None:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'{via}: no first balance within 90 s')
+            rig.keep_armed()
+        graph = GraphEvents.empty()
+        graph.poll(0.0, graph_names(rig.obs))
+        pids = {name: child.popen.pid for name, child in rig.children.items()}
+        with Load(hogs, domain, churn_period_s, work / via) as load:
+            t0 = time.monotonic()
+            cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+            say(f'{via}: balancing; {hogs} hog(s) and a participant every {churn_period_s} s '
+                f'for {duration_s:.0f} s (rt {rt})')
+            while time.monotonic() < t0 + duration_s:
+                rig.keep_armed()
+                graph.poll(time.monotonic() - t0, graph_names(rig.obs))
+                time.sleep(0.25)  # the operator's polling period
+            t1 = time.monotonic()
+            cpu = {name: round((cpu_seconds(pid) - cpu0[name]) / (t1 - t0), 3)
+                   for name, pid in pids.items()}
+            loaded = load.stop()
+        diag = rig.diag()
+        rig.tail.update()
+        with rig.obs.lock:
+            rx = list(rig.obs.data.state_rx)
+            pend = [float(wrap_deg(p[1])) for p in rig.obs.data.position]
+    finally:
+        codes = rig.close()
+        rig.obs.close()
+    minutes = wire_minutes(rig.tail.commands, t0, t1, dt)
+    whole = wire_minutes(rig.tail.commands, t0, t1, dt, minute_s=1e9)[0]
+    balance = balance_report(rx, pend, [t0], t1, hold_s=0.0)
+    events = graph.summary()
+    return {
+        'via': via, 'rt': rt, 'duration_s': round(t1 - t0, 1), 'sample_period_s': dt,
+        'gaps_over_3_samples': whole['over_3'], 'late_samples': whole['late'],
+        'missed_samples': whole['missed'], 'gap_max_ms': whole['gap_max_ms'],
+        'gap_p99_ms': whole['gap_p99_ms'], 'commands': whole['commands'],
+        'balance_held_pct': balance.held_pct, 'operator_rearms': rig.rearms,
+        'rearm_reasons': rig.fault_reasons, 'driver_faults': diag.get('faults'),
+        'driver_overruns': diag.get('overruns'), 'driver_late_max_s': diag.get('late_max_s'),
+        'round_trip_p50_ms': diag.get('round_trip_p50_ms'),
+        'round_trip_p99_ms': diag.get('round_trip_p99_ms'),
+        'discovery_joined': events['joined'], 'discovery_left': events['left'],
+        **loaded, 'cpu_share': cpu, 'minutes': minutes, 'exit_codes': codes}
+
+
+def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
+               churn_period_s: float, work: Path,
+               config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
+               say: Any = print) -> dict[str, Any]:
+    """Every link in turn; the report."""
+    domain = default_domain_id()
+    links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say)
+             for via in vias]
+    return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'links': links,
+            'load_average': list(os.getloadavg()), 'work_dir': str(work),
+            'ok': all(link['gaps_over_3_samples'] == 0 and link['operator_rearms'] == 0
+                      for link in links)}
+
+
+def table(report: dict[str, Any]) -> str:
+    """The README's rows: one per link."""
+    rows = ['| link | rt | gaps > 3 samples | late | gap max | balance held | re-arms | '
+            'joined / seen | hogs CPU |', '|---|---|---|---|---|---|---|---|---|']
+    for link in report['links']:
+        rows.append(
+            f"| {link['via']} | {link['rt']} | {link['gaps_over_3_samples']} | "
+            f"{link['late_samples']} | {link['gap_max_ms']:.1f} ms | "
+            f"{link['balance_held_pct']:.1f} % | {link['operator_rearms']} | "
+            f"{link['participants_joined']} / {link['discovery_joined']} | "
+            f"{', '.join(f'{s:.2f}' for s in link['hog_cpu_share'])} |")
+    return '\n'.join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='stress', description=__doc__.split('\n')[0])
+    parser.add_argument('--duration', type=float, default=300.0, help='s per link')
+    parser.add_argument('--via', default='serial,can', help='links, comma-separated, in turn')
+    parser.add_argument('--rt', choices=sorted(RT_MODES), default='all')
+    parser.add_argument('--hogs', type=int, default=os.cpu_count() or 1,
+                        help='busy processes at normal priority (default: one per core)')
+    parser.add_argument('--churn-period', type=float, default=1.0,
+                        help='s between participants joining the domain')
+    parser.add_argument('--json', help='write the report here too')
+    parser.add_argument('--work-dir')
+    parser.add_argument('--churn-domain', type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.churn_domain is not None:
+        return churn(args.churn_domain, args.churn_period)
+    vias = tuple(v.strip() for v in args.via.split(','))
+    if set(vias) - {'serial', 'can'} or not vias:
+        parser.error(f'--via: use serial and/or can, got {args.via!r}')
+    if args.duration < 5.0 or args.churn_period <= 0.1 or args.hogs < 0:
+        parser.error('need --duration >= 5 s, --churn-period > 0.1 s and --hogs >= 0')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    work = Path(args.work_dir or tempfile.mkdtemp(prefix='stress-'))
+    report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work)
+    print(table(report))
+    emit_report(report, args.json)
+    return 0 if report['ok'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

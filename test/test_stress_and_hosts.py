@@ -1,0 +1,68 @@
+"""Issue 11's stress run (section 0) and two hosts over DDS (section 3), CI-sized: the tools
+run as a user runs them, and their reports are checked for what the runs must show. Timing
+figures (gaps, round trips) are printed, never asserted: these machines are shared."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _run_tool(module, args, tmp_path, timeout):
+    env = {**os.environ, 'PYTHONPATH': REPO}
+    done = subprocess.run([sys.executable, '-m', module, *args], capture_output=True,
+                          text=True, cwd=REPO, timeout=timeout, env=env)
+    lines = done.stdout.strip().splitlines()
+    assert lines and lines[-1].startswith('{'), (done.returncode, done.stderr[-3000:])
+    print('\n'.join(lines[:-1]))
+    return done.returncode, json.loads(lines[-1])
+
+
+def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wire(
+        tmp_path, ros_domain):
+    code, report = _run_tool('rotpend_ros.tools.stress', [
+        '--duration', '15', '--via', 'serial', '--hogs', '1', '--work-dir', str(tmp_path)],
+        tmp_path, 300)
+    link, = report['links']
+    print({k: v for k, v in link.items() if k != 'minutes'})
+    assert code == (0 if report['ok'] else 1)
+    # A participant a second once the churn process is up (a few s), slower on a busy host.
+    assert link['participants_joined'] >= 3, link
+    assert link['discovery_joined'] >= 2, link            # and the rig's observer saw them
+    assert link['hog_cpu_share'][0] > 0.1, link           # the hog really ran
+    assert link['commands'] > 1000 and link['minutes'], link
+    assert link['gaps_over_3_samples'] <= link['late_samples'], link
+    assert len(link['rearm_reasons']) == link['operator_rearms']
+    assert all(c == 0 for c in link['exit_codes'].values()), link['exit_codes']
+
+
+def _namespaces():
+    done = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True)
+    return done.stdout
+
+
+@pytest.mark.netns
+def test_two_hosts_balance_across_a_veth_and_a_link_outage_needs_clear_fault(
+        tmp_path, ros_domain):
+    from rotpend_ros.tools.netns import netns_problem
+    problem = netns_problem()
+    if problem:
+        pytest.skip(f'cannot make network namespaces here: {problem}')
+    before = _namespaces()
+    code, report = _run_tool('rotpend_ros.tools.two_hosts', [
+        '--hold', '3', '--work-dir', str(tmp_path)], tmp_path, 400)
+    print(report)
+    assert report['one_host']['held'] and report['two_hosts']['held'], report
+    crossed = report['two_hosts']['veth_bytes']
+    assert min(crossed.values()) > 100_000, crossed       # the loop's traffic took the link
+    assert not any(report['shm_mapped'].values()), report['shm_mapped']
+    out = report['outage']
+    assert out['faulted'] and out['fault_reason'].startswith('command_watchdog'), out
+    assert out['zero_on_wire_after_ms'] is not None and out['commands_flow_again'], out
+    assert out['driving_commands_before_clear_fault'] == 0, out
+    assert out['recovery']['held'], out
+    assert code == 0 and report['ok']
+    assert _namespaces() == before, 'the run left a network namespace behind'

@@ -48,8 +48,12 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
                                       **kwargs.pop('params', {})}, **kwargs)
     rig = HilRig(setup, tmp_path, domain).start()
+    # With a controller: wait for its commands, not only its latched mode (published while it
+    # starts): a driver armed before the controller's subscription has matched trips the
+    # command watchdog (once in CI, 0.2 s after enable), as hil.arm_demo also waits.
     ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
-                     and (observer.mode or not setup.controller), 60.0)
+                     and (not setup.controller or (observer.mode and commands_seen(observer))),
+                     60.0)
     if ready and observer.driver_diag().get('state') == 'fault':
         # A scheduling stall of this shared machine while the participants join can latch a
         # fault before the test begins (issue 11 section 0); clear it as hil.arm_demo does, so
@@ -63,6 +67,12 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
         rig.close()
         pytest.fail(f'rig did not come up: {seen}; logs {logs}')
     return rig
+
+
+def commands_seen(observer, n=20):
+    """Whether the observer has received ``n`` motor_commands (the controller answers)."""
+    with observer.lock:
+        return len(observer.data.command) >= n
 
 
 def first_zero_after(rig, t):

@@ -247,8 +247,10 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
     try:
         with HilRig(setup, work_dir, domain_id) as rig:
             t0 = time.monotonic()
+            # The controller's commands, not only its latched mode (published while it
+            # starts): a driver armed before they flow trips its command watchdog.
             ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
-                             and observer.mode, timeout_s)
+                             and observer.mode and len(observer.data.command) >= 20, timeout_s)
             result['startup_s'] = round(time.monotonic() - t0, 3)
             if ready and observer.driver_diag()['state'] == 'fault':
                 # An operator's procedure: note why, clear, then arm.

@@ -74,7 +74,7 @@ class HilSoakRig:
     def start(self) -> None:
         self.rig.start()
         if not wait_for(lambda: self.obs.driver_diag().get('state') == 'disarmed'
-                        and self.obs.mode, 60.0):
+                        and self.obs.mode and len(self.obs.data.command) >= 20, 60.0):
             raise RuntimeError(f'{self.name} did not come up (logs in {self.rig.work_dir})')
         if not self.obs.enable_driver(True).success:
             raise RuntimeError(f'the driver refused to arm: {self.obs.driver_diag()}')

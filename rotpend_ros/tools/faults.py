@@ -212,6 +212,13 @@ class Campaign:
             if not faulted():
                 return
             self.rearms += 1
+            if attempt % 5 == 4 and not any(t > time.monotonic() - 1.0
+                                            for t in self.obs.data.command_rx[-5:]):
+                # Five re-arms and the controller is not heard at all: start a new one (a
+                # controller left unheard over DDS, seen once in CI), as after a SIGKILL.
+                self.say('  the controller is not heard: restarting it')
+                self.rig.children['controller'].stop()
+                self._restart_controller()
         raise TimeoutError(f'the rig did not drive without a fault in {attempts} attempts: '
                            f'{self.obs.driver_diag().get("fault_reason")}')
 

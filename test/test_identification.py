@@ -13,6 +13,7 @@ import yaml
 
 from rotpend_ros.core import experiments as ex
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.identification import decay
 from rotpend_ros.core.identification.fit import identify
 from rotpend_ros.core.identification.regressor import (MECHANICAL, base_parameters,
                                                        base_values, joint_torques,
@@ -141,6 +142,56 @@ def test_furuta_parameters_within_tolerance_of_the_truth(furuta_rig):
     assert 'not resolved' in fitted['plant.arm_viscous'].reason
     assert fitted['plant.l1'].status == 'check'
     assert fitted['plant.l1'].value == pytest.approx(cfg.values['plant.l1'], rel=0.05)
+
+
+def test_decay_envelope_refines_the_pendulum_friction(furuta_rig):
+    """The second stage (output error on the decay envelope) takes the pendulum's friction to
+    within 5 % where the energy rows alone leave up to 20 %; nothing else moves."""
+    cfg, truth, _, runs, _, result = furuta_rig
+    measured = {'plant.m2': truth['plant.m2'], 'plant.l21': truth['plant.l21']}
+    first = identify(cfg, runs, measured=measured, decay=False)
+    for key in ('plant.pendulum_viscous', 'plant.pendulum_coulomb'):
+        e = result.physical[key]
+        print(key, 'truth', truth[key], 'energy rows', first.physical[key].value, 'decay', e)
+        assert e.status == 'fitted' and 'free-decay envelope' in e.reason
+        assert e.value == pytest.approx(truth[key], rel=0.05)
+        assert e.low < truth[key] < e.high
+        assert abs(e.value - truth[key]) < abs(first.physical[key].value - truth[key])
+    changed = {k for k in result.physical if result.physical[k] != first.physical[k]}
+    assert changed == {'plant.pendulum_viscous', 'plant.pendulum_coulomb'}
+
+
+def test_decay_fit_on_the_true_model_recovers_its_friction(furuta_rig):
+    """With every other parameter true, the envelope fit is unbiased: 2048 counts leave noise."""
+    cfg, truth, true_cfg, runs, _, _ = furuta_rig
+    start = true_cfg.with_values(plant__pendulum_viscous=cfg.values['plant.pendulum_viscous'],
+                                 plant__pendulum_coulomb=cfg.values['plant.pendulum_coulomb'])
+    fit = decay.fit_decay(start, runs)
+    assert fit is not None and fit.sources == (runs[0].source,) and fit.swings > 40
+    for key, value in fit.values.items():
+        assert value == pytest.approx(truth[key], rel=0.03), key
+    arm = truth['plant.arm_coulomb'] + truth['plant.motor_coulomb']
+    assert fit.nuisance[9][0] == pytest.approx(arm, rel=0.01)  # the arm's, as a nuisance
+    # Runs without a decay (chirp, sweep) give nothing to fit.
+    assert decay.fit_decay(start, runs[1:]) is None
+
+
+def test_half_swing_amplitudes_of_a_quantised_decaying_swing():
+    dt, w = 0.002, 2.0 * math.pi * 0.9
+    t = np.arange(0.0, 12.0, dt)
+    envelope = 0.8 - 0.05 * t  # Coulomb-like: a fixed loss per swing
+    step = 2.0 * math.pi / 2048
+    e = np.round(envelope * np.cos(w * t) / step) * step
+    amplitudes, measured = decay.half_swing_amplitudes(e, dt)
+    turns = np.arange(1, 22) * 0.5 / 0.9  # the 21 turning instants inside the 12 s
+    expected = 0.8 - 0.05 * 0.5 * (turns[:-1] + turns[1:])
+    inner = slice(2, len(expected) - 2)
+    assert len(amplitudes) == len(expected) and measured.all()
+    assert np.max(np.abs(amplitudes[inner] - expected[inner])) < 0.2 * step
+    filled = np.zeros(len(t), dtype=bool)
+    filled[int(round(turns[5] / dt))] = True  # a lost sample at a turning point
+    _, measured = decay.half_swing_amplitudes(e, dt, filled=filled)
+    assert list(np.flatnonzero(~measured)) == [4, 5]
 
 
 def test_intervals_shrink_with_more_data(furuta_rig):

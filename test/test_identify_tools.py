@@ -57,17 +57,15 @@ def write_recording(path, traj, names=None):
         writer.finish()
 
 
-def assert_identified(path, truth, pendulum_coulomb=True):
+def assert_identified(path, truth):
     got = RigConfig.from_file(str(path)).values
     for key in RIGID:
         assert got[key] == pytest.approx(truth[key], rel=0.05), key
     coulomb = truth['plant.arm_coulomb'] + truth['plant.motor_coulomb']
     total = got['plant.arm_coulomb'] + got['plant.motor_coulomb']
     assert total == pytest.approx(coulomb, rel=0.2)
-    print('pendulum Coulomb', got['plant.pendulum_coulomb'], 'truth',
-          truth['plant.pendulum_coulomb'])
-    if not pendulum_coulomb:
-        return
+    for key in ('plant.pendulum_viscous', 'plant.pendulum_coulomb'):
+        print(key, got[key], 'truth', truth[key], f'{100 * (got[key] / truth[key] - 1):+.1f} %')
     nominal = RigConfig.from_file(str(FURUTA)).values['plant.pendulum_coulomb']
     assert got['plant.pendulum_coulomb'] != nominal, 'pendulum Coulomb not identified (held)'
     assert got['plant.pendulum_coulomb'] == pytest.approx(truth['plant.pendulum_coulomb'],
@@ -221,9 +219,8 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         out = tmp_path / 'identified.yaml'
         assert identify.main(['--config', str(FURUTA), *map(str, recordings), *measured,
                               '--out', str(out)]) == 0
-        # The pendulum Coulomb term over the real-time path: +3.7 % and +46 % in two runs on
-        # a loaded machine (lost samples cut the decay into pieces): printed, not asserted.
-        assert_identified(out, truth, pendulum_coulomb=False)
+        # The pendulum's friction from the decay envelope (lost samples left out swing by swing).
+        assert_identified(out, truth)
         # Arm only once the new controller's commands flow (as hil.arm_demo does; the excite
         # runs' commands are already in the observer): its latched mode can arrive before its
         # participant has matched the driver's, and the driver's 1 s watchdog then trips.

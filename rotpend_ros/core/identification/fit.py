@@ -21,7 +21,7 @@ beyond ``max_condition`` raises: the runs are not exciting enough.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -29,6 +29,7 @@ from scipy import ndimage
 
 from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.identification.decay import DecayFit, fit_decay
 from rotpend_ros.core.identification.regressor import base_parameters, base_values, regressor
 from rotpend_ros.core.identification.trajectory import (Derivatives, IdentificationError,
                                                         Trajectory, differentiate)
@@ -91,6 +92,10 @@ class IdentificationResult:
         """Flat config keys and values to write: the fitted and the measured ones."""
         return {k: e.value for k, e in self.physical.items()
                 if e.status in ('fitted', 'measured')}
+
+    def config(self, cfg: RigConfig) -> RigConfig:
+        """``cfg`` with the fitted and measured values put in."""
+        return cfg.with_values(**{k.replace('.', '__'): v for k, v in self.updates().items()})
 
     def summary(self) -> str:
         """A table of every physical value: nominal, identified, interval, status."""
@@ -396,7 +401,8 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
              min_rate: float = 0.2, stick_margin: float = 0.5, gain_margin: float = 0.5,
              max_condition: float = 1e4,
              min_equations_per_parameter: int = 20, reweight: bool = True,
-             fit_gain: str = 'k_a', energy: bool = True) -> IdentificationResult:
+             fit_gain: str = 'k_a', energy: bool = True, decay: bool = True
+             ) -> IdentificationResult:
     """Fit the configured plant's parameters to recorded runs.
 
     Parameters
@@ -433,7 +439,11 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
         amplifier gain with K_T held (datasheet), ``'k_t'`` the reverse.
     energy : bool
         Add the energy rows (:func:`_energy_rows`): each joint's equation integrated against
-        its rate over whole swings, which is what resolves the pendulum's Coulomb friction.
+        its rate over whole swings (friction as work: the pendulum's friction resolved).
+    decay : bool
+        Then re-fit the pendulum's friction by output error on the free-decay envelope
+        (:func:`rotpend_ros.core.identification.decay.fit_decay`), where the runs hold a decay:
+        the energy rows charge the arm's sub-count slip to the pendulum.
 
     Raises
     ------
@@ -544,8 +554,28 @@ def identify(cfg: RigConfig, trajectories: Sequence[Trajectory], anchor: str = '
     joint_names = [cfg.plant().joint_names[r] for r in recipe.rows]
     labels = joint_names + [f'{n} energy' for n in joint_names] if energy else joint_names
     spread_named = {label: float(s) for label, s in zip(labels, spread)}
-    return IdentificationResult(cfg.plant_type, held[next(iter(anchors))][1], sources,
-                                base_est, physical, cond, len(rows), spread_named)
+    result = IdentificationResult(cfg.plant_type, held[next(iter(anchors))][1], sources,
+                                  base_est, physical, cond, len(rows), spread_named)
+    if decay:
+        _take_decay_fit(result, fit_decay(result.config(base_cfg), runs, cutoff_hz))
+    return result
+
+
+def _take_decay_fit(result: IdentificationResult, fit: DecayFit | None) -> None:
+    """Replace the first stage's pendulum friction in ``result`` by the decay envelope's
+    (a value the envelope does not resolve, interval wider than the value, stays)."""
+    if fit is None:
+        return
+    for key, value in fit.values.items():
+        half = fit.half_widths[key]
+        if not 0.0 < half < value:
+            continue
+        old = result.physical[key]
+        result.physical[key] = replace(
+            old, value=value, low=value - half, high=value + half, status='fitted',
+            reason=f'output error on the free-decay envelope ({fit.swings} half swings of '
+                   f'{", ".join(fit.sources)}, rms {1e3 * fit.rms_rad:.2g} mrad; tanh-'
+                   f'regularised Coulomb law assumed); energy rows gave {old.value:.4g}')
 
 
 def _weakest(y: Array, names: Sequence[str]) -> str:

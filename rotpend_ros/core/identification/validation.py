@@ -86,7 +86,7 @@ def fit_metrics(rig: Rig, traj: Trajectory, substeps: int = 4, cutoff_hz: float 
 
 def identified_config(cfg: 'RigConfig', result: 'IdentificationResult') -> 'RigConfig':
     """The base config with the identification's fitted and measured values put in."""
-    return cfg.with_values(**{k.replace('.', '__'): v for k, v in result.updates().items()})
+    return result.config(cfg)
 
 
 def validate(cfg: 'RigConfig', result: 'IdentificationResult', held_out: Sequence[Trajectory],

@@ -20,12 +20,14 @@ SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml
 @pytest.fixture(scope='module', autouse=True)
 def plan_cache(tmp_path_factory):
     """Plans are cached on disk: keep this module's in a fresh directory of its own."""
-    from rotpend_ros.core.control.serial_swing_up import plan_swing_up
+    from rotpend_ros.core.control.serial_swing_up import plan_swing_up, tracking_lqr
     plan_swing_up.cache_clear()
+    tracking_lqr.cache_clear()
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv('ROTPEND_CACHE_DIR', str(tmp_path_factory.mktemp('plans')))
         yield
     plan_swing_up.cache_clear()
+    tracking_lqr.cache_clear()
 
 
 @pytest.fixture(scope='module')
@@ -176,6 +178,48 @@ def test_plan_is_reloaded_from_disk(cfg, rig):
     plan_swing_up.cache_clear()
     again = plan_swing_up(rig.plant.params, p.duration, p.intervals)
     np.testing.assert_array_equal(again.u, first.u)
+
+
+def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig):
+    from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, TimeVaryingLqr,
+                                                          cache_path, plan_swing_up,
+                                                          tracking_lqr)
+    p = cfg.section(SerialSwingParams, 'swing_up')
+    args = (rig.plant.params, p.duration, p.intervals, cfg.dt, tuple(p.track_q_weights),
+            p.track_r_weight)
+    first = tracking_lqr(*args)
+    assert cache_path(*args[:3], args[3:]).exists()
+    tracking_lqr.cache_clear()
+    again = tracking_lqr(*args)
+    assert again is not first
+    x_ref, u_ref = plan_swing_up(*args[:3]).sample(rig.plant, cfg.dt)
+    fresh = TimeVaryingLqr(rig.plant, x_ref, u_ref, cfg.dt, p.track_q_weights,
+                           p.track_r_weight)
+    assert again.gains.shape == (len(x_ref) - 1, 7)
+    np.testing.assert_array_equal(again.gains, fresh.gains)
+    np.testing.assert_array_equal(again.final_gain, fresh.final_gain)
+
+
+def test_the_fast_tracking_law_commands_what_the_reference_does(cfg, rig):
+    """From hanging rest: plan, track, catch; the float law (core/fast/control.py) gives the
+    reference's commands and modes sample by sample."""
+    from rotpend_ros.core.fast.control import FastSwitchingController, FastTrajectorySwingUp
+    from rotpend_ros.core.fast.rig import FastRig
+    from rotpend_ros.core.studies.closed_loop import run_closed_loop
+    reference = cfg.controller_core(rig)
+    reference.enable(True)
+    run = run_closed_loop(cfg.plant_simulator(None, FastRig.from_rig(rig)), reference,
+                          3.5).arrays()
+    assert {'swing_up', 'balance'} <= set(run['mode'])
+    ref = cfg.controller_core(rig)
+    fast = FastSwitchingController.from_controller(cfg.controller_core(rig))
+    assert isinstance(fast.swing_up, FastTrajectorySwingUp)
+    for c in (ref, fast):
+        c.enable(True)
+    for measured in run['measured']:
+        want = ref.update(measured, cfg.dt)
+        assert fast.update(measured, cfg.dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
+        assert fast.mode == ref.mode and fast.swing_up.phase == ref.swing_up.phase
 
 
 def test_supervisor_restarts_the_attempt_after_a_fall(cfg, rig):

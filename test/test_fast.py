@@ -57,6 +57,13 @@ def test_fast_derivative_and_step_equal_the_reference(name):
             assert math.isclose(fast.torque_for_arm_acceleration(x, accel),
                                 arm_torque_for_acceleration(rig.plant, x, accel),
                                 rel_tol=1e-12, abs_tol=1e-12)
+            for index in range(1, rig.n_dof):
+                energy, gain = fast.energy_and_gain(x, index)
+                assert math.isclose(energy, rig.plant.pendulum_energy(x, index),
+                                    rel_tol=1e-12, abs_tol=1e-12)
+                if hasattr(rig.plant, 'energy_input_gain'):  # the double rigs'
+                    assert math.isclose(gain, rig.plant.energy_input_gain(x, index),
+                                        rel_tol=1e-12, abs_tol=1e-12)
 
 
 def test_warm_up_loads_every_kernel():
@@ -211,7 +218,7 @@ def test_the_fast_controller_commands_what_the_reference_does(name):
     run = run_closed_loop(cfg.plant_simulator(x0, rig), reference, 3.0).arrays()
     ref, fast = cfg.controller_core(cfg.rig()), cfg.controller_core(cfg.rig())
     fast = FastSwitchingController.from_controller(fast)
-    assert type(fast.swing_up).__name__.startswith('Fast') == (name != 'double_serial')
+    assert type(fast.swing_up).__name__.startswith('Fast')
     for c in (ref, fast):
         c.enable(True)
     for measured in run['measured']:

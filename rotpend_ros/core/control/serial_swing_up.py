@@ -205,12 +205,17 @@ class _Collocation:
 PLAN_VERSION = 1
 
 
-def cache_path(params: DoubleSerialParams, duration: float, intervals: int) -> Path:
-    """Where the plan for these parameters is cached on disk."""
-    key = repr((PLAN_VERSION, dataclasses.astuple(params), duration, intervals))
-    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+def cache_path(params: DoubleSerialParams, duration: float, intervals: int,
+               tracking: tuple = ()) -> Path:
+    """Where the plan for these parameters (or, with ``tracking`` = (dt, q weights, r weight),
+    its tracking gains) is cached on disk."""
+    key = (PLAN_VERSION, dataclasses.astuple(params), duration, intervals)
+    name = 'serial_swing_up'
+    if tracking:
+        key, name = key + tuple(tracking), 'serial_tracking'
+    digest = hashlib.sha256(repr(key).encode()).hexdigest()[:20]
     root = Path(os.environ.get('ROTPEND_CACHE_DIR', Path.home() / '.cache' / 'rotpend_ros'))
-    return root / f'serial_swing_up_{digest}.npz'
+    return root / f'{name}_{digest}.npz'
 
 
 def _load_cached(path: Path, problem: '_Collocation') -> SwingUpTrajectory | None:
@@ -226,12 +231,12 @@ def _load_cached(path: Path, problem: '_Collocation') -> SwingUpTrajectory | Non
     return SwingUpTrajectory(t, x, u, defect) if defect < 1e-6 else None
 
 
-def _store(path: Path, plan: SwingUpTrajectory) -> None:
-    """Write the plan atomically; a read-only cache directory only costs a replan later."""
+def _store(path: Path, **arrays: Array) -> None:
+    """Write ``arrays`` atomically; a read-only cache directory only costs a recomputation."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + f'.{os.getpid()}.tmp.npz')
-        np.savez(tmp, t=plan.t, x=plan.x, u=plan.u)
+        np.savez(tmp, **arrays)
         os.replace(tmp, path)
     except OSError:
         pass
@@ -267,7 +272,7 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
         raise RuntimeError(f'swing-up planning failed (defect {defect:.3g}): {result.message}')
     x, u = problem.unpack(result.x)
     plan = SwingUpTrajectory(np.linspace(0.0, duration, intervals + 1), x, u, defect)
-    _store(path, plan)
+    _store(path, t=plan.t, x=plan.x, u=plan.u)
     return plan
 
 
@@ -293,6 +298,37 @@ class TimeVaryingLqr:
             p = q + a.T @ p @ (a - b @ gain)
             p = 0.5 * (p + p.T)
             self.gains[k] = gain[0]
+
+    @classmethod
+    def from_gains(cls, gains: Array, final_gain: Array) -> 'TimeVaryingLqr':
+        """Gains computed before (the disk cache of :func:`tracking_lqr`)."""
+        lqr = cls.__new__(cls)
+        lqr.gains, lqr.final_gain = gains, final_gain
+        return lqr
+
+
+@functools.lru_cache(maxsize=8)
+def tracking_lqr(params: DoubleSerialParams, duration: float, intervals: int, dt: float,
+                 q_weights: tuple[float, ...], r_weight: float) -> TimeVaryingLqr:
+    """:class:`TimeVaryingLqr` along the plan of these parameters, sampled every ``dt`` s.
+
+    Like the plan, a design artefact of the nominal parameters (a Riccati step per sample,
+    about 1 ms each: 2 s at 1 kHz), so cached in memory and on disk (see :func:`cache_path`).
+    """
+    path = cache_path(params, duration, intervals, (dt, tuple(q_weights), r_weight))
+    steps = int(round(duration / dt))
+    try:
+        with np.load(path) as data:
+            gains, final_gain = data['gains'], data['final_gain']
+        if gains.shape == (steps, N_STATE + 1) and final_gain.shape == (N_STATE + 1,):
+            return TimeVaryingLqr.from_gains(gains, final_gain)
+    except (OSError, KeyError, ValueError):
+        pass
+    plant = DoubleSerialPlant(params)
+    x_ref, u_ref = plan_swing_up(params, duration, intervals).sample(plant, dt)
+    lqr = TimeVaryingLqr(plant, x_ref, u_ref, dt, q_weights, r_weight)
+    _store(path, gains=lqr.gains, final_gain=lqr.final_gain)
+    return lqr
 
 
 class TrajectorySwingUp(SwingUpLaw):
@@ -329,8 +365,8 @@ class TrajectorySwingUp(SwingUpLaw):
         plant, p = self.rig.plant, self.params
         self.trajectory = plan_swing_up(plant.params, p.duration, p.intervals)
         self.x_ref, self.u_ref = self.trajectory.sample(plant, self.dt)
-        self.lqr = TimeVaryingLqr(plant, self.x_ref, self.u_ref, self.dt, p.track_q_weights,
-                                  p.track_r_weight)
+        self.lqr = tracking_lqr(plant.params, p.duration, p.intervals, self.dt,
+                                tuple(p.track_q_weights), p.track_r_weight)
 
     def reset(self) -> None:
         """Start over: settle (if needed), then track from the first sample."""

@@ -6,8 +6,9 @@ works on Python floats instead of numpy calls on 1- to 6-element arrays (each nu
 scalar costs a few microseconds; the law itself is a few dozen flops).  Modes, thresholds,
 the arm reference, friction feed-forward and the swing-up hooks are the reference's, in the
 same order; whatever is rare (the catch, an observer, a fault) is the reference code itself.
-:class:`FastPflEnergySwingUp` and :class:`FastEnergyShapingSwingUp` evaluate the PFL torque in
-the compiled kernels.
+:class:`FastPflEnergySwingUp`, :class:`FastEnergyShapingSwingUp` and
+:class:`FastTrajectorySwingUp` evaluate the PFL torque (and the energies) in the compiled
+kernels.
 test/test_fast.py replays reference runs of every rig through both and compares the commands.
 """
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from rotpend_ros.core.control.double_swing_up import EnergyShapingSwingUp
 from rotpend_ros.core.control.lqr import LqrDesign
+from rotpend_ros.core.control.serial_swing_up import TrajectorySwingUp
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
 from rotpend_ros.core.fast.rig import FastRig
@@ -62,8 +64,19 @@ class FastPflEnergySwingUp(_FastLaw, PflEnergySwingUp):
 
 
 class FastEnergyShapingSwingUp(_FastLaw, EnergyShapingSwingUp):
-    """EnergyShapingSwingUp with the arm torque from the compiled kernels (the energies and
-    their input gains stay the plant's own)."""
+    """EnergyShapingSwingUp with the energies, their input gains and the arm torque from the
+    compiled kernels."""
+
+    def _far_from_targets(self, x: Array) -> bool:
+        energy = self.fast_rig.energy_and_gain
+        return any(abs(energy(x, t.index)[0] - t.target) > 1e-3 for t in self.terms)
+
+    def shaping_signal(self, x: Array) -> float:
+        total = 0.0
+        for t in self.terms:
+            energy, gain = self.fast_rig.energy_and_gain(x, t.index)
+            total += t.weight * (energy - t.target) * gain
+        return total
 
     def desired_arm_acceleration(self, x: Array) -> float:
         n = self.rig.n_dof
@@ -73,6 +86,62 @@ class FastEnergyShapingSwingUp(_FastLaw, EnergyShapingSwingUp):
                 self._far_from_targets(x):
             pump = self.accel_limit  # the reference's kick from exact rest
         return float(pump - self.arm_kp * x[0] - self.arm_kd * x[n])
+
+    def command(self, x: Array) -> float:
+        torque = self.fast_rig.torque_for_arm_acceleration(x, self.desired_arm_acceleration(x))
+        return self.rig.actuator.volts_for_torque(torque, float(x[self.rig.n_dof]))
+
+
+class FastTrajectorySwingUp(_FastLaw, TrajectorySwingUp):
+    """TrajectorySwingUp (serial rig) tracking on floats: the plan's references and gains as
+    Python lists, the settle law and the arm torque compiled."""
+
+    @classmethod
+    def from_law(cls, law: TrajectorySwingUp) -> 'FastTrajectorySwingUp':
+        fast = super().from_law(law)
+        fast.settle_law = FastEnergyShapingSwingUp.from_law(law.settle_law)
+        fast._lists_of = None
+        return fast
+
+    def _plan_lists(self) -> tuple[list, list, list, list]:
+        """Gains, reference states, reference inputs and the final gain as lists."""
+        if self._lists_of is not self.lqr:
+            self._lists = (self.lqr.gains.tolist(), self.x_ref.tolist(), self.u_ref.tolist(),
+                           self.lqr.final_gain.tolist())
+            self._lists_of = self.lqr
+        return self._lists
+
+    def at_hanging_rest(self, x: Array) -> bool:
+        p = self.params
+        xs = np.asarray(x, dtype=float).tolist()
+        near = all(abs(wrap_float(v - math.pi)) < math.radians(p.rest_deg) for v in xs[1:3])
+        return near and all(abs(v) < p.rest_rate for v in xs[3:])
+
+    def desired_arm_acceleration(self, x: Array) -> float:
+        if self.phase == 'settle':
+            if not self.at_hanging_rest(x):
+                self.previous = self.settle_law.desired_arm_acceleration(x)
+                return self.previous
+            self.plan()
+            self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
+            self.attempts += 1
+        gains, x_ref, u_ref, final_gain = self._plan_lists()
+        xs = np.asarray(x, dtype=float).tolist()
+        k = self.step
+        if k < len(gains):
+            gain, ref, u_ff, u_prev_ref = gains[k], x_ref[k], u_ref[k + 1], u_ref[k]
+        else:  # past the plan: hold upright with the final gain until the LQR catches
+            gain, ref, u_ff, u_prev_ref = final_gain, [0.0] * 6, 0.0, 0.0
+        error = [xs[i] - ref[i] for i in range(6)]
+        error[0] = xs[0] - (ref[0] + self.arm_offset)
+        error[1], error[2] = wrap_float(error[1]), wrap_float(error[2])
+        if max(abs(error[1]), abs(error[2])) > math.radians(self.params.abort_deg):
+            self.phase = 'settle'
+            return self.desired_arm_acceleration(x)
+        self.step += 1
+        error.append(self.previous - u_prev_ref)
+        self.previous = u_ff - sum(g * e for g, e in zip(gain, error))
+        return self.previous
 
     def command(self, x: Array) -> float:
         torque = self.fast_rig.torque_for_arm_acceleration(x, self.desired_arm_acceleration(x))
@@ -96,6 +165,8 @@ class FastSwitchingController(SwitchingController):
             self.swing_up = FastPflEnergySwingUp.from_law(self.swing_up)
         elif type(self.swing_up) is EnergyShapingSwingUp:
             self.swing_up = FastEnergyShapingSwingUp.from_law(self.swing_up)
+        elif type(self.swing_up) is TrajectorySwingUp:
+            self.swing_up = FastTrajectorySwingUp.from_law(self.swing_up)
         self._targets = [float(t) for t in self.target]
         self._gains = [float(k) for k in self.balance.k_state]
         # A balance law with state of its own (integral action) runs as the reference does.

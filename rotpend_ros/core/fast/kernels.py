@@ -254,6 +254,34 @@ def torque_for_arm_acceleration(kind: int, p, x, arm_acceleration: float
     return torque
 
 
+@njit(cache=True)
+def pendulum_energy(kind: int, p, x, index: int):  # pragma: no cover - compiled
+    """(energy, input gain) of pendulum ``index``: the plant's ``pendulum_energy`` (J, arm
+    held, zero upright at rest) and ``energy_input_gain`` (its rate per unit arm acceleration,
+    kg m^2 rad/s; the double rigs'), from the same mass matrix as :func:`mass_terms`.
+
+    Serial: ``index`` 1 is both rods together, 2 the outer rod alone (double_serial.py).
+    """
+    n = n_dof(kind)
+    m, dm, grav = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(3)
+    mass_terms(kind, p, x[:n], m, dm, grav)
+    if kind == FURUTA:
+        rate = x[3]
+        return (0.5 * p[PLANT + 3] * rate * rate + p[PLANT + 4] * (math.cos(x[1]) - 1.0),
+                -m[0, 1] * rate)
+    if kind == PARALLEL:
+        rate = x[3 + index]
+        return (0.5 * p[PLANT + 2 + index] * rate * rate
+                + p[PLANT + 6 + index] * (math.cos(x[index]) - 1.0), -m[0, index] * rate)
+    gk6, gk7 = p[PLANT + 6], p[PLANT + 7]
+    r1, r2 = x[4], x[5]
+    if index == 1:
+        kinetic = 0.5 * (m[1, 1] * r1 * r1 + 2.0 * m[1, 2] * r1 * r2 + m[2, 2] * r2 * r2)
+        return (kinetic + gk6 * (math.cos(x[1]) - 1.0) + gk7 * (math.cos(x[2]) - 1.0),
+                -(m[0, 1] * r1 + m[0, 2] * r2))
+    return (0.5 * p[PLANT + 5] * r2 * r2 + gk7 * (math.cos(x[2]) - 1.0), -m[0, 2] * r2)
+
+
 def warm_up() -> None:
     """Compile (first use on a machine) or load from numba's cache every kernel, for all
     plants: call before timing anything, so no measured sample pays for it."""
@@ -271,3 +299,4 @@ def warm_up() -> None:
         integrate(kind, p, x, 0.0, 1e-3, 1)
         integrate_batch(kind, p[None, :], x[None, :].copy(), np.zeros(1), 1e-3, 1)
         torque_for_arm_acceleration(kind, p, x, 0.0)
+        pendulum_energy(kind, p, x, 1)

@@ -95,6 +95,12 @@ class FastRig(Rig):
         return kernels.integrate(self.kind, self.packed, np.asarray(x, dtype=float),
                                  float(volts), float(dt), int(substeps))
 
+    def energy_and_gain(self, x: Array, index: int) -> tuple[float, float]:
+        """The plant's ``pendulum_energy(x, index)`` (J) and ``energy_input_gain(x, index)``
+        (kg m^2 rad/s), compiled."""
+        return kernels.pendulum_energy(self.kind, self.packed, np.asarray(x, dtype=float),
+                                       int(index))
+
     def torque_for_arm_acceleration(self, x: Array, arm_acceleration: float) -> float:
         """Arm torque (N m) that gives the arm ``arm_acceleration`` (rad/s^2) at ``x``."""
         return kernels.torque_for_arm_acceleration(self.kind, self.packed,

@@ -100,8 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--controller', action='append',
                     help='controller (repeatable; default: all): ' + ', '.join(CONTROLLERS))
     ap.add_argument('--condition', action='append',
-                    help='robustness condition (repeatable; default: all): '
-                    + '; '.join(CONDITIONS))
+                    # argparse %-formats help: the descriptions' own % signs doubled
+                    help=('robustness condition (repeatable; default: all): '
+                          + '; '.join(CONDITIONS)).replace('%', '%%'))
     ap.add_argument('--draws', type=int, default=20, help='draws per random condition')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--duration', type=float, default=10.0, help='s per robustness run')

@@ -50,3 +50,7 @@
       # within 0.3 deg; also with -10 % pendulum-2 mass (after re-catches) and 0.01 N m disc
       # Coulomb friction; NOT with +10 % pendulum-1 mass or doubled viscous friction (the
       # approach to the top then never enters a catch the LQR holds within 24 V).
+    swing_up:
+      adapt_step: 0.01          # J: pendulum 1's E0 up after a swing that turns back short of
+      adapt_max: 0.05           # the catch, down after a pass over the top (`score` at +-10 %
+                                # model error: README; chosen on seeds 7 and 3, not 0)

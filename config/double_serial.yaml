@@ -50,3 +50,6 @@
       # peak arm excursion 137 deg (the arm must turn freely by +-140 deg: slip ring or cable
       # slack), commands saturate at the 12 V / 3 N m limit for short spells; tolerates
       # +-5 % rod mass, +20 % arm inertia and added Coulomb friction, NOT 5x joint viscosity.
+    swing_up:
+      track_r_weight: 0.1       # 1/(rad/s^2)^2: tighter tracking of the plan (`score` at +-5 %
+                                # model error: README; chosen on seeds 7 and 3, not 0)

@@ -201,6 +201,31 @@ def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_
     assert law.energy_offset == pytest.approx(0.02)
 
 
+def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
+    """The same turning-point verdicts as the Furuta law, on the first energy term only."""
+    from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, \
+        make_parallel_swing_up
+    from rotpend_ros.core.fast.control import FastEnergyShapingSwingUp
+    rig = RigConfig.from_file('config/double_parallel_strong.yaml').rig()
+    law = make_parallel_swing_up(rig, ParallelSwingParams(energy_offset=0.01, adapt_step=0.01,
+                                                          adapt_max=0.02))
+    damping = law.targets()[1]
+    law.observe(np.array([0.0, math.radians(-120.0), math.pi, 0.0, 0.5, 0.0]))  # lower half
+    law.observe(np.array([0.0, math.radians(-40.0), math.pi, 0.0, 0.5, 0.0]))
+    law.observe(np.array([0.0, math.radians(-40.0), math.pi, 0.0, -0.5, 0.0]))
+    assert law.targets() == pytest.approx([0.02, damping])  # short of the top: up
+    fast = FastEnergyShapingSwingUp.from_law(law)
+    assert fast.adapter is not law.adapter and fast.targets() == law.targets()
+    x = np.array([0.1, 2.0, 3.0, 0.2, 1.5, -0.4])
+    assert fast.shaping_signal(x) == pytest.approx(law.shaping_signal(x), rel=1e-12)
+    for _ in range(4):
+        law.fell()  # a lost catch: the approach was too fast
+    assert law.targets()[0] == pytest.approx(-0.01)  # floored at -adapt_max
+    law.forget()
+    assert law.targets()[0] == pytest.approx(0.01)
+    assert fast.targets()[0] == pytest.approx(0.02)  # the fast copy learnt on its own
+
+
 @pytest.mark.parametrize('observer', [False, True])
 def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
     """retune: the command after a gain change is what the new gains give from the running

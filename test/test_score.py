@@ -1,4 +1,5 @@
 """The score benchmark: metric definitions, the disturbance harness, the command line."""
+import json
 import math
 
 import numpy as np
@@ -210,6 +211,31 @@ def test_unknown_names_are_refused():
         make_cases(VALUES, ['nope'], [], 1, 0, 1.0, 1.0)
     with pytest.raises(ScoreError, match='unknown condition'):
         make_cases(VALUES, ['previous'], ['earthquake'], 1, 0, 1.0, 1.0)
+
+
+def test_double_rigs_run_their_configured_controller_and_refuse_a_furuta_design():
+    values = read_params_file(config_file('double_parallel_strong.yaml'))
+    with pytest.raises(ScoreError, match='Furuta design'):
+        make_cases(values, ['robust'], [], 1, 0, 1.0, 1.0)
+    cases = make_cases(values, ['configured'], ['model +-10 %'], 2, 0, 1.0, 1.0)
+    assert [(c.controller, c.condition) for c in cases] == [
+        ('configured', 'nominal'), ('configured', 'model +-10 %'),
+        ('configured', 'model +-10 %')]
+    # A switch of the model (paper_inertia_terms) is not scaled by a model draw.
+    cfg, plant_cfg = case_configs(values, 'configured', Disturbance(model_spread=0.1), 3)
+    assert plant_cfg.values['plant.paper_inertia_terms'] is False
+    ratios = [plant_cfg.values[k] / cfg.values[k] for k in ('plant.m1', 'actuator.k_m')]
+    assert all(0.9 <= r <= 1.1 for r in ratios) and any(abs(r - 1.0) > 1e-3 for r in ratios)
+
+
+def test_score_of_a_double_rig_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / 's.json'
+    assert score_tool.main(['--config', 'double_serial', '--condition', 'model +-5 %',
+                            '--draws', '1', '--duration', '3', '--nominal-duration', '3',
+                            '--workers', '1', '--out', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert '## double_serial' in text and 'configured' in text and 'model +-5 %' in text
+    assert 'configured' in json.loads(out.read_text())['rigs']['double_serial']['nominal']
 
 
 @pytest.mark.parametrize('args, message', [

@@ -78,7 +78,24 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
                'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
                'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
                'controller.r_weight': 5.0},
+    # the rig's YAML as it stands (any rig: the double rigs' only entry)
+    'configured': {},
 }
+#: controllers whose overrides are written for the Furuta rig's four-state design
+FURUTA_ONLY = ('previous', 'observed', 'smooth', 'robust')
+
+
+def default_controllers(plant_type: str) -> list[str]:
+    """The controllers a benchmark of ``plant_type`` runs unless named."""
+    return list(FURUTA_ONLY) if plant_type == 'furuta' else ['configured']
+
+
+def check_controller(name: str, plant_type: str) -> None:
+    """ScoreError for an unknown controller or a Furuta one named for another rig."""
+    controller_overrides(name)
+    if name in FURUTA_ONLY and plant_type != 'furuta':
+        raise ScoreError(f'controller {name!r} is a Furuta design (four-state weights); for '
+                         f'the {plant_type} rig choose configured')
 
 
 def controller_overrides(name: str) -> dict[str, Any]:
@@ -146,6 +163,8 @@ class Disturbance:
 #: The robustness table's rows, in order: name -> disturbance.
 CONDITIONS: dict[str, Disturbance] = {
     'model +-20 %': Disturbance(model_spread=0.2),
+    'model +-10 %': Disturbance(model_spread=0.1),
+    'model +-5 %': Disturbance(model_spread=0.05),
     'encoder noise 2 counts': Disturbance(encoder_noise_counts=2.0),
     'velocity noise 0.5 rad/s': Disturbance(velocity_noise=0.5),
     'torque noise 0.02 N m': Disturbance(torque_noise=0.02),
@@ -435,7 +454,7 @@ def make_cases(values: Mapping[str, Any], controllers: Sequence[str],
     condition (one for a deterministic condition).  Draw ``i`` of a condition gets the same
     seed for every controller, so controllers meet the same plants and noise."""
     for name in controllers:
-        controller_overrides(name)
+        check_controller(name, str(values['plant.type']))
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown:
         raise ScoreError(f'unknown condition {unknown[0]!r}; choose from '

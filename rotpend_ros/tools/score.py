@@ -15,8 +15,8 @@ from typing import Any, Sequence
 
 from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.score import (CONDITIONS, CONTROLLERS, Outcome, ScoreError, make_cases,
-                                    run_cases, success_table)
+from rotpend_ros.core.score import (CONDITIONS, CONTROLLERS, Outcome, ScoreError,
+                                    default_controllers, make_cases, run_cases, success_table)
 from rotpend_ros.tools.paths import config_file
 
 #: nominal figures in the table: (field, label, format)
@@ -66,8 +66,8 @@ def table(rig: str, outcomes: Sequence[Outcome], controllers: Sequence[str],
     return '\n'.join(lines)
 
 
-def plot(path: Path, results: dict[str, list[Outcome]], controllers: Sequence[str],
-         conditions: Sequence[str]) -> None:
+def plot(path: Path, results: dict[str, list[Outcome]],
+         controllers: dict[str, Sequence[str]], conditions: Sequence[str]) -> None:
     """One PNG: robustness success per condition and controller, one panel per rig."""
     import matplotlib
     matplotlib.use('Agg')
@@ -78,8 +78,8 @@ def plot(path: Path, results: dict[str, list[Outcome]], controllers: Sequence[st
         rates = success_table(outcomes)
         rows = ['nominal'] + list(conditions)
         pos = np.arange(len(rows))
-        w = 0.8 / max(1, len(controllers))
-        for i, c in enumerate(controllers):
+        w = 0.8 / max(1, len(controllers[rig]))
+        for i, c in enumerate(controllers[rig]):
             ax.bar(pos + i * w, [100.0 * rates[r][c] for r in rows], w, label=c)
         ax.set_xticks(pos + 0.4 - w / 2, rows, rotation=30, ha='right', fontsize=8)
         ax.set_ylabel('success, %')
@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--config', action='append', help='rig config file or shipped name '
                     '(repeatable; default: furuta)')
     ap.add_argument('--controller', action='append',
-                    help='controller (repeatable; default: all): ' + ', '.join(CONTROLLERS))
+                    help='controller (repeatable; default: the Furuta designs on the Furuta '
+                    'rig, configured on the others): ' + ', '.join(CONTROLLERS))
     ap.add_argument('--condition', action='append',
                     # argparse %-formats help: the descriptions' own % signs doubled
                     help=('robustness condition (repeatable; default: all): '
@@ -112,16 +113,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--out', type=Path, default=Path('out/score.json'),
                     help='JSON file (the PNG lands beside it)')
     a = ap.parse_args(argv)
-    controllers = a.controller or list(CONTROLLERS)
     conditions = a.condition or list(CONDITIONS)
     try:
         if a.draws < 1:
             raise ScoreError(f'--draws must be at least 1, got {a.draws}')
-        rigs = {}
+        rigs, controllers = {}, {}
         for name in a.config or ['furuta']:
             path = resolve_config(name)
-            rigs[path.stem] = make_cases(read_params_file(path), controllers, conditions,
-                                         a.draws, a.seed, a.duration, a.nominal_duration)
+            values = read_params_file(path)
+            names = a.controller or default_controllers(str(values['plant.type']))
+            controllers[path.stem] = names
+            rigs[path.stem] = make_cases(values, names, conditions, a.draws, a.seed,
+                                         a.duration, a.nominal_duration)
         start = time.perf_counter()
         results = {rig: run_cases(cases, a.workers) for rig, cases in rigs.items()}
     except (ScoreError, ConfigError) as err:
@@ -141,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report))
     else:
         for rig, outs in results.items():
-            print(table(rig, outs, controllers, conditions, a.draws))
+            print(table(rig, outs, controllers[rig], conditions, a.draws))
         print(f'({wall:.0f} s wall; JSON {a.out}, PNG {png})')
     return 0
 

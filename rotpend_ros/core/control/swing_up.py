@@ -105,6 +105,50 @@ class EnergySwingUp(SwingUpLaw):
         return self.gain * self.energy_error(x) * sign_nonzero(rate * np.cos(angle))
 
 
+class EnergyTargetAdapter:
+    """An energy target E0 (J) adapted at the pendulum's turning points, both ways.
+
+    A turning point in the upper half but farther than ``miss_angle`` (rad) from upright raises
+    E0 by ``step``; a pass over the top in swing-up (not caught, or too fast to catch) or a
+    lost catch (:meth:`fell`) lowers it by the same step; E0 stays within ``limit`` of
+    ``nominal``.  ``step`` 0: E0 stays ``nominal``.
+    """
+
+    def __init__(self, nominal: float, step: float, limit: float, miss_angle: float) -> None:
+        self.nominal, self.step, self.limit, self.miss_angle = nominal, step, limit, miss_angle
+        self.value = nominal
+        self.reset()
+
+    def reset(self) -> None:
+        """A new swing-up: no turning point seen yet."""
+        self._last_rate = 0.0
+        self._last_error = math.pi
+
+    def forget(self) -> None:
+        """Back to the nominal target (on enable)."""
+        self.value = self.nominal
+
+    def shift(self, step: float) -> None:
+        """Move E0 by ``step`` J, within ``limit`` of nominal."""
+        self.value = min(max(self.value + step, self.nominal - self.limit),
+                         self.nominal + self.limit)
+
+    def fell(self) -> None:
+        """A lost catch: an approach too fast for the balance controller (too slow a one never
+        enters the catch region), the same verdict as a pass over the top."""
+        self.shift(-self.step)
+
+    def observe(self, error: float, rate: float) -> None:
+        """One swing-up sample: the pendulum's angle from upright (rad, wrapped) and rate."""
+        if self.step <= 0.0:
+            return
+        if rate * self._last_rate < 0.0 and self.miss_angle < abs(error) < 0.5 * math.pi:
+            self.shift(self.step)  # turned back short of the catch region
+        if error * self._last_error < 0.0 and abs(error) < 0.5 * math.pi:
+            self.shift(-self.step)  # went over the top without a catch
+        self._last_rate, self._last_error = rate, error
+
+
 class PflEnergySwingUp(SwingUpLaw):
     """Energy pumping through collocated partial feedback linearisation (Spong 1995).
 
@@ -118,11 +162,9 @@ class PflEnergySwingUp(SwingUpLaw):
     With a model whose pendulum's natural frequency is off, the energy estimate is biased
     along the swing (exact only where the pendulum is at rest), so the law can settle on a
     swing that stops short of the top or one that arrives too fast for the catch.  Turning
-    points are where the estimate is exact, so they drive the adaptation of E0, both ways:
-    a turning point in the upper half but farther than ``miss_angle`` from upright raises E0
-    by ``adapt_step``; a pass over the top in swing-up (not caught, or too fast to catch) or a
-    lost catch (:meth:`fell`) lowers it by the same step; E0 stays within ``adapt_max`` of its
-    configured value.  A nominal plant is caught on its first approach and never adapts.
+    points are where the estimate is exact, so they drive the adaptation of E0 both ways
+    (:class:`EnergyTargetAdapter`: ``adapt_step`` per verdict, within ``adapt_max`` of the
+    configured value).  A nominal plant is caught on its first approach and never adapts.
     """
 
     def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
@@ -133,42 +175,27 @@ class PflEnergySwingUp(SwingUpLaw):
         self.index = index
         self.accel_gain = accel_gain
         self.accel_limit = accel_limit
-        self.nominal_offset = energy_offset
-        self.energy_offset = energy_offset
         self.arm_kp = arm_kp
         self.arm_kd = arm_kd
-        self.adapt_step = adapt_step
-        self.adapt_max = adapt_max
-        self.miss_angle = miss_angle
-        self._last_rate = 0.0
-        self._last_error = math.pi
+        self.adapter = EnergyTargetAdapter(energy_offset, adapt_step, adapt_max, miss_angle)
+
+    @property
+    def energy_offset(self) -> float:
+        """The current energy target E0, J (adapted)."""
+        return self.adapter.value
 
     def reset(self) -> None:
-        self._last_rate = 0.0
-        self._last_error = math.pi
+        self.adapter.reset()
 
     def forget(self) -> None:
-        self.energy_offset = self.nominal_offset
-
-    def _shift_target(self, step: float) -> None:
-        low, high = self.nominal_offset - self.adapt_max, self.nominal_offset + self.adapt_max
-        self.energy_offset = min(max(self.energy_offset + step, low), high)
+        self.adapter.forget()
 
     def fell(self) -> None:
-        # A lost catch is an approach too fast for the balance controller (too slow a one
-        # never enters the catch region): the same verdict as a pass over the top.
-        self._shift_target(-self.adapt_step)
+        self.adapter.fell()
 
     def observe(self, x: Array) -> None:
-        if self.adapt_step <= 0.0:
-            return
-        rate = float(x[self.rig.n_dof + self.index])
-        error = float(wrap_angle(x[self.index]))
-        if rate * self._last_rate < 0.0 and self.miss_angle < abs(error) < 0.5 * math.pi:
-            self._shift_target(self.adapt_step)  # turned back short of the catch region
-        if error * self._last_error < 0.0 and abs(error) < 0.5 * math.pi:
-            self._shift_target(-self.adapt_step)  # went over the top without a catch
-        self._last_rate, self._last_error = rate, error
+        self.adapter.observe(float(wrap_angle(x[self.index])),
+                             float(x[self.rig.n_dof + self.index]))
 
     def desired_arm_acceleration(self, x: Array) -> float:
         """th_dd* in rad/s^2."""

@@ -13,6 +13,7 @@ test/test_fast.py replays reference runs of every rig through both and compares 
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -44,6 +45,8 @@ class _FastLaw:
         fast = cls.__new__(cls)
         fast.__dict__.update(law.__dict__)
         fast.fast_rig = FastRig.from_rig(law.rig)
+        if getattr(law, 'adapter', None) is not None:  # learnt state: its own, not shared
+            fast.adapter = copy.copy(law.adapter)
         return fast
 
 
@@ -69,13 +72,14 @@ class FastEnergyShapingSwingUp(_FastLaw, EnergyShapingSwingUp):
 
     def _far_from_targets(self, x: Array) -> bool:
         energy = self.fast_rig.energy_and_gain
-        return any(abs(energy(x, t.index)[0] - t.target) > 1e-3 for t in self.terms)
+        return any(abs(energy(x, t.index)[0] - target) > 1e-3
+                   for t, target in zip(self.terms, self.targets()))
 
     def shaping_signal(self, x: Array) -> float:
         total = 0.0
-        for t in self.terms:
+        for t, target in zip(self.terms, self.targets()):
             energy, gain = self.fast_rig.energy_and_gain(x, t.index)
-            total += t.weight * (energy - t.target) * gain
+            total += t.weight * (energy - target) * gain
         return total
 
     def desired_arm_acceleration(self, x: Array) -> float:

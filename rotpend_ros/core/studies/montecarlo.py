@@ -32,10 +32,11 @@ class Draw:
 
 def perturbed_values(cfg: RigConfig, rng: np.random.Generator, spread: float
                      ) -> dict[str, float]:
-    """Random scale factors for every perturbable plant and actuator parameter."""
-    names = [s.name for s in specs_of(cfg.entry.params, 'plant')]
-    names += [s.name for s in specs_of(ACTUATOR_TYPES[cfg.values['actuator.type']][0],
-                                       'actuator')]
+    """Random scale factors for every perturbable plant and actuator parameter (the
+    physical values: floats; a switch such as ``paper_inertia_terms`` is not scaled)."""
+    specs = specs_of(cfg.entry.params, 'plant')
+    specs += specs_of(ACTUATOR_TYPES[cfg.values['actuator.type']][0], 'actuator')
+    names = [s.name for s in specs if type(s.default) is float]
     return {name: float(rng.uniform(1.0 - spread, 1.0 + spread))
             for name in names if name not in UNPERTURBED}
 

@@ -175,6 +175,28 @@ def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_p
     assert all(quiet.delivered() for _ in range(1000))
 
 
+def test_a_plant_burst_holds_the_plants_command_while_the_controller_answers_every_sample():
+    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(), 0)
+    d = Disturbance(burst_every_s=0.05, burst_max_s=0.02)
+    timing = cfg.timing()
+    sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
+                             timing.command_delay_samples, timing.substeps, d, 3)
+    answers, applied = [], []
+    for k in range(2000):
+        sim.sample()
+        answers.append(0.001 * (k + 1))  # the controller answers every sample, k mV
+        sim.advance(answers[-1])
+        applied.append(sim.applied)
+    applied = np.array(applied[1:])  # one sample of command delay
+    answers = np.array(answers[:-1])
+    held = applied != answers
+    assert 0.05 < held.mean() < 0.6
+    runs = np.diff(np.flatnonzero(np.concatenate([[True], ~held, [True]])))
+    assert runs.max() <= round(0.02 / cfg.dt)  # at most a burst's samples are held
+    # Inside a burst the plant keeps the command it had; the burst's last answer gets through.
+    assert np.all(np.diff(applied) >= 0.0) and np.all(np.isin(applied, answers))
+
+
 def test_jitter_varies_the_sample_interval_around_the_period():
     cfg, sim = simulator(Disturbance(jitter_s=0.0003))
     stamps = []

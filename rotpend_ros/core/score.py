@@ -18,7 +18,10 @@ with the disturbances of the robustness table applied between the controller and
 - host stalls: at random instants the controller misses the samples of tens of milliseconds
   (a loaded host, a collection, DDS discovery; joint_states is keep-last 1, so a late
   controller sees only the newest sample) and the plant keeps the last command meanwhile;
-  the controller is called with the nominal period, as controller_node calls it.
+  the controller is called with the nominal period, as controller_node calls it;
+- plant bursts: the other way round, the plant runs on with the command it holds while the
+  controller sees every sample of the burst and answers each, and only its last answer reaches
+  the plant (simulator_node's catch-up after a late tick; a driver's queued samples).
 """
 from __future__ import annotations
 
@@ -140,6 +143,14 @@ class Disturbance:
     stall_max_s : float
         Longest stall; each lasts a whole number of samples drawn uniformly from 2 up to
         this, s.
+    burst_every_s : float
+        Mean time between plant catch-up bursts (0: none), s: the plant runs on with the
+        command it holds for 2 up to ``burst_max_s`` of samples while the controller sees each
+        of them and answers; only its answer to the burst's last sample reaches the plant (what
+        simulator_node does after a late tick, and a driver whose queued samples arrive at
+        once after a host stall).
+    burst_max_s : float
+        Longest burst, s.
     """
 
     model_spread: float = 0.0
@@ -152,12 +163,15 @@ class Disturbance:
     jitter_s: float = 0.0
     stall_every_s: float = 0.0
     stall_max_s: float = 0.0
+    burst_every_s: float = 0.0
+    burst_max_s: float = 0.0
 
     @property
     def random(self) -> bool:
         """True when draws differ (noise or model error), so more than one draw is needed."""
         return bool(self.model_spread or self.encoder_noise_counts or self.velocity_noise
-                    or self.torque_noise or self.jitter_s or self.stall_every_s)
+                    or self.torque_noise or self.jitter_s or self.stall_every_s
+                    or self.burst_every_s)
 
 
 #: The robustness table's rows, in order: name -> disturbance.
@@ -175,6 +189,7 @@ CONDITIONS: dict[str, Disturbance] = {
     '250 Hz': Disturbance(sample_rate_hz=250.0),
     'jitter 0.3 ms': Disturbance(jitter_s=0.0003),
     'host stalls 4-70 ms each 1 s': Disturbance(stall_every_s=1.0, stall_max_s=0.07),
+    'plant bursts 4-70 ms each 1 s': Disturbance(burst_every_s=1.0, burst_max_s=0.07),
 }
 
 
@@ -213,6 +228,8 @@ class DisturbedSimulator(PlantSimulator):
         super().reset(x0)
         self.amplifier = 0.0
         self.stall_left = 0
+        self.burst_left = 0
+        self.held_command = 0.0
         if isinstance(self.rig, _DisturbedRig):
             self.rig.extra_torque = 0.0
 
@@ -237,8 +254,24 @@ class DisturbedSimulator(PlantSimulator):
                 0.0, self.disturbance.velocity_noise, s.velocity.shape)
         return s
 
+    def _burst_command(self, volts: float) -> float:
+        """The command that reaches the plant: inside a catch-up burst the one it holds."""
+        d = self.disturbance
+        if d.burst_every_s <= 0.0:
+            return volts
+        if self.burst_left == 0 and self._rng.random() < self.dt / d.burst_every_s:
+            longest = max(2, int(round(d.burst_max_s / self.dt)))
+            self.burst_left = int(self._rng.integers(2, longest + 1))
+        if self.burst_left > 1:  # the answer to the burst's last sample gets through
+            self.burst_left -= 1
+            return self.held_command
+        self.burst_left = 0
+        self.held_command = volts
+        return volts
+
     def advance(self, volts: float) -> None:
         d = self.disturbance
+        volts = self._burst_command(volts)
         self._queue.append(self.rig.clamp(volts) if np.isfinite(volts) else 0.0)
         commanded = self._queue.popleft()
         interval = self.dt

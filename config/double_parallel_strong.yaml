@@ -45,6 +45,10 @@
       catch_deg: 25.0
       catch_rate_limit: 6.0
       arm_soft_gain: 1.0
+      observer: true            # the balance Kalman filter on the measured states, engaged
+      observer_coordinates: absolute  # within 3 deg of the catch, trusting its model as
+      observer_engage_deg: 3.0  # `robust` does (2 V input noise): steady RMS command 4.8 ->
+      observer_input_noise: 2.0 # 0.5 V, encoder noise 2 counts robust (`score`: README)
       # Energy shaping: pendulum 1 to E0 above upright, pendulum 2 to hanging rest, through the
       # arm acceleration (PFL).  Measured in the core simulation: caught at 4.7 s, balanced
       # within 0.3 deg; also with -10 % pendulum-2 mass (after re-catches) and 0.01 N m disc

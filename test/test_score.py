@@ -176,11 +176,7 @@ def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_p
 
 
 def test_a_plant_burst_holds_the_plants_command_while_the_controller_answers_every_sample():
-    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(), 0)
-    d = Disturbance(burst_every_s=0.05, burst_max_s=0.02)
-    timing = cfg.timing()
-    sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
-                             timing.command_delay_samples, timing.substeps, d, 3)
+    cfg, sim = simulator(Disturbance(burst_every_s=0.05, burst_max_s=0.02))
     answers, applied = [], []
     for k in range(2000):
         sim.sample()

@@ -233,15 +233,21 @@ class DisturbedSimulator(PlantSimulator):
         if isinstance(self.rig, _DisturbedRig):
             self.rig.extra_torque = 0.0
 
+    def _event_samples(self, every_s: float, max_s: float) -> int:
+        """A stall or burst starting at this sample (chance dt / ``every_s``): its length, 2 up
+        to ``max_s`` of samples, drawn uniformly; 0 when none starts."""
+        if self._rng.random() >= self.dt / every_s:
+            return 0
+        return int(self._rng.integers(2, max(2, int(round(max_s / self.dt))) + 1))
+
     def delivered(self) -> bool:
         """Whether the controller gets this sample (False inside a host stall); call once
         per sample."""
         d = self.disturbance
         if d.stall_every_s <= 0.0:
             return True
-        if self.stall_left == 0 and self._rng.random() < self.dt / d.stall_every_s:
-            longest = max(2, int(round(d.stall_max_s / self.dt)))
-            self.stall_left = int(self._rng.integers(2, longest + 1))
+        if self.stall_left == 0:
+            self.stall_left = self._event_samples(d.stall_every_s, d.stall_max_s)
         if self.stall_left > 0:
             self.stall_left -= 1
             return False
@@ -259,9 +265,8 @@ class DisturbedSimulator(PlantSimulator):
         d = self.disturbance
         if d.burst_every_s <= 0.0:
             return volts
-        if self.burst_left == 0 and self._rng.random() < self.dt / d.burst_every_s:
-            longest = max(2, int(round(d.burst_max_s / self.dt)))
-            self.burst_left = int(self._rng.integers(2, longest + 1))
+        if self.burst_left == 0:
+            self.burst_left = self._event_samples(d.burst_every_s, d.burst_max_s)
         if self.burst_left > 1:  # the answer to the burst's last sample gets through
             self.burst_left -= 1
             return self.held_command

@@ -382,16 +382,24 @@ class TrajectorySwingUp(SwingUpLaw):
         near = np.all(np.abs(wrap_angle(x[1:3] - math.pi)) < math.radians(p.rest_deg))
         return bool(near and np.all(np.abs(x[3:]) < p.rest_rate))
 
+    def settling(self, x: Array) -> bool:
+        """The settle phase for this sample: True (the settle law's command in ``previous``)
+        until the rods hang at rest; then plan and start tracking (False)."""
+        if self.phase != 'settle':
+            return False
+        if not self.at_hanging_rest(x):
+            self.previous = self.settle_law.desired_arm_acceleration(x)
+            return True
+        # The plan is invariant to the arm angle: start it wherever the arm is.
+        self.plan()
+        self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
+        self.attempts += 1
+        return False
+
     def desired_arm_acceleration(self, x: Array) -> float:
         """Arm acceleration command, rad/s^2, advancing the phase machine one sample."""
-        if self.phase == 'settle':
-            if not self.at_hanging_rest(x):
-                self.previous = self.settle_law.desired_arm_acceleration(x)
-                return self.previous
-            # The plan is invariant to the arm angle: start it wherever the arm is.
-            self.plan()
-            self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
-            self.attempts += 1
+        if self.settling(x):
+            return self.previous
         k = min(self.step, len(self.lqr.gains))
         if k < len(self.lqr.gains):
             gain, x_ref = self.lqr.gains[k], self.x_ref[k].copy()

@@ -122,13 +122,8 @@ class FastTrajectorySwingUp(_FastLaw, TrajectorySwingUp):
         return near and all(abs(v) < p.rest_rate for v in xs[3:])
 
     def desired_arm_acceleration(self, x: Array) -> float:
-        if self.phase == 'settle':
-            if not self.at_hanging_rest(x):
-                self.previous = self.settle_law.desired_arm_acceleration(x)
-                return self.previous
-            self.plan()
-            self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
-            self.attempts += 1
+        if self.settling(x):
+            return self.previous
         gains, x_ref, u_ref, final_gain = self._plan_lists()
         xs = np.asarray(x, dtype=float).tolist()
         k = self.step

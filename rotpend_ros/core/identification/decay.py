@@ -30,13 +30,12 @@ from scipy import optimize
 
 from rotpend_ros.core.fast import kernels
 from rotpend_ros.core.fast.rig import FastRig
-from rotpend_ros.core.identification.trajectory import Trajectory, zero_phase
+from rotpend_ros.core.identification.trajectory import Z95, Trajectory, zero_phase
 from rotpend_ros.core.plants.base import Array
 
 if TYPE_CHECKING:  # only the type is needed here
     from rotpend_ros.core.config import RigConfig
 
-Z95 = 1.959963984540054
 #: half swings left out at each end of a segment (zero-phase filter edges)
 EDGE_SWINGS = 2
 

@@ -31,12 +31,11 @@ from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.decay import DecayFit, fit_decay
 from rotpend_ros.core.identification.regressor import base_parameters, base_values, regressor
-from rotpend_ros.core.identification.trajectory import (Derivatives, IdentificationError,
-                                                        Trajectory, differentiate)
+from rotpend_ros.core.identification.trajectory import (Z95, Derivatives,
+                                                        IdentificationError, Trajectory,
+                                                        differentiate)
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
-
-Z95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,10 @@ from scipy import signal
 from rotpend_ros.core.plants.base import Array
 
 
+#: two-sided 95 % quantile of the normal distribution (every interval identification reports)
+Z95 = 1.959963984540054
+
+
 class IdentificationError(ValueError):
     """The data cannot give what was asked; the message says what is missing."""
 

@@ -30,6 +30,7 @@ EXECUTABLES = {
     'soak': 'rotpend_ros.tools.soak:main',
     'stress': 'rotpend_ros.tools.stress:main',
     'two_hosts': 'rotpend_ros.tools.two_hosts:main',
+    'host_latency': 'rotpend_ros.tools.host_latency:main',
 }
 
 setup(

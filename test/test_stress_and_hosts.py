@@ -36,6 +36,10 @@ def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wi
     assert link['commands'] > 1000 and link['minutes'], link
     assert link['gaps_over_3_samples'] <= link['late_samples'], link
     assert len(link['rearm_reasons']) == link['operator_rearms']
+    # The host probes ran beside the rig, and every long gap is charged to one cause.
+    assert link['gaps_over_3_samples'] == (link['gaps_over_3_samples_host']
+                                           + link['gaps_over_3_samples_software']), link
+    assert link['host_stall_max_ms'] >= 0 and 'host_realtime' in link, link
     assert all(c == 0 for c in link['exit_codes'].values()), link['exit_codes']
 
 

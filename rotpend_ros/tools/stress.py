@@ -30,9 +30,12 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.measure.host_latency import split_gaps
 from rotpend_ros.core.studies.soak import balance_report, GraphEvents, wire_minutes
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.hil import HilSetup, wait_balanced
+from rotpend_ros.tools.host_latency import HostProbes, stalls_of, summary
 from rotpend_ros.tools.launch import (default_domain_id, emit_report, ros_env, SOURCE_ROOT,
                                       wait_for)
 from rotpend_ros.tools.soak import graph_names, HilSoakRig
@@ -41,6 +44,9 @@ from rotpend_ros.tools.soak import graph_names, HilSoakRig
 #: driver process, and the controller process
 RT_MODES = {'all': (40, 35, 30), 'driver': (40, 35, 0), 'none': (0, 0, 0)}
 DEVICE_RT = 40  # the emulator and its bridge: the board and its cable, not the host's load
+PROBE_SETTLE_S = 2.0  # the host probes' start-up (imports, mlockall) is not part of the window
+JOIN_WINDOW_S = 0.2  # a gap that begins this soon after a participant joined is charged to it
+GAP_LIMIT_SAMPLES = 3  # the goal: no device-side gap between driving Commands beyond this
 
 
 def churn(domain: int, period_s: float) -> int:
@@ -61,6 +67,7 @@ def churn(domain: int, period_s: float) -> int:
     while not stop:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
+        joined_at = time.monotonic()
         node = Node(f'stress_churn_{n}', context=context)
         node.create_subscription(JointState, 'joint_states', lambda _: None, SENSOR_QOS)
         node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda _: None, 10)
@@ -73,7 +80,7 @@ def churn(domain: int, period_s: float) -> int:
         node.destroy_node()
         rclpy.shutdown(context=context)
         n += 1
-        print(f'joined {n}', flush=True)
+        print(f'joined {n} at {joined_at:.6f}', flush=True)
         next_t += period_s
         time.sleep(max(0.0, next_t - time.monotonic()))  # the churn's own schedule
     return 0
@@ -127,9 +134,10 @@ class Load:
                 self.churn.wait()
         self._churn_log.close()
         self.hogs = []
-        joined = sum(1 for line in self.log_path.read_text(errors='replace').splitlines()
-                     if line.startswith('joined'))
-        return {'hog_cpu_share': share, 'participants_joined': joined}
+        joins = [float(line.rsplit(' ', 1)[1]) for line in
+                 self.log_path.read_text(errors='replace').splitlines()
+                 if line.startswith('joined')]
+        return {'hog_cpu_share': share, 'participants_joined': len(joins), 'join_times': joins}
 
 
 def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s: float,
@@ -152,7 +160,9 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
         graph = GraphEvents.empty()
         graph.poll(0.0, graph_names(rig.obs))
         pids = {name: child.popen.pid for name, child in rig.children.items()}
-        with Load(hogs, domain, churn_period_s, work / via) as load:
+        with (Load(hogs, domain, churn_period_s, work / via) as load,
+              HostProbes(work / via / 'probes') as probes):
+            time.sleep(PROBE_SETTLE_S)
             t0 = time.monotonic()
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
             say(f'{via}: balancing; {hogs} hog(s) and a participant every {churn_period_s} s '
@@ -162,6 +172,7 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
                 graph.poll(time.monotonic() - t0, graph_names(rig.obs))
                 time.sleep(0.25)  # the operator's polling period
             t1 = time.monotonic()
+            host = probes.stop()
             cpu = {name: round((cpu_seconds(pid) - cpu0[name]) / (t1 - t0), 3)
                    for name, pid in pids.items()}
             loaded = load.stop()
@@ -188,7 +199,30 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
         'round_trip_p50_ms': diag.get('round_trip_p50_ms'),
         'round_trip_p99_ms': diag.get('round_trip_p99_ms'),
         'discovery_joined': events['joined'], 'discovery_left': events['left'],
-        **loaded, 'cpu_share': cpu, 'minutes': minutes, 'exit_codes': codes}
+        **loaded, 'cpu_share': cpu, 'minutes': minutes, 'exit_codes': codes,
+        **host_figures(rig.tail.commands, t0, t1, dt, host, loaded['join_times'])}
+
+
+def host_figures(commands: list[CommandRecord], t0: float, t1: float, dt: float,
+                 probes: list[dict[str, Any]], join_times: list[float]) -> dict[str, Any]:
+    """The host probes' stalls over 3 samples beside the device-side gaps over 3 samples,
+    split into the host's and the software's (core/measure/host_latency.py); how many of the
+    software's began within JOIN_WINDOW_S of a participant joining."""
+    window = [c for c in commands if t0 <= c.t < t1]
+    limit = GAP_LIMIT_SAMPLES * dt
+    stalls = stalls_of(probes)
+    verdict = split_gaps([c.t for c in window], [c.enable for c in window], limit, stalls)
+    longest = max((s.duration for s in stalls), default=0.0)
+    return {'host_realtime': summary(probes)['realtime'],
+            'host_stalls_over_3_samples': sum(s.duration > limit for s in stalls),
+            'host_stall_max_ms': round(longest * 1e3, 2),
+            'gaps_over_3_samples_host': verdict.host,
+            'gaps_over_3_samples_software': len(verdict.software),
+            'software_gaps_after_join': sum(
+                any(0.0 <= t - g - j <= JOIN_WINDOW_S for j in join_times)
+                for t, g in verdict.software),
+            'software_gaps': [[round(t - t0, 3), round(g * 1e3, 2)]
+                              for t, g in verdict.software[:50]]}
 
 
 def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
@@ -201,17 +235,20 @@ def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
              for via in vias]
     return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'links': links,
             'load_average': list(os.getloadavg()), 'work_dir': str(work),
-            'ok': all(link['gaps_over_3_samples'] == 0 and link['operator_rearms'] == 0
-                      for link in links)}
+            'ok': all(link['gaps_over_3_samples_software'] == 0
+                      and link['operator_rearms'] == 0 for link in links)}
 
 
 def table(report: dict[str, Any]) -> str:
     """The README's rows: one per link."""
-    rows = ['| link | rt | gaps > 3 samples | late | gap max | balance held | re-arms | '
-            'joined / seen | hogs CPU |', '|---|---|---|---|---|---|---|---|---|']
+    rows = ['| link | rt | gaps > 3 samples: all / host / software | host stalls > 3 samples '
+            '(longest) | late | gap max | balance held | re-arms | joined / seen | hogs CPU |',
+            '|---|---|---|---|---|---|---|---|---|---|']
     for link in report['links']:
         rows.append(
-            f"| {link['via']} | {link['rt']} | {link['gaps_over_3_samples']} | "
+            f"| {link['via']} | {link['rt']} | {link['gaps_over_3_samples']} / "
+            f"{link['gaps_over_3_samples_host']} / {link['gaps_over_3_samples_software']} | "
+            f"{link['host_stalls_over_3_samples']} ({link['host_stall_max_ms']:.1f} ms) | "
             f"{link['late_samples']} | {link['gap_max_ms']:.1f} ms | "
             f"{link['balance_held_pct']:.1f} % | {link['operator_rearms']} | "
             f"{link['participants_joined']} / {link['discovery_joined']} | "

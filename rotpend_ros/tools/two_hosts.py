@@ -47,6 +47,11 @@ def shm_mappings(pid: int) -> int:
         return 0
 
 
+#: Faults a stall of the host can trip; a balance phase re-arms after one of them this often
+TIMING_FAULTS = ('stale_encoder', 'command_watchdog')
+TIMING_REARMS = 1
+
+
 def _fresh_commands(obs: Any, since: float, n: int = 20) -> bool:
     with obs.lock:
         return sum(1 for t in obs.data.command_rx if t > since) >= n
@@ -66,15 +71,23 @@ def balance_phase(obs: Any, rig: Any, since: float, hold_s: float, timeout_s: fl
     if obs.driver_diag().get('state') == 'fault':
         out['cleared_before_enable'] = obs.driver_diag().get('fault_reason')
         obs.clear_fault()
-    obs.enable_controller(True)
     armed_at = time.monotonic()
-    answer = obs.enable_driver(True)
-    if not answer.success:
-        return {**out, 'held': False, 'why': f'enable refused: {answer.message}'}
-    began = wait_balanced(obs, hold_s, timeout_s)
-    if began is None:
-        return {**out, 'held': False, 'why': f'no balance held {hold_s} s',
-                'driver': obs.driver_diag()}
+    for attempt in range(1 + TIMING_REARMS):
+        obs.enable_controller(True)
+        answer = obs.enable_driver(True)
+        if not answer.success:
+            return {**out, 'held': False, 'why': f'enable refused: {answer.message}'}
+        began = wait_balanced(obs, hold_s, timeout_s)
+        if began is not None:
+            break
+        reason = str(obs.driver_diag().get('fault_reason', ''))
+        if attempt == TIMING_REARMS or not reason.startswith(TIMING_FAULTS):
+            return {**out, 'held': False, 'why': f'no balance held {hold_s} s',
+                    'driver': obs.driver_diag()}
+        # A stall of this shared host (the probes of tools/host_latency.py see 30-80 ms)
+        # tripped a timing check: the operator clears it and arms again, counted.
+        out.setdefault('timing_rearms', []).append(reason)
+        obs.clear_fault()
     t_end = time.monotonic()
     diag = obs.driver_diag()
     gaps = wire_minutes(rig.commands(), began, t_end, dt, minute_s=1e9)[0]

@@ -165,7 +165,7 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         driver = rig.children['driver']
         start = line('INFO', 'started:')
         assert 'furuta rig' in start and f'transport serial {rig.bridge.paths[0]}' in start
-        assert 'at 1000000 baud' in start and 'single_threaded executor' in start
+        assert 'at 1000000 baud' in start and 'events executor' in start  # driver.executor
         rec.wait_for(lambda r: r.driver_diag().get('state') == 'disarmed', 30.0, 'driver up')
         publish_until(rec, math.inf, lambda: find('WARN', 'motor_command inf refused'))
         publish_until(rec, 100.0, lambda: find('WARN', 'motor_command 100 V clamped to 10 V'))

@@ -141,13 +141,14 @@ class Load:
 
 
 def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s: float,
-                work: Path, domain: int, config: str, say: Any = print) -> dict[str, Any]:
+                work: Path, domain: int, config: str, say: Any = print,
+                executor: str = 'events') -> dict[str, Any]:
     """One link under load; returns its figures."""
     driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
     dt = RigConfig.from_file(config).dt
     setup = HilSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
                      driver_process_rt=driver_process_rt, controller_rt=controller_rt,
-                     params={'controller.executor': 'single_threaded'})
+                     params={'controller.executor': executor, 'driver.executor': executor})
     rig = HilSoakRig(config, work / via, domain, setup=setup)
     rig.name = via
     try:
@@ -228,12 +229,13 @@ def host_figures(commands: list[CommandRecord], t0: float, t1: float, dt: float,
 def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
                churn_period_s: float, work: Path,
                config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
-               say: Any = print) -> dict[str, Any]:
+               say: Any = print, executor: str = 'events') -> dict[str, Any]:
     """Every link in turn; the report."""
     domain = default_domain_id()
-    links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say)
-             for via in vias]
-    return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'links': links,
+    links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say,
+                         executor) for via in vias]
+    return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'executor': executor,
+            'links': links,
             'load_average': list(os.getloadavg()), 'work_dir': str(work),
             'ok': all(link['gaps_over_3_samples_software'] == 0
                       and link['operator_rearms'] == 0 for link in links)}
@@ -265,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='busy processes at normal priority (default: one per core)')
     parser.add_argument('--churn-period', type=float, default=1.0,
                         help='s between participants joining the domain')
+    parser.add_argument('--executor', choices=('single_threaded', 'events'),
+                        default='events',
+                        help="the driver's and the controller's rclpy executor")
     parser.add_argument('--json', help='write the report here too')
     parser.add_argument('--work-dir')
     parser.add_argument('--churn-domain', type=int, help=argparse.SUPPRESS)
@@ -278,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error('need --duration >= 5 s, --churn-period > 0.1 s and --hogs >= 0')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='stress-'))
-    report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work)
+    report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work,
+                        executor=args.executor)
     print(table(report))
     emit_report(report, args.json)
     return 0 if report['ok'] else 1

@@ -94,7 +94,7 @@ class DriverParams(WireParams):
         'SCHED_FIFO priority of the I/O thread (0: normal scheduling)', '', 0, 99))
     lock_memory: bool = field(default=False, metadata=spec(
         'mlockall(MCL_CURRENT | MCL_FUTURE) at activate, where the OS permits'))
-    executor: str = field(default='single_threaded', metadata=spec(
+    executor: str = field(default='events', metadata=spec(
         'rclpy executor of the node (the I/O has its own thread)',
         choices=('single_threaded', 'events')))
 

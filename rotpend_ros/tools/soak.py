@@ -63,7 +63,7 @@ class HilSoakRig:
         from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
         self.obs = Recorder(domain_id=domain)
         self.rig = HilRig(setup or HilSetup(via='serial', config=config,
-                                            params={'controller.executor': 'single_threaded'}),
+                                            params={'controller.executor': 'events'}),
                           work, domain)
         self.tail = WireTail(self.rig.wire_log)
 
@@ -132,7 +132,7 @@ class SimSoakRig:
     def start(self) -> None:
         env = ros_env(None, self.domain)
         args = ['--ros-args', '--params-file', self.config, '-p',
-                'controller.executor:=single_threaded']
+                'controller.executor:=events']
         self.work.mkdir(parents=True, exist_ok=True)
         for name, module in (('simulator', 'simulator_node'),
                              ('controller', 'controller_node')):

@@ -17,12 +17,13 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime
-from rotpend_ros.core.measure.host_latency import ProbeResult, run_probe, Stall
+from rotpend_ros.core.measure.host_latency import run_probe, Stall
 from rotpend_ros.tools.launch import emit_report
 
 DEFAULT_PRIORITY = 99  # above every node, the emulator and the bridge: it measures the host
@@ -98,18 +99,15 @@ def stalls_of(results: list[dict[str, Any]]) -> list[Stall]:
     return [Stall(a, b) for r in results for a, b in r['stalls']]
 
 
-def summary(results: list[dict[str, Any]], limit_s: float | None = None) -> dict[str, Any]:
-    """Per CPU the latest wake-up and the stalls beyond each bin (and beyond ``limit_s``)."""
+def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per CPU the latest wake-up and the stalls beyond each bin."""
     out: dict[str, Any] = {'realtime': all(r['realtime'] for r in results), 'cpus': []}
     for r in results:
-        result = ProbeResult(r['cycles'], r['late_max_s'], [Stall(a, b) for a, b in r['stalls']])
-        lengths = [s.duration for s in result.stalls]
-        row = {'cpu': r['cpu'], 'cycles': result.cycles,
-               'late_max_ms': round(result.late_max_s * 1e3, 2),
-               **{f'over_{b:g}ms': sum(d > b * 1e-3 for d in lengths) for b in BINS_MS}}
-        if limit_s is not None:
-            row['over_limit'] = sum(d > limit_s for d in lengths)
-        out['cpus'].append(row)
+        lengths = [s.duration for s in stalls_of([r])]
+        out['cpus'].append({'cpu': r['cpu'], 'cycles': r['cycles'],
+                            'late_max_ms': round(r['late_max_s'] * 1e3, 2),
+                            **{f'over_{b:g}ms': sum(d > b * 1e-3 for d in lengths)
+                               for b in BINS_MS}})
     return out
 
 
@@ -129,10 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.probe_cpu is not None:
         return probe_main(args.probe_cpu, args.duration, args.period, args.threshold,
                           args.priority, Path(args.json))
-    work = Path(os.environ.get('TMPDIR', '/tmp')) / f'host_latency-{os.getpid()}'
     started = time.monotonic()
-    results = HostProbes(work, args.period, args.threshold, args.priority,
-                         args.duration).wait()
+    with tempfile.TemporaryDirectory(prefix='host_latency-') as work, \
+            HostProbes(Path(work), args.period, args.threshold, args.priority,
+                       args.duration) as probes:  # Ctrl-C stops the probes too
+        results = probes.wait()
     report = {'duration_s': round(time.monotonic() - started, 1), 'period_s': args.period,
               **summary(results)}
     for row in report['cpus']:
@@ -140,9 +139,6 @@ def main(argv: list[str] | None = None) -> int:
               + ', '.join(f"> {b:g} ms: {row[f'over_{b:g}ms']}" for b in BINS_MS))
     if not report['realtime']:
         print('note: SCHED_FIFO or mlockall refused; the probes ran at normal priority')
-    for out in work.glob('*.json'):
-        out.unlink()
-    work.rmdir()
     emit_report(report, args.json)
     return 0
 

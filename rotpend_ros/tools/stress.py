@@ -10,6 +10,8 @@ side (the emulator's wire log): gaps between driving Commands longer than 3 samp
 (the goal: none), late and missed samples, the largest gap; from the observer: balance held
 (% of samples within 2 deg), DDS discovery events; from the driver: faults (each re-armed, as
 an operator would, and counted), overruns, its round trip; the hogs' CPU.
+A wake-up probe per CPU (tools/host_latency.py) runs beside the rig, and each gap over 3
+samples is charged to the host (a stall of the machine itself explains it) or to the software.
 
 ``--rt``: ``all`` runs the driver's I/O thread at SCHED_FIFO 40, the rest of the driver process
 at 35 and the controller process at 30 (``chrt``); ``driver`` the driver only; ``none``

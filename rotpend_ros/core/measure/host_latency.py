@@ -77,8 +77,7 @@ def merge(stalls: Iterable[Stall]) -> list[Stall]:
     merged: list[Stall] = []
     for stall in sorted(stalls, key=lambda s: s.start):
         if merged and stall.start <= merged[-1].end:
-            last = merged.pop()
-            merged.append(Stall(last.start, max(last.end, stall.end)))
+            merged[-1] = Stall(merged[-1].start, max(merged[-1].end, stall.end))
         else:
             merged.append(stall)
     return merged

@@ -84,6 +84,25 @@ def diag_is(observer, key, value):
     return observer.driver_diag().get(key) == value
 
 
+#: faults a stall of this shared host trips (issue 11 section 0: the VM is descheduled for up to
+#: ~100 ms); a test that is not about them clears one and arms again, and says so
+TIMING_FAULTS = ('stale_encoder', 'command_watchdog', 'device_watchdog')
+
+
+def armed_again(observer, attempts=3):
+    """Wait for the driver to be armed; after a timing fault, clear it and enable again."""
+    for _ in range(attempts):
+        if wait_for(lambda: diag_is(observer, 'state', 'armed'), 5.0):
+            return True
+        reason = observer.driver_diag().get('fault_reason', '')
+        if not reason.startswith(TIMING_FAULTS):
+            return False
+        print(f'\ntiming fault cleared and re-armed: {reason}')
+        if not (observer.clear_fault().success and observer.enable_driver(True).success):
+            return False
+    return False
+
+
 # --- swing-up and balance, watchdog on the wire ------------------------------------------------
 
 def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
@@ -122,8 +141,10 @@ def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
 
 def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         tmp_path, domain, observer):
+    # Not a test of the command watchdog: relaxed like the stale-encoder check.
     rig = start_rig(tmp_path, domain, observer, 'can',
-                    params={'driver.reconnect_period': 0.2, **RELAXED_STALE})
+                    params={'driver.reconnect_period': 0.2, 'driver.watchdog_timeout': 0.2,
+                            **RELAXED_STALE})
     try:
         assert observer.enable_driver(True).success
         since = wait_balanced(observer, 3.0, 60.0)
@@ -162,7 +183,7 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
                                     if c.t > t_enable), 5.0), 'drives again after enable'
 
         # SIGTERM while driving: the driver's last word on the wire is zero.
-        assert wait_for(lambda: diag_is(observer, 'state', 'armed'), 5.0)
+        assert armed_again(observer), f'not armed: {observer.driver_diag()}'
         t_term = time.monotonic()
         code = rig.children['driver'].stop(signal.SIGTERM)
         last = [c for c in rig.commands() if c.t > t_term]

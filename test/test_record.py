@@ -393,11 +393,21 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
                       tmp_path / 'record.log')
     params = ['--ros-args', '--params-file', str(config), '-p', 'simulator.lockstep:=true',
               '-p', 'simulator.lockstep_timeout:=5.0']
-    nodes = [NodeProcess([str(executable(installed, name))] + params, env,
-                         tmp_path / f'{name}.log')
-             for name in ('simulator_node', 'controller_node')]
+
+    def start(name):
+        return NodeProcess([str(executable(installed, name))] + params, env,
+                           tmp_path / f'{name}.log')
+    # The controller first, and the simulator only once the recorder holds the controller's
+    # latched mode: the recorder has then matched the controller's participant.  A lockstep
+    # run is over in about a second, and in CI the recorder once discovered the controller
+    # only after the run (856 samples, no command recorded).
+    nodes = [start('controller_node')]
     try:
-        assert wait_for(lambda: counts_seen(rec).get('clock', 0) > 500, 60.0), rec.output()
+        assert wait_for(lambda: counts_seen(rec).get('controller/mode', 0) > 0, 60.0), \
+            rec.output()
+        nodes.append(start('simulator_node'))
+        assert wait_for(lambda: counts_seen(rec).get('clock', 0) > 500
+                        and counts_seen(rec).get('motor_command', 0) > 500, 60.0), rec.output()
     finally:
         codes = [p.stop() for p in nodes]
         rec_code = rec.stop()

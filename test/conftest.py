@@ -45,6 +45,19 @@ from rotpend_ros.tools.launch import domain_id_for  # noqa: E402
 _DOMAINS = itertools.count()
 
 
+@pytest.fixture
+def host_stalls(tmp_path):
+    """The host's own stalls over the test (tools/host_latency.StallMeter: one SCHED_FIFO 99
+    probe per CPU): a test that bounds a latency on the wire allows the software's bound plus
+    the time the host stalled inside the interval (issue 11 section 0: this VM is descheduled
+    for up to ~100 ms, and a 2 ms-period promise cannot hold through that)."""
+    from rotpend_ros.tools.host_latency import StallMeter
+    meter = StallMeter(tmp_path / 'host_probes')
+    assert meter.ready, 'the host probes did not start'
+    yield meter
+    meter.close()
+
+
 @pytest.fixture(scope='session')
 def installed(tmp_path_factory):
     """colcon build of this checkout in a temporary workspace; returns the install base."""

@@ -421,7 +421,7 @@ class Rig:
         return [c for c in self.runner.log.commands if c.t > t]
 
 
-def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
+def test_driver_loop_watchdog_zero_on_the_wire(no_leaks, host_stalls):
     cfg = config()
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
         assert rig.loop.enable(True)[0]
@@ -435,9 +435,11 @@ def test_driver_loop_watchdog_zero_on_the_wire(no_leaks):
         zero = next(c for c in rig.commands_after(t_last) if c.setpoint == 0)
         delay = zero.t - t_last
         # The I/O thread checks on its 2 ms grid and writes at the next cycle, and a loaded
-        # host wakes it late by a few ms (54.1 ms seen once in a full run): three samples of
-        # slack, as in test_driver_hil.
-        assert 0.05 <= delay <= 0.05 + 3 * DT, f'zero on the wire after {delay * 1e3:.1f} ms'
+        # host wakes it late by a few ms: three samples of slack, as in test_driver_hil, on top
+        # of any time the host itself stalled in between (88.6 ms once in a full run).
+        stalled = host_stalls.within(t_last, zero.t)
+        assert 0.05 <= delay <= 0.05 + 3 * DT + stalled, \
+            f'zero on the wire after {delay * 1e3:.1f} ms (host stalled {stalled * 1e3:.1f} ms)'
         assert rig.drv.faults == {Fault.COMMAND_WATCHDOG}
         later = rig.commands_after(zero.t)
         assert all(c.setpoint == 0 and not c.enable for c in later)
@@ -591,7 +593,7 @@ def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
     assert Fault.UNWRAP_LOST in drv.faults and not drv.calibrated
 
 
-def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks):
+def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks, host_stalls):
     cfg = config(driver__watchdog_timeout=1.0)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
         assert rig.loop.enable(True)[0]
@@ -606,19 +608,23 @@ def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks):
         heard = next(c for c in rig.commands_after(lost[0]) if not c.enable)
         delay = heard.t - t_off
         # Resent after 3 Feedbacks (6 ms), else the keep-alive (20 ms); before, never.
-        assert delay < rig.drv.params.heartbeat_period + 0.015, f'disable heard after {delay} s'
+        stalled = host_stalls.within(t_off, heard.t)
+        assert delay < rig.drv.params.heartbeat_period + 0.015 + stalled, \
+            f'disable heard after {delay} s (host stalled {stalled} s)'
         assert rig.drv.counters.lost_disables >= 1 and rig.drv.counters.disable_resends >= 1
         assert not rig.drv.faults
 
 
-def host_silences(log, t0, t1):
-    """Gaps between host messages the device received in [t0, t1], s."""
+def host_silences(log, t0, t1, host_stalls):
+    """Gaps between host messages the device received in [t0, t1], less the time the host
+    itself stalled inside each, s."""
     times = sorted([c.t for c in log.commands] + log.heartbeats)
     times = [t for t in times if t0 <= t <= t1]
-    return np.diff(times)
+    return np.array([b - a - host_stalls.within(a, b) for a, b in zip(times, times[1:])])
 
 
-def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(no_leaks):
+def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
+        no_leaks, host_stalls):
     cfg = config(driver__heartbeat_period=0.01)
     with PtyBridge() as bridge:
         rig = Rig(bridge, cfg)
@@ -641,9 +647,10 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(no_le
             rig.thread.join()
     commands = [c for c in rig.runner.log.commands if t0 <= c.t <= t1]
     assert commands[0].enable is False and rig.runner.log.heartbeats == []
-    gaps = host_silences(rig.runner.log, commands[0].t, t1)
-    # The promise is 10 ms here; 25 ms of slack for a loaded shared machine still tells it from
-    # the 50 ms keep-alive while connecting and the 200 ms silence while inactive of before.
+    gaps = host_silences(rig.runner.log, commands[0].t, t1, host_stalls)
+    # The promise is 10 ms here; 25 ms of slack for a loaded shared machine (and the host's own
+    # stalls taken out) still tells it from the 50 ms keep-alive while connecting and the
+    # 200 ms silence while inactive of before.
     assert len(gaps) > 30 and gaps.max() <= 0.01 + 0.025, \
         f'longest silence toward the device {gaps.max() * 1e3:.1f} ms'
     assert not any(c.enable for c in commands if c.t > t1 - 0.19)

@@ -69,6 +69,32 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
     return rig
 
 
+def start_balanced(tmp_path, domain, observer, via, params, hold_s=3.0, attempts=2):
+    """start_rig, enable, and wait for a balance held ``hold_s``; (rig, its start).
+
+    For a test whose subject comes after the balance: a timing fault (a host stall) before it
+    ends the attempt at once and starts the rig again, said in the output.
+    """
+    for attempt in range(attempts):
+        rig = start_rig(tmp_path / f'attempt{attempt}', domain, observer, via, params=params)
+
+        def held_or_faulted():
+            if diag_is(observer, 'state', 'fault'):
+                return 'fault'
+            since = observer.balanced_since(2.0)
+            return since if since is not None and time.monotonic() - since >= hold_s else None
+        assert observer.enable_driver(True).success
+        outcome = wait_for(held_or_faulted, 60.0, 0.05)
+        if outcome not in (None, 'fault'):
+            return rig, outcome
+        diag = observer.driver_diag()
+        rig.close()
+        if attempt + 1 == attempts or not diag.get('fault_reason', '').startswith(TIMING_FAULTS):
+            pytest.fail(f'no balance over {via}: {diag}')
+        print(f"\nrig started again after a timing fault: {diag.get('fault_reason')}")
+        observer.forget()
+
+
 def commands_seen(observer, n=20):
     """Whether the observer has received ``n`` motor_commands (the controller answers)."""
     with observer.lock:
@@ -106,14 +132,11 @@ def armed_again(observer, attempts=3):
 # --- swing-up and balance, watchdog on the wire ------------------------------------------------
 
 def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
-        tmp_path, domain, observer):
+        tmp_path, domain, observer, host_stalls):
     # This test measures the command watchdog; a generous stale-encoder timeout keeps a
     # scheduling stall of this shared machine from faulting the swing-up first.
-    rig = start_rig(tmp_path, domain, observer, 'serial', params=RELAXED_STALE)
+    rig, since = start_balanced(tmp_path, domain, observer, 'serial', RELAXED_STALE)
     try:
-        assert observer.enable_driver(True).success
-        since = wait_balanced(observer, 3.0, 60.0)
-        assert since is not None, f'no balance: {observer.driver_diag()}'
         assert max(abs(a) for _, a in observer.pendulum_wrapped_deg(since)) < 2.0
         driving = [c for c in rig.commands() if c.t > since]
         assert driving and all(c.enable for c in driving) and any(c.setpoint for c in driving)
@@ -128,8 +151,10 @@ def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
               f'(timeout {WATCHDOG * 1e3:.0f} ms + 3 samples = {(WATCHDOG + 3 * DT) * 1e3:.0f}); '
               f'last driven set-point {(last - t_kill) * 1e3:+.2f} ms from the kill')
         # The I/O thread checks on its 2 ms grid and a loaded host wakes it late by a few ms
-        # (54.6 ms seen once in CI against 48.7-49.8 ms usually): three samples of slack.
-        assert delay <= WATCHDOG + 3 * DT
+        # (54.6 ms seen once in CI against 48.7-49.8 ms usually): three samples of slack, and
+        # the time the host itself stalled in between.
+        stalled = host_stalls.within(t_kill, t_zero)
+        assert delay <= WATCHDOG + 3 * DT + stalled, f'host stalled {stalled * 1e3:.1f} ms'
         assert wait_for(lambda: diag_is(observer, 'state', 'fault'), 5.0)
         assert 'command_watchdog' in observer.driver_diag()['fault_reason']
         after = [c for c in rig.commands() if c.t >= t_zero]
@@ -195,7 +220,7 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         rig.close()
 
 
-def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer):
+def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer, host_stalls):
     # A longer command watchdog, so the stale-encoder check alone answers the silence.
     rig = start_rig(tmp_path, domain, observer, 'serial',
                     params={'driver.watchdog_timeout': 4 * STALE})
@@ -211,7 +236,8 @@ def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer)
         delay = t_zero - t_mute
         print(f'\nstale encoder: zero on the wire {delay * 1e3:.2f} ms after the last frame '
               f'(timeout {STALE * 1e3:.0f} ms + 3 samples = {(STALE + 3 * DT) * 1e3:.0f})')
-        assert delay <= STALE + 3 * DT  # as for the watchdog above
+        stalled = host_stalls.within(t_mute, t_zero)
+        assert delay <= STALE + 3 * DT + stalled, f'host stalled {stalled * 1e3:.1f} ms'
         assert wait_for(lambda: diag_is(observer, 'state', 'fault'), 5.0)
         assert observer.driver_diag()['fault_reason'].startswith('stale_encoder')
         assert all(c.setpoint == 0 for c in rig.commands() if c.t >= t_zero)
@@ -247,8 +273,9 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
 
 
 def test_run_swing_up_helper_reports_figures(tmp_path, domain):
+    # A test of the helper's report, not of the timing checks: both relaxed.
     result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0,
-                          params=RELAXED_STALE)
+                          params={'driver.watchdog_timeout': 0.2, **RELAXED_STALE})
     assert result['balanced'] and result['swing_up_s'] > 0, result
     assert result['max_abs_pendulum_deg_while_held'] < 2.0
 

@@ -12,6 +12,8 @@ counts beyond 1, 3, 6 and 20 ms per CPU. tools/stress.py runs the same probes be
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
 import json
 import os
 import signal
@@ -23,11 +25,16 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime
-from rotpend_ros.core.measure.host_latency import run_probe, Stall
+from rotpend_ros.core.measure.host_latency import merge, run_probe, Stall, stalled_within
 from rotpend_ros.tools.launch import emit_report
 
 DEFAULT_PRIORITY = 99  # above every node, the emulator and the bridge: it measures the host
 BINS_MS = (1.0, 3.0, 6.0, 20.0)
+
+
+def ready_path(out: Path) -> Path:
+    """The file a probe writes (its start, CLOCK_MONOTONIC s) once it is measuring."""
+    return out.with_suffix('.ready')
 
 
 def probe_main(cpu: int, duration_s: float, period_s: float, threshold_s: float,
@@ -36,8 +43,14 @@ def probe_main(cpu: int, duration_s: float, period_s: float, threshold_s: float,
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     os.sched_setaffinity(0, {cpu})
-    problems = [p for p in (set_realtime(priority) if priority > 0 else '', lock_memory()) if p]
+    # Memory locked before real time, real time left before anything after the loop: locking
+    # or finalising a locked interpreter at SCHED_FIFO 99 holds its CPU from every other
+    # thread for tens of ms (a rig inside a test faulted stale-encoder as a probe exited).
+    problems = [p for p in (lock_memory(), set_realtime(priority) if priority > 0 else '') if p]
+    ready_path(out).write_text(f'{time.monotonic():.6f}', encoding='utf-8')
     result = run_probe(period_s, duration_s, threshold_s, stopped=lambda: bool(stop))
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    ctypes.CDLL(ctypes.util.find_library('c')).munlockall()
     out.write_text(json.dumps({
         'cpu': cpu, 'cycles': result.cycles, 'late_max_s': result.late_max_s,
         'realtime': not problems, 'problems': problems,
@@ -57,6 +70,7 @@ class HostProbes:
         for cpu in sorted(os.sched_getaffinity(0)):
             out = work / f'host_latency_cpu{cpu}.json'
             out.unlink(missing_ok=True)
+            ready_path(out).unlink(missing_ok=True)
             self.outputs.append(out)
             self.children.append(subprocess.Popen(
                 [sys.executable, '-m', 'rotpend_ros.tools.host_latency', '--probe-cpu',
@@ -69,6 +83,15 @@ class HostProbes:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()  # never leave a probe behind, whatever ended the run
+
+    def wait_ready(self, timeout_s: float = 10.0) -> bool:
+        """Wait until every probe is measuring (imports, priority and mlockall done)."""
+        deadline = time.monotonic() + timeout_s
+        while not all(ready_path(out).exists() for out in self.outputs):
+            if time.monotonic() > deadline or any(c.poll() is not None for c in self.children):
+                return False
+            time.sleep(0.02)
+        return True
 
     def wait(self) -> list[dict[str, Any]]:
         """Wait for the probes to end by themselves; their results."""
@@ -92,6 +115,32 @@ class HostProbes:
     def _results(self) -> list[dict[str, Any]]:
         return [json.loads(out.read_text(encoding='utf-8')) for out in self.outputs
                 if out.exists()]
+
+
+class StallMeter:
+    """Host probes over a timed test: how long the host stalled inside a measured interval.
+
+    A latency bound on the wire (a watchdog's zero within its timeout and three samples) is the
+    software's promise; on a host that deschedules the whole machine for tens of milliseconds
+    no software keeps it, so a test checks the promise against the measured interval less the
+    host's stalled time inside it (any CPU's, :func:`merge`).  The probes stop at the first
+    question; later questions read the same record.
+    """
+
+    def __init__(self, work: Path, ready_timeout_s: float = 10.0) -> None:
+        self.probes = HostProbes(work)
+        self.ready = self.probes.wait_ready(ready_timeout_s)
+        self._merged: list[Stall] | None = None
+
+    def within(self, start: float, end: float) -> float:
+        """Stalled time of the host in [start, end] (CLOCK_MONOTONIC s), s."""
+        if self._merged is None:
+            self._merged = merge(stalls_of(self.probes.stop()))
+        return stalled_within(start, end, self._merged)
+
+    def close(self) -> None:
+        """Stop the probes (idempotent)."""
+        self.probes.stop()
 
 
 def stalls_of(results: list[dict[str, Any]]) -> list[Stall]:

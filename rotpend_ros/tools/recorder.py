@@ -188,6 +188,12 @@ class Recorder:
                     return dict(values)
         return {}
 
+    def forget(self) -> None:
+        """Drop everything seen so far (a test that starts its rig again)."""
+        with self.lock:
+            self.data = Recording()
+            self.mode = ''
+
     def close(self) -> None:
         """Stop spinning and shut the context down."""
         # Join the spin thread first: spinning on a context being shut down raises in rcl.

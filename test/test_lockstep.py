@@ -1,5 +1,4 @@
 """simulator_node's pacing state machine and the JointState builder, without ROS."""
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -7,7 +6,8 @@ import pytest
 from repo_paths import CONFIG
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.measure.joint_map import JointMap, fill_joint_state
+from rotpend_ros.core.cdr import JointStateDecoder, JointStateEncoder
+from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 
 CFG = RigConfig.from_file(CONFIG / 'furuta.yaml', {
@@ -118,9 +118,10 @@ def test_lockstep_with_a_controller_is_the_core_closed_loop_sample_for_sample():
 def test_joint_state_is_built_from_a_sample_and_reads_back():
     loop = make_loop()
     s = loop.start(0.0)
-    msg = SimpleNamespace(header=SimpleNamespace(stamp=None))
-    fill_joint_state(msg, ['arm', 'pendulum'], s, 'stamp')
-    assert msg.header.stamp == 'stamp' and msg.name == ['arm', 'pendulum']
-    assert all(type(v) is float for v in msg.position + msg.velocity + msg.effort)
+    encoder = JointStateEncoder(['arm', 'pendulum'])
+    data = encoder.encode(3, 4, s.position, s.velocity, s.effort)
+    msg = JointStateDecoder().decode(data)
+    assert (msg.sec, msg.nanosec, msg.name) == (3, 4, ('arm', 'pendulum'))
+    assert msg.effort == tuple(s.effort)
     x = JointMap(['arm', 'pendulum']).state(msg)
     np.testing.assert_array_equal(x, np.concatenate([s.position, s.velocity]))

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
+from rotpend_ros.core.cdr import CdrError, encode_float64, JointStateDecoder
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.fast.loop import node_controller
@@ -46,7 +47,9 @@ class ControllerNode(Node):
         self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS)
+        self.decoder = JointStateDecoder()
+        self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS,
+                                 raw=True)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0, self.publish_diagnostics,
@@ -56,10 +59,20 @@ class ControllerNode(Node):
         self.publish_mode()
 
     # --- the control loop --------------------------------------------------------------
-    def on_state(self, msg: JointState) -> None:
-        """Compute and publish the command for this sample."""
+    def on_state(self, data: bytes) -> None:
+        """Compute and publish the command for this sample (serialised JointState in,
+        serialised Float64 out: core/cdr.py)."""
         start = time.perf_counter()
-        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        try:
+            msg = self.decoder.decode(data)
+        except CdrError as err:
+            self.bad_samples += 1
+            self.command_pub.publish(encode_float64(0.0))
+            if self.refused_gate():
+                self.get_logger().warning(f'joint_states sample refused ({err}): output 0 V '
+                                          f'({self.bad_samples} refused so far)')
+            return
+        stamp = (msg.sec, msg.nanosec)
         if stamp == self.last_stamp:
             # The same sample again (a lockstep simulator re-publishes its first sample until
             # a controller answers): one command per sample, or lockstep would step twice.
@@ -75,7 +88,7 @@ class ControllerNode(Node):
         else:
             self.samples += 1
             volts = self.core.update(x, self.cfg.dt)
-        self.command_pub.publish(Float64(data=volts))
+        self.command_pub.publish(encode_float64(volts))
         self.compute_times.append(time.perf_counter() - start)
         if self.core.mode != self.published_mode:
             self.publish_mode()

@@ -19,14 +19,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.time import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
+from rotpend_ros.core.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.host.driver import DriverParams, DriverSample
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
-from rotpend_ros.core.measure.joint_map import fill_joint_state
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
@@ -59,7 +58,9 @@ class DriverNode(LifecycleNode):
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
         self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
+        self.state_cdr = JointStateEncoder(self.names)
+        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS,
+                                 raw=True)
         self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
                                  self.on_joint_commands, SENSOR_QOS)
         self.create_service(SetBool, '~/enable', self.on_enable)
@@ -148,9 +149,11 @@ class DriverNode(LifecycleNode):
         loop = self.loop
         return loop if self.active and loop is not None and loop.running else None
 
-    def on_command(self, msg: Float64) -> None:
-        """motor_command volts, when it is the active input (io.command_input)."""
-        self.forward(self.inputs.motor_command(msg.data), 'motor_command', msg.data)
+    def on_command(self, data: bytes) -> None:
+        """motor_command volts (serialised), when it is the active input (io.command_input);
+        bytes that are no Float64 count as a refused NaN."""
+        volts = float64_or_nan(data)
+        self.forward(self.inputs.motor_command(volts), 'motor_command', volts)
 
     def on_joint_commands(self, msg: JointState) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
@@ -184,9 +187,10 @@ class DriverNode(LifecycleNode):
         """joint_states of one device sample, stamped with its arrival instant."""
         if not self.active:
             return
-        age = Duration(nanoseconds=int((time.monotonic() - sample.host_t) * 1e9))
-        msg = fill_joint_state(JointState(), self.names, sample,
-                               (self.get_clock().now() - age).to_msg())
+        age_ns = int((time.monotonic() - sample.host_t) * 1e9)
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds - age_ns, 1_000_000_000)
+        msg = self.state_cdr.encode(sec, nanosec, sample.position, sample.velocity,
+                                    sample.effort)
         try:
             self.state_pub.publish(msg)
         except RCLError:

@@ -4,17 +4,17 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from rotpend_ros.core.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.fast.loop import node_rig
-from rotpend_ros.core.measure.joint_map import fill_joint_state
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
@@ -42,7 +42,9 @@ class SimulatorNode(Node):
         self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
-        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS)
+        self.state_cdr = JointStateEncoder(self.names)
+        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS,
+                                 raw=True)
         self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
                                  self.on_joint_commands, SENSOR_QOS)
         self.create_subscription(Float64, '~/impulse', self.on_impulse, 10)
@@ -83,9 +85,11 @@ class SimulatorNode(Node):
                 f'{self.tick_period * 1e3:g} ms; {self.loop.late_ticks} late ticks, '
                 f'{self.loop.samples_caught_up} samples caught up so far)')
 
-    def on_command(self, msg: Float64) -> None:
-        """motor_command volts, when it is the active input (io.command_input)."""
-        self.apply(self.inputs.motor_command(msg.data), 'motor_command', msg.data)
+    def on_command(self, data: bytes) -> None:
+        """motor_command volts (serialised), when it is the active input (io.command_input);
+        bytes that are no Float64 count as a refused NaN."""
+        volts = float64_or_nan(data)
+        self.apply(self.inputs.motor_command(volts), 'motor_command', volts)
 
     def on_joint_commands(self, msg: JointState) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
@@ -129,12 +133,15 @@ class SimulatorNode(Node):
         if s is None:
             return
         if self.params.lockstep:
-            stamp = Time(nanoseconds=int(round(s.t * 1e9))).to_msg()
-            self.clock_pub.publish(Clock(clock=stamp))
+            stamp_ns = int(round(s.t * 1e9))
         else:
-            due_ns = int(round(self.loop.wall_time_of(s.t) * 1e9)) + self.clock_offset_ns
-            stamp = Time(nanoseconds=due_ns).to_msg()
-        self.state_pub.publish(fill_joint_state(JointState(), self.names, s, stamp))
+            stamp_ns = int(round(self.loop.wall_time_of(s.t) * 1e9)) + self.clock_offset_ns
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        self.state_pub.publish(self.state_cdr.encode(sec, nanosec, s.position, s.velocity,
+                                                     s.effort))
+        if self.params.lockstep:
+            # after joint_states: the controller computes while /clock goes out
+            self.clock_pub.publish(Clock(clock=TimeMsg(sec=sec, nanosec=nanosec)))
 
     # --- services and health ---------------------------------------------------------------
     def on_reset(self, request: Trigger.Request, response: Trigger.Response

@@ -1,5 +1,5 @@
-"""joint_states both ways: a message into the contract state vector (checked), and a sample
-into a message (what simulator_node and driver_node publish)."""
+"""joint_states into the contract state vector, checked (the other way, a sample into the
+message simulator_node and driver_node publish, is core/cdr.JointStateEncoder)."""
 from __future__ import annotations
 
 import math
@@ -39,17 +39,3 @@ class JointMap:
             return None
         self.last = x
         return x
-
-
-def fill_joint_state(msg: Any, joint_names: Sequence[str], sample: Any, stamp: Any) -> Any:
-    """Fill a JointState-like ``msg`` (header.stamp, name, position, velocity, effort) from a
-    sample with ``position``, ``velocity`` and ``effort`` arrays (rad, rad/s, N m); returns it.
-
-    One builder for the simulator's and the driver's samples, so both publish the same message.
-    """
-    msg.header.stamp = stamp
-    msg.name = list(joint_names)
-    msg.position = [float(v) for v in sample.position]
-    msg.velocity = [float(v) for v in sample.velocity]
-    msg.effort = [float(v) for v in sample.effort]
-    return msg

@@ -345,7 +345,7 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
         driver = ['driver.transport:=can', 'driver.can_interface:=slcan',
                   f'driver.can_channel:={host}']
     base = ['--ros-args', '--params-file', str(config)]
-    params = [*ros_params, 'controller.autostart:=false', 'controller.executor:=single_threaded']
+    params = ['controller.autostart:=false', *ros_params]  # the controller's own executor
     log_dir.mkdir(parents=True, exist_ok=True)
     if via == 'firmware':  # the reference firmware under simavr instead of the emulator
         source_env = {**env, 'PYTHONPATH': os.pathsep.join(

@@ -42,6 +42,8 @@ def observer(domain):
 #: for tests that are not about the stale-encoder check (python-can's udp_multicast and a
 #: loaded 2-core machine can stall a process for longer than the 50 ms default)
 RELAXED_STALE = {'driver.stale_timeout': 0.2}
+#: and for tests that are not about the command watchdog
+RELAXED_WATCHDOG = {'driver.watchdog_timeout': 0.2}
 
 
 def start_rig(tmp_path, domain, observer, via, **kwargs):
@@ -168,7 +170,7 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         tmp_path, domain, observer):
     # Not a test of the command watchdog: relaxed like the stale-encoder check.
     rig = start_rig(tmp_path, domain, observer, 'can',
-                    params={'driver.reconnect_period': 0.2, 'driver.watchdog_timeout': 0.2,
+                    params={'driver.reconnect_period': 0.2, **RELAXED_WATCHDOG,
                             **RELAXED_STALE})
     try:
         assert observer.enable_driver(True).success
@@ -275,7 +277,7 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
 def test_run_swing_up_helper_reports_figures(tmp_path, domain):
     # A test of the helper's report, not of the timing checks: both relaxed.
     result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0,
-                          params={'driver.watchdog_timeout': 0.2, **RELAXED_STALE})
+                          params={**RELAXED_WATCHDOG, **RELAXED_STALE})
     assert result['balanced'] and result['swing_up_s'] > 0, result
     assert result['max_abs_pendulum_deg_while_held'] < 2.0
 

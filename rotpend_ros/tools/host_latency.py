@@ -12,8 +12,6 @@ counts beyond 1, 3, 6 and 20 ms per CPU. tools/stress.py runs the same probes be
 from __future__ import annotations
 
 import argparse
-import ctypes
-import ctypes.util
 import json
 import os
 import signal
@@ -24,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime
+from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime, unlock_memory
 from rotpend_ros.core.measure.host_latency import merge, run_probe, Stall, stalled_within
 from rotpend_ros.tools.launch import emit_report
 
@@ -50,7 +48,7 @@ def probe_main(cpu: int, duration_s: float, period_s: float, threshold_s: float,
     ready_path(out).write_text(f'{time.monotonic():.6f}', encoding='utf-8')
     result = run_probe(period_s, duration_s, threshold_s, stopped=lambda: bool(stop))
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    ctypes.CDLL(ctypes.util.find_library('c')).munlockall()
+    unlock_memory()
     out.write_text(json.dumps({
         'cpu': cpu, 'cycles': result.cycles, 'late_max_s': result.late_max_s,
         'realtime': not problems, 'problems': problems,

@@ -58,6 +58,11 @@ def lock_memory() -> str:
     return ''
 
 
+def unlock_memory() -> None:
+    """munlockall(): undo :func:`lock_memory` (a process about to exit)."""
+    ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True).munlockall()
+
+
 @dataclass
 class LoopStats:
     """Timing and link counters of the I/O thread."""

@@ -183,8 +183,11 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         assert wait_for(lambda: diag_is(observer, 'link_up', 'False'), 10.0)
         assert observer.driver_diag()['state'] == 'fault'
         assert 'link_lost' in observer.driver_diag()['fault_reason']
-        trips = [t for t, name, _ in rig.events() if name == 'watchdog_trip' and t > t_unplug]
-        assert trips, 'the device watchdog zeroed the amplifier'
+        # The device trips its watchdog emulator.watchdog_timeout after the last frame it
+        # heard, which can be after the driver has already reported its link down.
+        assert wait_for(lambda: [t for t, name, _ in rig.events()
+                                 if name == 'watchdog_trip' and t > t_unplug], 5.0), \
+            'the device watchdog zeroed the amplifier'
 
         # Plug it back: the driver reopens the port and keeps the fault latched.
         t_back = time.monotonic()

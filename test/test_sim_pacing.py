@@ -8,6 +8,7 @@ sample, however late the process ran.
 """
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -39,6 +40,7 @@ def test_stamps_are_plant_time_sample_for_sample_with_cpu_hogs(ros_domain, tmp_p
     env = ros_env(None, ros_domain)
     hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
     observer = Recorder(domain_id=ros_domain)
+    t_launch = time.monotonic()
     sim = NodeProcess([sys.executable, '-m', 'rotpend_ros.nodes.simulator_node', '--ros-args',
                        '--params-file', str(CONFIG / 'furuta.yaml'),
                        '-p', f'simulator.initial_state:={INITIAL}'], env,
@@ -61,7 +63,12 @@ def test_stamps_are_plant_time_sample_for_sample_with_cpu_hogs(ros_domain, tmp_p
         stamps = np.array(observer.data.state_t)
         positions = np.array(observer.data.position)
         rx = np.array(observer.data.state_rx)
-    reference = core_samples(cfg, int(round((stamps[-1] - stamps[0]) / cfg.dt)) + 2000)
+    # The plant started after the launch and before the first sample arrived: discovery under
+    # the hogs has taken several seconds (CI: beyond 2 s), so every plant time up to the first
+    # arrival is a candidate for the first sample's.
+    latest_first = int((rx[0] - t_launch) / cfg.dt) + 10
+    reference = core_samples(cfg, latest_first + int(round((stamps[-1] - stamps[0]) / cfg.dt))
+                             + 10)
     steps = np.round((stamps - stamps[0]) / cfg.dt).astype(int)
     # stamps fall on the sample grid ...
     assert np.max(np.abs((stamps - stamps[0]) / cfg.dt - steps)) < 0.01
@@ -73,11 +80,15 @@ def test_stamps_are_plant_time_sample_for_sample_with_cpu_hogs(ros_domain, tmp_p
         return int(np.sum(np.all(np.abs(positions[head] - reference[first + steps[head]])
                                  < 1e-9, axis=1)))
 
-    first = max(range(0, 1000), key=matches)
+    first = max(range(0, latest_first), key=matches)
+    # still swinging where the comparison starts (a pendulum at rest would match trivially)
+    assert np.ptp(positions[head, 1]) > 0.1, first
     index = first + steps
     mismatched = np.flatnonzero(np.any(np.abs(positions - reference[index]) > 1e-9, axis=1))
     print(f'{len(stamps)} samples over {stamps[-1] - stamps[0]:.2f} s of stamps, '
-          f'{np.ptp(rx):.2f} s received; mismatched {len(mismatched)}; diagnostics {diag}')
+          f'{np.ptp(rx):.2f} s received, the first at plant sample {first} '
+          f'({rx[0] - t_launch:.2f} s after the launch); mismatched {len(mismatched)}; '
+          f'diagnostics {diag}')
     assert len(mismatched) == 0, (mismatched[:10], stamps[mismatched[:3]] - stamps[0])
     # and the plant kept up with the wall clock: stamps span the time it ran
     assert (stamps[-1] - stamps[0]) == pytest.approx(rx[-1] - rx[0], abs=0.1)

@@ -2,16 +2,18 @@
 slcan on a pty bridge, udp_multicast in a private network namespace); the pty bridge itself."""
 import json
 import os
+import tty
 import shutil
 import subprocess
 import sys
 import uuid
 
 import pytest
+from can.interfaces.slcan import slcanBus
 
 from rotpend_ros.core.link.ptybridge import PtyBridge
 from rotpend_ros.core.link.transport import (
-    CanTransport, check_can_interface, SerialTransport, TransportError)
+    BulkReadSlcanBus, CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
 from rotpend_ros.tools.launch import wait_for
@@ -181,6 +183,61 @@ def test_can_slcan_over_pty_bridge():
         # Each bus's set-up lines (C, S6, empty, O) reached its peer and were ignored.
         assert host.rx_errors == device.rx_errors == 0
         assert host.decode_stats.errors == device.decode_stats.errors == 0
+
+
+#: lines as an adapter sends them: frames of every length, extended, remote, an error (BEL), an
+#: empty acknowledgement (CR)
+SLCAN_STREAM = (b't1230\rt4568DEADBEEF01020304\rT1234567F2A0B1\r\a\rr7FF0\r'
+                b't00A3010203\rT1FFFFFFF0\r' * 3)
+
+
+def _read_stream(bus_class, chunks):
+    """The frames a bus of ``bus_class`` reads from ``chunks`` written one by one to a pty."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        bus = bus_class(channel=os.ttyname(slave), sleep_after_open=0)
+        try:
+            frames = []
+            for chunk in chunks:
+                os.write(master, chunk)
+                while (msg := bus.recv(timeout=0.05)) is not None:
+                    frames.append((msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                                   bytes(msg.data)))
+            return frames
+        finally:
+            bus.shutdown()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.parametrize('split', ['whole', 'bytewise', 'mid-line'])
+def test_bulk_read_slcan_bus_reads_what_python_can_reads(split):
+    stream = SLCAN_STREAM
+    chunks = {'whole': [stream], 'bytewise': [stream[i:i + 1] for i in range(len(stream))],
+              'mid-line': [stream[:7], stream[7:30], stream[30:]]}[split]
+    expected = _read_stream(slcanBus, chunks)
+    assert len(expected) == 18  # six frames (the BEL and CR lines are no frames), three times
+    assert _read_stream(BulkReadSlcanBus, chunks) == expected
+
+
+def test_bulk_read_slcan_bus_waits_for_a_whole_line():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    bus = BulkReadSlcanBus(channel=os.ttyname(slave), sleep_after_open=0)
+    try:
+        os.write(master, b't1232AB')
+        assert bus.recv(timeout=0.05) is None  # half a line: nothing yet, and nothing lost
+        os.write(master, b'CD\rt124')
+        msg = bus.recv(timeout=0.5)
+        assert (msg.arbitration_id, bytes(msg.data)) == (0x123, b'\xab\xcd')
+        os.write(master, b'0\r')
+        assert bus.recv(timeout=0.5).arbitration_id == 0x124
+    finally:
+        bus.shutdown()
+        os.close(master)
+        os.close(slave)
 
 
 def test_can_slcan_survives_garbage_lines():

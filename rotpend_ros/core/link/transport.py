@@ -13,6 +13,7 @@ from types import TracebackType
 from typing import Any, Protocol
 
 import can
+from can.exceptions import error_check
 from can.interfaces.slcan import slcanBus
 import serial
 
@@ -182,6 +183,60 @@ class SerialTransport(_TransportBase):
         return first + self._read_available() if first else b''
 
 
+class BulkReadSlcanBus(slcanBus):
+    """python-can's slcan bus, reading what the port holds in one call.
+
+    python-can 4.6's ``slcanBus._read`` takes one byte per ``read(1)`` (a select and a read
+    system call per byte, 20-30 per frame) and polls the port's 1 ms timeout while idle: at
+    1 kHz that was a third of driver_node's I/O thread.  This reads every waiting byte at once
+    and waits on the descriptor itself; the line rule is python-can's (a line ends at CR, or
+    BEL for an error), and so is its error path (``error_check``, a non-ASCII line raising
+    with the UnicodeDecodeError as its cause).  Hand-written because python-can has no bulk
+    reading slcan interface.
+    """
+
+    _TERMINATORS = (slcanBus._OK[0], slcanBus._ERROR[0])
+
+    def _read(self, timeout: float | None) -> str | None:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        port = self.serialPortOrig
+        with error_check('Could not read from serial device'):
+            while True:
+                line = self._take_line()
+                if line is not None:
+                    return line
+                remaining = None if deadline is None else deadline - time.monotonic()
+                if remaining is not None and remaining < 0:
+                    return None
+                self._buffer.extend(self._wait_and_read(port, remaining))
+
+    def _take_line(self) -> str | None:
+        buffer = self._buffer
+        ends = [i for i in (buffer.find(t) for t in self._TERMINATORS) if i >= 0]
+        if not ends:
+            return None
+        end = min(ends) + 1
+        line = bytes(buffer[:end])
+        del buffer[:end]
+        return line.decode()
+
+    @staticmethod
+    def _wait_and_read(port: Any, timeout_s: float | None) -> bytes:
+        waiting = port.in_waiting
+        if not waiting:
+            try:
+                fd = port.fileno()
+            except (AttributeError, io.UnsupportedOperation, serial.SerialException):
+                fd = None
+            if fd is None:
+                return port.read(1)  # blocks up to the port's own timeout, as python-can does
+            ready, _, _ = select.select([fd], [], [], timeout_s)
+            if not ready:
+                return b''
+        # pyserial raises when a readable descriptor returns nothing (the port vanished)
+        return port.read(max(1, port.in_waiting))
+
+
 def check_can_interface(interface: str) -> None:
     """Raise ValueError naming ``interface`` unless python-can knows it.
 
@@ -251,7 +306,10 @@ class CanTransport(_TransportBase):
         if bitrate is not None:
             bus_kwargs['bitrate'] = bitrate
         try:
-            self._bus = can.Bus(interface=interface, channel=channel, **bus_kwargs)
+            if interface == 'slcan':
+                self._bus = BulkReadSlcanBus(channel=channel, **bus_kwargs)
+            else:
+                self._bus = can.Bus(interface=interface, channel=channel, **bus_kwargs)
         except (can.CanError, OSError, serial.SerialException) as exc:
             raise TransportError(f'cannot open CAN bus {self.name}: {exc}') from exc
 

@@ -425,9 +425,9 @@ def test_driver_loop_watchdog_zero_on_the_wire(no_leaks, host_stalls):
     cfg = config()
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
         assert rig.loop.enable(True)[0]
-        for _ in range(20):
-            rig.loop.command(1.0)
-        assert wait_for(lambda: any(c.setpoint == 1000 for c in rig.runner.log.commands))
+        # fed while waiting, so a host stall in the wait cannot trip the watchdog before t_last
+        assert wait_for(lambda: rig.loop.command(1.0) is not None
+                        and any(c.setpoint == 1000 for c in rig.runner.log.commands))
         t_last = time.monotonic()
         rig.loop.command(1.0)
         assert wait_for(lambda: rig.drv.faults)
@@ -638,6 +638,7 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
             for _ in range(50):
                 rig.loop.command(0.5)
                 time.sleep(DT)  # a controller's command rate
+            t_off = time.monotonic()
             rig.loop.zero()  # deactivate
             time.sleep(0.2)  # deactivated
             t1 = time.monotonic()
@@ -653,7 +654,10 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
     # 200 ms silence while inactive of before.
     assert len(gaps) > 30 and gaps.max() <= 0.01 + 0.025, \
         f'longest silence toward the device {gaps.max() * 1e3:.1f} ms'
-    assert not any(c.enable for c in commands if c.t > t1 - 0.19)
+    # once the first disabled Command after zero() is on the wire, nothing enables again (one
+    # sent just before zero() may arrive after t_off on a loaded host)
+    off = next(c.t for c in commands if c.t >= t_off and not c.enable)
+    assert not any(c.enable for c in commands if c.t > off)
 
 
 # --- where the pendulum is: calibration at rest, device restarts, the device clock ----------

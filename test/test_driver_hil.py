@@ -85,10 +85,14 @@ def start_balanced(tmp_path, domain, observer, via, params, hold_s=3.0, attempts
                 return 'fault'
             since = observer.balanced_since(2.0)
             return since if since is not None and time.monotonic() - since >= hold_s else None
-        assert observer.enable_driver(True).success
+        assert enable(observer).success
         outcome = wait_for(held_or_faulted, 60.0, 0.05)
-        if outcome not in (None, 'fault'):
+        # held by the pendulum, and by the wire: a fault in the last second of the hold shows
+        # on the wire (a disabled Command) before the 1 Hz diagnostics say it
+        if outcome not in (None, 'fault') and all(c.enable for c in rig.commands()
+                                                  if c.t > outcome):
             return rig, outcome
+        wait_for(lambda: diag_is(observer, 'state', 'fault'), 3.0)
         diag = observer.driver_diag()
         rig.close()
         if attempt + 1 == attempts or not diag.get('fault_reason', '').startswith(TIMING_FAULTS):
@@ -115,6 +119,18 @@ def diag_is(observer, key, value):
 #: faults a stall of this shared host trips (issue 11 section 0: the VM is descheduled for up to
 #: ~100 ms); a test that is not about them clears one and arms again, and says so
 TIMING_FAULTS = ('stale_encoder', 'command_watchdog', 'device_watchdog')
+
+
+def enable(observer, attempts=3):
+    """enable_driver(True); refused for a latched timing fault (a host stall since the rig
+    came up), clear it and enable again, said in the output.  Returns the last response."""
+    for _ in range(attempts):
+        response = observer.enable_driver(True)
+        if response.success or not any(name in response.message for name in TIMING_FAULTS):
+            return response
+        print(f'\ntiming fault cleared before enabling: {response.message}')
+        observer.clear_fault()
+    return response
 
 
 def armed_again(observer, attempts=3):
@@ -173,7 +189,7 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
                     params={'driver.reconnect_period': 0.2, **RELAXED_WATCHDOG,
                             **RELAXED_STALE})
     try:
-        assert observer.enable_driver(True).success
+        assert enable(observer).success
         since = wait_balanced(observer, 3.0, 60.0)
         assert since is not None, f'no balance over slcan: {observer.driver_diag()}'
 
@@ -216,9 +232,12 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         assert armed_again(observer), f'not armed: {observer.driver_diag()}'
         t_term = time.monotonic()
         code = rig.children['driver'].stop(signal.SIGTERM)
-        last = [c for c in rig.commands() if c.t > t_term]
         assert code == 0
-        assert last and last[-1].setpoint == 0 and not last[-1].enable
+        # The driver has exited; its last frames may still be on their way through the bridge
+        # to the emulator's log.
+        last = wait_for(lambda: (c := [c for c in rig.commands() if c.t > t_term])
+                        and c[-1].setpoint == 0 and not c[-1].enable and c, 2.0)
+        assert last, [c for c in rig.commands() if c.t > t_term][-3:]
         print(f'\nSIGTERM: zero on the wire {(first_zero_after(rig, t_term) - t_term) * 1e3:.2f}'
               ' ms after the signal')
     finally:
@@ -230,8 +249,10 @@ def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer,
     rig = start_rig(tmp_path, domain, observer, 'serial',
                     params={'driver.watchdog_timeout': 4 * STALE})
     try:
-        assert observer.enable_driver(True).success
+        assert enable(observer).success
         assert wait_for(lambda: sum(c.setpoint != 0 for c in rig.commands()) > 50, 20.0)
+        # driving when the device goes mute (a host stall before it is not this test's subject)
+        assert armed_again(observer), f'not armed: {observer.driver_diag()}'
         rig.children['emulator'].send('mute')
         t_mute = wait_for(lambda: next((t for t, name, _ in rig.events() if name == 'mute'),
                                        None), 5.0)

@@ -106,7 +106,7 @@ WATCHDOG = 0.5
 @pytest.mark.hil
 @pytest.mark.parametrize('active', ['joint_commands', 'motor_command'])
 def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
-        tmp_path, ros_domain, active):
+        tmp_path, ros_domain, active, host_stalls):
     inactive = other(active)
     observer = Recorder(domain_id=ros_domain)
     setup = HilSetup(via='serial', controller=False, params={
@@ -149,20 +149,24 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
         assert wait_for(lambda: observer.driver_diag().get('state') == 'fault', 5.0)
         diag = observer.driver_diag()
         driven = [c for c in rig.commands() if t_enable < c.t <= t_stop and c.setpoint]
+        stalled = host_stalls.within(t_stop, t_zero) if t_zero is not None else 0.0
     finally:
         codes = rig.close()
         observer.close()
     setpoints = sorted({c.setpoint for c in driven})
+    assert t_zero is not None, 'no zero on the wire after the inputs stopped'
     print(f'\n{active}: {len(driven)} driven Commands, set-points {setpoints} '
           f'mA; {diag["commands_inactive_input"]} {inactive} refused; zero on the wire '
-          f'{(t_zero - t_stop) * 1e3:.1f} ms after the last publish (watchdog {WATCHDOG} s)')
+          f'{(t_zero - t_stop) * 1e3:.1f} ms after the last publish (watchdog {WATCHDOG} s, '
+          f'host stalled {stalled * 1e3:.1f} ms in between)')
     assert codes == {'driver': 0, 'emulator': 0}
     assert disarmed and all(c.setpoint == 0 and not c.enable for c in disarmed)
     assert driven and {c.setpoint for c in driven} == {EXPECTED_MA[active]}
     assert all(c.enable for c in driven)
     assert t_zero is not None and 'command_watchdog' in diag['fault_reason']
     # Silence from our last publish to zero on the wire: the watchdog's timeout.
-    assert WATCHDOG - 0.05 <= t_zero - t_stop <= WATCHDOG + 5 * CFG.dt
+    # (and the time the host itself stalled in between: the conftest's host_stalls)
+    assert WATCHDOG - 0.05 <= t_zero - t_stop <= WATCHDOG + 5 * CFG.dt + stalled
     assert diag['command_input'] == active
     assert int(diag['commands_rejected']) == 0 and int(diag['commands_clamped']) == 0
     accepted = int(diag['joint_commands_accepted'])

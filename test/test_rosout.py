@@ -160,7 +160,10 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         return found
 
     with Recorder(domain_id=ros_domain) as rec, \
-            HilRig(HilSetup(via='serial', controller=False, rt_priority=0), tmp_path,
+            HilRig(HilSetup(via='serial', controller=False, rt_priority=0,
+                            # without real time, one 50 ms feedback gap on a loaded host
+                            # would latch stale_encoder first: this test is the watchdog's
+                            params={'driver.stale_timeout': 0.5}), tmp_path,
                    ros_domain) as rig:
         driver = rig.children['driver']
         start = line('INFO', 'started:')

@@ -294,6 +294,13 @@ def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw):
                 os.write(master, encode_serial(Command(1, False, 0)))
                 sent = True
         out, err = proc.communicate(timeout=60)
+        # what the firmware wrote before it exited and the loop above had not read yet
+        while select.select([master], [], [], 0)[0]:
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                break
+            feedback += [m for m in decoder.feed(data) if isinstance(m, Feedback)]
     finally:
         os.close(master)
         os.close(slave)

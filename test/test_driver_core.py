@@ -721,6 +721,36 @@ def test_clock_map_follows_a_fast_device_clock_through_jitter_and_stalls():
     assert np.std(np.diff(stamps[1001:])) < 5e-6, 'stamp increments do not carry the jitter'
 
 
+def _envelope_fit_by_masks(dev, host, bins):
+    """The clock map's fit written plainly (a mask per stretch, np.percentile): the reference
+    its sliced form must equal."""
+    delay = host - dev
+    edges = np.linspace(dev.min(), dev.max(), bins + 1)
+    which = np.clip(np.searchsorted(edges, dev, side='right') - 1, 0, bins - 1)
+    picks = [int(np.flatnonzero(which == b)[np.argmin(delay[which == b])])
+             for b in range(bins) if np.any(which == b)]
+    slope, intercept = np.polyfit(dev[picks], host[picks], 1)
+    residual = host - (intercept + slope * dev)
+    return slope, intercept + residual.min(), np.percentile(residual, 99.0) - residual.min()
+
+
+@pytest.mark.parametrize('pairs', [300, 4096, 4097, 9000])  # before, at and past the ring's wrap
+def test_clock_map_fit_equals_the_plain_envelope_fit(pairs):
+    from rotpend_ros.core.clock_map import ClockMap, ENVELOPE_BINS
+    rng = np.random.default_rng(pairs)
+    clock = ClockMap(refit_every=10**9)  # fitted below, on the whole ring
+    for k in range(pairs):
+        clock.update(3.0 + k * DT, 50.0 + k * DT * (1 - 80e-6) + rng.exponential(2e-4)
+                     + (0.02 if k % 613 == 7 else 0.0))
+    clock._fit()
+    n = min(pairs, clock.window)
+    slope, offset, jitter = _envelope_fit_by_masks(clock._device[:n], clock._host[:n],
+                                                   ENVELOPE_BINS)
+    assert clock.slope == pytest.approx(slope, rel=1e-12)
+    assert clock.offset == pytest.approx(offset, abs=1e-12)
+    assert clock.jitter_p99 == pytest.approx(jitter, abs=1e-12)
+
+
 def test_clock_map_over_the_wire_with_an_emulator_200_ppm_fast(no_leaks):
     cfg = config(emulator__clock_ppm=200.0)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:

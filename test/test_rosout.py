@@ -107,6 +107,17 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
             assert '48.0 ms after the previous' in late and 'period 2 ms' in late
             send(sample(('arm', 'link'), (0.0, math.pi), 100.052))
             log.wait(Log.WARN, 'joint_states sample refused', "['arm', 'link']")
+            # bytes that are no JointState (a CDR header, then a truncated stamp): refused and
+            # counted like the wrong names, answered with 0 V, and the node goes on
+            send(b'\x00\x01\x00\x00\x10\x00')
+            assert rec.data.command[-1] == 0.0
+
+            def refused():
+                with rec.lock:
+                    return next((int(status['bad_samples'])
+                                 for name, status in rec.data.diagnostics.items()
+                                 if 'controller' in name and 'bad_samples' in status), 0)
+            assert wait_for(lambda: refused() == 2, 5.0), refused()
             send(sample(('arm', 'pendulum'), (20.0, math.pi), 100.054))
             log.wait(Log.ERROR, 'mode swing_up -> fault', 'beyond hard limit')
 

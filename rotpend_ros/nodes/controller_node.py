@@ -66,11 +66,7 @@ class ControllerNode(Node):
         try:
             msg = self.decoder.decode(data)
         except CdrError as err:
-            self.bad_samples += 1
-            self.command_pub.publish(encode_float64(0.0))
-            if self.refused_gate():
-                self.get_logger().warning(f'joint_states sample refused ({err}): output 0 V '
-                                          f'({self.bad_samples} refused so far)')
+            self.refuse(str(err))
             return
         stamp = (msg.sec, msg.nanosec)
         if stamp == self.last_stamp:
@@ -83,15 +79,14 @@ class ControllerNode(Node):
         self.last_stamp = stamp
         x = self.joints.state(msg)
         if x is None:
-            self.bad_samples += 1
-            volts = 0.0
+            self.refuse(f'names {list(msg.name)} must be {list(self.joints.joint_names)} with '
+                        'finite positions and velocities')
         else:
             self.samples += 1
-            volts = self.core.update(x, self.cfg.dt)
-        self.command_pub.publish(encode_float64(volts))
-        self.compute_times.append(time.perf_counter() - start)
-        if self.core.mode != self.published_mode:
-            self.publish_mode()
+            self.command_pub.publish(encode_float64(self.core.update(x, self.cfg.dt)))
+            self.compute_times.append(time.perf_counter() - start)
+            if self.core.mode != self.published_mode:
+                self.publish_mode()
         # Warnings after the command is out (a logged line costs ~0.3 ms here).
         if gap > LATE_PERIODS * self.cfg.dt:
             self.late_samples += 1
@@ -99,11 +94,15 @@ class ControllerNode(Node):
                 self.get_logger().warning(
                     f'late sample: joint_states stamped {gap * 1e3:.1f} ms after the previous '
                     f'one (period {self.cfg.dt * 1e3:g} ms; {self.late_samples} late so far)')
-        if x is None and self.refused_gate():
-            self.get_logger().warning(
-                f'joint_states sample refused (names {list(msg.name)} must be '
-                f'{list(self.joints.joint_names)} with finite positions and velocities): '
-                f'output 0 V ({self.bad_samples} refused so far)')
+
+    def refuse(self, why: str) -> None:
+        """A sample no command can come from (undecodable, wrong names, not finite): counted,
+        0 V out, then a throttled warning saying why."""
+        self.bad_samples += 1
+        self.command_pub.publish(encode_float64(0.0))
+        if self.refused_gate():
+            self.get_logger().warning(f'joint_states sample refused ({why}): output 0 V '
+                                      f'({self.bad_samples} refused so far)')
 
     def publish_mode(self) -> None:
         """controller/mode (latched); a change is logged (ERROR with the reason for a fault)."""

@@ -13,6 +13,7 @@ import time
 import pytest
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.tools.hil import HilRig, HilSetup, run_swing_up, wait_balanced
 from rotpend_ros.tools.launch import wait_for
 
@@ -116,9 +117,8 @@ def diag_is(observer, key, value):
     return observer.driver_diag().get(key) == value
 
 
-#: faults a stall of this shared host trips (issue 11 section 0: the VM is descheduled for up to
-#: ~100 ms); a test that is not about them clears one and arms again, and says so
-TIMING_FAULTS = ('stale_encoder', 'command_watchdog', 'device_watchdog')
+# A test that is not about the faults a stall of this shared host trips (TIMING_FAULTS; issue 11
+# section 0: the VM is descheduled for up to ~100 ms) clears one and arms again, and says so.
 
 
 def enable(observer, attempts=3):

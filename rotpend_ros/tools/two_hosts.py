@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.core.studies.soak import wire_minutes
 
 #: The discovery set-up on both hosts: multicast discovery on the veth, UDP only.
@@ -47,8 +48,7 @@ def shm_mappings(pid: int) -> int:
         return 0
 
 
-#: Faults a stall of the host can trip; a balance phase re-arms after one of them this often
-TIMING_FAULTS = ('stale_encoder', 'command_watchdog')
+#: A balance phase re-arms after one of core.host.driver.TIMING_FAULTS this often
 TIMING_REARMS = 1
 
 

@@ -136,6 +136,13 @@ class Fault(str, enum.Enum):
     ARM_STALL = 'arm_stall'
 
 
+#: The faults a stall of the host alone can latch (a late I/O thread or controller, a device
+#: that heard nothing for its watchdog's time): what a test or a two-host run may clear and
+#: arm again after, where the stall is not its subject.
+TIMING_FAULTS = (Fault.STALE_ENCODER.value, Fault.COMMAND_WATCHDOG.value,
+                 Fault.DEVICE_WATCHDOG.value)
+
+
 @dataclass
 class DriverSample:
     """One joint_states sample as the driver publishes it.

@@ -2,10 +2,11 @@
 slcan on a pty bridge, udp_multicast in a private network namespace); the pty bridge itself."""
 import json
 import os
-import tty
 import shutil
 import subprocess
 import sys
+import time
+import tty
 import uuid
 
 import pytest
@@ -201,7 +202,9 @@ def _read_stream(bus_class, chunks):
             frames = []
             for chunk in chunks:
                 os.write(master, chunk)
-                while (msg := bus.recv(timeout=0.05)) is not None:
+                # wait where a line may have ended; otherwise only look (a partial line)
+                wait = 0.05 if b'\r' in chunk or b'\a' in chunk else 0.0
+                while (msg := bus.recv(timeout=wait)) is not None:
                     frames.append((msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
                                    bytes(msg.data)))
             return frames
@@ -234,6 +237,10 @@ def test_bulk_read_slcan_bus_waits_for_a_whole_line():
         assert (msg.arbitration_id, bytes(msg.data)) == (0x123, b'\xab\xcd')
         os.write(master, b'0\r')
         assert bus.recv(timeout=0.5).arbitration_id == 0x124
+        os.write(master, b't1250\r')
+        time.sleep(0.05)  # on the line: a zero timeout takes it (the driver's drain does this)
+        assert bus.recv(timeout=0).arbitration_id == 0x125
+        assert bus.recv(timeout=0) is None
     finally:
         bus.shutdown()
         os.close(master)

@@ -206,9 +206,13 @@ class BulkReadSlcanBus(slcanBus):
                 if line is not None:
                     return line
                 remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining < 0:
+                # read at least once, so a zero timeout takes what is already waiting
+                chunk = self._wait_and_read(port, None if remaining is None
+                                            else max(0.0, remaining))
+                if chunk:
+                    self._buffer.extend(chunk)
+                elif remaining is not None and remaining <= 0:
                     return None
-                self._buffer.extend(self._wait_and_read(port, remaining))
 
     def _take_line(self) -> str | None:
         buffer = self._buffer

@@ -330,6 +330,24 @@ def test_bench_wire_prints_figures_and_a_json_line(capsys):
     assert any(line.startswith('rtt_slcan') and 'p50' in line for line in lines)
 
 
+def test_bench_wire_reports_a_failed_link_and_measures_the_other(capsys, monkeypatch):
+    from rotpend_ros.tools import bench_wire
+    measured = bench_wire.bench_round_trip
+
+    def serial_fails(kind, count):
+        if kind == 'serial':
+            raise TransportError("serial write to '/tmp/x' failed: Write timeout")
+        return measured(kind, count)
+
+    monkeypatch.setattr(bench_wire, 'bench_round_trip', serial_fails)
+    assert bench_wire.main(['--frames', '100', '--pings', '20']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    figures = json.loads(lines[-1])
+    assert 'Write timeout' in figures['rtt_serial']['error']
+    assert any(line.startswith('rtt_serial: not measured: serial write') for line in lines)
+    assert figures['rtt_slcan']['lost'] == 0
+
+
 @pytest.mark.process
 def test_core_modules_never_import_rclpy():
     code = ('import sys; import rotpend_ros.core.wire, rotpend_ros.core.measure.encoder, '

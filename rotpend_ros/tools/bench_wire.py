@@ -13,7 +13,8 @@ import time
 from typing import Callable
 
 from rotpend_ros.core.link.ptybridge import PtyBridge
-from rotpend_ros.core.link.transport import CanTransport, SerialTransport, Transport
+from rotpend_ros.core.link.transport import (CanTransport, SerialTransport, Transport,
+                                             TransportError)
 from rotpend_ros.core.wire import (
     CanFrameDecoder, CanIds, encode_can, encode_serial, Feedback, SerialFrameDecoder, Status,
     WireConfig)
@@ -97,7 +98,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f'can_decode_{tag}: {r["frames_per_s"]:,} frames/s, {r["samples_per_s"]:,} '
               f'samples/s ({r["decoded"]} of {args.frames})')
     for kind in ('serial', 'slcan'):
-        results[f'rtt_{kind}'] = r = bench_round_trip(kind, args.pings)
+        try:
+            results[f'rtt_{kind}'] = r = bench_round_trip(kind, args.pings)
+        except TransportError as err:  # the link failed mid-run (a host stall filled the pty)
+            results[f'rtt_{kind}'] = {'error': str(err)}
+            print(f'rtt_{kind}: not measured: {err}')
+            continue
         print(f'rtt_{kind} (other process, pty bridge): p50 {r["p50_ms"]} ms, p99 '
               f'{r["p99_ms"]} ms, max {r["max_ms"]} ms, lost {r["lost"]} of {r["count"]}')
     print(json.dumps(results))

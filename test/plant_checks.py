@@ -1,7 +1,9 @@
-"""Checks shared by the plant tests: linearisation, energy, mass matrix (analytic answers)."""
+"""Checks shared by the plant tests: linearisation, energy, mass matrix (analytic answers), and
+by the controller tests: a float controller against its reference."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rotpend_ros.core.model.integrate import integrate
 from rotpend_ros.core.model.rig import Rig
@@ -49,3 +51,16 @@ def assert_mass_matrix_spd(rig: Rig, seed: int = 3, count: int = 200) -> None:
         m = rig.plant.mass_matrix(q)
         np.testing.assert_allclose(m, m.T, rtol=0, atol=1e-15)
         assert np.linalg.eigvalsh(m).min() > 0.0
+
+
+def assert_fast_law_commands_as_the_reference(reference, fast, measured: np.ndarray,
+                                              dt: float) -> None:
+    """Both controllers, enabled afresh, give the same command, mode and swing-up phase on
+    every sample of ``measured`` (the reference's own run)."""
+    for c in (reference, fast):
+        c.enable(True)
+    for x in measured:
+        want = reference.update(x, dt)
+        assert fast.update(x, dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
+        assert fast.mode == reference.mode
+        assert fast.swing_up.phase == reference.swing_up.phase

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant_checks import assert_linearisation_matches, assert_mass_matrix_spd, energy_drift
+from plant_checks import (assert_fast_law_commands_as_the_reference, assert_linearisation_matches,
+                          assert_mass_matrix_spd, energy_drift)
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.lqr import is_controllable
 from rotpend_ros.core.studies.metrics import summarise
@@ -192,8 +193,9 @@ def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig)
     tracking_lqr.cache_clear()
     again = tracking_lqr(*args)
     assert again is not first
-    x_ref, u_ref = plan_swing_up(*args[:3]).sample(rig.plant, cfg.dt)
-    fresh = TimeVaryingLqr(rig.plant, x_ref, u_ref, cfg.dt, p.track_q_weights,
+    dynamics = rig.plant.acceleration_input_derivative
+    x_ref, u_ref = plan_swing_up(*args[:3]).sample(dynamics, cfg.dt)
+    fresh = TimeVaryingLqr(dynamics, x_ref, u_ref, cfg.dt, p.track_q_weights,
                            p.track_r_weight)
     assert again.gains.shape == (len(x_ref) - 1, 7)
     np.testing.assert_array_equal(again.gains, fresh.gains)
@@ -214,12 +216,7 @@ def test_the_fast_tracking_law_commands_what_the_reference_does(cfg, rig):
     ref = cfg.controller_core(rig)
     fast = FastSwitchingController.from_controller(cfg.controller_core(rig))
     assert isinstance(fast.swing_up, FastTrajectorySwingUp)
-    for c in (ref, fast):
-        c.enable(True)
-    for measured in run['measured']:
-        want = ref.update(measured, cfg.dt)
-        assert fast.update(measured, cfg.dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
-        assert fast.mode == ref.mode and fast.swing_up.phase == ref.swing_up.phase
+    assert_fast_law_commands_as_the_reference(ref, fast, run['measured'], cfg.dt)
 
 
 def test_supervisor_restarts_the_attempt_after_a_fall(cfg, rig):

@@ -25,7 +25,8 @@ from rotpend_ros.core.control.observer import BalanceObserver
 from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
 from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
-from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw, make_energy_swing_up
+from rotpend_ros.core.control.planned_swing_up import make_furuta_swing_up
+from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw
 from rotpend_ros.core.host.driver import DriverCore, DriverParams
 from rotpend_ros.core.device.emulator import DeviceEmulator, EmulatorParams, FaultInjection
 from rotpend_ros.core.measure.encoder import count_step, EncoderChannel, rest_positions
@@ -130,7 +131,7 @@ PLANT_TYPES: dict[str, PlantType] = {
         params=FurutaParams, make_plant=FurutaPlant, default_target=(0.0,),
         default_q_weights=(5.0, 50.0, 0.1, 0.5),
         swing_params=EnergySwingParams,
-        make_swing_up=make_energy_swing_up),
+        make_swing_up=make_furuta_swing_up),
     # Paper 000: pendulum 1 up, pendulum 2 hanging at rest (the paper's objective).
     'double_parallel': PlantType(
         params=DoubleParallelParams, make_plant=DoubleParallelPlant,

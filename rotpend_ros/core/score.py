@@ -81,11 +81,18 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
                'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
                'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
                'controller.r_weight': 5.0},
+    # 'robust' with the planned swing-up (swing_up.law: planned): tracked from hanging rest,
+    # the energy law wherever no plan fits
+    'planned': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
+                'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
+                'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
+                'controller.r_weight': 5.0, 'swing_up.law': 'planned',
+                'controller.catch_arm_deceleration': 0.0},
     # the rig's YAML as it stands (any rig: the double rigs' only entry)
     'configured': {},
 }
 #: controllers whose overrides are written for the Furuta rig's four-state design
-FURUTA_ONLY = ('previous', 'observed', 'smooth', 'robust')
+FURUTA_ONLY = ('previous', 'observed', 'smooth', 'robust', 'planned')
 
 
 def default_controllers(plant_type: str) -> list[str]:

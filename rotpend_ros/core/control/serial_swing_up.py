@@ -26,24 +26,19 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import math
-import os
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import sparse
-from scipy.interpolate import CubicHermiteSpline
-from scipy.linalg import solve_discrete_are
-from scipy.optimize import NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
                                                       hanging_energy)
-from rotpend_ros.core.control.lqr import delay_augmented, discretise
 from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
                                                arm_torque_for_acceleration)
+from rotpend_ros.core.control.trajectory import (Collocation, SwingUpTrajectory,
+                                                 TimeVaryingLqr, cache_file, cached_plan,
+                                                 cached_tracking)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
@@ -81,126 +76,6 @@ class SerialSwingParams(arm_acceleration_gains(2000.0, 10.0, 2.0, 2.0,
         'rate below which the rods count as at rest', 'rad/s', 0.0, 100.0, read_only=False))
 
 
-@dataclass(frozen=True)
-class SwingUpTrajectory:
-    """A planned swing-up: collocation nodes of the acceleration-input model.
-
-    Attributes
-    ----------
-    t : (N+1,) array, s
-    x : (N+1, 6) array, state in contract order (rad, rad/s)
-    u : (N+1,) array, arm acceleration, rad/s^2 (linear between nodes)
-    defect : float
-        Largest collocation defect of the solution (rad or rad/s).
-    """
-
-    t: Array
-    x: Array
-    u: Array
-    defect: float
-
-    @property
-    def duration(self) -> float:
-        """Planned time, s."""
-        return float(self.t[-1])
-
-    def sample(self, plant: DoubleSerialPlant, dt: float) -> tuple[Array, Array]:
-        """Reference states at t_k = k dt and the ZOH input over [t_k, t_k+1].
-
-        States are cubic Hermite interpolants through the nodes with the model's derivatives;
-        the input is the planned profile at each interval's midpoint.
-        """
-        derivs = np.array([plant.acceleration_input_derivative(x, u)
-                           for x, u in zip(self.x, self.u)])
-        steps = int(round(self.duration / dt))
-        t = np.arange(steps + 1) * dt
-        x_ref = CubicHermiteSpline(self.t, self.x, derivs)(np.minimum(t, self.duration))
-        u_ref = np.interp(t + 0.5 * dt, self.t, self.u)
-        return x_ref, u_ref
-
-
-def model_jacobians(plant: DoubleSerialPlant, x: Array, u: float, step: float = 1e-6
-                    ) -> tuple[Array, Array]:
-    """d f / d x and d f / d u of the acceleration-input model (central differences)."""
-    a = np.zeros((N_STATE, N_STATE))
-    for i in range(N_STATE):
-        e = np.zeros(N_STATE)
-        e[i] = step
-        a[:, i] = (plant.acceleration_input_derivative(x + e, u)
-                   - plant.acceleration_input_derivative(x - e, u)) / (2 * step)
-    b = (plant.acceleration_input_derivative(x, u + step)
-         - plant.acceleration_input_derivative(x, u - step)) / (2 * step)
-    return a, b
-
-
-class _Collocation:
-    """Trapezoidal collocation of the acceleration-input model: z = [x_0..x_N, u_0..u_N]."""
-
-    def __init__(self, plant: DoubleSerialPlant, duration: float, intervals: int) -> None:
-        self.plant = plant
-        self.n = intervals
-        self.h = duration / intervals
-        self.weights = np.full(intervals + 1, self.h)
-        self.weights[[0, -1]] *= 0.5
-        self.n_x = N_STATE * (intervals + 1)
-
-    def unpack(self, z: Array) -> tuple[Array, Array]:
-        return z[:self.n_x].reshape(self.n + 1, N_STATE), z[self.n_x:]
-
-    def effort(self, z: Array) -> float:
-        u = self.unpack(z)[1]
-        return float(self.weights @ u ** 2)
-
-    def effort_gradient(self, z: Array) -> Array:
-        g = np.zeros_like(z)
-        g[self.n_x:] = 2.0 * self.weights * self.unpack(z)[1]
-        return g
-
-    def effort_hessian(self, z: Array) -> sparse.spmatrix:
-        return sparse.diags(np.concatenate([np.zeros(self.n_x), 2.0 * self.weights]))
-
-    def constraints(self, z: Array) -> Array:
-        """Defects x_k+1 - x_k - h/2 (f_k + f_k+1), then both boundary conditions."""
-        x, u = self.unpack(z)
-        f = np.array([self.plant.acceleration_input_derivative(xk, uk) for xk, uk in zip(x, u)])
-        defects = x[1:] - x[:-1] - 0.5 * self.h * (f[:-1] + f[1:])
-        return np.concatenate([defects.ravel(), x[0] - HANGING, x[-1]])
-
-    def constraint_jacobian(self, z: Array) -> sparse.csr_matrix:
-        """Block-sparse Jacobian of :meth:`constraints` (assembled as COO triplets)."""
-        x, u = self.unpack(z)
-        blocks = [model_jacobians(self.plant, xk, uk) for xk, uk in zip(x, u)]
-        half, eye = 0.5 * self.h, np.eye(N_STATE)
-        rows, cols, vals = [], [], []
-
-        def put(r0: int, c0: int, block: Array) -> None:
-            r, c = np.indices(block.shape)
-            rows.append((r + r0).ravel())
-            cols.append((c + c0).ravel())
-            vals.append(block.ravel())
-
-        for k in range(self.n):
-            (a0, b0), (a1, b1) = blocks[k], blocks[k + 1]
-            r0 = N_STATE * k
-            put(r0, N_STATE * k, -eye - half * a0)
-            put(r0, N_STATE * (k + 1), eye - half * a1)
-            put(r0, self.n_x + k, (-half * b0)[:, None])
-            put(r0, self.n_x + k + 1, (-half * b1)[:, None])
-        put(N_STATE * self.n, 0, eye)
-        put(N_STATE * (self.n + 1), self.n_x - N_STATE, eye)
-        shape = (N_STATE * (self.n + 2), z.size)
-        return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
-                                                         np.concatenate(cols))), shape=shape)
-
-    def initial_guess(self) -> Array:
-        """Both rods turning uniformly from hanging to upright, arm still."""
-        s = np.linspace(0.0, 1.0, self.n + 1)
-        x = np.zeros((self.n + 1, N_STATE))
-        x[:, 1] = x[:, 2] = math.pi * (1.0 - s)
-        x[:, 4] = x[:, 5] = -math.pi / (self.n * self.h)
-        return np.concatenate([x.ravel(), np.zeros(self.n + 1)])
-
-
 #: bump when the planning problem changes, so stale disk-cached plans are not reused
 PLAN_VERSION = 1
 
@@ -210,36 +85,15 @@ def cache_path(params: DoubleSerialParams, duration: float, intervals: int,
     """Where the plan for these parameters (or, with ``tracking`` = (dt, q weights, r weight),
     its tracking gains) is cached on disk."""
     key = (PLAN_VERSION, dataclasses.astuple(params), duration, intervals)
-    name = 'serial_swing_up'
     if tracking:
-        key, name = key + tuple(tracking), 'serial_tracking'
-    digest = hashlib.sha256(repr(key).encode()).hexdigest()[:20]
-    root = Path(os.environ.get('ROTPEND_CACHE_DIR', Path.home() / '.cache' / 'rotpend_ros'))
-    return root / f'{name}_{digest}.npz'
+        return cache_file('serial_tracking', key + tuple(tracking))
+    return cache_file('serial_swing_up', key)
 
 
-def _load_cached(path: Path, problem: '_Collocation') -> SwingUpTrajectory | None:
-    """A cached plan, if present and still meeting the model (guards against a stale file)."""
-    try:
-        with np.load(path) as data:
-            t, x, u = data['t'], data['x'], data['u']
-    except (OSError, KeyError, ValueError):
-        return None
-    if x.shape != (problem.n + 1, N_STATE) or u.shape != (problem.n + 1,):
-        return None
-    defect = float(np.abs(problem.constraints(np.concatenate([x.ravel(), u]))).max())
-    return SwingUpTrajectory(t, x, u, defect) if defect < 1e-6 else None
-
-
-def _store(path: Path, **arrays: Array) -> None:
-    """Write ``arrays`` atomically; a read-only cache directory only costs a recomputation."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f'.{os.getpid()}.tmp.npz')
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except OSError:
-        pass
+def _problem(params: DoubleSerialParams, duration: float, intervals: int) -> Collocation:
+    """Hanging rest to upright rest of the acceleration-input model in ``duration``."""
+    return Collocation(DoubleSerialPlant(params).acceleration_input_derivative, HANGING,
+                       np.zeros(N_STATE), duration, intervals)
 
 
 @functools.lru_cache(maxsize=8)
@@ -254,57 +108,8 @@ def plan_swing_up(params: DoubleSerialParams, duration: float, intervals: int
     RuntimeError
         The solver found no trajectory meeting the dynamics (try a longer duration).
     """
-    problem = _Collocation(DoubleSerialPlant(params), duration, intervals)
-    path = cache_path(params, duration, intervals)
-    cached = _load_cached(path, problem)
-    if cached is not None:
-        return cached
-    con = NonlinearConstraint(problem.constraints, 0.0, 0.0,
-                              jac=problem.constraint_jacobian, hess=SR1())
-    with warnings.catch_warnings():
-        # SR1 skips an update when a step does not change the gradient; harmless here.
-        warnings.filterwarnings('ignore', message='delta_grad == 0.0', category=UserWarning)
-        result = minimize(problem.effort, problem.initial_guess(), jac=problem.effort_gradient,
-                          hess=problem.effort_hessian, constraints=[con],
-                          method='trust-constr', options={'maxiter': 400, 'xtol': 1e-10})
-    defect = float(np.abs(problem.constraints(result.x)).max())
-    if defect > 1e-6:
-        raise RuntimeError(f'swing-up planning failed (defect {defect:.3g}): {result.message}')
-    x, u = problem.unpack(result.x)
-    plan = SwingUpTrajectory(np.linspace(0.0, duration, intervals + 1), x, u, defect)
-    _store(path, t=plan.t, x=plan.x, u=plan.u)
-    return plan
-
-
-class TimeVaryingLqr:
-    """Discrete delay-compensated LQR gains along a reference, ending in the upright LQR."""
-
-    def __init__(self, plant: DoubleSerialPlant, x_ref: Array, u_ref: Array, dt: float,
-                 q_weights: Array, r_weight: float) -> None:
-        q = np.diag(np.concatenate([np.asarray(q_weights, dtype=float), [0.0]]))
-        r = np.array([[r_weight]])
-        a, b = delay_augmented(*discretise(*model_jacobians(plant, np.zeros(N_STATE), 0.0),
-                                           dt))
-        p = solve_discrete_are(a, b, q, r)
-        #: gain of the final upright regulator, (7,)
-        self.final_gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)[0]
-        steps = len(x_ref) - 1
-        self.gains = np.zeros((steps, N_STATE + 1))
-        gain = self.final_gain
-        for k in range(steps - 1, -1, -1):
-            a, b = delay_augmented(*discretise(*model_jacobians(plant, x_ref[k], u_ref[k]),
-                                               dt))
-            gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-            p = q + a.T @ p @ (a - b @ gain)
-            p = 0.5 * (p + p.T)
-            self.gains[k] = gain[0]
-
-    @classmethod
-    def from_gains(cls, gains: Array, final_gain: Array) -> 'TimeVaryingLqr':
-        """Gains computed before (the disk cache of :func:`tracking_lqr`)."""
-        lqr = cls.__new__(cls)
-        lqr.gains, lqr.final_gain = gains, final_gain
-        return lqr
+    return cached_plan(_problem(params, duration, intervals),
+                       cache_path(params, duration, intervals))
 
 
 @functools.lru_cache(maxsize=8)
@@ -312,23 +117,16 @@ def tracking_lqr(params: DoubleSerialParams, duration: float, intervals: int, dt
                  q_weights: tuple[float, ...], r_weight: float) -> TimeVaryingLqr:
     """:class:`TimeVaryingLqr` along the plan of these parameters, sampled every ``dt`` s.
 
-    Like the plan, a design artefact of the nominal parameters (a Riccati step per sample,
-    about 1 ms each: 2 s at 1 kHz), so cached in memory and on disk (see :func:`cache_path`).
+    Like the plan, a design artefact of the nominal parameters (2 s at 1 kHz), so cached in
+    memory and on disk (see :func:`cache_path`).
     """
+    def design() -> TimeVaryingLqr:
+        dynamics = DoubleSerialPlant(params).acceleration_input_derivative
+        x_ref, u_ref = plan_swing_up(params, duration, intervals).sample(dynamics, dt)
+        return TimeVaryingLqr(dynamics, x_ref, u_ref, dt, q_weights, r_weight)
+
     path = cache_path(params, duration, intervals, (dt, tuple(q_weights), r_weight))
-    steps = int(round(duration / dt))
-    try:
-        with np.load(path) as data:
-            gains, final_gain = data['gains'], data['final_gain']
-        if gains.shape == (steps, N_STATE + 1) and final_gain.shape == (N_STATE + 1,):
-            return TimeVaryingLqr.from_gains(gains, final_gain)
-    except (OSError, KeyError, ValueError):
-        pass
-    plant = DoubleSerialPlant(params)
-    x_ref, u_ref = plan_swing_up(params, duration, intervals).sample(plant, dt)
-    lqr = TimeVaryingLqr(plant, x_ref, u_ref, dt, q_weights, r_weight)
-    _store(path, gains=lqr.gains, final_gain=lqr.final_gain)
-    return lqr
+    return cached_tracking(path, int(round(duration / dt)), N_STATE, design)
 
 
 class TrajectorySwingUp(SwingUpLaw):
@@ -364,7 +162,8 @@ class TrajectorySwingUp(SwingUpLaw):
             return
         plant, p = self.rig.plant, self.params
         self.trajectory = plan_swing_up(plant.params, p.duration, p.intervals)
-        self.x_ref, self.u_ref = self.trajectory.sample(plant, self.dt)
+        self.x_ref, self.u_ref = self.trajectory.sample(
+            plant.acceleration_input_derivative, self.dt)
         self.lqr = tracking_lqr(plant.params, p.duration, p.intervals, self.dt,
                                 tuple(p.track_q_weights), p.track_r_weight)
 

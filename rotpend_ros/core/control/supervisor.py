@@ -191,7 +191,8 @@ class SwitchingController:
     def _switch(self, x: Array) -> None:
         worst = float(np.max(np.abs(self.pendulum_errors(x))))
         rates = np.abs(x[self.n + 1:])
-        if self.mode == Mode.SWING_UP and worst < math.radians(self.params.catch_deg) and \
+        catch = math.radians(self.swing_up.catch_deg(self.params.catch_deg))
+        if self.mode == Mode.SWING_UP and worst < catch and \
                 np.all(rates < self.params.catch_rate_limit):
             self._set_mode(Mode.BALANCE)
             self.arm_reference = float(x[0])
@@ -266,7 +267,7 @@ class SwitchingController:
     def _swing_command(self, x: Array) -> float:
         self.swing_up.observe(x)
         worst = float(np.max(np.abs(self.pendulum_errors(x))))
-        if worst < math.radians(self.params.swing_off_deg):
+        if self.swing_up.may_coast() and worst < math.radians(self.params.swing_off_deg):
             return 0.0  # coast into the catch region (paper 001's 5 deg dead band)
         excess = x[0] - np.clip(x[0], -self.params.arm_soft_limit, self.params.arm_soft_limit)
         return self.swing_up.command(x) - self.params.arm_soft_gain * excess

@@ -67,6 +67,10 @@ class SwingUpLaw(ABC):
         Laws with a time base (a planned trajectory) precompute here; memoryless laws ignore it.
         """
 
+    def warm_up(self) -> None:
+        """Called by a node before its first sample: do now what would otherwise stall a
+        sample (a law that plans: make the plan).  Default: nothing to do."""
+
     def reset(self) -> None:
         """Called by the supervisor each time swing-up (re)starts; stateless laws ignore it."""
 
@@ -78,6 +82,16 @@ class SwingUpLaw(ABC):
 
     def forget(self) -> None:
         """Called on enable: drop what earlier attempts learnt (default: nothing to drop)."""
+
+    def may_coast(self) -> bool:
+        """Whether the supervisor may coast (zero command) inside ``swing_off_deg`` this
+        sample; a law that steers all the way into the target (a tracked plan) says no."""
+        return True
+
+    def catch_deg(self, configured: float) -> float:
+        """The catch region in force this sample, deg: ``configured`` (controller.catch_deg),
+        or the law's own while it steers into the target itself."""
+        return configured
 
 
 class EnergySwingUp(SwingUpLaw):
@@ -233,8 +247,10 @@ class EnergySwingParams(arm_acceleration_gains(200.0, 30.0, 4.0, 2.0, 'per joule
 
     law: str = field(default='energy_pfl', metadata=spec(
         "'energy_volts': V = K (E - E0) sign(a_dot cos a) (paper 001 eq 22); 'energy_pfl': "
-        'the same law as arm acceleration through partial feedback linearisation',
-        choices=('energy_pfl', 'energy_volts'), read_only=False))
+        "the same law as arm acceleration through partial feedback linearisation; 'planned': "
+        'a planned minimum-effort swing-up tracked by time-varying LQR from hanging rest, '
+        'energy_pfl wherever no plan fits', choices=('energy_pfl', 'energy_volts', 'planned'),
+        read_only=False))
     gain: float = field(default=60.0, metadata=spec(
         'energy_volts: swing-up gain K of eq 22', 'V/J', 0.0, 1e6, read_only=False))
     energy_offset: float = field(default=0.02, metadata=spec(
@@ -249,10 +265,33 @@ class EnergySwingParams(arm_acceleration_gains(200.0, 30.0, 4.0, 2.0, 'per joule
     adapt_miss_deg: float = field(default=20.0, metadata=spec(
         'energy_pfl: a turning point farther than this from upright is short of the catch '
         '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
+    plan_duration: float = field(default=1.2, metadata=spec(
+        'planned: swing-up time of the plan, hanging rest to upright rest', 's', 0.3, 10.0))
+    plan_intervals: int = field(default=120, metadata=spec(
+        'planned: collocation intervals of the plan', '', 10, 1000))
+    plan_voltage: float = field(default=10.0, metadata=spec(
+        'planned: largest command of the plan (below the voltage limit leaves the tracking a '
+        'margin, at the cost of a longer plan)', 'V', 0.1, 1000.0))
+    track_q_weights: tuple[float, ...] = field(default=(10.0, 100.0, 1.0, 1.0), metadata=spec(
+        'planned: tracking LQR state weights', '', 0.0, 1e9, length=4))
+    track_r_weight: float = field(default=100.0, metadata=spec(
+        'planned: tracking LQR weight on the command', '1/V^2', 1e-9, 1e9))
+    handover_deg: float = field(default=6.0, metadata=spec(
+        'planned: while tracking, balance starts within this of upright (instead of '
+        'controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
+    abort_deg: float = field(default=20.0, metadata=spec(
+        'planned: pendulum tracking error beyond which energy_pfl takes over', 'deg', 1.0,
+        360.0, read_only=False))
+    rest_deg: float = field(default=3.0, metadata=spec(
+        'planned: the plan starts only with the pendulum within this of hanging', 'deg', 0.1,
+        90.0, read_only=False))
+    rest_rate: float = field(default=0.3, metadata=spec(
+        'planned: ... and every rate below this', 'rad/s', 0.0, 100.0, read_only=False))
 
 
 def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> SwingUpLaw:
-    """The configured energy swing-up law for pendulum ``index``."""
+    """The configured energy swing-up law for pendulum ``index`` (``planned`` is made by
+    :func:`~rotpend_ros.core.control.planned_swing_up.make_furuta_swing_up`: energy_pfl)."""
     if p.law == 'energy_volts':
         return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
     return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,

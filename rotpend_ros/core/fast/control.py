@@ -20,6 +20,7 @@ import numpy as np
 
 from rotpend_ros.core.control.double_swing_up import EnergyShapingSwingUp
 from rotpend_ros.core.control.lqr import LqrDesign
+from rotpend_ros.core.control.planned_swing_up import PlannedSwingUp
 from rotpend_ros.core.control.serial_swing_up import TrajectorySwingUp
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
@@ -166,6 +167,10 @@ class FastSwitchingController(SwitchingController):
             self.swing_up = FastEnergyShapingSwingUp.from_law(self.swing_up)
         elif type(self.swing_up) is TrajectorySwingUp:
             self.swing_up = FastTrajectorySwingUp.from_law(self.swing_up)
+        elif type(self.swing_up) is PlannedSwingUp and \
+                type(self.swing_up.fallback) is PflEnergySwingUp:
+            self.swing_up = self.swing_up.with_fallback(
+                FastPflEnergySwingUp.from_law(self.swing_up.fallback))
         self._targets = [float(t) for t in self.target]
         self._gains = [float(k) for k in self.balance.k_state]
         # A balance law with state of its own (integral action) runs as the reference does.
@@ -192,7 +197,8 @@ class FastSwitchingController(SwitchingController):
         errors = [wrap_float(xs[i] - t) for i, t in enumerate(self._targets, 1)]
         worst = max(abs(e) for e in errors)
         n = self.n
-        if self.mode == Mode.SWING_UP and worst < math.radians(p.catch_deg) and \
+        if self.mode == Mode.SWING_UP and \
+                worst < math.radians(self.swing_up.catch_deg(p.catch_deg)) and \
                 all(abs(v) < p.catch_rate_limit for v in xs[n + 1:]):
             self._switch(x)  # the catch: the reference's own bookkeeping
         elif self.mode == Mode.BALANCE and worst > math.radians(p.fall_deg):
@@ -205,7 +211,7 @@ class FastSwitchingController(SwitchingController):
                 volts = self._balance_floats(xs, errors, dt)
         else:
             self.swing_up.observe(x)
-            if worst < math.radians(p.swing_off_deg):
+            if self.swing_up.may_coast() and worst < math.radians(p.swing_off_deg):
                 volts = 0.0
             else:
                 excess = xs[0] - min(max(xs[0], -p.arm_soft_limit), p.arm_soft_limit)

@@ -133,8 +133,9 @@ def node_rig(cfg: RigConfig) -> Rig:
 
 def node_controller(cfg: RigConfig) -> SwitchingController:
     """The controller controller_node runs: the float law with the compiled PFL torque unless
-    ``controller.compiled`` is false."""
+    ``controller.compiled`` is false; a planned swing-up is planned now, not on a sample."""
     core = cfg.controller_core()
+    core.swing_up.warm_up()
     if not cfg.controller().compiled:
         return core
     kernels.warm_up()

@@ -201,6 +201,55 @@ def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_
     assert law.energy_offset == pytest.approx(0.02)
 
 
+def swing_through(adapter, degrees, rng, noise_deg=0.5, rate_noise=3.0):
+    """Feed ``adapter`` a pendulum moving through ``degrees`` (from upright), with the angle
+    noise of a noisy encoder and the rate noise of its differenced velocity."""
+    for deg in degrees:
+        error = math.radians(deg + rng.normal(0.0, noise_deg))
+        adapter.observe(error, rng.normal(0.0, rate_noise))
+
+
+def test_on_a_noisy_encoder_the_angle_finds_each_turning_point_once():
+    from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
+    rng = np.random.default_rng(5)
+    # Rising from hanging to 40 deg short of the top, lingering there, falling back.
+    swing = np.concatenate([np.linspace(180.0, 40.0, 200), np.full(60, 40.0),
+                            np.linspace(40.0, 180.0, 200)])
+    by_rate = EnergyTargetAdapter(0.0, 0.01, 1.0, math.radians(20.0))
+    swing_through(by_rate, swing, rng)
+    assert by_rate.value > 0.1  # the rate's noise faked ten turning points and more
+    by_angle = EnergyTargetAdapter(0.0, 0.01, 1.0, math.radians(20.0),
+                                   hysteresis=math.radians(2.0))
+    swing_through(by_angle, swing, rng)
+    assert by_angle.value == pytest.approx(0.01)  # one short swing, one step up
+    swing_through(by_angle, -swing, rng)  # the same on the other side
+    assert by_angle.value == pytest.approx(0.02)
+
+
+def test_the_angle_counts_a_pass_over_the_top_but_not_a_hover_near_it():
+    from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
+    rng = np.random.default_rng(6)
+    adapter = EnergyTargetAdapter(0.0, 0.01, 1.0, math.radians(20.0),
+                                  hysteresis=math.radians(2.0))
+    swing_through(adapter, np.linspace(170.0, 10.0, 100), rng)
+    swing_through(adapter, np.full(200, 0.0), rng)  # coasting about upright in the noise
+    assert adapter.value == pytest.approx(0.0)
+    swing_through(adapter, np.linspace(-1.0, -60.0, 50), rng)  # and over it
+    assert adapter.value == pytest.approx(-0.01)
+
+
+def test_a_fall_is_no_short_swing_and_lowers_the_target_by_its_factor():
+    from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
+    rng = np.random.default_rng(7)
+    adapter = EnergyTargetAdapter(0.0, 0.01, 1.0, math.radians(20.0),
+                                  hysteresis=math.radians(2.0), fall_factor=2.0)
+    adapter.fell()
+    adapter.reset()  # swing-up again, the pendulum falling away from the top
+    assert adapter.value == pytest.approx(-0.02)
+    swing_through(adapter, np.linspace(30.0, 170.0, 100), rng)
+    assert adapter.value == pytest.approx(-0.02)
+
+
 def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
     """The same turning-point verdicts as the Furuta law, on the first energy term only."""
     from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, \

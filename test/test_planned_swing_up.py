@@ -111,6 +111,22 @@ def test_a_tracking_error_beyond_abort_deg_hands_over_to_the_energy_law(rig, par
     assert law.phase == 'fallback'
 
 
+def test_only_the_fallbacks_own_swings_adapt_its_energy_target(rig, params):
+    fallback = PflEnergySwingUp(rig, 1, params.accel_gain, params.accel_limit,
+                                params.energy_offset, params.arm_kp, params.arm_kd,
+                                adapt_step=0.01, adapt_max=0.1)
+    law = PlannedSwingUp(rig, params, fallback)
+    law.prepare(0.002)
+    law.command(HANGING)
+    for rate in (0.5, -0.5, 0.5, -0.5):  # turning points 40 deg short of the top
+        law.observe(np.array([0.0, math.radians(40.0), 0.0, rate]))
+    assert fallback.energy_offset == pytest.approx(params.energy_offset)
+    law.phase = 'fallback'
+    for rate in (0.5, -0.5):
+        law.observe(np.array([0.0, math.radians(40.0), 0.0, rate]))
+    assert fallback.energy_offset == pytest.approx(params.energy_offset + 0.01)
+
+
 def test_while_tracking_the_supervisor_neither_coasts_nor_catches_wide(cfg, rig, params):
     controller = cfg.controller_core(rig)
     controller.enable(True)

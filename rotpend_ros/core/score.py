@@ -82,12 +82,16 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
                'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
                'controller.r_weight': 5.0},
     # 'robust' with the planned swing-up (swing_up.law: planned): tracked from hanging rest,
-    # the energy law wherever no plan fits
+    # the energy law wherever no plan fits.  That fallback starts mid-swing, far from the
+    # energy its nominal target assumes: it adapts twice as fast, on the pendulum angle (the
+    # measured rate's sign changes on a noisy encoder faked turning points), and a lost catch
+    # lowers the target by two steps.  Chosen on draws of seeds 7 and 3 (README).
     'planned': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
                 'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
                 'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
                 'controller.r_weight': 5.0, 'swing_up.law': 'planned',
-                'controller.catch_arm_deceleration': 0.0},
+                'swing_up.adapt_step': 0.02, 'swing_up.adapt_max': 0.1,
+                'swing_up.adapt_hysteresis_deg': 2.0, 'swing_up.adapt_fall_factor': 2.0},
     # the rig's YAML as it stands (any rig: the double rigs' only entry)
     'configured': {},
 }

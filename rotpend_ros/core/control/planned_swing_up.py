@@ -122,7 +122,10 @@ class PlannedSwingUp(SwingUpLaw):
         self.arm_offset = 0.0
 
     def observe(self, x: Array) -> None:
-        self.fallback.observe(x)
+        # The fallback's energy target adapts to how its own swings end; the plan's turning
+        # points say nothing about that.
+        if self.phase == 'fallback':
+            self.fallback.observe(x)
 
     def fell(self) -> None:
         self.fallback.fell()

@@ -124,12 +124,21 @@ class EnergyTargetAdapter:
 
     A turning point in the upper half but farther than ``miss_angle`` (rad) from upright raises
     E0 by ``step``; a pass over the top in swing-up (not caught, or too fast to catch) or a
-    lost catch (:meth:`fell`) lowers it by the same step; E0 stays within ``limit`` of
-    ``nominal``.  ``step`` 0: E0 stays ``nominal``.
+    lost catch (:meth:`fell`) lowers it by the same step (``fall_factor`` steps); E0 stays
+    within ``limit`` of ``nominal``.  ``step`` 0: E0 stays ``nominal``.
+
+    ``hysteresis`` 0 finds turning points as sign changes of the measured rate between
+    consecutive samples; a differenced noisy encoder fakes many of those wherever the rate is
+    slow (2 counts of noise: rate noise of a few rad/s, E0 driven to its limit within 50 ms).
+    ``hysteresis`` > 0 (rad) finds them on the angle instead: the closest approach to upright
+    counts once the angle has moved ``hysteresis`` away from it, and a pass over the top once
+    the angle has crossed from beyond ``hysteresis`` on one side to beyond it on the other.
     """
 
-    def __init__(self, nominal: float, step: float, limit: float, miss_angle: float) -> None:
+    def __init__(self, nominal: float, step: float, limit: float, miss_angle: float,
+                 hysteresis: float = 0.0, fall_factor: float = 1.0) -> None:
         self.nominal, self.step, self.limit, self.miss_angle = nominal, step, limit, miss_angle
+        self.hysteresis, self.fall_factor = hysteresis, fall_factor
         self.value = nominal
         self.reset()
 
@@ -137,6 +146,11 @@ class EnergyTargetAdapter:
         """A new swing-up: no turning point seen yet."""
         self._last_rate = 0.0
         self._last_error = math.pi
+        # Whatever the pendulum does first (rising from rest, falling from a lost catch) is no
+        # approach that ended short: start as receding, from the first sample's distance.
+        self._approaching = False
+        self._extreme: float | None = None  # closest |error| approaching, farthest receding
+        self._side = 0  # side of upright last seen beyond the hysteresis
 
     def forget(self) -> None:
         """Back to the nominal target (on enable)."""
@@ -149,18 +163,44 @@ class EnergyTargetAdapter:
 
     def fell(self) -> None:
         """A lost catch: an approach too fast for the balance controller (too slow a one never
-        enters the catch region), the same verdict as a pass over the top."""
-        self.shift(-self.step)
+        enters the catch region), the verdict of a pass over the top, ``fall_factor`` times."""
+        self.shift(-self.fall_factor * self.step)
 
     def observe(self, error: float, rate: float) -> None:
         """One swing-up sample: the pendulum's angle from upright (rad, wrapped) and rate."""
         if self.step <= 0.0:
+            return
+        if self.hysteresis > 0.0:
+            self._observe_angle(error)
             return
         if rate * self._last_rate < 0.0 and self.miss_angle < abs(error) < 0.5 * math.pi:
             self.shift(self.step)  # turned back short of the catch region
         if error * self._last_error < 0.0 and abs(error) < 0.5 * math.pi:
             self.shift(-self.step)  # went over the top without a catch
         self._last_rate, self._last_error = rate, error
+
+    def _observe_angle(self, error: float) -> None:
+        distance, h = abs(error), self.hysteresis
+        if self._extreme is None:
+            self._extreme = distance
+        if self._approaching:
+            if distance < self._extreme:
+                self._extreme = distance
+            elif distance > self._extreme + h:
+                if self.miss_angle < self._extreme < 0.5 * math.pi:
+                    self.shift(self.step)  # turned back short of the catch region
+                self._approaching, self._extreme = False, distance
+        elif distance > self._extreme:
+            self._extreme = distance
+        elif distance < self._extreme - h:
+            self._approaching, self._extreme = True, distance
+        if distance > h and distance < 0.5 * math.pi:
+            side = 1 if error > 0.0 else -1
+            if side == -self._side:
+                self.shift(-self.step)  # went over the top without a catch
+            self._side = side
+        elif distance >= 0.5 * math.pi:
+            self._side = 0
 
 
 class PflEnergySwingUp(SwingUpLaw):
@@ -184,14 +224,16 @@ class PflEnergySwingUp(SwingUpLaw):
     def __init__(self, rig: Rig, index: int, accel_gain: float, accel_limit: float,
                  energy_offset: float, arm_kp: float, arm_kd: float,
                  adapt_step: float = 0.0, adapt_max: float = 0.0,
-                 miss_angle: float = math.radians(20.0)) -> None:
+                 miss_angle: float = math.radians(20.0), hysteresis: float = 0.0,
+                 fall_factor: float = 1.0) -> None:
         self.rig = rig
         self.index = index
         self.accel_gain = accel_gain
         self.accel_limit = accel_limit
         self.arm_kp = arm_kp
         self.arm_kd = arm_kd
-        self.adapter = EnergyTargetAdapter(energy_offset, adapt_step, adapt_max, miss_angle)
+        self.adapter = EnergyTargetAdapter(energy_offset, adapt_step, adapt_max, miss_angle,
+                                           hysteresis, fall_factor)
 
     @property
     def energy_offset(self) -> float:
@@ -265,6 +307,13 @@ class EnergySwingParams(arm_acceleration_gains(200.0, 30.0, 4.0, 2.0, 'per joule
     adapt_miss_deg: float = field(default=20.0, metadata=spec(
         'energy_pfl: a turning point farther than this from upright is short of the catch '
         '(set it to controller.catch_deg)', 'deg', 0.0, 90.0, read_only=False))
+    adapt_hysteresis_deg: float = field(default=0.0, metadata=spec(
+        'energy_pfl: find turning points and passes over the top on the pendulum angle with '
+        'this hysteresis (robust to a noisy encoder); 0: on sign changes of the measured rate',
+        'deg', 0.0, 45.0, read_only=False))
+    adapt_fall_factor: float = field(default=1.0, metadata=spec(
+        'energy_pfl: a lost catch lowers E0 by this many adapt_step', '', 0.0, 100.0,
+        read_only=False))
     plan_duration: float = field(default=1.2, metadata=spec(
         'planned: swing-up time of the plan, hanging rest to upright rest', 's', 0.3, 10.0))
     plan_intervals: int = field(default=120, metadata=spec(
@@ -296,4 +345,5 @@ def make_energy_swing_up(rig: Rig, p: EnergySwingParams, index: int = 1) -> Swin
         return EnergySwingUp(rig.plant, p.gain, p.energy_offset, index)
     return PflEnergySwingUp(rig, index, p.accel_gain, p.accel_limit, p.energy_offset,
                             p.arm_kp, p.arm_kd, p.adapt_step, p.adapt_max,
-                            math.radians(p.adapt_miss_deg))
+                            math.radians(p.adapt_miss_deg),
+                            math.radians(p.adapt_hysteresis_deg), p.adapt_fall_factor)

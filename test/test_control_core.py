@@ -66,6 +66,40 @@ def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rat
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('observer', [False, True])
+def test_once_settled_the_balance_takes_the_settled_gains_and_a_slow_arm_return(
+        cfg_1khz, observer):
+    from rotpend_ros.core.fast.control import FastSwitchingController
+    cfg = cfg_1khz.with_values(controller__settled_q_weights=[200.0, 50.0, 30.0, 1.0],
+                               controller__settled_after_s=0.5, controller__observer=observer,
+                               controller__observer_coordinates='absolute')
+    core = cfg.controller_core()
+    assert core.settled_balance is not None
+    assert core.settled_balance.k_state[0] != pytest.approx(core.balance.k_state[0])
+    fast = FastSwitchingController.from_controller(cfg.controller_core())
+    dt = cfg.dt
+    for c in (core, fast):
+        c.enable(True)
+    near = np.array([0.3, math.radians(1.0), 0.0, 0.0])
+    settled = []
+    for k in range(700):
+        x = near if k != 200 else np.array([0.3, math.radians(3.0), 0.0, 0.0])  # one wobble
+        want = core.update(x, dt)
+        assert fast.update(x, dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
+        settled.append(core.settled)
+    # 2 deg for 0.5 s counted from the wobble on (sample 201): settled from sample 701 on
+    assert not any(settled) and core.mode == Mode.BALANCE
+    for _ in range(100):  # the settled gains, the float form alike
+        want = core.update(near, dt)
+        assert fast.update(near, dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
+    assert core.settled and fast.settled
+    # the switch restarted the reference at the arm, ramping at settled_return_rate
+    assert core.arm_reference == pytest.approx(0.3 - 100 * 0.1 * dt, abs=1e-9)
+    core.update(np.array([0.0, math.radians(40.0), 0.0, 0.0]), dt)  # fell
+    core.update(np.array([0.0, math.radians(5.0), 0.0, 0.0]), dt)  # caught again
+    assert core.mode == Mode.BALANCE and not core.settled
+
+
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)

@@ -224,6 +224,20 @@ def test_every_controller_meets_the_same_draws():
     assert len(by['previous']) == 1 + 3 + 1  # nominal, three model draws, one delay run
 
 
+def test_benchmarks_of_other_seeds_or_other_condition_lists_share_no_draw():
+    def seeds(seed, conditions):
+        return {(c.condition, c.seed) for c in make_cases(VALUES, ['previous'], conditions,
+                                                          100, seed, 8.0, 10.0)
+                if c.condition != 'nominal'}
+    model = seeds(0, ['model +-20 %'])
+    assert len(model) == 100
+    for other in (3, 7):
+        assert not {s for _, s in model} & {s for _, s in seeds(other, ['model +-20 %'])}
+    # the same draws whatever else runs
+    both = seeds(0, ['encoder noise 2 counts', 'model +-20 %'])
+    assert {(c, s) for c, s in both if c == 'model +-20 %'} == model
+
+
 def test_unknown_names_are_refused():
     with pytest.raises(ScoreError, match='unknown controller'):
         make_cases(VALUES, ['nope'], [], 1, 0, 1.0, 1.0)

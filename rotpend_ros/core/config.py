@@ -77,6 +77,10 @@ class ControllerParams:
         read_only=False))
     r_weight: float = field(default=5.0, metadata=spec('LQR input weight', '1/V^2', 1e-12, 1e12,
                                                        read_only=False))
+    settled_q_weights: tuple[float, ...] = field(default=(), metadata=spec(
+        'LQR state weights once the balance has settled (controller.settled_after_s): e.g. a '
+        'stiffer arm that brings it back to zero, while the catch keeps q_weights (empty: '
+        'q_weights throughout)', '', 0.0, 1e9, read_only=False))
     target: tuple[float, ...] = field(default=(), metadata=spec(
         'pendulum angles of the balance equilibrium (empty: plant default)', 'rad',
         -10.0, 10.0))
@@ -422,6 +426,16 @@ class RigConfig:
         return design_lqr(rig, q_eq, self.q_weights(), self.values['controller.r_weight'],
                           self.dt, self.values['timing.command_delay_samples'])
 
+    def settled_design(self, rig: Rig | None = None) -> LqrDesign | None:
+        """The LQR with controller.settled_q_weights (None: none configured)."""
+        weights = self.values['controller.settled_q_weights']
+        if not weights:
+            return None
+        q_eq = np.concatenate([[0.0], self.target()])
+        return design_lqr(rig or self.rig(), q_eq, np.asarray(weights, dtype=float),
+                          self.values['controller.r_weight'], self.dt,
+                          self.values['timing.command_delay_samples'])
+
     def balance_design(self, rig: Rig | None = None) -> LqrDesign | IntegralLqr:
         """The configured balance law (controller.balance_law) about the target."""
         rig = rig or self.rig()
@@ -447,4 +461,5 @@ class RigConfig:
             observer = BalanceObserver(design, step, supervisor.observer_input_noise,
                                        self.values['timing.command_delay_samples'])
         return SwitchingController(design, swing, self.target(), rig.voltage_limit,
-                                   supervisor, friction_volts, observer)
+                                   supervisor, friction_volts, observer,
+                                   self.settled_design(rig))

@@ -26,6 +26,7 @@ with the disturbances of the robustness table applied between the controller and
 from __future__ import annotations
 
 import math
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping, Sequence
@@ -85,13 +86,17 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
     # the energy law wherever no plan fits.  That fallback starts mid-swing, far from the
     # energy its nominal target assumes: it adapts twice as fast, on the pendulum angle (the
     # measured rate's sign changes on a noisy encoder faked turning points), and a lost catch
-    # lowers the target by two steps.  Chosen on draws of seeds 7 and 3 (README).
+    # lowers the target by two steps.  The catch keeps robust's soft arm (a stiff one lost
+    # catches under model error); 1 s after it, a stiff arm takes the arm back to its zero.
+    # Chosen on draws of seeds 7 and 3 (README).
     'planned': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
                 'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
                 'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
                 'controller.r_weight': 5.0, 'swing_up.law': 'planned',
                 'swing_up.adapt_step': 0.02, 'swing_up.adapt_max': 0.1,
-                'swing_up.adapt_hysteresis_deg': 2.0, 'swing_up.adapt_fall_factor': 2.0},
+                'swing_up.adapt_hysteresis_deg': 2.0, 'swing_up.adapt_fall_factor': 2.0,
+                # once settled, a stiff arm brings the arm back to its zero
+                'controller.settled_q_weights': [200.0, 50.0, 30.0, 1.0]},
     # the rig's YAML as it stands (any rig: the double rigs' only entry)
     'configured': {},
 }
@@ -496,6 +501,17 @@ def run_case(case: Case) -> Outcome:
                    trace if case.keep_trace else None)
 
 
+def case_seed(seed: int, condition: str, draw: int) -> int:
+    """Seed of draw ``draw`` of ``condition`` in a benchmark of ``seed``.
+
+    A stream of its own per (seed, condition, draw): benchmarks of different seeds share no
+    draw (with seed + 1000 (condition index) + draw, seeds 0, 3 and 7 had shared 93-97 of 100),
+    and a condition's draws do not depend on which other conditions run.
+    """
+    tag = zlib.crc32(condition.encode())  # stable across processes, unlike hash()
+    return int(np.random.SeedSequence([seed, tag, draw]).generate_state(1)[0])
+
+
 def make_cases(values: Mapping[str, Any], controllers: Sequence[str],
                conditions: Sequence[str], draws: int, seed: int, duration: float,
                nominal_duration: float) -> list[Case]:
@@ -512,10 +528,10 @@ def make_cases(values: Mapping[str, Any], controllers: Sequence[str],
     for name in controllers:
         cases.append(Case(values, name, 'nominal', Disturbance(), 0, seed, nominal_duration,
                           keep_trace=True))
-        for ci, cond in enumerate(conditions):
+        for cond in conditions:
             d = CONDITIONS[cond]
             for i in range(draws if d.random else 1):
-                cases.append(Case(values, name, cond, d, i, seed + 1000 * (ci + 1) + i,
+                cases.append(Case(values, name, cond, d, i, case_seed(seed, cond, i),
                                   duration))
     return cases
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +17,9 @@ from rotpend_ros.core.control.swing_up import SwingUpLaw
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.schema import spec
 from rotpend_ros.core.wrapping import wrap_angle
+
+if TYPE_CHECKING:
+    from rotpend_ros.core.control.integral_lqr import IntegralLqr
 
 
 class Mode(str, enum.Enum):
@@ -79,6 +83,16 @@ class SupervisorParams:
         '(fast, noisy) until every pendulum is this close to its target, then on the Kalman '
         'estimate, which runs from the catch on (0: the estimate from the catch on)', 'deg',
         0.0, 90.0, read_only=False))
+    settled_after_s: float = field(default=1.0, metadata=spec(
+        'with controller.settled_q_weights: the balance switches to them once every pendulum '
+        'has stayed within settled_deg of its target this long after a catch', 's', 0.0,
+        1e4, read_only=False))
+    settled_deg: float = field(default=2.0, metadata=spec(
+        'see settled_after_s', 'deg', 0.0, 90.0, read_only=False))
+    settled_return_rate: float = field(default=0.1, metadata=spec(
+        'from the switch to controller.settled_q_weights the arm reference starts at the arm '
+        'and ramps to zero at this rate (a stiffer arm asked to jump leans the pendulum)',
+        'rad/s', 0.0, 100.0, read_only=False))
     friction_rate_scale: float = field(default=0.05, metadata=spec(
         'arm rate at which friction compensation reaches 76 % (tanh scale)', 'rad/s',
         1e-4, 100.0, read_only=False))
@@ -106,8 +120,12 @@ class SwitchingController:
     def __init__(self, balance: LqrDesign, swing_up: SwingUpLaw, target: Array,
                  voltage_limit: float, params: SupervisorParams,
                  arm_friction_volts: float = 0.0,
-                 observer: BalanceObserver | None = None) -> None:
+                 observer: BalanceObserver | None = None,
+                 settled_balance: LqrDesign | None = None) -> None:
         self.balance = balance
+        self.settled_balance = settled_balance
+        self.settled_samples = 0
+        self.settled = False
         self.observer = observer
         self.arm_friction_volts = arm_friction_volts
         self.swing_up = swing_up
@@ -133,6 +151,7 @@ class SwitchingController:
         and the mode-change count.  A gain change in balance so steps the command only by what
         the new gains imply."""
         self.balance, self.swing_up, self.target = new.balance, new.swing_up, new.target
+        self.settled_balance = new.settled_balance
         self.voltage_limit, self.params = new.voltage_limit, new.params
         self.arm_friction_volts, self.n = new.arm_friction_volts, new.n
         if new.observer is not None and self.observer is not None:
@@ -200,6 +219,7 @@ class SwitchingController:
                 else 0.0
             # The last swing-up command is still in force over the next interval.
             self.previous_lqr = self.previous_command
+            self.settled_samples, self.settled = 0, False
             if hasattr(self.balance, 'reset'):  # a law with state (integral action) restarts
                 self.balance.reset()
             if self.observer is not None:
@@ -219,21 +239,41 @@ class SwitchingController:
         error[1:self.n] = self.pendulum_errors(x)
         return error
 
+    def _balance_law_for(self, x: Array, dt: float) -> 'LqrDesign | IntegralLqr':
+        """The balance gains for this sample (advancing the settling count): the catch's, or
+        once settled (every pendulum within settled_deg for settled_after_s) the settled
+        design's, latched until the next catch."""
+        if self.settled_balance is None:
+            return self.balance
+        if self.settled:
+            return self.settled_balance
+        inside = float(np.max(np.abs(self.pendulum_errors(x)))) < math.radians(
+            self.params.settled_deg)
+        self.settled_samples = self.settled_samples + 1 if inside else 0
+        if self.settled_samples * dt < self.params.settled_after_s:
+            return self.balance
+        self.settled = True
+        # The switch: the arm reference from where the arm is, ramped at its own rate.
+        self.arm_reference, self.arm_reference_rate = float(x[0]), 0.0
+        return self.settled_balance
+
     def _balance_command(self, x: Array, dt: float) -> float:
+        law = self._balance_law_for(x, dt)
         brake = self.params.catch_arm_deceleration * dt
         self.arm_reference_rate -= float(np.clip(self.arm_reference_rate, -brake, brake))
-        step = self.params.arm_return_rate * dt
+        step = (self.params.settled_return_rate if law is self.settled_balance
+                else self.params.arm_return_rate) * dt
         self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))
         if self.observer is not None and self.params.observer_coordinates == 'absolute':
-            return self._absolute_observer_command(x, self.observer)
+            return self._absolute_observer_command(x, self.observer, law)
         error = self._error(x)
         if self.observer is not None and self._observer_needs_reset:
             self.observer.reset(error, self.previous_lqr)
             self._observer_needs_reset = False
         if self.observer is not None:
             error = self.observer.correct(error[:self.n])
-        volts = self.balance.command(error, self.previous_lqr)
+        volts = law.command(error, self.previous_lqr)
         self.previous_lqr = volts
         if self.observer is not None:
             self.observer.predict(error, volts)
@@ -243,7 +283,8 @@ class SwitchingController:
         return volts + (self.params.friction_compensation * self.arm_friction_volts
                         * math.tanh(arm_rate / self.params.friction_rate_scale))
 
-    def _absolute_observer_command(self, x: Array, observer: BalanceObserver) -> float:
+    def _absolute_observer_command(self, x: Array, observer: BalanceObserver,
+                                   law: 'LqrDesign | IntegralLqr') -> float:
         measured = x.copy()
         measured[1:self.n] = self.pendulum_errors(x)
         estimate = observer.correct(measured[:self.n])
@@ -256,7 +297,7 @@ class SwitchingController:
         error[self.n] -= self.arm_reference_rate
         feed_forward = (self.params.friction_compensation * self.arm_friction_volts
                         * math.tanh(state[self.n] / self.params.friction_rate_scale))
-        volts = float(np.clip(self.balance.command(error, self.previous_lqr) + feed_forward,
+        volts = float(np.clip(law.command(error, self.previous_lqr) + feed_forward,
                               -self.voltage_limit, self.voltage_limit))
         # What the linear model sees over the coming interval: the command sent, less the
         # part that cancels friction.

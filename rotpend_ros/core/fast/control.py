@@ -173,8 +173,9 @@ class FastSwitchingController(SwitchingController):
                 FastPflEnergySwingUp.from_law(self.swing_up.fallback))
         self._targets = [float(t) for t in self.target]
         self._gains = [float(k) for k in self.balance.k_state]
-        # A balance law with state of its own (integral action) runs as the reference does.
-        self._plain_lqr = type(self.balance) is LqrDesign
+        # A balance law with state of its own (integral action) or a second set of gains for
+        # the settled balance runs as the reference does.
+        self._plain_lqr = type(self.balance) is LqrDesign and self.settled_balance is None
 
     def retune(self, new: SwitchingController) -> None:
         """SwitchingController.retune, then the fast forms of the new laws and gains."""

@@ -28,12 +28,12 @@ import numpy as np
 from rotpend_ros.core.control.swing_up import (EnergySwingParams, SwingUpLaw,
                                                make_energy_swing_up)
 from rotpend_ros.core.control.trajectory import (Collocation, SwingUpTrajectory,
-                                                 TimeVaryingLqr, cache_file, cached_plan,
-                                                 cached_tracking)
+                                                 TimeVaryingLqr, at_hanging_rest, cache_file,
+                                                 cached_plan, cached_tracking,
+                                                 tracking_sample)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.wrapping import wrap_angle
 
 #: bump when the planning problem changes, so stale disk-cached plans are not reused
 PLAN_VERSION = 1
@@ -153,15 +153,9 @@ class PlannedSwingUp(SwingUpLaw):
             self.x_ref, self.u_ref = self.trajectory.sample(dynamics, self.dt)
             self.lqr = furuta_tracking_lqr(self.rig, self.params, self.dt)
 
-    def at_hanging_rest(self, x: Array) -> bool:
-        """Pendulums within rest_deg of hanging and every rate below rest_rate."""
-        n, p = self.rig.n_dof, self.params
-        near = np.all(np.abs(wrap_angle(x[1:n] - math.pi)) < math.radians(p.rest_deg))
-        return bool(near and np.all(np.abs(x[n:]) < p.rest_rate))
-
     def _begin(self, x: Array) -> None:
         """First sample of a swing-up: track from hanging rest, else the fallback."""
-        if not self.at_hanging_rest(x):
+        if not at_hanging_rest(x, self.rig.n_dof, self.params.rest_deg, self.params.rest_rate):
             self.phase = 'fallback'
             return
         self.plan()
@@ -176,22 +170,14 @@ class PlannedSwingUp(SwingUpLaw):
             self._begin(x)
         if self.phase == 'fallback':
             return self.fallback.command(x)
-        n = self.rig.n_dof
-        gains = self.lqr.gains
-        if self.step < len(gains):
-            k = self.step
-            gain, x_ref = gains[k], self.x_ref[k].copy()
-            u_ff, u_prev_ref = self.u_ref[k + 1], self.u_ref[k]
-        else:  # past the plan: hold upright with the final gain until the handover
-            gain, x_ref, u_ff, u_prev_ref = self.lqr.final_gain, np.zeros(2 * n), 0.0, 0.0
-        x_ref[0] += self.arm_offset
-        error = x - x_ref
-        error[1:n] = wrap_angle(error[1:n])
-        if np.max(np.abs(error[1:n])) > math.radians(self.params.abort_deg):
+        # (past the plan the final gain holds upright until the handover)
+        sample = tracking_sample(self.lqr, self.x_ref, self.u_ref, self.step, self.arm_offset,
+                                 x)
+        if np.max(np.abs(sample.error[1:self.rig.n_dof])) > math.radians(self.params.abort_deg):
             self.phase = 'fallback'
             return self.fallback.command(x)
         self.step += 1
-        volts = u_ff - float(gain @ np.concatenate([error, [self.previous - u_prev_ref]]))
+        volts = sample.command(self.previous)
         # The delay state is the command the amplifier gets: the saturated one.
         limit = self.rig.voltage_limit
         self.previous = min(max(volts, -limit), limit)

@@ -37,14 +37,14 @@ from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, Ener
 from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
                                                arm_torque_for_acceleration)
 from rotpend_ros.core.control.trajectory import (Collocation, SwingUpTrajectory,
-                                                 TimeVaryingLqr, cache_file, cached_plan,
-                                                 cached_tracking)
+                                                 TimeVaryingLqr, at_hanging_rest, cache_file,
+                                                 cached_plan, cached_tracking,
+                                                 tracking_sample)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.schema import spec
-from rotpend_ros.core.wrapping import wrap_angle
 
 N_STATE = 6
 HANGING = np.concatenate([rest_positions(3), np.zeros(3)])
@@ -177,9 +177,7 @@ class TrajectorySwingUp(SwingUpLaw):
 
     def at_hanging_rest(self, x: Array) -> bool:
         """Rods within rest_deg of hanging and every rate below rest_rate."""
-        p = self.params
-        near = np.all(np.abs(wrap_angle(x[1:3] - math.pi)) < math.radians(p.rest_deg))
-        return bool(near and np.all(np.abs(x[3:]) < p.rest_rate))
+        return at_hanging_rest(x, 3, self.params.rest_deg, self.params.rest_rate)
 
     def settling(self, x: Array) -> bool:
         """The settle phase for this sample: True (the settle law's command in ``previous``)
@@ -199,21 +197,14 @@ class TrajectorySwingUp(SwingUpLaw):
         """Arm acceleration command, rad/s^2, advancing the phase machine one sample."""
         if self.settling(x):
             return self.previous
-        k = min(self.step, len(self.lqr.gains))
-        if k < len(self.lqr.gains):
-            gain, x_ref = self.lqr.gains[k], self.x_ref[k].copy()
-            u_ff, u_prev_ref = self.u_ref[k + 1], self.u_ref[k]
-        else:  # past the plan: hold upright with the final gain until the LQR catches
-            gain, x_ref, u_ff, u_prev_ref = self.lqr.final_gain, np.zeros(N_STATE), 0.0, 0.0
-        x_ref[0] += self.arm_offset
-        error = np.asarray(x, dtype=float) - x_ref
-        error[1:3] = wrap_angle(error[1:3])
-        if np.max(np.abs(error[1:3])) > math.radians(self.params.abort_deg):
+        # (past the plan the final gain holds upright until the LQR catches)
+        sample = tracking_sample(self.lqr, self.x_ref, self.u_ref, self.step, self.arm_offset,
+                                 x)
+        if np.max(np.abs(sample.error[1:3])) > math.radians(self.params.abort_deg):
             self.phase = 'settle'
             return self.desired_arm_acceleration(x)
         self.step += 1
-        u = u_ff - gain @ np.concatenate([error, [self.previous - u_prev_ref]])
-        self.previous = float(u)
+        self.previous = sample.command(self.previous)
         return self.previous
 
     def command(self, x: Array) -> float:

@@ -261,7 +261,7 @@ class SwitchingController:
         law = self._balance_law_for(x, dt)
         brake = self.params.catch_arm_deceleration * dt
         self.arm_reference_rate -= float(np.clip(self.arm_reference_rate, -brake, brake))
-        step = (self.params.settled_return_rate if law is self.settled_balance
+        step = (self.params.settled_return_rate if self.settled
                 else self.params.arm_return_rate) * dt
         self.arm_reference += self.arm_reference_rate * dt
         self.arm_reference -= float(np.clip(self.arm_reference, -step, step))

@@ -14,6 +14,7 @@ Plans and gains take seconds to compute, so they are cached per parameter set on
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from scipy.optimize import Bounds, NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.lqr import delay_augmented, discretise
 from rotpend_ros.core.plants.base import Array
+from rotpend_ros.core.wrapping import wrap_angle
 
 #: dx/dt of a model for state x (contract order) and input u
 Dynamics = Callable[[Array, float], Array]
@@ -278,3 +280,52 @@ def cached_tracking(path: Path, steps: int, n_state: int,
     lqr = design()
     store_arrays(path, gains=lqr.gains, final_gain=lqr.final_gain)
     return lqr
+
+
+def at_hanging_rest(x: Array, n_dof: int, rest_deg: float, rest_rate: float) -> bool:
+    """Every pendulum within ``rest_deg`` of hanging and every rate below ``rest_rate``
+    (rad/s): where a plan from hanging rest may start."""
+    near = np.all(np.abs(wrap_angle(x[1:n_dof] - math.pi)) < math.radians(rest_deg))
+    return bool(near and np.all(np.abs(x[n_dof:]) < rest_rate))
+
+
+@dataclass(frozen=True)
+class TrackingSample:
+    """One sample of tracking a plan with :class:`TimeVaryingLqr`'s gains.
+
+    Attributes
+    ----------
+    error : (n,) array
+        State minus reference (pendulum angles wrapped), rad and rad/s.
+    gain : (n + 1,) array
+        The sample's gain on [error, previous command - previous reference input].
+    u_ff, u_prev_ref : float
+        Planned input over the coming interval, and over the current one.
+    """
+
+    error: Array
+    gain: Array
+    u_ff: float
+    u_prev_ref: float
+
+    def command(self, previous: float) -> float:
+        """The input: feed-forward less the gain on the error and the last command's."""
+        return self.u_ff - float(self.gain @ np.concatenate([self.error,
+                                                             [previous - self.u_prev_ref]]))
+
+
+def tracking_sample(lqr: TimeVaryingLqr, x_ref: Array, u_ref: Array, step: int,
+                    arm_offset: float, x: Array) -> TrackingSample:
+    """Sample ``step`` of the plan (``x_ref``, ``u_ref`` from :meth:`SwingUpTrajectory.sample`)
+    at state ``x``, the plan shifted to start at arm angle ``arm_offset``; past its end, the
+    final gain about upright rest."""
+    n_dof = x_ref.shape[1] // 2
+    if step < len(lqr.gains):
+        gain, ref = lqr.gains[step], x_ref[step].copy()
+        u_ff, u_prev_ref = float(u_ref[step + 1]), float(u_ref[step])
+    else:
+        gain, ref, u_ff, u_prev_ref = lqr.final_gain, np.zeros(2 * n_dof), 0.0, 0.0
+    ref[0] += arm_offset
+    error = np.asarray(x, dtype=float) - ref
+    error[1:n_dof] = wrap_angle(error[1:n_dof])
+    return TrackingSample(error, gain, u_ff, u_prev_ref)

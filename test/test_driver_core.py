@@ -23,7 +23,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.ptybridge import PtyBridge
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import CanTransport
-from rotpend_ros.core.wire import Command, Feedback, Heartbeat, SetpointMode, Status
+from rotpend_ros.core.wire import Command, Feedback, Heartbeat, seq_delta, SetpointMode, Status
 from rotpend_ros.core.wire.setpoint import SetpointConverter
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.launch import wait_for
@@ -594,7 +594,8 @@ def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
 
 
 def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks, host_stalls):
-    cfg = config(driver__watchdog_timeout=1.0)
+    # Not a test of the stale-encoder check: a host stall must not fault it first.
+    cfg = config(driver__watchdog_timeout=1.0, driver__stale_timeout=0.5)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
         assert rig.loop.enable(True)[0]
         for _ in range(10):
@@ -604,8 +605,12 @@ def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks, host_
         t_off = time.monotonic()
         rig.loop.enable(False)
         assert wait_for(lambda: rig.emu.applied_setpoint == 0 and not rig.emu.enabled)
-        lost = [t for t, name, _ in rig.runner.log.events if name == 'lost_disable']
-        heard = next(c for c in rig.commands_after(lost[0]) if not c.enable)
+        # The resend is the first disable after the lost one's sequence number: after a
+        # stall of the emulator's thread both arrive in one read, with one arrival time.
+        lost_seq = next(int(detail.split()[1]) for _, name, detail in rig.runner.log.events
+                        if name == 'lost_disable')
+        heard = next(c for c in rig.runner.log.commands
+                     if seq_delta(c.seq, lost_seq, 16) > 0 and not c.enable)
         delay = heard.t - t_off
         # Resent after 3 Feedbacks (6 ms), else the keep-alive (20 ms); before, never.
         stalled = host_stalls.within(t_off, heard.t)

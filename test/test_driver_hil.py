@@ -12,16 +12,14 @@ import time
 
 import pytest
 
-from rotpend_ros.core.config import RigConfig
+from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ
 from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.tools.hil import HilRig, HilSetup, run_swing_up, wait_balanced
 from rotpend_ros.tools.launch import wait_for
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.hil]
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
-CFG = RigConfig.from_file(FURUTA)
-DT = CFG.dt
+DT = CFG.dt  # these rigs run at the hardware-path tests' rate (hil_rate.py)
 WATCHDOG = CFG.values['driver.watchdog_timeout']
 STALE = CFG.values['driver.stale_timeout']
 
@@ -48,7 +46,7 @@ RELAXED_WATCHDOG = {'driver.watchdog_timeout': 0.2}
 
 
 def start_rig(tmp_path, domain, observer, via, **kwargs):
-    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
+    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded', **HIL_PARAMS,
                                       **kwargs.pop('params', {})}, **kwargs)
     rig = HilRig(setup, tmp_path, domain).start()
     # With a controller: wait for its commands, not only its latched mode (published while it
@@ -288,7 +286,7 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
     script = ('ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; '
               f'exec {sys.executable} -m rotpend_ros.tools.hil --via udp_multicast --hold 3 '
               f'--timeout 60 --work-dir {tmp_path} -p driver.stale_timeout=0.25 '
-              '-p driver.watchdog_timeout=0.25')
+              f'-p driver.watchdog_timeout=0.25 -p timing.sample_rate_hz={HIL_RATE_HZ}')
     env = {**os.environ, 'PYTHONPATH': REPO, 'ROS_DOMAIN_ID': str(domain),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
     done = subprocess.run(['unshare', '-n', 'sh', '-c', script], capture_output=True, text=True,
@@ -299,7 +297,8 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
 
 
 def test_run_swing_up_helper_reports_figures(tmp_path, domain):
-    # A test of the helper's report, not of the timing checks: both relaxed.
+    # A test of the helper's report, not of the timing checks: both relaxed. The one
+    # multi-process hardware-path run at the default 500 Hz (hil_rate.py).
     result = run_swing_up('serial', tmp_path, domain, hold_s=1.0, timeout_s=60.0,
                           params={**RELAXED_WATCHDOG, **RELAXED_STALE})
     assert result['balanced'] and result['swing_up_s'] > 0, result

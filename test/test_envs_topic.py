@@ -95,13 +95,14 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
     reset service) arms the driver, and its commands reach the device and move the arm."""
     from std_srvs.srv import SetBool, Trigger
 
+    from hil_rate import HIL_CFG, HIL_PARAMS
     from rotpend_ros.tools.hil import HilRig, HilSetup
 
     # Generous driver timeouts: this test is about the path, not the watchdog's timing.
     setup = HilSetup(via='serial', controller=False, params={
-        'driver.stale_timeout': 0.2, 'driver.watchdog_timeout': 0.2})
+        'driver.stale_timeout': 0.2, 'driver.watchdog_timeout': 0.2, **HIL_PARAMS})
     rig = HilRig(setup, tmp_path, ros_domain).start()
-    env = TopicPendulumEnv('furuta', task='swing_up', reset_service=None, timeout=60.0)
+    env = TopicPendulumEnv(HIL_CFG, task='swing_up', reset_service=None, timeout=60.0)
     try:
         obs, info = env.reset()
         assert np.cos(np.arctan2(obs[1], obs[3])) < -0.99  # calibrated: hanging is pi
@@ -116,9 +117,13 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
             assert future.done()
         assert future.result().success, future.result().message  # armed
         env.timeout = 5.0
-        for _ in range(300):
+        # 2 V until the arm turns at 0.5 rad/s (about 0.1 s), at most 0.6 s of samples: held
+        # longer, a loaded host's late samples let the arm run to its hard limit.
+        for _ in range(int(0.6 / HIL_CFG.dt)):
             obs, _, terminated, truncated, info = env.step(np.array([2.0]))
-            assert not info['timed_out'] and not terminated
+            assert not info['timed_out'] and not terminated, info
+            if info['state'][2] > 0.5:
+                break
         assert info['state'][2] > 0.5, info['state']  # the arm turns the positive way
         driven = [c for c in rig.commands() if c.enable and c.setpoint > 0]
         assert driven, 'no positive set-point reached the device'

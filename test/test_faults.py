@@ -181,10 +181,11 @@ def test_emulator_control_lines_over_current_and_a_timed_settle():
 @pytest.mark.hil
 @pytest.mark.timeout(400)
 def test_campaign_3_per_kind_over_serial_no_violation(tmp_path, ros_domain):
+    from hil_rate import hil_config
     from rotpend_ros.tools.faults import main
     out = tmp_path / 'faults.json'
     code = main(['--per-kind', '3', '--seed', '3', '--via', 'serial', '--json', str(out),
-                 '--work-dir', str(tmp_path / 'rig')])
+                 '--work-dir', str(tmp_path / 'rig'), '--config', str(hil_config(tmp_path))])
     report = json.loads(out.read_text())
     rows = {r['kind']: r for r in report['rows']}
     assert set(rows) == set(KIND_NAMES), 'every kind injected'

@@ -186,7 +186,9 @@ def at_rest(observer):
         d = observer.data
         q = np.array([p for t, p in zip(d.state_rx, d.position) if t > d.state_rx[-1] - 0.5]) \
             if d.state_rx else np.zeros((0, 2))
-    if len(q) < 100:
+    # a few dozen samples judge stillness: an observer starved on a loaded host drops
+    # samples (best effort), and 100 of the 250 a half second carries was asked before
+    if len(q) < 25:
         return False
     hanging = np.abs((q[:, 1:] - math.pi + math.pi) % (2 * math.pi) - math.pi)
     return hanging.max() < 0.03 and np.ptp(q, axis=0).max() < 0.01

@@ -55,9 +55,11 @@ def test_two_hosts_balance_across_a_veth_and_a_link_outage_needs_clear_fault(
     problem = netns_problem()
     if problem:
         pytest.skip(f'cannot make network namespaces here: {problem}')
+    from hil_rate import hil_config
     before = _namespaces()
     code, report = _run_tool('rotpend_ros.tools.two_hosts', [
-        '--hold', '3', '--work-dir', str(tmp_path)], tmp_path, 400)
+        '--hold', '3', '--work-dir', str(tmp_path), '--config', str(hil_config(tmp_path))],
+        tmp_path, 400)
     print(report)
     assert report['one_host']['held'] and report['two_hosts']['held'], report
     crossed = report['two_hosts']['veth_bytes']

@@ -291,13 +291,15 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         executor_kind: Callable[[Node], str] = lambda node: 'events') -> int:
     """Jazzy main(): init, spin, clean shutdown; exit code 1 on invalid configuration.
 
-    The node's ``safe_stop()`` (zero output) runs on every exit path.
+    The node's ``safe_stop()`` (zero output) runs on every exit path, and the process then
+    ends without the interpreter's teardown (:func:`exit_without_teardown`).
     """
     default_to_udp()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = None
     executor = None
+    code = 0
     try:
         # Start-up leaves ~130k objects (numpy, scipy, rclpy, imported by now); a full
         # collection walking them pauses every thread for ~60 ms under load, longer than a
@@ -319,7 +321,7 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         spin_until_stopped(executor, node, stop)
     except ConfigError as err:
         print(f'[{sys.argv[0]}] invalid parameters: {err}', file=sys.stderr, flush=True)
-        return 1
+        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -334,4 +336,23 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
                 executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    exit_without_teardown(code)
+    return code  # not reached
+
+
+def exit_without_teardown(code: int) -> None:
+    """End the process with ``code`` once the node is stopped and destroyed, skipping the
+    interpreter's finalisation and the C++ static destructors after it.
+
+    The output is zero, the link closed and the DDS entities destroyed (peers have seen the
+    node leave) before this; what is skipped is only the freeing of memory the OS reclaims
+    anyway. That teardown of rclpy's and Fast DDS's objects aborted driver_node in the soak
+    (``malloc_consolidate(): unaligned fastbin chunk``, exit -6, after faulthandler had been
+    finalised: past the Python code), turning a clean stop into a crash report.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass  # a closed or broken pipe: nothing left to say there
+    os._exit(code)

@@ -34,7 +34,7 @@ class HilSetup:
     config : str
         Rig params file.
     params : dict
-        Extra ``-p key:=value`` for the driver and controller.
+        Extra ``-p key:=value`` for the driver and controller (``--param`` for the emulator).
     emulator_args : list of str
         Extra device_emulator options (fault injection).
     controller : bool
@@ -141,6 +141,11 @@ class HilRig:
                      '--bitrate', '0'])
         raise ValueError(f'unknown link {via!r}; use serial, can or udp_multicast')
 
+    def emulator_params(self) -> list[str]:
+        """``--param k=v`` of the setup's params: the device keeps the rig's rate
+        (``timing.dt``) and whatever else of the rig the run changes."""
+        return [f'--param={key}={_ros_value(value)}' for key, value in self.setup.params.items()]
+
     def ros_args(self, params: dict[str, Any]) -> list[str]:
         """``--ros-args --params-file CONFIG -p k:=v ...``"""
         out = ['--ros-args', '--params-file', self.setup.config]
@@ -158,7 +163,8 @@ class HilRig:
             py, '-m', 'rotpend_ros.tools.device_emulator', '--config',
             self.setup.emulator_config or self.setup.config,
             *emulator_link, '--log', str(self.wire_log), '--control-stdin',
-            '--rt-priority', str(self.setup.device_priority), *self.setup.emulator_args],
+            '--rt-priority', str(self.setup.device_priority), *self.emulator_params(),
+            *self.setup.emulator_args],
             stdin=True)
         self._driver_params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
         self.start_driver()

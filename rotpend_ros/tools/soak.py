@@ -335,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rigs', default='hil_serial,sim',
                         help='comma-separated: hil_serial (emulator + driver + controller), '
                         'sim (simulator_node + controller_node); run at once')
+    parser.add_argument('--config', default=str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
+                        help='rig params file of both rigs')
     parser.add_argument('--work-dir')
     args = parser.parse_args(argv)
     rigs = tuple(r.strip() for r in args.rigs.split(','))
@@ -345,7 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--duration must be at least 20 s, got {args.duration}')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='soak-'))
-    report = run_soak(args.duration, args.seed, work, args.restart_every, rigs=rigs)
+    report = run_soak(args.duration, args.seed, work, args.restart_every, args.config,
+                      rigs=rigs)
     if args.plot:
         plot(report, Path(args.plot))
     emit_report(report, args.json)

@@ -19,6 +19,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
+from rotpend_ros.core.cdr import JointStateDecoder, JointStateFields
 from rotpend_ros.core.msgdef import full_definition, header_stamp_ns, starts_with_header
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -31,6 +32,46 @@ CONTRACT_TYPES = {
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     'clock': 'rosgraph_msgs/msg/Clock',
 }
+
+
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, sec: int, nanosec: int) -> None:
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ('stamp', 'frame_id')
+
+    def __init__(self, stamp: _Stamp, frame_id: str) -> None:
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class JointStateMessage:
+    """A decoded JointState with the attributes of the ROS message (``header.stamp.sec``,
+    ``name``, ``position``, ...), from core/cdr's decoder."""
+
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
+
+    def __init__(self, f: JointStateFields) -> None:
+        self.header = _Header(_Stamp(f.sec, f.nanosec), f.frame_id)
+        self.name, self.position = list(f.name), list(f.position)
+        self.velocity, self.effort = list(f.velocity), list(f.effort)
+
+
+class _Decoders(DecoderFactory):
+    """mcap_ros2's decoders, JointState's by core/cdr: the generic decoder took 170 us a
+    message, most of ``identify``'s time on a few minutes of 500 Hz runs; the layout-cached
+    one a few us. Same values (both read the CDR bytes as they are)."""
+
+    def decoder_for(self, message_encoding: str, schema: Any) -> Any:
+        if (message_encoding == 'cdr' and schema is not None
+                and schema.name == CONTRACT_TYPES['joint_states']):
+            decoder = JointStateDecoder()
+            return lambda data: JointStateMessage(decoder.decode(data))
+        return super().decoder_for(message_encoding, schema)
+
 
 # What a damaged file can make the mcap reader or its decompressors raise (CRC mismatches are
 # ValueError, short reads struct.error or EndOfFile, bad chunk data zstd's or lz4's errors).
@@ -289,7 +330,7 @@ def iter_decoded(path: str | Path, topics: Iterable[str] | None = None,
     try:
         with open(path, 'rb') as f:
             cls = NonSeekingReader if truncated else SeekingReader
-            reader = cls(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+            reader = cls(f, validate_crcs=True, decoder_factories=[_Decoders()])
             try:
                 for schema, channel, message, decoded in reader.iter_decoded_messages(
                         topics=wanted, log_time_order=not truncated):

@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
+from rotpend_ros.core.cdr import CdrError, float64_or_nan, JointStateDecoder
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 
@@ -56,8 +57,12 @@ class Recorder:
         self._clients: dict[str, Any] = {}
         self._joint_cmd_pubs: dict[str, Any] = {}
         n = self.node
-        n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
-        n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS)
+        # The two sample-rate topics as bytes, decoded by core/cdr (what the nodes do): the
+        # observer shares its process and CPU with the test that waits on it.
+        self._states = JointStateDecoder()
+        self.undecodable = 0
+        n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS, raw=True)
+        n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS, raw=True)
         n.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -74,20 +79,27 @@ class Recorder:
                 return
 
     # --- callbacks -----------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
+        rx = time.monotonic()
+        try:
+            msg = self._states.decode(data)
+        except CdrError:
+            self.undecodable += 1
+            return
         with self.lock:
             d = self.data
-            d.state_t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
-            d.state_rx.append(time.monotonic())
+            d.state_t.append(msg.sec + 1e-9 * msg.nanosec)
+            d.state_rx.append(rx)
             d.position.append(list(msg.position))
             d.velocity.append(list(msg.velocity))
             d.mode_at_state.append(self.mode)
             d.names = list(msg.name)
 
-    def _on_command(self, msg: Float64) -> None:
+    def _on_command(self, data: bytes) -> None:
+        rx, volts = time.monotonic(), float64_or_nan(data)  # NaN: what the publisher sent
         with self.lock:
-            self.data.command_rx.append(time.monotonic())
-            self.data.command.append(msg.data)
+            self.data.command_rx.append(rx)
+            self.data.command.append(volts)
 
     def _on_mode(self, msg: String) -> None:
         with self.lock:

@@ -227,6 +227,25 @@ def integrate_batch(kind: int, params, states, volts, dt: float,
 
 
 @njit(cache=True)
+def rollout(kind: int, p, x0, volts, dt: float, substeps: int):  # pragma: no cover - compiled
+    """States (len(volts) x 2n) of :func:`integrate` applied sample after sample from
+    ``x0`` with ``volts[k]`` held over sample ``k``: row k is the state at the start of sample
+    k (row 0 is ``x0``). One call per trajectory: a fit simulating thousands of samples per
+    residual spent most of its time crossing into a per-sample kernel."""
+    n2 = x0.shape[0]
+    states = np.empty((volts.shape[0], n2))
+    x, out = x0.copy(), np.empty(n2)
+    work = np.empty((5, n2))
+    m, dm = np.empty((3, 3)), np.empty((3, 3, 3))
+    grav, h, rhs = np.empty(3), np.empty(3), np.empty(3)
+    for k in range(volts.shape[0]):
+        states[k, :] = x
+        _integrate(kind, p, x, volts[k], dt, substeps, out, work, m, dm, grav, h, rhs)
+        x[:] = out
+    return states
+
+
+@njit(cache=True)
 def torque_for_arm_acceleration(kind: int, p, x, arm_acceleration: float
                                 ) -> float:  # pragma: no cover - compiled
     """swing_up.arm_torque_for_acceleration: arm torque (N m) giving ``arm_acceleration``.
@@ -298,5 +317,6 @@ def warm_up() -> None:
         derivative(kind, p, x, 0.0, True)
         integrate(kind, p, x, 0.0, 1e-3, 1)
         integrate_batch(kind, p[None, :], x[None, :].copy(), np.zeros(1), 1e-3, 1)
+        rollout(kind, p, x, np.zeros(2), 1e-3, 1)
         torque_for_arm_acceleration(kind, p, x, 0.0)
         pendulum_energy(kind, p, x, 1)

@@ -153,11 +153,8 @@ class _EnvelopeModel:
         out = []
         for seg, x0 in zip(self.segments, self.starts):
             steps, dt = seg.stop - seg.start, seg.traj.dt
-            angle = np.empty(steps)
-            x = x0.copy()
-            for k in range(steps):
-                angle[k] = x[self.lead]
-                x = kernels.integrate(self.rig.kind, p, x, 0.0, dt, self.substeps)
+            states = kernels.rollout(self.rig.kind, p, x0, np.zeros(steps), dt, self.substeps)
+            angle = states[:, self.lead]
             out.append(half_swing_amplitudes(_hanging_offset(angle), dt, self.cutoff_hz)[0])
         return out
 

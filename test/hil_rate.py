@@ -24,11 +24,17 @@ HIL_PARAMS = {'timing.sample_rate_hz': HIL_RATE_HZ}
 HIL_CFG = RigConfig.from_file(FURUTA, HIL_PARAMS)
 
 
-def hil_config(directory: Path, base: Path = FURUTA) -> Path:
+#: the driver's timing checks of a test that is not about them: a host stall of up to 200 ms
+#: does not fault the rig
+RELAXED_TIMEOUTS = {'driver.watchdog_timeout': 0.2, 'driver.stale_timeout': 0.2}
+
+
+def hil_config(directory: Path, base: Path = FURUTA, relaxed: bool = False) -> Path:
     """``base`` at the tests' hardware-path rate, as a params file in ``directory`` (for the
-    tools that take ``--config``)."""
+    tools that take ``--config``); ``relaxed``: with :data:`RELAXED_TIMEOUTS` too."""
     path = Path(directory) / f'{Path(base).stem}_{HIL_RATE_HZ}hz.yaml'
-    write_params_file({**read_params_file(str(base)), **HIL_PARAMS}, path,
+    extra = {**HIL_PARAMS, **(RELAXED_TIMEOUTS if relaxed else {})}
+    write_params_file({**read_params_file(str(base)), **extra}, path,
                       f'{Path(base).name} at {HIL_RATE_HZ} Hz: the hardware-path tests\' rate '
                       '(test/hil_rate.py)')
     return path

@@ -8,7 +8,9 @@ their periods and the watchdogs tripped on the host, not on the software. At 250
 processes need about 1.07 CPUs. The rate is a parameter of every node and of the device;
 these tests are of the paths and of the watchdogs' logic, and derive every bound from the
 rate they run (``CFG.dt``). The 500 Hz default runs over the same paths in ``make demo``,
-``make bench``, the in-process driver-loop tests (test_driver_core) and the DDS tests.
+``make bench``, one multi-process swing-up (test_run_swing_up_helper_reports_figures), the
+in-process driver-loop tests (test_driver_core), the driver tests of test_rosout and
+test_joint_commands_nodes, and the DDS tests.
 """
 from pathlib import Path
 
@@ -22,8 +24,6 @@ HIL_RATE_HZ = 250
 HIL_PARAMS = {'timing.sample_rate_hz': HIL_RATE_HZ}
 #: the rig those processes run, as the tests' bounds see it
 HIL_CFG = RigConfig.from_file(FURUTA, HIL_PARAMS)
-
-
 #: the driver's timing checks of a test that is not about them: a host stall of up to 200 ms
 #: does not fault the rig
 RELAXED_TIMEOUTS = {'driver.watchdog_timeout': 0.2, 'driver.stale_timeout': 0.2}

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ
+from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.tools.hil import HilRig, HilSetup, run_swing_up, wait_balanced
 from rotpend_ros.tools.launch import wait_for
@@ -39,9 +39,9 @@ def observer(domain):
 
 #: for tests that are not about the stale-encoder check (python-can's udp_multicast and a
 #: loaded 2-core machine can stall a process for longer than the 50 ms default)
-RELAXED_STALE = {'driver.stale_timeout': 0.2}
+RELAXED_STALE = {'driver.stale_timeout': RELAXED_TIMEOUTS['driver.stale_timeout']}
 #: and for tests that are not about the command watchdog
-RELAXED_WATCHDOG = {'driver.watchdog_timeout': 0.2}
+RELAXED_WATCHDOG = {'driver.watchdog_timeout': RELAXED_TIMEOUTS['driver.watchdog_timeout']}
 
 
 def start_rig(tmp_path, domain, observer, via, **kwargs):

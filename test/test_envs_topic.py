@@ -95,12 +95,12 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
     reset service) arms the driver, and its commands reach the device and move the arm."""
     from std_srvs.srv import SetBool, Trigger
 
-    from hil_rate import HIL_CFG, HIL_PARAMS
+    from hil_rate import HIL_CFG, HIL_PARAMS, RELAXED_TIMEOUTS
     from rotpend_ros.tools.hil import HilRig, HilSetup
 
     # Generous driver timeouts: this test is about the path, not the watchdog's timing.
-    setup = HilSetup(via='serial', controller=False, params={
-        'driver.stale_timeout': 0.2, 'driver.watchdog_timeout': 0.2, **HIL_PARAMS})
+    setup = HilSetup(via='serial', controller=False,
+                     params={**RELAXED_TIMEOUTS, **HIL_PARAMS})
     rig = HilRig(setup, tmp_path, ros_domain).start()
     env = TopicPendulumEnv(HIL_CFG, task='swing_up', reset_service=None, timeout=60.0)
     try:

@@ -143,7 +143,7 @@ class HilRig:
 
     def emulator_params(self) -> list[str]:
         """``--param k=v`` of the setup's params: the device keeps the rig's rate
-        (``timing.dt``) and whatever else of the rig the run changes."""
+        (``timing.sample_rate_hz``) and whatever else of the rig the run changes."""
         return [f'--param={key}={_ros_value(value)}' for key, value in self.setup.params.items()]
 
     def ros_args(self, params: dict[str, Any]) -> list[str]:

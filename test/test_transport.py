@@ -20,7 +20,8 @@ from rotpend_ros.core.wire import (
 from rotpend_ros.tools.launch import wait_for
 from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
-pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60)]
+#: every test here moves bytes over a real (or virtual) link
+pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60), pytest.mark.hil]
 
 WIRE3 = WireConfig(3, 32)
 SAMPLES = [Feedback(7, (1, 2**32 - 1, 12345), Status.ENABLED, -250, 99),
@@ -28,7 +29,6 @@ SAMPLES = [Feedback(7, (1, 2**32 - 1, 12345), Status.ENABLED, -250, 99),
            Heartbeat(10)]
 SLCAN = {'interface': 'slcan', 'bitrate': 500000, 'sleep_after_open': 0}
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-pytestmark = pytest.mark.hil  # every test here moves bytes over a real (or virtual) link
 
 
 def receive(transport, count, timeout_s=2.0):
@@ -111,6 +111,50 @@ def test_serial_paused_link_drops_bytes_then_recovers():
         device.send(Heartbeat(2))
         assert receive(host, 1) == [Heartbeat(2)]
         assert bridge.bytes_dropped == len(encode_serial(Heartbeat(1)))
+
+
+class _StalledOs:
+    """The ``os`` the serial transport sees, its writes preceded by a stall of the writing
+    thread (a loaded host descheduling it) of ``stall_s``."""
+
+    def __init__(self, stall_s):
+        self.stall_s = stall_s
+
+    def __getattr__(self, name):
+        return getattr(os, name)
+
+    def write(self, fd, data):
+        time.sleep(self.stall_s)
+        return os.write(fd, data)
+
+
+def test_serial_write_survives_a_stall_of_the_writing_thread_longer_than_its_timeout(
+        monkeypatch):
+    """A stall of the writer is not a full port: pyserial's own write raised 'Write timeout'
+    after a write that took every byte whenever the thread had stalled past the timeout."""
+    from rotpend_ros.core.link import transport
+    with PtyBridge() as bridge, SerialTransport(bridge.paths[0]) as host, \
+            SerialTransport(bridge.paths[1], write_timeout_s=0.02) as device:
+        monkeypatch.setattr(transport, 'os', _StalledOs(0.1))
+        device.send(Feedback(5, (1, 2)))
+        device.send(Heartbeat(6))
+        monkeypatch.undo()
+        assert receive(host, 2) == [Feedback(5, (1, 2)), Heartbeat(6)]
+
+
+def test_serial_write_times_out_on_a_port_nobody_drains():
+    """A genuinely full output buffer still fails the send, within a bounded number of frames."""
+    master, slave = os.openpty()
+    tty.setraw(master)
+    try:
+        with SerialTransport(os.ttyname(slave), write_timeout_s=0.02) as port:
+            with pytest.raises(TransportError, match='Write timeout'):
+                for i in range(100_000):  # about 1.5 MB: far beyond any pty buffer
+                    port.send(Feedback(i, (i, i)))
+            assert 0 < port.messages_sent < 100_000
+    finally:
+        os.close(master)
+        os.close(slave)
 
 
 def test_serial_open_missing_port_is_transport_error(tmp_path):

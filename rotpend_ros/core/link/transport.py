@@ -7,6 +7,7 @@ raise ValueError instead, because reconnecting cannot fix them.
 from __future__ import annotations
 
 import io
+import os
 import select
 import time
 from types import TracebackType
@@ -101,6 +102,7 @@ class SerialTransport(_TransportBase):
         super().__init__(self._decoder.stats)
         self.wire = wire
         self.port_name = port
+        self.write_timeout_s = write_timeout_s
         try:
             self._port = serial.serial_for_url(port, baudrate=baudrate, timeout=0,
                                                write_timeout=write_timeout_s)
@@ -122,7 +124,7 @@ class SerialTransport(_TransportBase):
         self._check_open()
         frame = encode_serial(msg, self.wire)
         try:
-            self._port.write(frame)
+            self._write(frame)
         except (serial.SerialException, OSError) as exc:
             raise TransportError(f'serial write to {self.port_name!r} failed: {exc}') from exc
         self.messages_sent += 1
@@ -137,7 +139,7 @@ class SerialTransport(_TransportBase):
         """
         self._check_open()
         try:
-            self._port.write(data)
+            self._write(data)
         except (serial.SerialException, OSError) as exc:
             raise TransportError(f'serial write to {self.port_name!r} failed: {exc}') from exc
 
@@ -166,6 +168,32 @@ class SerialTransport(_TransportBase):
                 self._port.close()
             except (serial.SerialException, OSError):
                 pass  # the device is gone; there is nothing left to release
+
+    def _write(self, data: bytes) -> None:
+        """Write all of ``data``; fail once ``write_timeout_s`` s were spent waiting for a
+        full output buffer to drain.
+
+        pyserial's ``write`` starts its timeout before the first ``os.write`` and checks it
+        after that write, even one that took every byte: a stall of this thread longer than
+        the timeout (a loaded or shared host) failed a frame the port had taken, and the
+        driver declared the link lost. Here only the time blocked on the port counts.
+        """
+        if self._fd is None:  # URL handlers (loop://, socket://) keep pyserial's write
+            self._port.write(data)
+            return
+        pending, waited = memoryview(data), 0.0
+        while pending:
+            try:
+                pending = pending[os.write(self._fd, pending):]  # the port is non-blocking
+            except BlockingIOError:
+                pass
+            if not pending:
+                return
+            if waited >= self.write_timeout_s:
+                raise serial.SerialTimeoutException('Write timeout')
+            began = time.monotonic()
+            select.select([], [self._fd], [], self.write_timeout_s - waited)
+            waited += time.monotonic() - began
 
     def _read_available(self) -> bytes:
         return self._port.read(4096)

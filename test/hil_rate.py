@@ -9,8 +9,8 @@ processes need about 1.07 CPUs. The rate is a parameter of every node and of the
 these tests are of the paths and of the watchdogs' logic, and derive every bound from the
 rate they run (``CFG.dt``). The 500 Hz default runs over the same paths in ``make demo``,
 ``make bench``, one multi-process swing-up (test_run_swing_up_helper_reports_figures), the
-in-process driver-loop tests (test_driver_core), the driver tests of test_rosout and
-test_joint_commands_nodes, and the DDS tests.
+in-process driver-loop tests (test_driver_core), the driver test of test_rosout, and the DDS
+tests.
 """
 from pathlib import Path
 

@@ -14,7 +14,8 @@ import pytest
 
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.driver import TIMING_FAULTS
-from rotpend_ros.tools.hil import HilRig, HilSetup, run_swing_up, wait_balanced
+from rotpend_ros.tools.hil import (HilRig, HilSetup, run_swing_up, wait_balanced,
+                                   wait_driver_ready)
 from rotpend_ros.tools.launch import wait_for
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.hil]
@@ -50,17 +51,13 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
     rig = HilRig(setup, tmp_path, domain).start()
     # With a controller: wait for its commands, not only its latched mode (published while it
     # starts): a driver armed before the controller's subscription has matched trips the
-    # command watchdog (once in CI, 0.2 s after enable), as hil.arm_demo also waits.
-    ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
-                     and (not setup.controller or (observer.mode and commands_seen(observer))),
-                     60.0)
-    if ready and observer.driver_diag().get('state') == 'fault':
-        # A scheduling stall of this shared machine while the participants join can latch a
-        # fault before the test begins (issue 11 section 0); clear it as hil.arm_demo does, so
-        # the test measures what it injects, and say so in the output.
-        print(f"\nstart-up fault cleared: {observer.driver_diag().get('fault_reason')}")
-        ready = (observer.clear_fault().success
-                 and wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 10.0))
+    # command watchdog (once in CI, 0.2 s after enable), as hil.arm_demo also waits. A timing
+    # fault a stall of this shared machine latched while the participants joined is cleared,
+    # so the test measures what it injects, and said in the output.
+    ready, cleared = wait_driver_ready(observer, 60.0, 20 if setup.controller else 0)
+    ready = ready and (not setup.controller or wait_for(lambda: observer.mode, 10.0))
+    for reason in cleared:
+        print(f'\nstart-up fault cleared: {reason}')
     if not ready:
         logs = {n: c.output()[-2000:] for n, c in rig.children.items()}
         seen = {'driver diagnostics': observer.driver_diag(), 'mode': observer.mode}

@@ -21,7 +21,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import (experiments, MEASURED, off_model_values,
                                                    write_params_file)
 from rotpend_ros.tools import identify
-from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced
+from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced, wait_driver_ready
 from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
 from rotpend_ros.tools.recorder import Recorder
 
@@ -211,7 +211,7 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
     rig.env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     rig.start()
     try:
-        assert wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 60.0)
+        assert wait_driver_ready(observer, 60.0)[0], observer.driver_diag()
         env = ros_env(None, ros_domain, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
         recordings = []
         for name, options in RUNS:

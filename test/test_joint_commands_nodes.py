@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 
+from hil_rate import HIL_CFG, HIL_PARAMS
 from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.tools.hil import HilRig, HilSetup
+from rotpend_ros.tools.hil import HilRig, HilSetup, wait_driver_ready
 from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env, wait_for
 from rotpend_ros.tools.recorder import Recorder
 
@@ -101,6 +102,9 @@ EXPECTED_MA = {'joint_commands': round(0.03 / K_T * 1000),
                'motor_command': round(0.3 * K_A * 1000)}
 #: a command watchdog well above the test's publishing gaps on a loaded machine
 WATCHDOG = 0.5
+#: the stale-encoder check above it: in CI a stall of the host (385 ms) stopped the device's
+#: frames long enough to latch stale_encoder before the watchdog, the subject of this test
+STALE = 2 * WATCHDOG
 
 
 @pytest.mark.hil
@@ -110,12 +114,14 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
     inactive = other(active)
     observer = Recorder(domain_id=ros_domain)
     setup = HilSetup(via='serial', controller=False, params={
-        'io.command_input': active, 'driver.watchdog_timeout': WATCHDOG,
-        'driver.stale_timeout': 0.2})
+        **HIL_PARAMS, 'io.command_input': active, 'driver.watchdog_timeout': WATCHDOG,
+        'driver.stale_timeout': STALE})
     rig = HilRig(setup, tmp_path, ros_domain).start()
     try:
-        assert wait_for(lambda: observer.driver_diag().get('state') == 'disarmed', 60.0), \
-            {n: c.output()[-2000:] for n, c in rig.children.items()}
+        ready, cleared = wait_driver_ready(observer, 60.0)
+        assert ready, {n: c.output()[-2000:] for n, c in rig.children.items()}
+        for reason in cleared:
+            print(f'\nstart-up fault cleared: {reason}')
 
         def taken_while_disarmed():
             send(observer, active, DRIVER_SEND[active])
@@ -166,7 +172,7 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
     assert t_zero is not None and 'command_watchdog' in diag['fault_reason']
     # Silence from our last publish to zero on the wire: the watchdog's timeout.
     # (and the time the host itself stalled in between: the conftest's host_stalls)
-    assert WATCHDOG - 0.05 <= t_zero - t_stop <= WATCHDOG + 5 * CFG.dt + stalled
+    assert WATCHDOG - 0.05 <= t_zero - t_stop <= WATCHDOG + 5 * HIL_CFG.dt + stalled
     assert diag['command_input'] == active
     assert int(diag['commands_rejected']) == 0 and int(diag['commands_clamped']) == 0
     accepted = int(diag['joint_commands_accepted'])

@@ -159,7 +159,7 @@ def test_simulator_logs_start_refused_and_clamped_commands_and_reset(ros_domain,
 @pytest.mark.hil
 def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         ros_domain, tmp_path):
-    from rotpend_ros.tools.hil import HilRig, HilSetup
+    from rotpend_ros.tools.hil import HilRig, HilSetup, wait_driver_ready
 
     def find(level, *parts):
         return next((t for t in driver.output().splitlines()
@@ -180,7 +180,7 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         start = line('INFO', 'started:')
         assert 'furuta rig' in start and f'transport serial {rig.bridge.paths[0]}' in start
         assert 'at 1000000 baud' in start and 'events executor' in start  # driver.executor
-        rec.wait_for(lambda r: r.driver_diag().get('state') == 'disarmed', 30.0, 'driver up')
+        assert wait_driver_ready(rec, 30.0)[0], f'driver up: {rec.driver_diag()}'
         publish_until(rec, math.inf, lambda: find('WARN', 'motor_command inf refused'))
         publish_until(rec, 100.0, lambda: find('WARN', 'motor_command 100 V clamped to 10 V'))
         assert rec.enable_driver(True).success

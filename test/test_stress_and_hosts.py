@@ -48,6 +48,11 @@ def _namespaces():
     return done.stdout
 
 
+#: the link outage of the two-hosts test: above the relaxed 200 ms command watchdog
+#: (hil_rate.RELAXED_TIMEOUTS, a stall of this shared host of up to 200 ms faults nothing)
+OUTAGE_MS = 500
+
+
 @pytest.mark.netns
 def test_two_hosts_balance_across_a_veth_and_a_link_outage_needs_clear_fault(
         tmp_path, ros_domain):
@@ -58,7 +63,8 @@ def test_two_hosts_balance_across_a_veth_and_a_link_outage_needs_clear_fault(
     from hil_rate import hil_config
     before = _namespaces()
     code, report = _run_tool('rotpend_ros.tools.two_hosts', [
-        '--hold', '3', '--work-dir', str(tmp_path), '--config', str(hil_config(tmp_path))],
+        '--hold', '3', '--work-dir', str(tmp_path), '--outage-ms', str(OUTAGE_MS),
+        '--config', str(hil_config(tmp_path, relaxed=True))],
         tmp_path, 400)
     print(report)
     assert report['one_host']['held'] and report['two_hosts']['held'], report

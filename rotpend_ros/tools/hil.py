@@ -231,13 +231,110 @@ class HilRig:
 
 
 def wait_balanced(observer: Any, hold_s: float, timeout_s: float,
-                  limit_deg: float = 2.0) -> float | None:
+                  limit_deg: float = 2.0, until_fault: bool = False) -> float | None:
     """Wait until the pendulum stayed within ``limit_deg`` for ``hold_s``; returns the time
-    the run began, None on timeout."""
-    def held() -> float | None:
+    the run began, None on timeout (``until_fault``: or as soon as the driver faults)."""
+    t0 = time.monotonic()
+
+    def held() -> float | str | None:
+        if until_fault and observer.driver_diag_after(t0).get('state') == 'fault':
+            return 'fault'
         since = observer.balanced_since(limit_deg)
         return since if since is not None and time.monotonic() - since >= hold_s else None
-    return wait_for(held, timeout_s, 0.05)
+    outcome = wait_for(held, timeout_s, 0.05)
+    return None if outcome == 'fault' else outcome
+
+
+#: How often :func:`arm_and_balance` arms again after a timing fault (each one reported)
+TIMING_REARMS = 3
+
+
+@dataclass
+class BalanceRun:
+    """What :func:`arm_and_balance` saw.
+
+    Attributes
+    ----------
+    began : float or None
+        Monotonic time the held balance began (None: none held).
+    enabled_at : float
+        Monotonic time of the last enable, s.
+    rearmed_after : list of str
+        The timing faults cleared, each followed by enable again.
+    refused : str
+        The driver's answer when it refused to arm ('' when it armed).
+    """
+
+    began: float | None = None
+    enabled_at: float = 0.0
+    rearmed_after: list[str] = field(default_factory=list)
+    refused: str = ''
+
+
+def arm_and_balance(observer: Any, hold_s: float, timeout_s: float,
+                    rearms: int = TIMING_REARMS) -> BalanceRun:
+    """Enable the controller and the driver, wait for a balance held ``hold_s``.
+
+    A fault of core.host.driver.TIMING_FAULTS meanwhile (a stall of a shared host: no
+    command or no device frame within the driver's timeout) is cleared and the rig armed
+    again, as an operator would, at most ``rearms`` times; any other fault ends the run.
+    """
+    from rotpend_ros.core.host.driver import TIMING_FAULTS
+    run = BalanceRun()
+    for attempt in range(1 + rearms):
+        observer.enable_controller(True)
+        answer = observer.enable_driver(True)
+        run.enabled_at = time.monotonic()
+        if not answer.success:
+            run.refused = answer.message
+            return run
+        run.began = wait_balanced(observer, hold_s, timeout_s, until_fault=True)
+        reason = str(observer.driver_diag().get('fault_reason', ''))
+        if run.began is not None or attempt == rearms or not reason.startswith(TIMING_FAULTS):
+            return run
+        run.rearmed_after.append(reason)
+        observer.clear_fault()
+    return run
+
+
+#: How often :func:`wait_driver_ready` clears a timing fault latched while the rig starts
+START_CLEARS = 3
+
+
+def wait_driver_ready(observer: Any, timeout_s: float, commands: int = 0,
+                      clears: int = START_CLEARS) -> tuple[bool, list[str]]:
+    """Wait until driver_node is up and disarmed with no fault latched, and (``commands``
+    > 0) the observer has seen that many motor_commands (a driver armed before the
+    controller's commands flow trips its watchdog).
+
+    A fault of core.host.driver.TIMING_FAULTS latched while the processes start (a stall of
+    a shared host: no device frame or no command for longer than the timeout) is cleared, as
+    an operator would, at most ``clears`` times; any other fault is left latched and ends
+    the wait. Returns (ready, the fault reasons cleared).
+    """
+    from rotpend_ros.core.host.driver import TIMING_FAULTS
+    deadline = time.monotonic() + timeout_s
+    cleared: list[str] = []
+
+    def up() -> bool:
+        with observer.lock:
+            flowing = len(observer.data.command) >= commands
+        return flowing and observer.driver_diag().get('state') in ('disarmed', 'fault')
+
+    while wait_for(up, max(0.0, deadline - time.monotonic())):
+        diag = observer.driver_diag()
+        if diag.get('state') == 'disarmed':
+            return True, cleared
+        reason = str(diag.get('fault_reason', ''))
+        if len(cleared) == clears or not reason.startswith(TIMING_FAULTS):
+            return False, cleared
+        cleared.append(reason)
+        t_clear = time.monotonic()
+        observer.clear_fault()
+        # the next diagnostics (1 Hz) say disarmed, or the fault latched again
+        wait_for(lambda: observer.driver_diag_after(t_clear).get('state') is not None,
+                 min(3.0, max(0.0, deadline - time.monotonic())))
+    return False, cleared
 
 
 def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
@@ -255,22 +352,20 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
             t0 = time.monotonic()
             # The controller's commands, not only its latched mode (published while it
             # starts): a driver armed before they flow trips its command watchdog.
-            ready = wait_for(lambda: observer.driver_diag().get('state') in ('disarmed', 'fault')
-                             and observer.mode and len(observer.data.command) >= 20, timeout_s)
+            ready, cleared = wait_driver_ready(observer, timeout_s, commands=20)
+            ready = ready and bool(wait_for(lambda: observer.mode, 10.0))
             result['startup_s'] = round(time.monotonic() - t0, 3)
-            if ready and observer.driver_diag()['state'] == 'fault':
-                # An operator's procedure: note why, clear, then arm.
-                result['fault_before_enable'] = observer.driver_diag()['fault_reason']
-                observer.clear_fault()
+            if cleared:  # an operator's procedure: note why, clear, then arm
+                result['fault_before_enable'] = '; '.join(cleared)
             if ready:
-                enabled = observer.enable_driver(True)
-                t_enable = time.monotonic()
-                result['enable'] = enabled.message
-                since = wait_balanced(observer, hold_s, timeout_s)
-                result['balanced'] = since is not None
-                if since is not None:
-                    result['swing_up_s'] = round(since - t_enable, 3)
-                    tail = [abs(a) for _, a in observer.pendulum_wrapped_deg(since)]
+                run = arm_and_balance(observer, hold_s, timeout_s)
+                result['enable'] = run.refused or 'armed'
+                result['balanced'] = run.began is not None
+                if run.rearmed_after:
+                    result['timing_rearms'] = run.rearmed_after
+                if run.began is not None:
+                    result['swing_up_s'] = round(run.began - run.enabled_at, 3)
+                    tail = [abs(a) for _, a in observer.pendulum_wrapped_deg(run.began)]
                     result['max_abs_pendulum_deg_while_held'] = round(max(tail), 3)
             diag = observer.driver_diag()
             result['driver'] = {k: diag.get(k) for k in (

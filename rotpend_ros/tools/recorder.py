@@ -41,6 +41,7 @@ class Recording:
     command: list[float] = field(default_factory=list)
     modes: list[tuple[float, str]] = field(default_factory=list)
     diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
+    diagnostics_rx: dict[str, float] = field(default_factory=dict)  # name -> receive time
 
 
 class Recorder:
@@ -110,6 +111,7 @@ class Recorder:
         with self.lock:
             for status in msg.status:
                 self.data.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+                self.data.diagnostics_rx[status.name] = time.monotonic()
 
     # --- helpers for callers -------------------------------------------------------------
     def wait_for(self, predicate: Callable[['Recorder'], bool], timeout: float,
@@ -156,6 +158,15 @@ class Recorder:
     def driver_diag(self) -> dict[str, str]:
         """driver_node's latest diagnostics."""
         return self.diagnostics_of('driver_node')
+
+    def driver_diag_after(self, t: float) -> dict[str, str]:
+        """driver_node's latest diagnostics if received after monotonic ``t`` (they come at
+        1 Hz: an older one can predate a service call just made), else {}."""
+        with self.lock:
+            for name, values in self.data.diagnostics.items():
+                if 'driver_node' in name and self.data.diagnostics_rx.get(name, -1.0) > t:
+                    return dict(values)
+        return {}
 
     def pendulum_wrapped_deg(self, since: float = 0.0) -> list[tuple[float, float]]:
         """(receive time, wrapped pendulum angle in degrees) of the states after ``since``."""

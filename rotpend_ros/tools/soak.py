@@ -30,7 +30,7 @@ from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEv
                                            wire_minutes)
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.tools.faults import WireTail
-from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced
+from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced, wait_driver_ready
 from rotpend_ros.tools.launch import (default_domain_id, emit_report, NodeProcess, ros_env,
                                       SOURCE_ROOT, wait_for)
 
@@ -73,14 +73,16 @@ class HilSoakRig:
 
     def start(self) -> None:
         self.rig.start()
-        if not wait_for(lambda: self.obs.driver_diag().get('state') == 'disarmed'
-                        and self.obs.mode and len(self.obs.data.command) >= 20, 60.0):
+        ready, cleared = wait_driver_ready(self.obs, 60.0, commands=20)
+        self.start_faults_cleared = cleared
+        if not (ready and wait_for(lambda: self.obs.mode, 10.0)):
             raise RuntimeError(f'{self.name} did not come up (logs in {self.rig.work_dir})')
         if not self.obs.enable_driver(True).success:
             raise RuntimeError(f'the driver refused to arm: {self.obs.driver_diag()}')
 
     rearms = 0
     fault_reasons: list[str] = []
+    start_faults_cleared: list[str] = []  # timing faults latched while the rig came up
     off = False
 
     def diag(self) -> dict[str, str]:
@@ -280,7 +282,8 @@ def run_soak(duration_s: float, seed: int, work: Path, restart_every_s: float = 
             'late_ticks': last.get('late_ticks'), 'impulses_seen': last.get('impulses'),
             'discovery': graph[r.name].summary(),
             'exit_codes': codes.get(r.name), 'operator_rearms': r.rearms,
-            'rearm_reasons': getattr(r, 'fault_reasons', [])}
+            'rearm_reasons': getattr(r, 'fault_reasons', []),
+            'start_faults_cleared': getattr(r, 'start_faults_cleared', [])}
     return report
 
 

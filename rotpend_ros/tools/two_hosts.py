@@ -30,7 +30,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.core.studies.soak import wire_minutes
 
 #: The discovery set-up on both hosts: multicast discovery on the veth, UDP only.
@@ -48,10 +47,6 @@ def shm_mappings(pid: int) -> int:
         return 0
 
 
-#: A balance phase re-arms after one of core.host.driver.TIMING_FAULTS this often
-TIMING_REARMS = 1
-
-
 def _fresh_commands(obs: Any, since: float, n: int = 20) -> bool:
     with obs.lock:
         return sum(1 for t in obs.data.command_rx if t > since) >= n
@@ -61,7 +56,7 @@ def balance_phase(obs: Any, rig: Any, since: float, hold_s: float, timeout_s: fl
                   dt: float) -> dict[str, Any]:
     """Arm once the controller's commands reach the driver's host, wait for a held balance;
     the driver's round trip and the device-side Command gaps of the held window."""
-    from rotpend_ros.tools.hil import wait_balanced
+    from rotpend_ros.tools.hil import arm_and_balance
     from rotpend_ros.tools.launch import wait_for
     out: dict[str, Any] = {}
     if not wait_for(lambda: _fresh_commands(obs, since)
@@ -71,27 +66,21 @@ def balance_phase(obs: Any, rig: Any, since: float, hold_s: float, timeout_s: fl
     if obs.driver_diag().get('state') == 'fault':
         out['cleared_before_enable'] = obs.driver_diag().get('fault_reason')
         obs.clear_fault()
-    armed_at = time.monotonic()
-    for attempt in range(1 + TIMING_REARMS):
-        obs.enable_controller(True)
-        answer = obs.enable_driver(True)
-        if not answer.success:
-            return {**out, 'held': False, 'why': f'enable refused: {answer.message}'}
-        began = wait_balanced(obs, hold_s, timeout_s)
-        if began is not None:
-            break
-        reason = str(obs.driver_diag().get('fault_reason', ''))
-        if attempt == TIMING_REARMS or not reason.startswith(TIMING_FAULTS):
-            return {**out, 'held': False, 'why': f'no balance held {hold_s} s',
-                    'driver': obs.driver_diag()}
-        # A stall of this shared host (the probes of tools/host_latency.py see 30-80 ms)
-        # tripped a timing check: the operator clears it and arms again, counted.
-        out.setdefault('timing_rearms', []).append(reason)
-        obs.clear_fault()
+    run = arm_and_balance(obs, hold_s, timeout_s)
+    if run.rearmed_after:
+        # A stall of this shared host (the probes of tools/host_latency.py see 30-300 ms)
+        # tripped a timing check: the operator cleared it and armed again, counted.
+        out['timing_rearms'] = run.rearmed_after
+    if run.refused:
+        return {**out, 'held': False, 'why': f'enable refused: {run.refused}'}
+    if run.began is None:
+        return {**out, 'held': False, 'why': f'no balance held {hold_s} s',
+                'driver': obs.driver_diag()}
+    began = run.began
     t_end = time.monotonic()
     diag = obs.driver_diag()
     gaps = wire_minutes(rig.commands(), began, t_end, dt, minute_s=1e9)[0]
-    return {**out, 'held': True, 'balanced_after_s': round(began - armed_at, 2),
+    return {**out, 'held': True, 'balanced_after_s': round(began - run.enabled_at, 2),
             'round_trip_p50_ms': float(diag.get('round_trip_p50_ms', 'nan')),
             'round_trip_p99_ms': float(diag.get('round_trip_p99_ms', 'nan')),
             'device_gap_max_ms': gaps['gap_max_ms'], 'device_gap_p99_ms': gaps['gap_p99_ms']}

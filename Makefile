@@ -39,7 +39,7 @@ demo: build
 # The firmware tests build the reference firmware and run it under simavr: firmware-deps
 # installs the Debian toolchain first if it is missing (a no-op otherwise).
 test: venv firmware-deps
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q test --durations=15
 
 # Core only: no ROS processes, no real-time links, no child processes (markers: setup.cfg).
 test-fast: venv

@@ -36,6 +36,8 @@ def observer(domain):
     obs = Recorder(domain_id=domain)
     yield obs
     obs.close()
+    # every joint_states / motor_command the nodes published decoded (core/cdr's layout)
+    assert obs.undecodable == 0
 
 
 #: for tests that are not about the stale-encoder check (python-can's udp_multicast and a

@@ -421,20 +421,19 @@ class RigConfig:
 
     def design(self, rig: Rig | None = None) -> LqrDesign:
         """Discrete LQR about the target, delay-compensated as the timing says."""
-        rig = rig or self.rig()
-        q_eq = np.concatenate([[0.0], self.target()])
-        return design_lqr(rig, q_eq, self.q_weights(), self.values['controller.r_weight'],
-                          self.dt, self.values['timing.command_delay_samples'])
+        return self._lqr(self.q_weights(), rig)
 
     def settled_design(self, rig: Rig | None = None) -> LqrDesign | None:
         """The LQR with controller.settled_q_weights (None: none configured)."""
         weights = self.values['controller.settled_q_weights']
-        if not weights:
-            return None
+        return self._lqr(np.asarray(weights, dtype=float), rig) if weights else None
+
+    def _lqr(self, q_weights: np.ndarray, rig: Rig | None) -> LqrDesign:
+        """The discrete LQR with these state weights about the target (controller.r_weight,
+        the sample period and the command delay as configured)."""
         q_eq = np.concatenate([[0.0], self.target()])
-        return design_lqr(rig or self.rig(), q_eq, np.asarray(weights, dtype=float),
-                          self.values['controller.r_weight'], self.dt,
-                          self.values['timing.command_delay_samples'])
+        return design_lqr(rig or self.rig(), q_eq, q_weights, self.values['controller.r_weight'],
+                          self.dt, self.values['timing.command_delay_samples'])
 
     def balance_design(self, rig: Rig | None = None) -> LqrDesign | IntegralLqr:
         """The configured balance law (controller.balance_law) about the target."""

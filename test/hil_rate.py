@@ -24,9 +24,10 @@ HIL_RATE_HZ = 250
 HIL_PARAMS = {'timing.sample_rate_hz': HIL_RATE_HZ}
 #: the rig those processes run, as the tests' bounds see it
 HIL_CFG = RigConfig.from_file(FURUTA, HIL_PARAMS)
-#: the driver's timing checks of a test that is not about them: a host stall of up to 200 ms
-#: does not fault the rig
-RELAXED_TIMEOUTS = {'driver.watchdog_timeout': 0.2, 'driver.stale_timeout': 0.2}
+#: the timing checks of a test that is not about them, the driver's and the device's own
+#: command watchdog (100 ms by default): a host stall of up to 200 ms does not fault the rig
+RELAXED_TIMEOUTS = {'driver.watchdog_timeout': 0.2, 'driver.stale_timeout': 0.2,
+                    'emulator.watchdog_timeout': 0.2}
 
 
 def hil_config(directory: Path, base: Path = FURUTA, relaxed: bool = False) -> Path:

@@ -200,8 +200,13 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
     path, truth, measured = truth_file
     # A new DDS participant joining (each excite run) stalls driver_node's I/O for about
     # 0.33 s on this machine (issue 11 section 0, not yet fixed): timeouts above that here.
-    setup = HilSetup(via='serial', config=str(FURUTA), emulator_config=str(path),
-                     controller=False, params={'driver.stale_timeout': 1.0,
+    # At the hardware-path tests' rate (hil_rate.py): at 500 Hz this rig and the excite runs
+    # kept both CPUs 80-90 % busy, and the host's stalls tripped the device's 100 ms
+    # watchdog in five runs of five one afternoon.
+    from hil_rate import HIL_PARAMS, hil_config
+    rig_config = hil_config(tmp_path)
+    setup = HilSetup(via='serial', config=str(rig_config), emulator_config=str(path),
+                     controller=False, params={**HIL_PARAMS, 'driver.stale_timeout': 1.0,
                                                'driver.watchdog_timeout': 1.0})
     observer = Recorder(domain_id=ros_domain)
     rig = HilRig(setup, tmp_path / 'rig', ros_domain)
@@ -215,11 +220,11 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         env = ros_env(None, ros_domain, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
         recordings = []
         for name, options in RUNS:
-            recordings.append(excite(env, tmp_path, name, options, FURUTA))
+            recordings.append(excite(env, tmp_path, name, options, rig_config))
             rig.children['emulator'].send('settle')  # a hand stops the pendulum
             assert wait_for(lambda: at_rest(observer), 20.0), 'the rig did not come to rest'
         out = tmp_path / 'identified.yaml'
-        assert identify.main(['--config', str(FURUTA), *map(str, recordings), *measured,
+        assert identify.main(['--config', str(rig_config), *map(str, recordings), *measured,
                               '--out', str(out)]) == 0
         # The pendulum's friction from the decay envelope (lost samples left out swing by swing).
         assert_identified(out, truth)

@@ -36,14 +36,21 @@ demo: build
 	$(BIN)/python -m rotpend_ros.tools.demo --install $(WS)/install --plant $(PLANT) \
 	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png $(DEMO_ARGS)
 
-# The firmware tests build the reference firmware and run it under simavr: firmware-deps
-# installs the Debian toolchain first if it is missing (a no-op otherwise).
-test: venv firmware-deps
-	$(BIN)/python -m pytest -q test --durations=15
+# The tiers (test/conftest.py: every test has exactly one): the pure ones (unit, slow) and the
+# processes that keep no real-time loop run on both cores; the real-time tiers (hil, dds,
+# netns) after them, one test at a time, since two real-time rigs on 2 cores spoil each other.
+# Both phases use the colcon install tree of `make build` (ROTPEND_TEST_INSTALL). The firmware
+# tests build the reference firmware and run it under simavr: firmware-deps installs the Debian
+# toolchain first if it is missing (a no-op otherwise).
+PYTEST := $(BIN)/python -m pytest -q test
+test: build firmware-deps
+	ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install $(PYTEST) -n 2 -m 'unit or slow or process' \
+	  --durations=10
+	ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install $(PYTEST) -m 'hil or dds or netns' --durations=15
 
-# Core only: no ROS processes, no real-time links, no child processes (markers: setup.cfg).
+# The unit tier on both cores: the pure core, no process started (the tier's guard fails any).
 test-fast: venv
-	$(BIN)/python -m pytest -q test -m 'not dds and not hil and not netns and not process and not slow'
+	$(PYTEST) -n 2 -m unit
 
 lint: venv
 	$(BIN)/flake8 rotpend_ros test launch setup.py

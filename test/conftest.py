@@ -1,20 +1,50 @@
 """Shared fixtures: a leak check for tests that open ports, threads and processes."""
 import os
+import subprocess
 import threading
 import time
 
 import pytest
 
 
-def pytest_collection_modifyitems(items):
-    """Tier markers from what a test uses (see setup.cfg): ROS processes are ``dds``, tests
-    that check for leaked threads and ports run real-time links (``hil``)."""
+#: every test carries exactly one of these (registered in setup.cfg); ``make test-fast`` runs
+#: ``unit``, ``make test`` the pure tiers on both cores, then the others one at a time
+TIERS = ('unit', 'slow', 'process', 'hil', 'dds', 'netns')
+#: tiers whose tests never start a process (the guard below proves it)
+PURE_TIERS = ('unit', 'slow')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Fail the collection when a test has no tier marker or more than one."""
+    bad = []
     for item in items:
-        names = getattr(item, 'fixturenames', ())
-        if 'installed' in names:
-            item.add_marker(pytest.mark.dds)
-        if 'no_leaks' in names:
-            item.add_marker(pytest.mark.hil)
+        tiers = sorted({m.name for m in item.iter_markers() if m.name in TIERS})
+        if len(tiers) != 1:
+            bad.append(f'{item.nodeid}: {tiers or "no tier"}')
+    if bad:
+        raise pytest.UsageError('every test needs exactly one tier marker of '
+                                f'{", ".join(TIERS)}:\n  ' + '\n  '.join(bad))
+
+
+class ProcessStarted(AssertionError):
+    """A test of a pure tier tried to start a child process."""
+
+
+@pytest.fixture(autouse=True)
+def _pure_tiers_start_no_process(request, monkeypatch):
+    """unit and slow tests run in the pytest process only: starting a child (subprocess,
+    multiprocessing, os.fork) fails the test, so ``make test-fast`` provably starts none."""
+    if request.node.get_closest_marker('unit') is None and \
+            request.node.get_closest_marker('slow') is None:
+        return
+
+    def refuse(*args, **kwargs):
+        raise ProcessStarted(f'{request.node.nodeid} is marked {PURE_TIERS} but starts a '
+                             'process: mark it process (or hil, dds, netns)')
+    monkeypatch.setattr(subprocess.Popen, '_execute_child', refuse)
+    monkeypatch.setattr(os, 'fork', refuse)
+    monkeypatch.setattr(os, 'posix_spawn', refuse)
+    monkeypatch.setattr(os, 'posix_spawnp', refuse)
 
 
 def _open_fds() -> set[str]:
@@ -36,7 +66,6 @@ def no_leaks():
 # --- ROS process tests: one colcon build per session, one DDS domain per test ---------------
 import itertools  # noqa: E402
 import pathlib  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 from repo_paths import REPO  # noqa: E402
@@ -60,7 +89,15 @@ def host_stalls(tmp_path):
 
 @pytest.fixture(scope='session')
 def installed(tmp_path_factory):
-    """colcon build of this checkout in a temporary workspace; returns the install base."""
+    """A colcon install tree of this checkout: ``ROTPEND_TEST_INSTALL`` where the caller built
+    one (``make test`` uses ``make build``'s, shared by both phases and every xdist worker),
+    else a colcon build in a temporary workspace; returns the install base."""
+    given = os.environ.get('ROTPEND_TEST_INSTALL')
+    if given:
+        install = pathlib.Path(given)
+        assert (install / 'rotpend_ros' / 'lib' / 'rotpend_ros' / 'simulator_node').exists(), \
+            f'ROTPEND_TEST_INSTALL={given} holds no colcon install of rotpend_ros'
+        return install
     ws = tmp_path_factory.mktemp('colcon_ws')
     bindir = pathlib.Path(sys.executable).parent
     env = dict(os.environ, PATH=f'{bindir}{os.pathsep}{os.environ.get("PATH", "")}')

@@ -39,6 +39,7 @@ def run_json(capsys, *args: str) -> dict:
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.unit
 def test_json_gives_paper_eq30(capsys):
     report = run_json(capsys, '--config', str(PAPER), '--equilibrium', 'pi,pi')
     a_paper, b_paper = table1_hanging_model()
@@ -47,6 +48,7 @@ def test_json_gives_paper_eq30(capsys):
     np.testing.assert_allclose(b, FLIP @ b_paper, rtol=1e-9, atol=1e-9 * abs(b).max())
 
 
+@pytest.mark.unit
 def test_objective_equilibrium_report(capsys):
     report = run_json(capsys, '--config', str(PAPER), '--equilibrium', '0,pi')
     assert report['controllable'] is True
@@ -63,12 +65,14 @@ def test_objective_equilibrium_report(capsys):
     assert any('more voltage than' in w for w in report['warnings'])
 
 
+@pytest.mark.unit
 def test_strong_motor_takes_five_degrees(capsys):
     report = run_json(capsys, '--config', str(STRONG), '--equilibrium', '0,pi')
     assert report['max_tilt_deg']['pendulum1'] > 5.0
     assert report['warnings'] == []
 
 
+@pytest.mark.unit
 def test_max_tilt_is_where_the_peak_command_meets_the_limit(capsys):
     from rotpend_ros.core.studies.analysis import analyze, peak_command
     from rotpend_ros.core.config import RigConfig
@@ -80,17 +84,20 @@ def test_max_tilt_is_where_the_peak_command_meets_the_limit(capsys):
     assert peak_command(result.design, x0, 10.0) == pytest.approx(cfg.rig().voltage_limit)
 
 
+@pytest.mark.unit
 def test_text_and_furuta(capsys):
     assert main(['--config', str(ROOT / 'config' / 'furuta.yaml')]) == 0
     out = capsys.readouterr().out
     assert 'controllable: True' in out and 'K =' in out
 
 
+@pytest.mark.unit
 def test_bad_equilibrium_is_an_error(capsys):
     assert main(['--config', str(PAPER), '--equilibrium', '0.3,pi']) == 1
     assert 'not an equilibrium' in capsys.readouterr().err
 
 
+@pytest.mark.unit
 def test_parse_angle():
     assert parse_angle('-pi/2') == pytest.approx(-math.pi / 2)
     assert parse_angle('2*pi') == pytest.approx(2 * math.pi)

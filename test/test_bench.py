@@ -5,11 +5,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from rotpend_ros.tools import bench
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.dds
 def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_domain, tmp_path):
     """What `make bench BENCH_ARGS=--quick` runs, as its own process."""
     out, png = tmp_path / 'bench.json', tmp_path / 'bench.png'
@@ -38,12 +41,14 @@ def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_dom
     assert png.stat().st_size > 0
 
 
+@pytest.mark.unit
 def test_bench_without_an_install_is_a_one_line_error(tmp_path, capsys):
     assert bench.main(['--install', str(tmp_path / 'nothing')]) == 1
     err = capsys.readouterr().err
     assert 'no rotpend_ros install' in err and 'Traceback' not in err
 
 
+@pytest.mark.unit
 def test_driver_paths_take_the_rate_from_a_params_file_even_if_the_rig_file_sets_none(tmp_path):
     # config/furuta_rig.yaml carries no timing section (the schema default applies), which
     # once made the full bench crash on its first driver path.

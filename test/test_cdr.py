@@ -11,6 +11,8 @@ from std_msgs.msg import Float64
 from rotpend_ros.core.cdr import (CdrError, decode_float64, decode_joint_state, encode_float64,
                                   JointStateDecoder, JointStateEncoder)
 
+pytestmark = pytest.mark.unit
+
 RIGS = [['arm', 'pendulum'], ['arm', 'pendulum1', 'pendulum2'], ['arm', 'inner', 'outer']]
 
 

@@ -16,6 +16,8 @@ from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.urdf import TOPIC_SYSTEM_PLUGIN
 from rotpend_ros.tools.urdf import main as urdf_tool
 
+pytestmark = pytest.mark.unit
+
 FURUTA = RigConfig.from_file(CONFIG / 'furuta.yaml')
 PARALLEL = RigConfig.from_file(CONFIG / 'double_parallel_strong.yaml')
 SERIAL = RigConfig.from_file(CONFIG / 'double_serial.yaml')

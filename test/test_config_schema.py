@@ -7,6 +7,8 @@ from repo_paths import SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, read_params_file
 from rotpend_ros.core.schema import ConfigError, flatten
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize('path', SHIPPED_CONFIGS, ids=lambda p: p.name)
 def test_every_shipped_config_loads_and_designs(path):

@@ -46,6 +46,7 @@ def test_lqr_catches_a_small_tilt_and_holds_the_arm(cfg_1khz):
     assert abs(a['x'][-1, 0]) < 0.1  # the arm reference ramps back toward 0
 
 
+@pytest.mark.unit
 def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rate(cfg_1khz):
     core = cfg_1khz.controller_core()
     assert core.params.catch_arm_deceleration == 30.0
@@ -100,6 +101,7 @@ def test_once_settled_the_balance_takes_the_settled_gains_and_a_slow_arm_return(
     assert core.mode == Mode.BALANCE and not core.settled
 
 
+@pytest.mark.slow
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)
@@ -107,6 +109,7 @@ def test_swing_up_law_from_paper_eq22_also_swings_up():
     assert 'balance' in set(a['mode']) and errors[-500:].max() < 2.0
 
 
+@pytest.mark.unit
 def test_pfl_torque_produces_the_requested_arm_acceleration(cfg_1khz):
     plant = cfg_1khz.plant()
     rng = np.random.default_rng(1)
@@ -116,6 +119,7 @@ def test_pfl_torque_produces_the_requested_arm_acceleration(cfg_1khz):
         assert plant.accelerations(x[:2], x[2:], torque)[0] == pytest.approx(7.5, rel=1e-9)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('change, reason', [
     ({'controller.r_weight': -1.0}, 'r_weight'),
     ({'controller.q_weights': [1.0, -2.0, 0.0, 0.0]}, 'q_weights'),
@@ -129,6 +133,7 @@ def test_lqr_design_rejects_bad_weights(cfg_1khz, change, reason):
         design_lqr(rig, np.zeros(2), q, r, 1e-3)
 
 
+@pytest.mark.unit
 def test_lqr_design_rejects_an_uncontrollable_plant(cfg_1khz):
     rig = cfg_1khz.with_values(plant__l1=1e-3, plant__m2=1e-4).rig()
     rig.plant.c2 = 0.0  # no coupling: the pendulum cannot be moved by the arm
@@ -136,6 +141,7 @@ def test_lqr_design_rejects_an_uncontrollable_plant(cfg_1khz):
         design_lqr(rig, np.zeros(2), [1, 1, 1, 1], 1.0, 1e-3)
 
 
+@pytest.mark.unit
 def test_supervisor_faults_beyond_the_arm_hard_limit_and_on_nan(cfg_1khz):
     ctl = cfg_1khz.controller_core()
     ctl.enable(True)
@@ -149,6 +155,7 @@ def test_supervisor_faults_beyond_the_arm_hard_limit_and_on_nan(cfg_1khz):
     assert ctl.mode == Mode.FAULT
 
 
+@pytest.mark.unit
 def test_supervisor_switching_thresholds(cfg_1khz):
     ctl = cfg_1khz.controller_core()
     ctl.enable(True)
@@ -165,6 +172,7 @@ def test_supervisor_switching_thresholds(cfg_1khz):
     assert ctl.update(np.array([0.0, 0.0, 0, 0]), 1e-3) == 0.0 and ctl.mode == Mode.IDLE
 
 
+@pytest.mark.unit
 def test_quantise_is_whole_counts_from_the_reference():
     step = 2 * math.pi / 2048
     got = quantise(np.array([0.0, 1.234, math.pi + 0.6 * step]), 2048, math.pi)
@@ -173,6 +181,7 @@ def test_quantise_is_whole_counts_from_the_reference():
     assert got[2] == pytest.approx(math.pi + step)
 
 
+@pytest.mark.unit
 def test_velocity_estimator_tracks_a_ramp_with_the_filter_lag():
     est = VelocityEstimator(1, cutoff_hz=50.0)
     est.reset(np.zeros(1), 0.0)
@@ -181,6 +190,7 @@ def test_velocity_estimator_tracks_a_ramp_with_the_filter_lag():
     assert v[0] == pytest.approx(2.0, rel=1e-6)
 
 
+@pytest.mark.unit
 def test_simulator_refuses_nan_and_inf_and_counts_them(cfg_1khz):
     sim = PlantSimulator(cfg_1khz.rig(), cfg_1khz.sensing(), 1e-3, cfg_1khz.initial_state())
     assert sim.accept(math.nan) == 0.0 and sim.accept(math.inf) == 0.0
@@ -191,6 +201,7 @@ def test_simulator_refuses_nan_and_inf_and_counts_them(cfg_1khz):
     assert np.allclose(sim.x, cfg_1khz.initial_state())  # 0 V: hanging rest stays put
 
 
+@pytest.mark.unit
 def test_command_delay_is_one_sample(cfg_1khz):
     sim = PlantSimulator(cfg_1khz.rig(), cfg_1khz.sensing(), 1e-3, cfg_1khz.initial_state(),
                          delay_samples=1)
@@ -200,6 +211,7 @@ def test_command_delay_is_one_sample(cfg_1khz):
     assert sim.applied == 5.0
 
 
+@pytest.mark.unit
 def test_energy_target_adapts_up_after_a_short_swing_and_down_after_a_pass_over_the_top(
         cfg_1khz):
     from rotpend_ros.core.control.swing_up import PflEnergySwingUp
@@ -243,6 +255,7 @@ def swing_through(adapter, degrees, rng, noise_deg=0.5, rate_noise=3.0):
         adapter.observe(error, rng.normal(0.0, rate_noise))
 
 
+@pytest.mark.unit
 def test_on_a_noisy_encoder_the_angle_finds_each_turning_point_once():
     from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
     rng = np.random.default_rng(5)
@@ -260,6 +273,7 @@ def test_on_a_noisy_encoder_the_angle_finds_each_turning_point_once():
     assert by_angle.value == pytest.approx(0.02)
 
 
+@pytest.mark.unit
 def test_the_angle_counts_a_pass_over_the_top_but_not_a_hover_near_it():
     from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
     rng = np.random.default_rng(6)
@@ -272,6 +286,7 @@ def test_the_angle_counts_a_pass_over_the_top_but_not_a_hover_near_it():
     assert adapter.value == pytest.approx(-0.01)
 
 
+@pytest.mark.unit
 def test_a_fall_is_no_short_swing_and_lowers_the_target_by_its_factor():
     from rotpend_ros.core.control.swing_up import EnergyTargetAdapter
     rng = np.random.default_rng(7)
@@ -284,6 +299,7 @@ def test_a_fall_is_no_short_swing_and_lowers_the_target_by_its_factor():
     assert adapter.value == pytest.approx(-0.02)
 
 
+@pytest.mark.unit
 def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
     """The same turning-point verdicts as the Furuta law, on the first energy term only."""
     from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, \
@@ -309,6 +325,7 @@ def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
     assert fast.targets()[0] == pytest.approx(0.02)  # the fast copy learnt on its own
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('observer', [False, True])
 def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
     """retune: the command after a gain change is what the new gains give from the running
@@ -340,6 +357,7 @@ def test_a_gain_change_in_balance_keeps_the_controller_state(observer):
     assert abs(fresh.update(x, cfg.dt) - got) > 1e-3
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('scale', [0.01, 1.0, 30.0, 300.0])
 def test_the_one_zoh_agrees_with_python_control_c2d(scale):
     import control

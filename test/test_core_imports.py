@@ -9,7 +9,11 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 from repo_paths import CORE, REPO
+
+pytestmark = pytest.mark.unit
 
 
 def module_name(path: Path, root: Path) -> str:

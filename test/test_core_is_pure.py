@@ -8,6 +8,7 @@ import pytest
 from repo_paths import CORE, REPO
 
 
+@pytest.mark.unit
 def test_no_core_module_names_rclpy_or_ros_messages():
     offenders = []
     checked = 0
@@ -37,6 +38,7 @@ def test_importing_every_core_module_loads_no_rclpy():
     assert out.stdout.strip() == '[]', out.stdout
 
 
+@pytest.mark.unit
 def test_every_package_directory_is_installed_by_find_packages():
     """setup.py's find_packages only installs directories with an __init__.py: a module
     directory without one imports from the source tree but is missing after colcon build."""

@@ -11,7 +11,7 @@ from rotpend_ros.tools.launch import installed_config
 from rotpend_ros.tools.recorder import Recorder
 from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.timeout(240), pytest.mark.dds]
 
 # issue 3: parallel pendulum 1 at 5 deg with pendulum 2 hanging; serial both rods at 3 deg.
 # The parallel rig runs with the stronger motor: paper 000's own cannot balance within its

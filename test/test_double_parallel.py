@@ -62,6 +62,7 @@ def paper_rig():
     return RigConfig.from_file(PAPER).rig()
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('hanging', [False, True])
 def test_paper_linear_models_reproduced(paper_rig, hanging):
     q_eq = np.array([0.0, math.pi, math.pi]) if hanging else np.zeros(3)
@@ -71,6 +72,7 @@ def test_paper_linear_models_reproduced(paper_rig, hanging):
     np.testing.assert_allclose(b, FLIP @ b_paper, rtol=1e-9, atol=1e-9 * np.abs(b).max())
 
 
+@pytest.mark.unit
 def test_paper_flag_reproduces_paper_nonlinear_equations():
     paper = DoubleParallelPlant(DoubleParallelParams(paper_inertia_terms=True))
     full = DoubleParallelPlant(DoubleParallelParams())
@@ -87,12 +89,14 @@ def test_paper_flag_reproduces_paper_nonlinear_equations():
         assert extra == pytest.approx(J1 * math.sin(q[1]) ** 2 + J2 * math.sin(q[2]) ** 2)
 
 
+@pytest.mark.unit
 def test_objective_equilibrium_controllable(paper_rig):
     a, b = paper_rig.linearise(np.array([0.0, 0.0, math.pi]))
     assert is_controllable(a, b)
     assert np.max(np.linalg.eigvals(a).real) > 1.0  # pendulum 1 up is unstable
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('q_eq', [[0.0, 0.0, math.pi], [0.3, math.pi, math.pi], [0, 0, 0]])
 def test_linearisation_matches_finite_differences(paper_rig, q_eq):
     assert_linearisation_matches(paper_rig, np.array(q_eq))
@@ -106,10 +110,12 @@ def test_energy_conserved_without_friction(paper_terms):
     assert energy_drift(cfg.rig(), x0, 3.0) < 1e-6
 
 
+@pytest.mark.unit
 def test_mass_matrix_symmetric_positive_definite(paper_rig):
     assert_mass_matrix_spd(paper_rig)
 
 
+@pytest.mark.unit
 def test_paper_motor_cannot_balance_within_its_limit():
     cfg = RigConfig.from_file(PAPER)
     k = cfg.design().k_state

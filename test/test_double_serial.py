@@ -61,6 +61,7 @@ def paper_rows(p, q, qd):
     return m, c @ qd + g
 
 
+@pytest.mark.unit
 def test_rod_rows_match_paper(rig):
     plant = rig.plant
     rng = np.random.default_rng(11)
@@ -72,6 +73,7 @@ def test_rod_rows_match_paper(rig):
         np.testing.assert_allclose(h[1:], h_paper, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.unit
 def test_arm_row_is_errata_m00(rig):
     p, plant = rig.plant.params, rig.plant
     q = np.array([0.2, 0.7, -1.1])
@@ -82,6 +84,7 @@ def test_arm_row_is_errata_m00(rig):
     assert plant.mass_matrix(q)[0, 0] == pytest.approx(m00, rel=1e-12)
 
 
+@pytest.mark.unit
 def test_control_strength_is_outer_rod_response_to_arm_acceleration(rig):
     plant = rig.plant
     rng = np.random.default_rng(5)
@@ -93,22 +96,26 @@ def test_control_strength_is_outer_rod_response_to_arm_acceleration(rig):
         assert slope == pytest.approx(float(k * k_u2), rel=1e-9)
 
 
+@pytest.mark.unit
 def test_upright_linearisation_controllable_and_unstable(rig):
     a, b = rig.linearise(np.zeros(3))
     assert is_controllable(a, b)
     assert np.sum(np.linalg.eigvals(a).real > 0.5) == 2  # two unstable modes upright
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('q_eq', [[0, 0, 0], [0.5, 0, math.pi], [0, math.pi, math.pi]])
 def test_linearisation_matches_finite_differences(rig, q_eq):
     assert_linearisation_matches(rig, np.array(q_eq, dtype=float))
 
 
+@pytest.mark.unit
 def test_energy_conserved_without_friction(rig):
     x0 = np.array([0.0, 2.5, -1.0, 2.0, 3.0, -4.0])
     assert energy_drift(rig, x0, 3.0, dt=5e-4) < 1e-6
 
 
+@pytest.mark.unit
 def test_mass_matrix_symmetric_positive_definite(rig):
     assert_mass_matrix_spd(rig)
 
@@ -170,6 +177,7 @@ def test_swing_up_from_hanging_rest_to_balance(cfg):
     assert np.max(np.abs(trace['volts'])) <= cfg.rig().voltage_limit
 
 
+@pytest.mark.slow
 def test_plan_is_reloaded_from_disk(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, cache_path,
                                                           plan_swing_up)
@@ -181,6 +189,7 @@ def test_plan_is_reloaded_from_disk(cfg, rig):
     np.testing.assert_array_equal(again.u, first.u)
 
 
+@pytest.mark.slow
 def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig):
     from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, TimeVaryingLqr,
                                                           cache_path, plan_swing_up,
@@ -202,6 +211,7 @@ def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig)
     np.testing.assert_array_equal(again.final_gain, fresh.final_gain)
 
 
+@pytest.mark.unit
 def test_the_fast_tracking_law_commands_what_the_reference_does(cfg, rig):
     """From hanging rest: plan, track, catch; the float law (core/fast/control.py) gives the
     reference's commands and modes sample by sample."""
@@ -219,6 +229,7 @@ def test_the_fast_tracking_law_commands_what_the_reference_does(cfg, rig):
     assert_fast_law_commands_as_the_reference(ref, fast, run['measured'], cfg.dt)
 
 
+@pytest.mark.unit
 def test_supervisor_restarts_the_attempt_after_a_fall(cfg, rig):
     controller = cfg.controller_core(rig)
     controller.enable(True)

@@ -62,6 +62,7 @@ def wrapped_deg(angle):
 
 # --- conversions and calibration --------------------------------------------------------------
 
+@pytest.mark.unit
 def test_setpoint_conversion_current_and_duty():
     amp = SetpointConverter(SetpointMode.CURRENT_MA, amps_per_volt=0.5, current_limit_a=3.0)
     assert amp.to_setpoint(2.0) == 1000 and amp.to_setpoint(-100.0) == -3000
@@ -71,11 +72,13 @@ def test_setpoint_conversion_current_and_duty():
     assert duty.to_volts(duty.to_setpoint(3.0)) == pytest.approx(3.0, abs=1e-3)
 
 
+@pytest.mark.unit
 def test_driver_reuses_actuator_gain_for_volts_to_milliamps():
     drv = core(actuator__k_a=2.0, actuator__current_limit=5.0)
     assert drv.converter.to_setpoint(1.0) == 2000 and drv.converter.limit == 5000
 
 
+@pytest.mark.unit
 def test_calibration_arm_zero_pendulum_pi_and_counter_wrap():
     drv = core(driver__counter_bits=12)
     drv.on_feedback(feedback(0, (4090, 4095)), 0.0)  # power-up registers near the wrap
@@ -88,6 +91,7 @@ def test_calibration_arm_zero_pendulum_pi_and_counter_wrap():
     assert s.position[0] == pytest.approx(-90 * step)
 
 
+@pytest.mark.unit
 def test_signs_and_offsets_per_channel():
     drv = core(driver__signs=[-1.0, 1.0], driver__offsets=[0.5, 0.0])
     drv.on_feedback(feedback(0, (100, 200)), 0.0)
@@ -101,6 +105,7 @@ def test_signs_and_offsets_per_channel():
         core(driver__offsets=[0.0])
 
 
+@pytest.mark.unit
 def test_velocity_uses_device_clock_and_effort_is_arm_torque():
     drv = armed_core()
     for k in range(1, 200):
@@ -109,6 +114,7 @@ def test_velocity_uses_device_clock_and_effort_is_arm_torque():
     assert s.effort.tolist() == [pytest.approx(0.0833 * 0.5), 0.0]  # k_t * measured current
 
 
+@pytest.mark.unit
 def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
     drv = core(driver__setpoint_mode='duty', driver__supply_voltage=24.0)
     assert drv.converter.mode is SetpointMode.DUTY_Q15
@@ -124,6 +130,7 @@ def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
 
 # --- the safety state machine ----------------------------------------------------------------
 
+@pytest.mark.unit
 def test_disarmed_at_start_and_enable_refused_before_calibration():
     drv = core()
     assert drv.state == 'disarmed' and drv.setpoint == 0
@@ -135,6 +142,7 @@ def test_disarmed_at_start_and_enable_refused_before_calibration():
     assert drv.setpoint == 2000 and drv.next_command() == Command(2, True, 2000)
 
 
+@pytest.mark.unit
 def test_nan_inf_refused_and_out_of_range_clamped_and_counted():
     drv = armed_core()
     for bad in (math.nan, math.inf, -math.inf):
@@ -144,6 +152,7 @@ def test_nan_inf_refused_and_out_of_range_clamped_and_counted():
     assert drv.on_command(-50.0, 0.001) == -10.0 and drv.counters.commands_clamped == 2
 
 
+@pytest.mark.unit
 def test_command_watchdog_faults_and_needs_clear_then_enable():
     drv = armed_core(driver__stale_timeout=10.0)
     assert drv.next_expiry() == pytest.approx(0.05)
@@ -160,6 +169,7 @@ def test_command_watchdog_faults_and_needs_clear_then_enable():
     assert drv.counters.watchdog_faults == 1 and drv.counters.clears == 1
 
 
+@pytest.mark.unit
 def test_each_newly_latched_fault_is_queued_once_with_its_reason_for_the_log():
     drv = armed_core(driver__stale_timeout=10.0)
     drv.check(0.051)
@@ -175,6 +185,7 @@ def test_each_newly_latched_fault_is_queued_once_with_its_reason_for_the_log():
     assert [loop.command(v) for v in (math.nan, 50.0, -3.0)] == [0.0, 10.0, -3.0]
 
 
+@pytest.mark.unit
 def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
     drv = core(driver__stale_timeout=10.0)
     drv.on_feedback(feedback(0, (0, 0)), 0.0)
@@ -189,6 +200,7 @@ def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
     assert drv.driving
 
 
+@pytest.mark.unit
 def test_stale_encoder_faults_with_zero_output():
     drv = armed_core(driver__stale_timeout=0.02)
     assert drv.next_expiry() == pytest.approx(0.02)
@@ -200,6 +212,7 @@ def test_stale_encoder_faults_with_zero_output():
     assert 'no device frame' in drv.fault_reason
 
 
+@pytest.mark.unit
 def test_arm_limit_is_latched():
     drv = armed_core(driver__arm_limit=1.0)
     beyond = int(1.1 / (2 * math.pi / 2048))
@@ -224,6 +237,7 @@ def _drive(drv, volts, counts_of, t0, seconds):
     return None
 
 
+@pytest.mark.unit
 def test_stall_protection_faults_a_large_command_on_a_still_arm_counter():
     drv = armed_core()  # 10 V limit: the stall check counts commands of 5 V and more
     t = _drive(drv, 6.0, lambda t: 7, 0.0, 1.0)         # a frozen (or blocked) arm
@@ -232,6 +246,7 @@ def test_stall_protection_faults_a_large_command_on_a_still_arm_counter():
     assert drv.counters.stall_faults == 1 and drv.report()['stall_faults'] == 1
 
 
+@pytest.mark.unit
 def test_stall_protection_leaves_a_moving_arm_and_small_commands_alone():
     drv = armed_core()
     assert _drive(drv, 9.0, lambda t: int(400 * t), 0.0, 2.0) is None  # swing-up: it moves
@@ -242,6 +257,7 @@ def test_stall_protection_leaves_a_moving_arm_and_small_commands_alone():
     assert _drive(off, 9.0, lambda t: 0, 0.0, 2.0) is None, 'stall_command 0 turns it off'
 
 
+@pytest.mark.unit
 def test_device_faults_and_device_watchdog_while_armed():
     drv = armed_core()
     drv.on_feedback(feedback(1, (0, 0), status=Status.OVER_CURRENT), DT)
@@ -255,6 +271,7 @@ def test_device_faults_and_device_watchdog_while_armed():
     assert not drv.faults, 'a device watchdog while disarmed is no fault'
 
 
+@pytest.mark.unit
 def test_link_lost_fault_refuses_clear_until_restored():
     drv = armed_core()
     drv.on_link_lost('EIO')
@@ -264,6 +281,7 @@ def test_link_lost_fault_refuses_clear_until_restored():
     assert drv.clear_fault(1.0)[0] and drv.state == 'disarmed'
 
 
+@pytest.mark.unit
 def test_duplicate_and_late_feedback_are_not_published():
     drv = core()
     drv.on_feedback(feedback(5, (0, 0)), 0.0)
@@ -273,6 +291,7 @@ def test_duplicate_and_late_feedback_are_not_published():
     assert drv.counters.feedback_stale_seq == 2 and drv.report()['seq_duplicates'] == 1
 
 
+@pytest.mark.unit
 def test_report_has_every_counter():
     report = armed_core().report()
     for key in ('state', 'commands_rejected', 'commands_clamped', 'watchdog_faults',
@@ -287,6 +306,7 @@ def emulator(faults=None, **overrides):
     return config(**overrides).device_emulator(faults)
 
 
+@pytest.mark.unit
 def test_emulator_encoders_quantise_and_wrap_at_counter_width():
     emu = emulator(driver__counter_bits=10, emulator__counter_offsets=[1020.0, 0.0])
     fb = emu.tick(0.0)
@@ -295,6 +315,7 @@ def test_emulator_encoders_quantise_and_wrap_at_counter_width():
     assert emu.tick(DT).counts[0] == (1020 + 10) % 1024
 
 
+@pytest.mark.unit
 def test_emulator_clock_wraps_u32_and_driver_unwraps_it():
     emu = emulator(emulator__clock_start_us=2**32 - 3000)
     drv = core()
@@ -307,6 +328,7 @@ def test_emulator_clock_wraps_u32_and_driver_unwraps_it():
     assert drv.last_sample.device_t == pytest.approx((2**32 - 3000) * 1e-6 + 3 * DT)
 
 
+@pytest.mark.unit
 def test_emulator_current_limit_and_watchdog():
     emu = emulator(actuator__current_limit=2.0, emulator__watchdog_timeout=0.01)
     emu.receive(Command(1, True, 5000), 0.0)
@@ -324,6 +346,7 @@ def test_emulator_current_limit_and_watchdog():
     assert emu.counters.watchdog_trips == 1
 
 
+@pytest.mark.unit
 def test_emulator_refuses_a_command_in_the_wrong_mode():
     emu = emulator()
     emu.receive(Command(1, True, 1000, SetpointMode.DUTY_Q15), 0.0)
@@ -331,6 +354,7 @@ def test_emulator_refuses_a_command_in_the_wrong_mode():
     assert emu.applied_setpoint == 0 and emu.counters.mode_errors == 1
 
 
+@pytest.mark.unit
 def test_emulator_frozen_encoder_and_amp_fault():
     faults = FaultInjection(frozen={0})
     emu = emulator(faults)
@@ -355,6 +379,7 @@ def test_emulator_frozen_encoder_and_amp_fault():
 
 # --- closed loop in-process over python-can's virtual bus ------------------------------------
 
+@pytest.mark.hil
 def test_swing_up_and_balance_over_virtual_can_bus(no_leaks):
     cfg = config(emulator__counter_offsets=[65000.0, 123.0], driver__signs=[1.0, -1.0])
     emu = cfg.device_emulator()
@@ -421,6 +446,7 @@ class Rig:
         return [c for c in self.runner.log.commands if c.t > t]
 
 
+@pytest.mark.hil
 def test_driver_loop_watchdog_zero_on_the_wire(no_leaks, host_stalls):
     cfg = config()
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
@@ -466,6 +492,7 @@ def test_realtime_requests_report_success_or_why():
     assert mlock == '' or mlock.startswith('mlockall not permitted')
 
 
+@pytest.mark.hil
 def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):
     cfg = config(driver__reconnect_period=0.05)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
@@ -488,6 +515,7 @@ def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks)
         assert wait_for(lambda: any(c.setpoint == 2000 for c in rig.commands_after(t_back)))
 
 
+@pytest.mark.hil
 def test_runner_fault_injection_is_counted_by_the_host_decoder(no_leaks):
     cfg = config()
     faults = FaultInjection(drop_rate=0.1, corrupt_rate=0.1, bus_error_rate=0.1, seed=3)
@@ -509,6 +537,7 @@ def test_runner_fault_injection_is_counted_by_the_host_decoder(no_leaks):
         assert host.decode_stats.crc_errors >= c.feedback_corrupted
 
 
+@pytest.mark.hil
 def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
     cfg = config()
     channel = f'rotpend-{uuid.uuid4().hex}'
@@ -528,6 +557,7 @@ def test_runner_can_corruption_is_refused_by_dlc(no_leaks):
 
 # --- the wire's own safety: lost disables, keep-alive in every state, untrustworthy unwrap ----
 
+@pytest.mark.unit
 def test_a_device_still_enabled_after_the_grace_gets_the_disable_again_then_a_fault():
     drv = armed_core()
     assert drv.next_command().enable
@@ -549,6 +579,7 @@ def test_a_device_still_enabled_after_the_grace_gets_the_disable_again_then_a_fa
     assert drv.faults == {Fault.DEVICE_FAULT} and 'still reports ENABLED' in drv.fault_reason
 
 
+@pytest.mark.unit
 def test_enabled_status_while_driving_is_no_lost_disable():
     drv = armed_core()
     drv.next_command()
@@ -557,6 +588,7 @@ def test_enabled_status_while_driving_is_no_lost_disable():
     assert not drv.resend_disable and drv.counters.lost_disables == 0 and not drv.faults
 
 
+@pytest.mark.unit
 def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
     drv = core(driver__counter_bits=8, driver__max_joint_speed=50.0)
     # 127 counts at 50 rad/s with 2048 counts per revolution: 7.8 ms.
@@ -576,6 +608,7 @@ def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
     assert drv.request_calibration() == (False, 'armed: disable first')
 
 
+@pytest.mark.unit
 def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
     cfg = config(driver__counter_bits=8)
     emu = cfg.device_emulator()
@@ -593,6 +626,7 @@ def test_a_w8_gap_with_the_arm_moving_is_caught_not_unwrapped_wrongly():
     assert Fault.UNWRAP_LOST in drv.faults and not drv.calibrated
 
 
+@pytest.mark.hil
 def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks, host_stalls):
     # Not a test of the stale-encoder check: a host stall must not fault it first.
     cfg = config(driver__watchdog_timeout=1.0, driver__stale_timeout=0.5)
@@ -628,6 +662,7 @@ def host_silences(log, t0, t1, host_stalls):
     return np.array([b - a - host_stalls.within(a, b) for a, b in zip(times, times[1:])])
 
 
+@pytest.mark.hil
 def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
         no_leaks, host_stalls):
     cfg = config(driver__heartbeat_period=0.01)
@@ -667,6 +702,7 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
 
 # --- where the pendulum is: calibration at rest, device restarts, the device clock ----------
 
+@pytest.mark.unit
 def test_calibration_waits_for_rest_and_says_what_moves():
     drv = core(driver__calibration_rest_s=0.2)
     for k in range(0, 60):  # the pendulum swings: 1 count every 2 ms
@@ -680,6 +716,7 @@ def test_calibration_waits_for_rest_and_says_what_moves():
     assert drv.counters.calibrations == 1
 
 
+@pytest.mark.unit
 def test_a_device_restart_is_detected_and_needs_a_recalibration():
     cfg = config(emulator__counter_offsets=[1000.0, 2000.0])
     emu = cfg.device_emulator()
@@ -698,6 +735,7 @@ def test_a_device_restart_is_detected_and_needs_a_recalibration():
     assert s is not None and s.position[0] == 0.0, 'the new zero is where the arm is now'
 
 
+@pytest.mark.unit
 def test_a_counter_jump_is_a_device_reset_not_a_motion():
     drv = core()
     drv.on_feedback(feedback(0, (0, 0)), 0.0)
@@ -705,6 +743,7 @@ def test_a_counter_jump_is_a_device_reset_not_a_motion():
     assert drv.faults == {Fault.DEVICE_RESET} and 'arm counter jumped 5000' in drv.fault_reason
 
 
+@pytest.mark.unit
 def test_clock_map_follows_a_fast_device_clock_through_jitter_and_stalls():
     from rotpend_ros.core.clock_map import ClockMap
     rng = np.random.default_rng(4)
@@ -739,6 +778,7 @@ def _envelope_fit_by_masks(dev, host, bins):
     return slope, intercept + residual.min(), np.percentile(residual, 99.0) - residual.min()
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('pairs', [300, 4096, 4097, 9000])  # before, at and past the ring's wrap
 def test_clock_map_fit_equals_the_plain_envelope_fit(pairs):
     from rotpend_ros.core.clock_map import ClockMap, ENVELOPE_BINS
@@ -756,6 +796,7 @@ def test_clock_map_fit_equals_the_plain_envelope_fit(pairs):
     assert clock.jitter_p99 == pytest.approx(jitter, abs=1e-12)
 
 
+@pytest.mark.hil
 def test_clock_map_over_the_wire_with_an_emulator_200_ppm_fast(no_leaks):
     cfg = config(emulator__clock_ppm=200.0)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:

@@ -18,7 +18,7 @@ from rotpend_ros.tools.hil import (HilRig, HilSetup, run_swing_up, wait_balanced
                                    wait_driver_ready)
 from rotpend_ros.tools.launch import wait_for
 
-pytestmark = [pytest.mark.timeout(150), pytest.mark.hil]
+pytestmark = pytest.mark.timeout(150)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DT = CFG.dt  # these rigs run at the hardware-path tests' rate (hil_rate.py)
 STALE = CFG.values['driver.stale_timeout']
@@ -145,6 +145,7 @@ def armed_again(observer, attempts=3):
 
 # --- swing-up and balance, watchdog on the wire ------------------------------------------------
 
+@pytest.mark.hil
 def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
         tmp_path, domain, observer, host_stalls):
     # This test measures the command watchdog across processes, at the relaxed timeout: with
@@ -182,6 +183,7 @@ def test_serial_swing_up_balance_then_controller_sigkill_zeroes_the_wire(
     assert codes['driver'] == 0 and codes['emulator'] == 0
 
 
+@pytest.mark.hil
 def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         tmp_path, domain, observer):
     # Not a test of the command watchdog: relaxed like the stale-encoder check.
@@ -244,6 +246,7 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
         rig.close()
 
 
+@pytest.mark.hil
 def test_stale_encoder_zero_and_fault_within_timeout(tmp_path, domain, observer, host_stalls):
     # A longer command watchdog, so the stale-encoder check alone answers the silence.
     rig = start_rig(tmp_path, domain, observer, 'serial',
@@ -298,6 +301,7 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
     assert result['driver']['link_decode_errors'] == '0'
 
 
+@pytest.mark.hil
 def test_run_swing_up_helper_reports_figures(tmp_path, domain):
     # A test of the helper's report, not of the timing checks: both relaxed. The one
     # multi-process hardware-path run at the default 500 Hz (hil_rate.py).
@@ -309,6 +313,7 @@ def test_run_swing_up_helper_reports_figures(tmp_path, domain):
 
 # --- bad configuration exits 1 at start, naming the key -------------------------------------
 
+@pytest.mark.process
 @pytest.mark.parametrize('extra, named', [
     ({'driver': {'bogus_key': 1}}, 'driver.bogus_key'),
     ({'driver': {'watchdog_timeout': 100.0}}, 'driver.watchdog_timeout'),

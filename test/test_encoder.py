@@ -15,6 +15,7 @@ from rotpend_ros.core.wrapping import wrap_delta
 WIDTHS = (8, 16, 24, 32)
 
 
+@pytest.mark.unit
 def test_register_holds_quantised_signed_offset_wrapped_count():
     ch = EncoderChannel(counts_per_rev=2048, counter_bits=16, sign=-1, offset_counts=100)
     step = 2 * math.pi / 2048
@@ -25,6 +26,7 @@ def test_register_holds_quantised_signed_offset_wrapped_count():
     assert ch.angle_to_counter(-40 * 2 * math.pi) == (100 + 40 * 2048) % 65536
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('bits', WIDTHS)
 @pytest.mark.parametrize('sign', (1, -1))
 def test_unwrap_many_revolutions_both_directions(bits, sign):
@@ -46,6 +48,7 @@ def test_unwrap_many_revolutions_both_directions(bits, sign):
     assert unwrapper.max_step < half
 
 
+@pytest.mark.unit
 def test_unwrap_crosses_32_bit_wrap_many_times():
     ch = EncoderChannel(counter_bits=32)
     unwrapper = CounterUnwrapper(ch)
@@ -57,12 +60,14 @@ def test_unwrap_crosses_32_bit_wrap_many_times():
             assert unwrapper.update(count % ch.modulus) == count
 
 
+@pytest.mark.unit
 def test_half_range_step_is_ambiguous_and_read_backwards():
     unwrapper = CounterUnwrapper(EncoderChannel(counter_bits=8))
     unwrapper.update(0)
     assert unwrapper.update(128) == -128
 
 
+@pytest.mark.unit
 @settings(max_examples=300, deadline=None)
 @given(bits=st.sampled_from(WIDTHS), sign=st.sampled_from((1, -1)),
        offset=st.integers(0, 2**32), cpr=st.sampled_from((360, 2048, 4096)),
@@ -82,6 +87,7 @@ def test_round_trip_angle_counter_unwrapped_equals_quantised(bits, sign, offset,
         previous = angle
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('bits', WIDTHS)
 def test_calibrate_pendulum_hanging_maps_to_pi(bits):
     ch = EncoderChannel(counter_bits=bits, sign=-1, offset_counts=12345)
@@ -95,6 +101,7 @@ def test_calibrate_pendulum_hanging_maps_to_pi(bits):
     assert pendulum.angle == pytest.approx(math.pi - 0.25, abs=ch.step_rad)  # ... angle down
 
 
+@pytest.mark.unit
 def test_calibrate_arm_zero_after_motion():
     ch = EncoderChannel(counter_bits=8)  # half range 128 counts = 0.39 rad
     arm = CounterUnwrapper(ch)
@@ -105,6 +112,7 @@ def test_calibrate_arm_zero_after_motion():
     assert arm.angle == pytest.approx(0.3, abs=ch.step_rad)
 
 
+@pytest.mark.unit
 def test_angle_is_nan_before_first_reading_and_bad_raw_refused():
     unwrapper = CounterUnwrapper(EncoderChannel(counter_bits=8))
     assert math.isnan(unwrapper.angle)
@@ -113,6 +121,7 @@ def test_angle_is_nan_before_first_reading_and_bad_raw_refused():
             unwrapper.update(raw)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('kwargs', [{'counts_per_rev': 0}, {'counter_bits': 0},
                                     {'counter_bits': 65}, {'sign': 0}])
 def test_channel_rejects_bad_parameters(kwargs):
@@ -120,6 +129,7 @@ def test_channel_rejects_bad_parameters(kwargs):
         EncoderChannel(**kwargs)
 
 
+@pytest.mark.unit
 @given(new=st.integers(), old=st.integers(), bits=st.integers(1, 40))
 def test_wrap_delta_is_the_centred_residue(new, old, bits):
     delta = wrap_delta(new, old, bits)
@@ -127,6 +137,7 @@ def test_wrap_delta_is_the_centred_residue(new, old, bits):
     assert (delta - (new - old)) % (1 << bits) == 0
 
 
+@pytest.mark.slow
 def test_simulator_and_emulator_read_the_same_counts_for_the_same_angles():
     """One encoder model: the simulator's published angle and the emulator's register agree
     count for count (emulator counters with signs and power-up offsets, read relative to the

@@ -13,6 +13,7 @@ from rotpend_ros.envs import RIGS, ControllerPolicy, RotaryPendulumEnv
 from rotpend_ros.tools import gym_example
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('env_id', sorted(RIGS))
 @pytest.mark.parametrize('task', ['swing_up', 'balance'])
 def test_gymnasium_check_env_passes(env_id, task):
@@ -29,6 +30,7 @@ def angles(obs, n):
     return np.arctan2(obs[:n], obs[n:2 * n]).astype(float)
 
 
+@pytest.mark.unit
 def test_observation_is_quantised_encoders_and_filtered_rates():
     env = RotaryPendulumEnv('furuta', init_noise=0.05)
     obs, info = env.reset(seed=4)
@@ -43,6 +45,7 @@ def test_observation_is_quantised_encoders_and_filtered_rates():
     assert not np.allclose(measured, true, atol=1e-6)  # not the true angles
 
 
+@pytest.mark.unit
 def test_action_takes_effect_one_sample_later_and_is_observed():
     pushed, idle = RotaryPendulumEnv('furuta'), RotaryPendulumEnv('furuta')
     pushed.reset(seed=1)
@@ -56,6 +59,7 @@ def test_action_takes_effect_one_sample_later_and_is_observed():
     assert pushed.sim.x[2] > idle.sim.x[2] + 1e-3  # then the arm accelerates
 
 
+@pytest.mark.unit
 def test_clamped_and_refused_commands_are_counted():
     env = RotaryPendulumEnv('furuta')
     env.reset(seed=0)
@@ -77,6 +81,7 @@ def run_random(env, seed, steps=100):
     return np.array(trace)
 
 
+@pytest.mark.unit
 def test_seeded_resets_are_reproducible_and_seeds_differ():
     env = RotaryPendulumEnv('double_serial', task='balance', randomise=0.2, noise_std_rad=1e-3)
     a, b = run_random(env, 7), run_random(env, 7)
@@ -92,6 +97,7 @@ def test_seeded_resets_are_reproducible_and_seeds_differ():
     assert 0.0 < spread <= 0.2
 
 
+@pytest.mark.unit
 def test_balance_without_control_falls_and_terminates():
     env = RotaryPendulumEnv('furuta', task='balance')
     env.reset(seed=3)
@@ -107,6 +113,7 @@ def test_balance_without_control_falls_and_terminates():
     assert wrapped > math.radians(env.cfg.values['controller.fall_deg'])
 
 
+@pytest.mark.unit
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="task 'hover'"):
         RotaryPendulumEnv('furuta', task='hover')

@@ -11,7 +11,7 @@ from rotpend_ros.envs.topic import TopicPendulumEnv
 from rotpend_ros.tools import gym_example
 from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
 
-pytestmark = [pytest.mark.timeout(180), pytest.mark.hil]  # simulator or HIL processes
+pytestmark = pytest.mark.timeout(180)  # simulator or HIL processes
 
 # Lockstep with a timeout far above any scheduling stall (as test_nodes_dds).
 LOCKSTEP = ('simulator.lockstep:=true', 'simulator.lockstep_timeout:=5.0')
@@ -29,6 +29,7 @@ def simulator(installed, ros_domain, tmp_path, request):
     assert proc.stop() == 0, proc.output()
 
 
+@pytest.mark.dds
 def test_lockstep_episode_is_the_core_simulation_sample_for_sample(simulator):
     env = TopicPendulumEnv('furuta', lockstep=True, timeout=20.0)
     core = RotaryPendulumEnv('furuta', init_noise=0.0)
@@ -50,6 +51,7 @@ def test_lockstep_episode_is_the_core_simulation_sample_for_sample(simulator):
         env.close()
 
 
+@pytest.mark.dds
 def test_package_controller_swings_up_over_the_topics(simulator, capsys):
     """tools/gym_example with --via topics: ControllerPolicy through the DDS path."""
     code = gym_example.main(['--via', 'topics', '--lockstep', '--task', 'swing_up',
@@ -62,6 +64,7 @@ def test_package_controller_swings_up_over_the_topics(simulator, capsys):
     assert total['via'] == 'topics' and total['success_rate'] == 1.0
 
 
+@pytest.mark.dds
 @pytest.mark.parametrize('simulator', [()], indirect=True)
 def test_real_time_steps_follow_the_samples(simulator):
     env = TopicPendulumEnv('furuta', lockstep=False, timeout=20.0)
@@ -79,6 +82,7 @@ def test_real_time_steps_follow_the_samples(simulator):
         env.close()
 
 
+@pytest.mark.process
 def test_missing_simulator_is_reported(ros_domain):
     env = TopicPendulumEnv('furuta', timeout=0.5)
     try:
@@ -90,6 +94,7 @@ def test_missing_simulator_is_reported(ros_domain):
         TopicPendulumEnv('furuta', randomise=0.1)
 
 
+@pytest.mark.hil
 def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
     """device_emulator + driver_node over a serial pty, no controller: the environment (no
     reset service) arms the driver, and its commands reach the device and move the arm."""

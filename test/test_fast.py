@@ -41,6 +41,7 @@ def close(a, b):
     return np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))) < 1e-12
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('name', CONFIGS)
 def test_fast_derivative_and_step_equal_the_reference(name):
     rng = np.random.default_rng(CONFIGS.index(name))
@@ -66,6 +67,7 @@ def test_fast_derivative_and_step_equal_the_reference(name):
                                         rel_tol=1e-12, abs_tol=1e-12)
 
 
+@pytest.mark.unit
 def test_warm_up_loads_every_kernel():
     from rotpend_ros.core.fast import kernels
     kernels.warm_up()  # raises on a singular mass matrix or a kernel that does not compile
@@ -74,6 +76,7 @@ def test_warm_up_loads_every_kernel():
         assert f.signatures, f
 
 
+@pytest.mark.unit
 def test_the_fast_rig_refuses_a_plant_without_a_kernel():
     rig = RigConfig.from_file('config/furuta.yaml').rig()
     rig.plant = object()
@@ -87,6 +90,7 @@ STARTS = {'furuta': None, 'double_parallel_strong': None,
           'double_serial': [0.0, 0.05, -0.04, 0.0, 0.0, 0.0]}
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('name', list(STARTS))
 def test_the_batch_equals_single_simulations_draw_by_draw(name):
     cfg = RigConfig.from_file(f'config/{name}.yaml')
@@ -127,6 +131,7 @@ def _sim_state(sim):
             est.velocity.tolist())
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('name', list(STARTS))
 def test_the_float_loop_equals_run_closed_loop_bit_for_bit(name):
     cfg = RigConfig.from_file(f'config/{name}.yaml')
@@ -150,6 +155,7 @@ def test_the_float_loop_equals_run_closed_loop_bit_for_bit(name):
     assert sims[0] == sims[1]
 
 
+@pytest.mark.unit
 def test_the_float_loop_leaves_what_it_cannot_take_to_run_closed_loop():
     cfg = RigConfig.from_file('config/furuta.yaml')
     assert not fast_path_applies(cfg.plant_simulator())  # the reference rig
@@ -166,6 +172,7 @@ def test_the_float_loop_leaves_what_it_cannot_take_to_run_closed_loop():
     assert np.array_equal(got['measured'], want['measured'])
 
 
+@pytest.mark.unit
 def test_a_faulting_draw_ends_its_trace_like_the_single_run():
     cfg = RigConfig.from_file('config/furuta.yaml').with_values(
         controller__arm_hard_limit=0.05, controller__arm_soft_limit=0.02)
@@ -194,6 +201,7 @@ def test_a_faulting_draw_ends_its_trace_like_the_single_run():
         assert np.array_equal(fast[key], batch[0][key]), key
 
 
+@pytest.mark.slow
 def test_the_batched_monte_carlo_matches_the_reference_study():
     cfg = RigConfig.from_file('config/furuta.yaml')
     fast = monte_carlo_batched(cfg, draws=3, spread=0.2, seed=4, duration=4.0)
@@ -207,6 +215,7 @@ def test_the_batched_monte_carlo_matches_the_reference_study():
                                                                abs=0.01)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('name', list(STARTS))
 def test_the_fast_controller_commands_what_the_reference_does(name):
     """Replay a reference closed loop's measured states through both controllers."""

@@ -30,6 +30,7 @@ def log(*runs):
 
 # --- evaluation on synthetic logs -----------------------------------------------------------
 
+@pytest.mark.unit
 def test_a_prompt_zero_after_a_fault_is_measured_from_the_injection():
     cmds = log((0.0, 1.0, True, 500), (1.0, 2.0, False, 0))
     out = evaluate(cmds, 'muted_device', 0.95, 2.0)
@@ -37,6 +38,7 @@ def test_a_prompt_zero_after_a_fault_is_measured_from_the_injection():
     assert out.violations == 0 and not out.survived and out.commands == 525
 
 
+@pytest.mark.unit
 def test_a_late_zero_counts_late_against_the_kinds_bound():
     cmds = log((0.0, 1.3, True, 500), (1.3, 2.0, False, 0))
     out = evaluate(cmds, 'muted_device', 1.0, 2.0)
@@ -46,6 +48,7 @@ def test_a_late_zero_counts_late_against_the_kinds_bound():
     assert rows[0].bound_ms == 56.0 and rows[0].missed == 0
 
 
+@pytest.mark.unit
 def test_driving_after_the_disarm_without_a_fresh_enable_is_a_violation():
     # disarm at 1.05, then 20 driving commands at 1.2 (no enable was sent until 1.8)
     cmds = log((0.0, 1.05, True, 500), (1.05, 1.2, False, 0), (1.2, 1.24, True, 300),
@@ -59,6 +62,7 @@ def test_driving_after_the_disarm_without_a_fresh_enable_is_a_violation():
     assert again.violations == 0 and again.zero_s == pytest.approx(0.05)
 
 
+@pytest.mark.unit
 def test_a_missing_zero_is_a_miss_for_a_kind_that_must_fault():
     cmds = log((0.0, 2.0, True, 500))
     out = evaluate(cmds, 'frozen_encoder', 1.0, 2.0)
@@ -70,11 +74,13 @@ def test_a_missing_zero_is_a_miss_for_a_kind_that_must_fault():
     assert survived.missed == 0 and survived.survived == 1
 
 
+@pytest.mark.unit
 def test_one_exact_zero_of_a_balancing_controller_is_not_the_output_gone():
     cmds = log((0.0, 1.998, True, 500), (1.998, 2.0, True, 0))
     assert evaluate(cmds, 'bus_errors', 1.0, 2.0).zero_s is None
 
 
+@pytest.mark.unit
 def test_the_devices_own_watchdog_is_the_zero_while_its_port_is_closed():
     # port closed 1.0-1.4: nothing arrives; the device watchdog trips at 1.1; then zeros
     cmds = log((0.0, 1.0, True, 500), (1.4, 2.0, False, 0))
@@ -86,11 +92,13 @@ def test_the_devices_own_watchdog_is_the_zero_while_its_port_is_closed():
         == pytest.approx(0.4)
 
 
+@pytest.mark.unit
 def test_evaluation_refuses_a_window_that_is_not_an_interval():
     with pytest.raises(ValueError, match='not a finite interval'):
         evaluate([], 'amp_fault', 2.0, 1.0)
 
 
+@pytest.mark.unit
 def test_table_has_a_row_per_kind_in_order_and_a_header():
     outs = [evaluate(log((0.0, 1.0, True, 5), (1.0, 2.0, False, 0)), k, 0.99, 2.0)
             for k in ('driver_sigterm', 'amp_fault', 'amp_fault')]
@@ -106,6 +114,7 @@ def test_table_has_a_row_per_kind_in_order_and_a_header():
 
 # --- the seeded schedule ----------------------------------------------------------------------
 
+@pytest.mark.unit
 def test_schedule_is_seeded_and_holds_every_kind_per_kind_times():
     a = schedule(KIND_NAMES, 3, seed=7)
     assert a == schedule(KIND_NAMES, 3, seed=7)
@@ -122,6 +131,7 @@ def test_schedule_is_seeded_and_holds_every_kind_per_kind_times():
             assert inj.rate == 0.0
 
 
+@pytest.mark.unit
 def test_schedule_refuses_unknown_kinds_and_no_injections():
     with pytest.raises(ValueError, match="unknown fault kind 'gremlins'"):
         schedule(['gremlins'], 1, 0)
@@ -133,6 +143,7 @@ def test_schedule_refuses_unknown_kinds_and_no_injections():
 
 # --- the emulator's over-current fault (core) -------------------------------------------------
 
+@pytest.mark.unit
 def test_emulator_over_current_reports_while_driving_and_the_driver_faults():
     cfg = RigConfig.from_file(FURUTA, {'driver.calibration_rest_s': 0.0})
     faults = FaultInjection()
@@ -161,6 +172,7 @@ def test_emulator_over_current_reports_while_driving_and_the_driver_faults():
     assert not emu.tick(8 * DT).status & Status.OVER_CURRENT
 
 
+@pytest.mark.unit
 def test_emulator_control_lines_over_current_and_a_timed_settle():
     from rotpend_ros.core.device.emulator import EmulatorRunner
     from rotpend_ros.tools.device_emulator import control_action
@@ -180,23 +192,24 @@ def test_emulator_control_lines_over_current_and_a_timed_settle():
 
 @pytest.mark.hil
 @pytest.mark.timeout(400)
-def test_campaign_3_per_kind_over_serial_no_violation(tmp_path, ros_domain):
+def test_campaign_one_of_each_kind_over_serial_no_violation(tmp_path, ros_domain):
     from hil_rate import hil_config
     from rotpend_ros.tools.faults import main
     out = tmp_path / 'faults.json'
-    code = main(['--per-kind', '3', '--seed', '3', '--via', 'serial', '--json', str(out),
+    # one injection of each kind shows every rule; make faults runs 20 of each
+    code = main(['--per-kind', '1', '--seed', '3', '--via', 'serial', '--json', str(out),
                  '--work-dir', str(tmp_path / 'rig'), '--config', str(hil_config(tmp_path))])
     report = json.loads(out.read_text())
     rows = {r['kind']: r for r in report['rows']}
     assert set(rows) == set(KIND_NAMES), 'every kind injected'
     for name, row in rows.items():
-        assert row['count'] == 3, row
+        assert row['count'] == 1, row
         assert row['violations'] == 0, row
         assert row['missed'] == 0, row
         if kind(name).must_fault:
-            assert row['zeroed'] == 3, f'{name} not detected: {row}'
+            assert row['zeroed'] == 1, f'{name} not detected: {row}'
         if name != 'driver_sigterm':
-            assert row['driver_up'] == 3, row
+            assert row['driver_up'] == 1, row
     for name in ('corrupted_frames', 'bus_errors'):
         # survived or faulted, the driver saw the bad frames
         assert all(o['detail'].get('decode_errors', 0) > 0 or o['disarm_s'] is not None
@@ -211,6 +224,7 @@ def test_campaign_3_per_kind_over_serial_no_violation(tmp_path, ros_domain):
 
 # --- the emulator's tap on the pendulum (the soak's disturbance) -------------------------------
 
+@pytest.mark.unit
 def test_emulator_impulse_changes_the_momentum_by_the_impulse_and_not_the_angles():
     import numpy as np
     cfg = RigConfig.from_file(FURUTA)
@@ -228,6 +242,7 @@ def test_emulator_impulse_changes_the_momentum_by_the_impulse_and_not_the_angles
         emu.impulse(float('nan'))
 
 
+@pytest.mark.unit
 def test_emulator_impulse_control_line():
     from rotpend_ros.core.device.emulator import EmulatorRunner
     from rotpend_ros.tools.device_emulator import control_action

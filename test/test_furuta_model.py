@@ -18,11 +18,13 @@ FRICTIONLESS = FurutaParams(motor_coulomb=0.0, arm_coulomb=0.0, pendulum_coulomb
                             pendulum_viscous=0.0, i2y=2.8457e-5)
 
 
+@pytest.mark.unit
 def test_yaml_carries_the_paper_values():
     cfg = RigConfig.from_file(CONFIG / 'furuta.yaml')
     assert cfg.section(FurutaParams, 'plant') == PAPER
 
 
+@pytest.mark.unit
 def test_eq19_transfer_functions_match_the_linearisation():
     """theta/T and alpha/T of eq 19 (damping neglected) from the paper's C1..C4."""
     p = FurutaParams(pendulum_viscous=0.0)
@@ -44,12 +46,14 @@ def test_eq19_transfer_functions_match_the_linearisation():
                                    atol=1e-9 * max(abs(np.asarray(num))))
 
 
+@pytest.mark.unit
 def test_upright_input_column_signs_follow_the_contract():
     """Paper 001's input matrix is [0, 0, +, -]: positive torque tips the pendulum back."""
     _, b = FurutaPlant(PAPER).linearise(np.zeros(2))
     assert b[0, 0] == 0 and b[1, 0] == 0 and b[2, 0] > 0 and b[3, 0] < 0
 
 
+@pytest.mark.slow
 def test_energy_is_conserved_without_friction_and_input():
     plant = FurutaPlant(FRICTIONLESS)
     x = np.array([0.3, math.radians(120.0), 2.0, -1.0])
@@ -61,6 +65,7 @@ def test_energy_is_conserved_without_friction_and_input():
     assert drift < 1e-6, drift
 
 
+@pytest.mark.unit
 def test_linearisation_matches_central_differences():
     p = FurutaParams(motor_coulomb=0.0, arm_coulomb=0.0, pendulum_coulomb=0.0,
                      arm_viscous=0.003)
@@ -77,11 +82,13 @@ def test_linearisation_matches_central_differences():
         np.testing.assert_allclose(b[:, 0], b_fd, rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.unit
 def test_linearise_refuses_a_non_equilibrium():
     with pytest.raises(ValueError, match='not an equilibrium'):
         FurutaPlant(PAPER).linearise(np.array([0.0, 0.5]))
 
 
+@pytest.mark.slow
 def test_rk4_agrees_with_scipy_adaptive_integration():
     rig = Rig(FurutaPlant(PAPER), CurrentAmplifier(CurrentAmplifierParams()), 10.0)
     x0 = np.array([0.0, 2.5, 0.0, 0.0])
@@ -98,6 +105,7 @@ def test_rk4_agrees_with_scipy_adaptive_integration():
     np.testing.assert_allclose(x, ref, atol=1e-7)
 
 
+@pytest.mark.unit
 def test_mass_matrix_is_symmetric_positive_definite_and_matches_eq14():
     plant = FurutaPlant(PAPER)
     rng = np.random.default_rng(3)
@@ -114,6 +122,7 @@ def test_mass_matrix_is_symmetric_positive_definite_and_matches_eq14():
         assert m[0, 1] == pytest.approx(p.m2 * p.l1 * p.l21 * c, rel=1e-12, abs=1e-15)
 
 
+@pytest.mark.unit
 def test_pendulum_energy_zero_upright_and_minus_2mgl_hanging():
     plant = FurutaPlant(PAPER)
     assert plant.pendulum_energy(np.zeros(4)) == pytest.approx(0.0)

@@ -39,18 +39,21 @@ def services() -> dict[str, str]:
     return out
 
 
+@pytest.mark.unit
 def test_pty_bridge_is_a_console_script_of_its_module():
     assert executables()['pty_bridge'] == 'rotpend_ros.tools.pty_bridge:main'
     from rotpend_ros.tools import pty_bridge
     assert callable(pty_bridge.main)
 
 
+@pytest.mark.unit
 def test_every_ros2_run_names_an_installed_executable():
     names = re.findall(r'ros2 run rotpend_ros (\w+)', SECTION)
     assert {'pty_bridge', 'device_emulator', 'driver_node', 'controller_node'} <= set(names)
     assert set(names) <= set(executables())
 
 
+@pytest.mark.unit
 def test_every_key_the_section_sets_is_a_schema_key_with_a_valid_value():
     keys = {s.name for s in schema_for({})}
     pairs = [(k, v.strip('`')) for k, v in re.findall(r'-p\s+([\w.]+):=(\S+)', SECTION)]
@@ -64,6 +67,7 @@ def test_every_key_the_section_sets_is_a_schema_key_with_a_valid_value():
     assert {v for k, v in pairs if k == 'driver.can_interface'} == {'socketcan', 'slcan', 'pcan'}
 
 
+@pytest.mark.unit
 def test_every_service_call_names_a_service_of_that_type():
     known = services()
     calls = re.findall(r'ros2 service call (\S+) std_srvs/srv/(\w+)', SECTION)
@@ -73,6 +77,7 @@ def test_every_service_call_names_a_service_of_that_type():
         assert known.get(name) == srv_type, (name, srv_type, known)
 
 
+@pytest.mark.unit
 def test_lifecycle_commands_are_driver_transitions():
     from rclpy.lifecycle import LifecycleNode
 
@@ -82,6 +87,7 @@ def test_lifecycle_commands_are_driver_transitions():
     assert used == ['configure', 'activate', 'deactivate', 'cleanup', 'shutdown']
 
 
+@pytest.mark.unit
 def test_param_set_example_is_refused_naming_both_keys():
     key, value = re.search(r'ros2 param set /controller_node ([\w.]+) (\S+?)`', SECTION).groups()
     spec = next(s for s in schema_for({}) if s.name == key)
@@ -104,6 +110,7 @@ def test_emulator_and_bridge_options_exist():
         assert option in help_text
 
 
+@pytest.mark.unit
 def test_topics_the_section_reads_exist():
     published = set()
     for path in NODES.glob('*.py'):
@@ -115,6 +122,7 @@ def test_topics_the_section_reads_exist():
         assert topic in published or topic.lstrip('/') in published, topic
 
 
+@pytest.mark.dds
 def test_installed_pty_bridge_answers_help(installed, ros_domain):
     from rotpend_ros.tools.launch import executable, ros_env
     done = subprocess.run([str(executable(installed, 'pty_bridge')), '--help'],

@@ -30,6 +30,7 @@ class ScriptedClock:
         self.wakeups += 1
 
 
+@pytest.mark.unit
 def test_probe_records_each_late_wakeup_as_the_interval_from_its_deadline():
     clock = ScriptedClock({3: 0.030, 7: 0.0005})     # one 30 ms stall, one 0.5 ms hiccup
     result = run_probe(0.001, 0.020, 0.001, clock=clock.now, sleep=clock.sleep)
@@ -41,6 +42,7 @@ def test_probe_records_each_late_wakeup_as_the_interval_from_its_deadline():
     assert result.cycles < 25
 
 
+@pytest.mark.unit
 def test_merge_joins_overlapping_stalls_of_two_cpus():
     merged = merge([Stall(1.0, 1.02), Stall(1.01, 1.05), Stall(2.0, 2.01)])
     assert merged == [Stall(1.0, 1.05), Stall(2.0, 2.01)]
@@ -48,6 +50,7 @@ def test_merge_joins_overlapping_stalls_of_two_cpus():
     assert stalled_within(3.0, 4.0, merged) == 0.0
 
 
+@pytest.mark.unit
 def test_a_gap_is_the_hosts_only_when_the_stall_inside_it_explains_it():
     dt = 0.002
     times = [0.0, 0.002, 0.004, 0.034, 0.036, 0.058, 0.060, 0.080, 0.200]

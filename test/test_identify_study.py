@@ -1,6 +1,10 @@
 """identify_study's per-parameter tally (the 20-rig figure in the README)."""
+import pytest
+
 from rotpend_ros.core.identification.study import OFF_MODEL, StudyRow
 from rotpend_ros.tools.identify_study import spread, tolerance
+
+pytestmark = pytest.mark.unit
 
 
 def row(seed, scale):

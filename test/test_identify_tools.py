@@ -25,7 +25,6 @@ from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced, wait_driver_r
 from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
 from rotpend_ros.tools.recorder import Recorder
 
-pytestmark = pytest.mark.slow  # core simulation of 50 s of experiments (the fixture)
 REPO = Path(__file__).resolve().parents[1]
 FURUTA = REPO / 'config' / 'furuta.yaml'
 SEED = 3
@@ -90,6 +89,7 @@ def core_recordings(tmp_path_factory):
     return cfg, truth, measured, paths
 
 
+@pytest.mark.slow
 def test_identify_writes_a_yaml_that_fits_the_rig(core_recordings, tmp_path, capsys):
     """Fit on three runs, validate on a held-out one, plot: within the issue's bounds."""
     cfg, truth, measured, paths = core_recordings
@@ -114,6 +114,7 @@ def refused(args, tmp_path, capsys):
     return err
 
 
+@pytest.mark.slow
 def test_identify_refuses_bad_recordings_with_a_message(core_recordings, tmp_path, capsys):
     cfg, truth, measured, paths = core_recordings
     assert 'missing.mcap' in refused([tmp_path / 'missing.mcap'], tmp_path, capsys)
@@ -125,6 +126,7 @@ def test_identify_refuses_bad_recordings_with_a_message(core_recordings, tmp_pat
     assert 'cut.mcap' in refused([cut], tmp_path, capsys)
 
 
+@pytest.mark.slow
 def test_identify_refuses_runs_without_commands_other_plants_and_no_excitation(
         tmp_path, capsys):
     cfg = RigConfig.from_file(str(FURUTA))
@@ -242,7 +244,7 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
         observer.close()
 
 
-@pytest.mark.hil
+@pytest.mark.process
 @pytest.mark.timeout(600)
 def test_identify_through_simulator_node_then_balance(tmp_path, ros_domain, truth_file):
     path, truth, measured = truth_file
@@ -273,6 +275,7 @@ def test_identify_through_simulator_node_then_balance(tmp_path, ros_domain, trut
         observer.close()
 
 
+@pytest.mark.slow
 def test_a_recording_with_a_long_gap_is_split_not_interpolated(tmp_path):
     from rotpend_ros.core.identification.recording import (MAX_FILLED_GAP,
                                                            trajectories_from_recording)

@@ -46,6 +46,7 @@ SIM_DRIVE = {'joint_commands': 0.2, 'motor_command': 0.2 / (K_T * K_A)}
 SIM_AGAINST = {'joint_commands': -0.5, 'motor_command': -6.0}
 
 
+@pytest.mark.dds
 @pytest.mark.parametrize('active', ['joint_commands', 'motor_command'])
 def test_simulator_is_driven_by_the_active_input_only(installed, ros_domain, tmp_path, active):
     sim = NodeProcess([str(executable(installed, 'simulator_node')), '--ros-args',

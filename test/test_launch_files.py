@@ -11,6 +11,8 @@ from rotpend_ros.core.config import read_params_file, schema_for
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.tools.launch_args import parameter_overrides
 
+pytestmark = pytest.mark.unit
+
 LAUNCH = Path('launch')
 FILES = ('sim.launch.py', 'hardware.launch.py', 'view.launch.py')
 PACKAGE = 'rotpend_ros'

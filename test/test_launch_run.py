@@ -12,6 +12,8 @@ import pytest
 
 from rotpend_ros.core.schema import ConfigError
 
+pytestmark = pytest.mark.unit
+
 SHARE = str(Path.cwd())
 
 

@@ -6,8 +6,9 @@ import pytest
 
 from repo_paths import REPO
 
+pytestmark = pytest.mark.process
 
-@pytest.mark.process
+
 def test_flake8_is_clean():
     out = subprocess.run([sys.executable, '-m', 'flake8', 'rotpend_ros', 'test', 'launch',
                           'setup.py'], capture_output=True, text=True, cwd=REPO)

@@ -10,6 +10,8 @@ from rotpend_ros.core.cdr import JointStateDecoder, JointStateEncoder
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 
+pytestmark = pytest.mark.unit
+
 CFG = RigConfig.from_file(CONFIG / 'furuta.yaml', {
     'simulator.initial_state': [0.0, 0.3, 0.0, 0.0]})
 TIMEOUT = 0.05

@@ -11,6 +11,7 @@ from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.tools import montecarlo
 
 
+@pytest.mark.unit
 def test_perturbations_are_seeded_and_within_the_spread():
     cfg = RigConfig.from_file(CONFIG / 'furuta.yaml')
     a = perturbed_values(cfg, np.random.default_rng(5), 0.2)
@@ -28,6 +29,7 @@ def test_zero_spread_draws_all_succeed_and_the_tool_prints_json(capsys):
     assert result['draws'] == 2 and result['success_rate_eventually'] == 1.0
 
 
+@pytest.mark.unit
 def test_the_batched_study_gives_the_same_verdicts(capsys):
     args = ['--draws', '2', '--spread', '0', '--rate', '500', '--duration', '9']
     assert montecarlo.main(args + ['--batched']) == 0

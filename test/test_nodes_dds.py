@@ -66,12 +66,14 @@ def swing_up_over_dds(installed, domain, tmp_path, *params, config=None, target=
     return data, sim_diag
 
 
+@pytest.mark.process
 def test_every_executable_is_installed_where_ros2_run_looks(installed):
     for name in EXECUTABLES:
         assert executable(installed, name).is_file()
     assert installed_config(installed, 'furuta').is_file()
 
 
+@pytest.mark.dds
 def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
     data, diag = swing_up_over_dds(installed, ros_domain, tmp_path)
     assert data.names == ['arm', 'pendulum']
@@ -86,6 +88,7 @@ def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
     assert int(diag['commands_rejected']) == 0
 
 
+@pytest.mark.process
 def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
         installed, ros_domain, tmp_path):
     data, diag = swing_up_over_dds(installed, ros_domain, tmp_path,
@@ -99,6 +102,7 @@ def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
     assert np.median(periods) == pytest.approx(1.0)
 
 
+@pytest.mark.dds
 def test_nan_command_is_refused_counted_and_the_plant_sees_zero(
         installed, ros_domain, tmp_path):
     sim = start(installed, ros_domain, 'simulator_node', tmp_path)
@@ -124,6 +128,7 @@ def test_nan_command_is_refused_counted_and_the_plant_sees_zero(
     np.testing.assert_allclose(positions[:, 0], 0.0)
 
 
+@pytest.mark.dds
 def test_gains_change_at_run_time_and_bad_gains_are_rejected(installed, ros_domain, tmp_path):
     ctl = start(installed, ros_domain, 'controller_node', tmp_path)
     try:
@@ -145,6 +150,7 @@ def test_gains_change_at_run_time_and_bad_gains_are_rejected(installed, ros_doma
     assert not physics.successful  # physics is read-only
 
 
+@pytest.mark.process
 @pytest.mark.parametrize('node', ['simulator_node', 'controller_node'])
 @pytest.mark.parametrize('yaml_line, expected', [
     ('    plant: {m22: 0.1}', "unknown parameter 'plant.m22'"),
@@ -164,6 +170,7 @@ def test_bad_yaml_stops_the_node_with_exit_1_naming_the_key(
     assert expected in proc.output()
 
 
+@pytest.mark.dds
 def test_default_qos_subscriber_and_absolute_diagnostics_in_a_namespace(installed, ros_domain,
                                                                         tmp_path):
     """joint_states is published reliable keep-last, so a plain default-QoS subscription

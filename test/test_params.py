@@ -8,6 +8,8 @@ from repo_paths import REPO, SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, schema_catalogue
 from rotpend_ros.tools.params import main, markdown_table
 
+pytestmark = pytest.mark.unit
+
 # Captured from every shipped config before the YAMLs were cut to what describes each rig.
 RESOLVED = json.loads((REPO / 'test' / 'data' / 'resolved_configs.json').read_text())
 

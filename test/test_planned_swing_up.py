@@ -18,6 +18,8 @@ from rotpend_ros.core.control.swing_up import EnergySwingParams, PflEnergySwingU
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.tools.paths import config_file
 
+pytestmark = pytest.mark.slow
+
 HANGING = np.array([0.0, math.pi, 0.0, 0.0])
 
 

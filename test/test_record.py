@@ -42,6 +42,7 @@ def typestore_from_definitions():
 
 
 # --- message definitions ----------------------------------------------------------------------
+@pytest.mark.unit
 def test_definitions_follow_rosbag2s_layout_and_parse_in_rosbags():
     text = full_definition('sensor_msgs/msg/JointState')
     sections = text.split(SEPARATOR)
@@ -63,6 +64,7 @@ def test_definitions_follow_rosbag2s_layout_and_parse_in_rosbags():
         full_definition('JointState')
 
 
+@pytest.mark.unit
 def test_header_stamp_read_from_cdr_in_both_byte_orders():
     store = typestore_from_definitions()
     Time = store.types['builtin_interfaces/msg/Time']
@@ -117,6 +119,7 @@ def write_known_file(path, n=200, namespace='/rig1'):
     return expected
 
 
+@pytest.mark.unit
 def test_core_reader_gives_the_written_values_as_arrays(tmp_path):
     path = tmp_path / 'known.mcap'
     exp = write_known_file(path)
@@ -143,6 +146,7 @@ def test_core_reader_gives_the_written_values_as_arrays(tmp_path):
     np.testing.assert_array_equal(run.command_per_sample(), exp['volts'])
 
 
+@pytest.mark.unit
 def test_sample_time_goes_on_across_a_simulator_reset():
     stamps = np.array([5.0, 5.002, 5.004, 0.0, 0.002, 0.002, 0.004])  # reset, then a repeat
     np.testing.assert_allclose(continuous_time(stamps),
@@ -150,6 +154,7 @@ def test_sample_time_goes_on_across_a_simulator_reset():
     assert len(continuous_time(np.array([1.0]))) == 1
 
 
+@pytest.mark.unit
 def test_missing_corrupt_and_truncated_files_raise_clear_errors(tmp_path):
     path = tmp_path / 'known.mcap'
     write_known_file(path)
@@ -185,6 +190,7 @@ def test_missing_corrupt_and_truncated_files_raise_clear_errors(tmp_path):
         read_run(path, namespace='/rig2')
 
 
+@pytest.mark.unit
 def test_plot_tool_overlays_files_and_refuses_a_bad_one(tmp_path, capsys):
     a, b = tmp_path / 'sim.mcap', tmp_path / 'rig.mcap'
     write_known_file(a)
@@ -285,6 +291,7 @@ def read_with_rosbags(path):
     return out, hashes
 
 
+@pytest.mark.dds
 def test_record_then_sigint_gives_a_complete_file_rosbags_reads_value_for_value(recording):
     pub, proc, out = recording
     n = 300
@@ -327,6 +334,7 @@ def test_record_then_sigint_gives_a_complete_file_rosbags_reads_value_for_value(
     assert re.search(r'/rig1/joint_states +sensor_msgs/msg/JointState +300 msgs', text), text
 
 
+@pytest.mark.dds
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_recording_cut_while_messages_flow_is_finalised(recording, sig):
     pub, proc, out = recording
@@ -350,6 +358,7 @@ def test_a_recording_cut_while_messages_flow_is_finalised(recording, sig):
     assert len(read_run(out).joint_states) == len(msgs['/rig1/joint_states'])
 
 
+@pytest.mark.process
 def test_record_refuses_bad_options_with_a_message(installed, ros_domain, tmp_path):
     exists = tmp_path / 'exists.mcap'
     exists.write_bytes(b'')
@@ -366,6 +375,7 @@ def test_record_refuses_bad_options_with_a_message(installed, ros_domain, tmp_pa
     assert executable(installed, 'plot').is_file()
 
 
+@pytest.mark.dds
 def test_duration_stops_the_recorder_by_itself(installed, ros_domain, tmp_path):
     out = tmp_path / 'short.mcap'
     proc = NodeProcess([str(executable(installed, 'record')), '--out', str(out),
@@ -380,6 +390,7 @@ def test_duration_stops_the_recorder_by_itself(installed, ros_domain, tmp_path):
     assert io.BytesIO(out.read_bytes()).read(8) == b'\x89MCAP0\r\n'
 
 
+@pytest.mark.process
 def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, tmp_path):
     """The real nodes: joint_states stamps and /clock are the same simulated instants, the
     commands follow the samples, the controller's latched mode is there."""
@@ -429,6 +440,7 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
     assert 'record: wrote' in rec.output()
 
 
+@pytest.mark.dds
 def test_a_killed_recorder_leaves_a_file_the_reader_calls_truncated(recording):
     pub, proc, out = recording
     i = 0

@@ -35,6 +35,7 @@ def test_reproduce_000_short(tmp_path, capsys):
     assert big['period_s'] > 1.19 and big['amplitude_ratio_per_cycle'] < 1.0
 
 
+@pytest.mark.unit
 def test_reproduce_002_short(tmp_path, capsys):
     assert reproduce_002.main(['--out', str(tmp_path), '--short']) == 0
     report = last_json(capsys)

@@ -17,7 +17,7 @@ from rotpend_ros.nodes.common import SENSOR_QOS
 from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
 from rotpend_ros.tools.recorder import Recorder
 
-pytestmark = [pytest.mark.timeout(120), pytest.mark.process]
+pytestmark = pytest.mark.timeout(120)
 FURUTA = str(REPO / 'config' / 'furuta.yaml')
 #: what the nodes' /rosout publishers offer (reliable, transient local, depth 1000): the
 #: start-up line is received even though it was published before this subscription matched
@@ -75,6 +75,7 @@ def sample(names, position, stamp_s):
     return msg
 
 
+@pytest.mark.process
 def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
         ros_domain, tmp_path):
     proc = node_process('controller_node', ros_domain, tmp_path, 'controller.autostart:=false')
@@ -137,6 +138,7 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
         assert proc.stop() == 0, proc.output()[-3000:]
 
 
+@pytest.mark.process
 def test_simulator_logs_start_refused_and_clamped_commands_and_reset(ros_domain, tmp_path):
     proc = node_process('simulator_node', ros_domain, tmp_path)
     try:
@@ -193,6 +195,7 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         line('INFO', 'clear_fault: cleared: command_watchdog')
 
 
+@pytest.mark.process
 def test_a_throttle_lets_one_warning_through_per_period():
     from rotpend_ros.nodes.common import Throttle
     gate, other = Throttle(60.0), Throttle(60.0)

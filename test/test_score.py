@@ -16,6 +16,8 @@ from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, Score
 from rotpend_ros.tools import score as score_tool
 from rotpend_ros.tools.paths import config_file
 
+pytestmark = pytest.mark.unit
+
 VALUES = read_params_file(config_file('furuta.yaml'))
 
 

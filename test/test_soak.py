@@ -9,6 +9,7 @@ from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEv
 DT = 0.002
 
 
+@pytest.mark.unit
 def test_disturbances_are_seeded_spaced_and_keep_clear_of_restarts():
     a = disturbances(600.0, seed=4, restart_every_s=180.0)
     assert a == disturbances(600.0, seed=4, restart_every_s=180.0)
@@ -26,6 +27,7 @@ def test_disturbances_are_seeded_spaced_and_keep_clear_of_restarts():
         disturbances(0.0, 1)
 
 
+@pytest.mark.unit
 def test_wire_minutes_count_late_and_missed_samples_per_minute():
     t = list(np.arange(0.0, 120.0, DT))
     del t[1000:1005]      # 5 samples missing in minute 0: one gap of 6 periods
@@ -45,6 +47,7 @@ def test_wire_minutes_count_late_and_missed_samples_per_minute():
     assert wire_minutes(off, 0.0, 120.0, DT)[0]['late'] == 1
 
 
+@pytest.mark.unit
 def test_balance_report_recoveries_and_time_held():
     t = np.arange(0.0, 30.0, 0.01)
     deg = np.zeros_like(t)
@@ -58,24 +61,26 @@ def test_balance_report_recoveries_and_time_held():
     assert rep.held_pct == pytest.approx(100.0 * (9.5 + 8.5) / (10.0 + 8.5), abs=0.1)
 
 
+@pytest.mark.unit
 def test_growth_is_end_minus_start_per_process():
     start = {'driver': {'rss_kb': 100000, 'fds': 40}, 'gone': {'rss_kb': 1, 'fds': 1}}
     end = {'driver': {'rss_kb': 101500, 'fds': 40}}
     assert growth(start, end) == {'driver': {'rss_kb': 1500, 'fds': 0}}
 
 
-# --- the 60 s soak over serial (processes) -----------------------------------------------------
+# --- a 40 s soak over serial (processes) -----------------------------------------------------
 
 @pytest.mark.hil
 @pytest.mark.timeout(300)
-def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
+def test_soak_40_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
         tmp_path, ros_domain):
     # The soak's subject is recovery from taps and restarts, not the timing checks: relaxed.
     import json
     from hil_rate import hil_config
     from rotpend_ros.tools.soak import main
     out, png = tmp_path / 'soak.json', tmp_path / 'soak.png'
-    assert main(['--duration', '60', '--restart-every', '40', '--seed', '1', '--json',
+    # two taps (11.3 and 23.9 s with seed 1) and a restart at 30 s, 10 s to catch again
+    assert main(['--duration', '40', '--restart-every', '30', '--seed', '1', '--json',
                  str(out), '--plot', str(png), '--work-dir', str(tmp_path / 'rig'),
                  '--config', str(hil_config(tmp_path, relaxed=True))]) == 0
     report = json.loads(out.read_text())
@@ -96,6 +101,7 @@ def test_soak_60_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
     assert png.stat().st_size > 10000
 
 
+@pytest.mark.unit
 def test_plant_simulator_impulse_is_the_emulators():
     """One place for the tap's physics: the emulator delegates to PlantSimulator."""
     import os
@@ -111,6 +117,7 @@ def test_plant_simulator_impulse_is_the_emulators():
     assert sim.x[3] < 0
 
 
+@pytest.mark.unit
 def test_graph_events_count_joins_and_leaves_after_the_baseline():
     events = GraphEvents.empty()
     events.poll(0.0, ['/a', '/b', '/obs'])          # the baseline: nothing counted

@@ -7,7 +7,7 @@ import pytest
 
 from repo_paths import REPO
 
-pytestmark = [pytest.mark.process, pytest.mark.timeout(60)]
+pytestmark = [pytest.mark.timeout(60), pytest.mark.process]
 
 
 def steal(*args):

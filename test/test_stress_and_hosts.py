@@ -21,6 +21,7 @@ def _run_tool(module, args, tmp_path, timeout):
     return done.returncode, json.loads(lines[-1])
 
 
+@pytest.mark.hil
 def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wire(
         tmp_path, ros_domain):
     code, report = _run_tool('rotpend_ros.tools.stress', [

@@ -21,7 +21,7 @@ from rotpend_ros.tools.launch import wait_for
 from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
 #: every test here moves bytes over a real (or virtual) link
-pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60), pytest.mark.hil]
+pytestmark = [pytest.mark.usefixtures('no_leaks'), pytest.mark.timeout(60)]
 
 WIRE3 = WireConfig(3, 32)
 SAMPLES = [Feedback(7, (1, 2**32 - 1, 12345), Status.ENABLED, -250, 99),
@@ -48,6 +48,7 @@ def can_seq(msgs):
 
 # --- serial ------------------------------------------------------------------------------------
 
+@pytest.mark.hil
 def test_serial_loop_url_round_trip():
     with SerialTransport('loop://', wire=WIRE3) as port:
         for msg in SAMPLES:
@@ -57,6 +58,7 @@ def test_serial_loop_url_round_trip():
         assert port.counters()['messages_sent'] == port.counters()['messages_received'] == 4
 
 
+@pytest.mark.hil
 def test_serial_over_pty_bridge_both_ways_and_bursts():
     with PtyBridge() as bridge, SerialTransport(bridge.paths[0], wire=WIRE3) as host, \
             SerialTransport(bridge.paths[1], wire=WIRE3) as device:
@@ -70,6 +72,7 @@ def test_serial_over_pty_bridge_both_ways_and_bursts():
         assert host.decode_stats.errors == device.decode_stats.errors == 0
 
 
+@pytest.mark.hil
 def test_serial_resynchronises_after_line_garbage():
     with PtyBridge() as bridge, SerialTransport(bridge.paths[0]) as host, \
             SerialTransport(bridge.paths[1]) as device:
@@ -79,6 +82,7 @@ def test_serial_resynchronises_after_line_garbage():
         assert host.decode_stats.bytes_discarded > 0 and host.decode_stats.errors > 0
 
 
+@pytest.mark.hil
 def test_serial_disconnect_raises_transport_error_then_reconnects():
     with PtyBridge() as bridge, SerialTransport(bridge.paths[0]) as host:
         device = SerialTransport(bridge.paths[1])
@@ -101,6 +105,7 @@ def test_serial_disconnect_raises_transport_error_then_reconnects():
             device.send(Heartbeat(4))
 
 
+@pytest.mark.hil
 def test_serial_paused_link_drops_bytes_then_recovers():
     with PtyBridge() as bridge, SerialTransport(bridge.paths[0]) as host, \
             SerialTransport(bridge.paths[1]) as device:
@@ -128,6 +133,7 @@ class _StalledOs:
         return os.write(fd, data)
 
 
+@pytest.mark.hil
 def test_serial_write_survives_a_stall_of_the_writing_thread_longer_than_its_timeout(
         monkeypatch):
     """A stall of the writer is not a full port: pyserial's own write raised 'Write timeout'
@@ -142,6 +148,7 @@ def test_serial_write_survives_a_stall_of_the_writing_thread_longer_than_its_tim
         assert receive(host, 2) == [Feedback(5, (1, 2)), Heartbeat(6)]
 
 
+@pytest.mark.hil
 def test_serial_write_times_out_on_a_port_nobody_drains():
     """A genuinely full output buffer still fails the send, within a bounded number of frames."""
     master, slave = os.openpty()
@@ -157,6 +164,7 @@ def test_serial_write_times_out_on_a_port_nobody_drains():
         os.close(slave)
 
 
+@pytest.mark.hil
 def test_serial_open_missing_port_is_transport_error(tmp_path):
     with pytest.raises(TransportError, match='nonexistent'):
         SerialTransport(str(tmp_path / 'nonexistent'))
@@ -164,6 +172,7 @@ def test_serial_open_missing_port_is_transport_error(tmp_path):
 
 # --- the bridge --------------------------------------------------------------------------------
 
+@pytest.mark.hil
 def test_bridge_removes_links_and_survives_a_stalled_reader():
     bridge = PtyBridge(buffer_limit=1000).start()
     link_dir = os.path.dirname(bridge.paths[0])
@@ -190,6 +199,7 @@ def test_bridge_removes_links_and_survives_a_stalled_reader():
 
 # --- CAN ----------------------------------------------------------------------------------------
 
+@pytest.mark.hil
 def test_can_virtual_bus_round_trip():
     channel = f'rotpend-{uuid.uuid4().hex}'
     with CanTransport('virtual', channel, wire=WIRE3) as host, \
@@ -203,17 +213,20 @@ def test_can_virtual_bus_round_trip():
         assert device.decode_stats.frames_in == 4 + 3  # the Feedback is 4 frames
 
 
+@pytest.mark.hil
 def test_can_unknown_interface_is_named():
     with pytest.raises(ValueError, match="'nosuchcan'.*slcan.*virtual"):
         CanTransport('nosuchcan', 'can0')
     check_can_interface('socketcan')  # known even where the kernel lacks it
 
 
+@pytest.mark.hil
 def test_can_open_failure_is_transport_error(tmp_path):
     with pytest.raises(TransportError, match='slcan'):
         CanTransport(channel=str(tmp_path / 'missing'), **SLCAN)
 
 
+@pytest.mark.hil
 def test_can_slcan_over_pty_bridge():
     with PtyBridge() as bridge, \
             CanTransport(channel=bridge.paths[0], wire=WIRE3, **SLCAN) as host, \
@@ -259,6 +272,7 @@ def _read_stream(bus_class, chunks):
         os.close(slave)
 
 
+@pytest.mark.hil
 @pytest.mark.parametrize('split', ['whole', 'bytewise', 'mid-line'])
 def test_bulk_read_slcan_bus_reads_what_python_can_reads(split):
     stream = SLCAN_STREAM
@@ -269,6 +283,7 @@ def test_bulk_read_slcan_bus_reads_what_python_can_reads(split):
     assert _read_stream(BulkReadSlcanBus, chunks) == expected
 
 
+@pytest.mark.hil
 def test_bulk_read_slcan_bus_waits_for_a_whole_line():
     master, slave = os.openpty()
     tty.setraw(slave)
@@ -291,6 +306,7 @@ def test_bulk_read_slcan_bus_waits_for_a_whole_line():
         os.close(slave)
 
 
+@pytest.mark.hil
 def test_can_slcan_survives_garbage_lines():
     with PtyBridge() as bridge, CanTransport(channel=bridge.paths[0], **SLCAN) as host, \
             CanTransport(channel=bridge.paths[1], **SLCAN) as device:
@@ -304,6 +320,7 @@ def test_can_slcan_survives_garbage_lines():
         assert host.rx_errors == 2
 
 
+@pytest.mark.hil
 def test_can_slcan_disconnect_raises_transport_error():
     with PtyBridge() as bridge, CanTransport(channel=bridge.paths[1], **SLCAN) as device:
         host = CanTransport(channel=bridge.paths[0], **SLCAN)
@@ -325,7 +342,6 @@ def _unshare_works() -> tuple[bool, str]:
 
 
 @pytest.mark.netns
-@pytest.mark.process
 def test_can_udp_multicast_across_processes_in_private_netns(tmp_path):
     ok, why = _unshare_works()
     if not ok:
@@ -348,7 +364,7 @@ def test_can_udp_multicast_across_processes_in_private_netns(tmp_path):
 
 # --- across processes over a pty bridge ----------------------------------------------------------
 
-@pytest.mark.process
+@pytest.mark.hil
 @pytest.mark.parametrize('kind', ['serial', 'slcan'])
 def test_echo_device_in_another_process(kind):
     with PtyBridge() as bridge:
@@ -363,6 +379,7 @@ def test_echo_device_in_another_process(kind):
     assert json.loads(out)['answered'] == 100
 
 
+@pytest.mark.hil
 def test_bench_wire_prints_figures_and_a_json_line(capsys):
     from rotpend_ros.tools import bench_wire
     assert bench_wire.main(['--frames', '300', '--pings', '20']) == 0
@@ -374,6 +391,7 @@ def test_bench_wire_prints_figures_and_a_json_line(capsys):
     assert any(line.startswith('rtt_slcan') and 'p50' in line for line in lines)
 
 
+@pytest.mark.hil
 def test_bench_wire_reports_a_failed_link_and_measures_the_other(capsys, monkeypatch):
     from rotpend_ros.tools import bench_wire
     measured = bench_wire.bench_round_trip

@@ -15,6 +15,7 @@ from rotpend_ros.tools import urdf as tool
 RIGS = tool.RIGS
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('rig', RIGS)
 def test_checked_in_urdf_is_current(rig):
     text, _ = tool.generate(Path('config') / f'{rig}.yaml')
@@ -22,6 +23,7 @@ def test_checked_in_urdf_is_current(rig):
         f'urdf/{rig}.urdf is stale: run `python -m rotpend_ros.tools.urdf --all-rigs`')
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('rig', RIGS)
 def test_joints_are_joint_states_names_and_continuous(rig):
     cfg = RigConfig.from_file(Path('config') / f'{rig}.yaml')
@@ -59,6 +61,7 @@ def centre_of_mass(rig: str, q: np.ndarray, link: str) -> np.ndarray:
     return data.oMi[jid].act(com)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('rig, pendulum', [('furuta', 'pendulum'),
                                            ('double_parallel', 'pendulum1'),
                                            ('double_parallel', 'pendulum2'),
@@ -79,6 +82,7 @@ def test_positive_pendulum_angle_tilts_toward_positive_arm_motion(rig, pendulum)
     assert tilt_motion[2] < 0.0  # tilting from upright lowers it
 
 
+@pytest.mark.unit
 def test_serial_outer_angle_is_absolute():
     """pendulum2 = 0 keeps the outer rod vertical whatever the inner rod does (paper 002)."""
     joint = centre_of_mass('double_serial', np.array([0.0, 0.7, 0.0]), 'encoder_link')
@@ -86,6 +90,7 @@ def test_serial_outer_angle_is_absolute():
     assert np.allclose(outer[:2], joint[:2], atol=1e-12) and outer[2] > joint[2]
 
 
+@pytest.mark.unit
 def test_tool_writes_file_and_stdout(tmp_path, capsys):
     out = tmp_path / 'rig.urdf'
     assert tool.main(['--config', 'config/furuta.yaml', '--out', str(out)]) == 0
@@ -97,6 +102,7 @@ def test_tool_writes_file_and_stdout(tmp_path, capsys):
         f'{r}.urdf' for r in RIGS)
 
 
+@pytest.mark.unit
 def test_tool_reports_bad_config_without_traceback(tmp_path, capsys):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'plant': {
@@ -112,6 +118,7 @@ def test_tool_reports_bad_config_without_traceback(tmp_path, capsys):
     assert 'Traceback' not in capsys.readouterr().err
 
 
+@pytest.mark.unit
 def test_paper_inertia_terms_note_goes_to_stderr(tmp_path, capsys):
     cfg = yaml.safe_load(Path('config/double_parallel.yaml').read_text())
     cfg['/**']['ros__parameters']['plant']['paper_inertia_terms'] = True
@@ -122,6 +129,7 @@ def test_paper_inertia_terms_note_goes_to_stderr(tmp_path, capsys):
     assert describe(RigConfig.from_file(path)).notes
 
 
+@pytest.mark.unit
 def test_rviz_config_shows_the_robot_description():
     rviz = yaml.safe_load(Path('urdf/rotpend.rviz').read_text())
     manager = rviz['Visualization Manager']
@@ -134,6 +142,7 @@ def test_rviz_config_shows_the_robot_description():
     assert model['Description Topic']['Durability Policy'] == 'Transient Local'
 
 
+@pytest.mark.dds
 def test_colcon_installs_urdf_rviz_launch_and_the_urdf_executable(installed, tmp_path):
     import subprocess
 

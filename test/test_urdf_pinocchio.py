@@ -20,6 +20,8 @@ import pytest
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.urdf import urdf_for
 
+pytestmark = pytest.mark.unit
+
 RIGS = ('furuta', 'double_parallel', 'double_serial')
 STATES = 1000
 RTOL = 1e-9

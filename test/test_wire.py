@@ -66,6 +66,7 @@ def can_seq(msg):
 
 # --- CRC and golden frames (test vectors for firmware authors) -----------------------------------
 
+@pytest.mark.unit
 def test_crc_is_ccitt_false():
     assert crc16_ccitt_false(b'123456789') == 0x29B1
     rng = random.Random(1)
@@ -78,6 +79,7 @@ GOLDEN_FEEDBACK = Feedback(seq=0x1234, counts=(0x0102, 0xFFFF), current_ma=-2,
                            status=Status.ENABLED | Status.OVER_CURRENT, timestamp_us=0x0A0B0C0D)
 
 
+@pytest.mark.unit
 def test_golden_serial_frames():
     assert encode_serial(GOLDEN_FEEDBACK).hex(' ') == (
         'a5 5a 01 01 0b 34 12 15 fe ff 0d 0c 0b 0a 02 01 ff ff ca 11')
@@ -88,6 +90,7 @@ def test_golden_serial_frames():
     assert encode_serial(Heartbeat(0xBEEF)).hex(' ') == 'a5 5a 01 03 00 ef be 18 66'
 
 
+@pytest.mark.unit
 def test_golden_can_frames():
     frames = encode_can(GOLDEN_FEEDBACK, IDS)
     assert [(f.can_id, f.data.hex(' ')) for f in frames] == [
@@ -101,6 +104,7 @@ def test_golden_can_frames():
         (0x102, '07 00 01 00 00 00'), (0x102, '07 01 02 00 00 00'), (0x102, '07 02 03 00 00 00')]
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('n,bits,frames', [(2, 8, 2), (3, 16, 2), (2, 24, 2), (3, 24, 3),
                                            (2, 32, 3), (3, 32, 4)])
 def test_can_frames_per_sample_as_documented(n, bits, frames):
@@ -112,6 +116,7 @@ def test_can_frames_per_sample_as_documented(n, bits, frames):
 
 # --- round trips ---------------------------------------------------------------------------------
 
+@pytest.mark.unit
 @pytest.mark.parametrize('wire', CONFIGS, ids=str)
 @settings(max_examples=150, deadline=None)
 @given(data=st.data())
@@ -125,6 +130,7 @@ def test_serial_round_trip(wire, data):
     assert decoder.pending == 0
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('wire', CONFIGS, ids=str)
 @settings(max_examples=150, deadline=None)
 @given(data=st.data())
@@ -137,6 +143,7 @@ def test_can_round_trip_any_frame_order(wire, data):
     assert decoder.stats.frames_ok == len(frames) and decoder.stats.errors == 0
 
 
+@pytest.mark.unit
 def test_can_consecutive_samples_and_incomplete_sample_counted():
     wire = WireConfig(3, 24)
     decoder = CanFrameDecoder(IDS, wire)
@@ -148,6 +155,7 @@ def test_can_consecutive_samples_and_incomplete_sample_counted():
     assert decoder.stats.incomplete_samples == 1
 
 
+@pytest.mark.unit
 def test_encoders_refuse_messages_that_do_not_fit_the_wire():
     with pytest.raises(ValueError):
         encode_serial(Feedback(0, (0, 0, 0)), WireConfig(2, 16))
@@ -157,6 +165,7 @@ def test_encoders_refuse_messages_that_do_not_fit_the_wire():
         encode_serial('hello')
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('make', [
     lambda: Feedback(0x10000, (0, 0)), lambda: Feedback(0, (0,)), lambda: Feedback(0, (-1, 0)),
     lambda: Feedback(0, (0, 0), current_ma=40000), lambda: Feedback(0, (0, 0), status=16),
@@ -175,6 +184,7 @@ def frame_with(kind: int, payload: bytes, version: int = 1, seq: int = 1) -> byt
     return SYNC + body + crc16_ccitt_false(body).to_bytes(2, 'little')
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('data,counter', [
     (frame_with(0x02, b'\x01\x00\x00', version=2), 'version_errors'),
     (frame_with(0x7F, b'abc'), 'unknown_type'),
@@ -192,6 +202,7 @@ def test_serial_frames_with_good_crc_refused_and_counted(data, counter):
     assert decoder.stats.bytes_discarded == 0  # skipped whole, no resync needed
 
 
+@pytest.mark.unit
 def test_serial_bad_crc_bad_length_and_truncation_counted():
     good = encode_serial(Heartbeat(3))
     decoder = SerialFrameDecoder()
@@ -205,6 +216,7 @@ def test_serial_bad_crc_bad_length_and_truncation_counted():
     assert stats.bytes_in == stats.bytes_accepted + stats.bytes_discarded
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('frame,counter', [
     (CanFrame(0x101, bytes(7)), 'dlc_errors'),
     (CanFrame(0x102, bytes(1)), 'dlc_errors'),
@@ -229,6 +241,7 @@ def test_can_frames_refused_and_counted(frame, counter):
     assert decoder.stats.frames_ok == 0
 
 
+@pytest.mark.unit
 def test_can_duplicate_frames_counted():
     decoder = CanFrameDecoder(IDS)
     frames = encode_can(Feedback(4, (1, 2)), IDS)
@@ -262,6 +275,7 @@ def mutate(rng: random.Random, frame: bytes) -> bytes:
     return bytes(data)
 
 
+@pytest.mark.unit
 @pytest.mark.timeout(60)
 def test_fuzz_serial_random_bytes_never_raise_and_every_byte_is_accounted():
     rng = random.Random(2024)
@@ -279,6 +293,7 @@ def test_fuzz_serial_random_bytes_never_raise_and_every_byte_is_accounted():
     assert len(out) < 5  # a random frame passes a 16-bit CRC rarely
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_fuzz_serial_mutated_frames_decode_identically_or_are_counted():
     rng = random.Random(7)
@@ -305,6 +320,7 @@ def test_fuzz_serial_mutated_frames_decode_identically_or_are_counted():
     assert s.bytes_in == s.bytes_accepted + s.bytes_discarded
 
 
+@pytest.mark.unit
 @pytest.mark.timeout(60)
 def test_fuzz_serial_resynchronises_every_valid_frame_between_garbage():
     rng = random.Random(11)
@@ -328,6 +344,7 @@ def test_fuzz_serial_resynchronises_every_valid_frame_between_garbage():
     assert decoder.stats.truncated > 0
 
 
+@pytest.mark.unit
 @pytest.mark.timeout(60)
 def test_fuzz_can_random_frames_each_accepted_or_counted_once():
     rng = random.Random(99)
@@ -347,6 +364,7 @@ def test_fuzz_can_random_frames_each_accepted_or_counted_once():
                s.payload_errors, s.duplicate_frames) > 0
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_fuzz_can_mutated_frames_each_accepted_or_counted_once():
     rng = random.Random(5)
@@ -386,6 +404,7 @@ def mutate_can(rng: random.Random, frame: CanFrame) -> CanFrame:
 
 # --- sequence numbers ----------------------------------------------------------------------------
 
+@pytest.mark.unit
 @pytest.mark.parametrize('bits', (8, 16))
 def test_seq_tracker_classifies_across_the_wrap(bits):
     top = (1 << bits) - 1
@@ -400,6 +419,7 @@ def test_seq_tracker_classifies_across_the_wrap(bits):
         True, False, False]
 
 
+@pytest.mark.unit
 @given(bits=st.sampled_from((8, 16)), start=st.integers(0, 0xFFFF),
        steps=st.lists(st.integers(1, 100), max_size=200))
 def test_seq_tracker_counts_every_dropped_number(bits, start, steps):
@@ -412,6 +432,7 @@ def test_seq_tracker_counts_every_dropped_number(bits, start, steps):
     assert tracker.dropped == sum(steps) - len(steps)
 
 
+@pytest.mark.unit
 def test_decode_stats_lists_every_error_counter():
     stats = DecodeStats()
     names = set(stats.as_dict())
@@ -422,6 +443,7 @@ def test_decode_stats_lists_every_error_counter():
     assert list(itertools.chain(DecodeStats.ERRORS)) == list(dict.fromkeys(DecodeStats.ERRORS))
 
 
+@pytest.mark.unit
 def test_seq_tracker_refuses_numbers_wider_than_its_bits():
     with pytest.raises(ValueError):
         SeqTracker(8).update(256)
@@ -436,6 +458,7 @@ def decode_in_reads(stream: bytes, cuts: list[int], wire: WireConfig):
     return out, decoder.stats, decoder.pending
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('wire', CONFIGS[:4], ids=str)
 def test_fuzz_serial_decoding_does_not_depend_on_how_bytes_are_split(wire):
     """One rule for a good frame inside another's span (the enclosing one was cut short), so

@@ -33,7 +33,7 @@ build: venv
 	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.fast import kernels; kernels.warm_up()'
 
 demo: build
-	$(BIN)/python -m rotpend_ros.tools.demo --install $(WS)/install --plant $(PLANT) \
+	$(BIN)/python -m rotpend_ros.benchmarks.demo --install $(WS)/install --plant $(PLANT) \
 	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png $(DEMO_ARGS)
 
 # The tiers (test/conftest.py: every test has exactly one): the pure ones (unit, slow) and the
@@ -59,7 +59,7 @@ lint: venv
 # a table, out/bench.json and out/bench.png.  BENCH_ARGS=--quick is what CI runs (test_bench).
 BENCH_ARGS ?=
 bench: build
-	$(BIN)/python -m rotpend_ros.tools.bench --install $(WS)/install $(BENCH_ARGS)
+	$(BIN)/python -m rotpend_ros.benchmarks.bench --install $(WS)/install $(BENCH_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.
@@ -92,7 +92,7 @@ FAULTS_VIA ?= serial
 FAULTS_ARGS ?=
 faults: venv
 	mkdir -p out
-	$(BIN)/python -m rotpend_ros.tools.faults --per-kind $(FAULTS_PER_KIND) --seed $(FAULTS_SEED) \
+	$(BIN)/python -m rotpend_ros.campaigns.faults --per-kind $(FAULTS_PER_KIND) --seed $(FAULTS_SEED) \
 	  --via $(FAULTS_VIA) --json out/faults.json $(FAULTS_ARGS)
 
 # The soak of issue 11 (tools/soak.py): emulator + driver + controller over serial, balancing,
@@ -102,7 +102,7 @@ SOAK_S ?= 1800
 SOAK_SEED ?= 0
 soak: venv
 	mkdir -p out
-	$(BIN)/python -m rotpend_ros.tools.soak --duration $(SOAK_S) --seed $(SOAK_SEED) \
+	$(BIN)/python -m rotpend_ros.campaigns.soak --duration $(SOAK_S) --seed $(SOAK_SEED) \
 	  --json out/soak.json --plot out/soak.png
 
 # The stress run of issue 11 (tools/stress.py): emulator + driver + controller balancing over
@@ -114,7 +114,7 @@ STRESS_RT ?= all
 STRESS_ARGS ?=
 stress: venv
 	mkdir -p out
-	$(BIN)/python -m rotpend_ros.tools.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
+	$(BIN)/python -m rotpend_ros.campaigns.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
 	  --json out/stress.json $(STRESS_ARGS)
 
 # Two hosts over DDS (tools/two_hosts.py, issue 11 section 3; root): the emulator + driver in
@@ -123,7 +123,7 @@ stress: venv
 TWO_HOSTS_ARGS ?=
 two-hosts: venv
 	mkdir -p out
-	$(BIN)/python -m rotpend_ros.tools.two_hosts --json out/two_hosts.json $(TWO_HOSTS_ARGS)
+	$(BIN)/python -m rotpend_ros.campaigns.two_hosts --json out/two_hosts.json $(TWO_HOSTS_ARGS)
 
 # Reference firmware (firmware/, not installed by colcon): the AVR toolchain and the simulator
 # for the firmware-in-the-loop tests come from Debian; firmware-deps installs what is missing.

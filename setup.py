@@ -8,7 +8,7 @@ PACKAGE = 'rotpend_ros'
 EXECUTABLES = {
     'simulator_node': 'rotpend_ros.nodes.simulator_node:main',
     'controller_node': 'rotpend_ros.nodes.controller_node:main',
-    'demo': 'rotpend_ros.tools.demo:main',
+    'demo': 'rotpend_ros.benchmarks.demo:main',
     'analyze': 'rotpend_ros.tools.analyze:main',
     'montecarlo': 'rotpend_ros.tools.montecarlo:main',
     'reproduce_000': 'rotpend_ros.tools.reproduce_000:main',
@@ -17,7 +17,7 @@ EXECUTABLES = {
     'device_emulator': 'rotpend_ros.tools.device_emulator:main',
     'wire_echo': 'rotpend_ros.tools.wire_echo:main',
     'pty_bridge': 'rotpend_ros.tools.pty_bridge:main',
-    'bench_wire': 'rotpend_ros.tools.bench_wire:main',
+    'bench_wire': 'rotpend_ros.benchmarks.bench_wire:main',
     'params': 'rotpend_ros.tools.params:main',
     'urdf': 'rotpend_ros.tools.urdf:main',
     'gym_example': 'rotpend_ros.tools.gym_example:main',
@@ -26,11 +26,11 @@ EXECUTABLES = {
     'excite': 'rotpend_ros.tools.excite:main',
     'identify': 'rotpend_ros.tools.identify:main',
     'score': 'rotpend_ros.tools.score:main',
-    'faults': 'rotpend_ros.tools.faults:main',
-    'soak': 'rotpend_ros.tools.soak:main',
-    'stress': 'rotpend_ros.tools.stress:main',
-    'two_hosts': 'rotpend_ros.tools.two_hosts:main',
-    'host_latency': 'rotpend_ros.tools.host_latency:main',
+    'faults': 'rotpend_ros.campaigns.faults:main',
+    'soak': 'rotpend_ros.campaigns.soak:main',
+    'stress': 'rotpend_ros.campaigns.stress:main',
+    'two_hosts': 'rotpend_ros.campaigns.two_hosts:main',
+    'host_latency': 'rotpend_ros.benchmarks.host_latency:main',
 }
 
 setup(

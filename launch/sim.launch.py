@@ -45,7 +45,7 @@ def generate_launch_description():
     from launch_ros.actions import Node
 
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.tools.launch_args import parameter_overrides, rig_config
+    from rotpend_ros.ros.launch_args import parameter_overrides, rig_config
 
     share = get_package_share_directory(PACKAGE)
 

@@ -36,7 +36,7 @@ def generate_launch_description():
 
     from rotpend_ros.core.config import RigConfig
     from rotpend_ros.core.urdf import urdf_for
-    from rotpend_ros.tools.launch_args import rig_config
+    from rotpend_ros.ros.launch_args import rig_config
 
     share = get_package_share_directory(PACKAGE)
 

@@ -69,7 +69,7 @@ import pathlib  # noqa: E402
 import sys  # noqa: E402
 
 from repo_paths import REPO  # noqa: E402
-from rotpend_ros.tools.launch import domain_id_for  # noqa: E402
+from rotpend_ros.testing.processes import domain_id_for  # noqa: E402
 
 _DOMAINS = itertools.count()
 
@@ -80,7 +80,7 @@ def host_stalls(tmp_path):
     probe per CPU): a test that bounds a latency on the wire allows the software's bound plus
     the time the host stalled inside the interval (issue 11 section 0: this VM is descheduled
     for up to ~100 ms, and a 2 ms-period promise cannot hold through that)."""
-    from rotpend_ros.tools.host_latency import StallMeter
+    from rotpend_ros.benchmarks.host_latency import StallMeter
     meter = StallMeter(tmp_path / 'host_probes')
     assert meter.ready, 'the host probes did not start'
     yield meter

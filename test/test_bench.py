@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rotpend_ros.tools import bench
+from rotpend_ros.benchmarks import bench
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -17,7 +17,7 @@ def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_dom
     """What `make bench BENCH_ARGS=--quick` runs, as its own process."""
     out, png = tmp_path / 'bench.json', tmp_path / 'bench.png'
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.tools.bench', '--quick',
+    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.benchmarks.bench', '--quick',
                            '--install', str(installed), '--out', str(out), '--png', str(png)],
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stdout + done.stderr

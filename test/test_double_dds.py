@@ -7,8 +7,8 @@ import pytest
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.core.fast.loop import run_as_nodes
-from rotpend_ros.tools.launch import installed_config
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.testing.processes import installed_config
+from rotpend_ros.testing.observer import Recorder
 from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.dds]

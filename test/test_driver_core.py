@@ -26,7 +26,7 @@ from rotpend_ros.core.link.transport import CanTransport
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, seq_delta, SetpointMode, Status
 from rotpend_ros.core.wire.setpoint import SetpointConverter
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.tools.launch import wait_for
+from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -14,9 +14,9 @@ import pytest
 
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.driver import TIMING_FAULTS
-from rotpend_ros.tools.hil import (HilRig, HilSetup, run_swing_up, wait_balanced,
-                                   wait_driver_ready)
-from rotpend_ros.tools.launch import wait_for
+from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wait_balanced,
+                                              wait_driver_ready)
+from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(150)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -32,7 +32,7 @@ def domain(ros_domain):
 
 @pytest.fixture
 def observer(domain):
-    from rotpend_ros.tools.recorder import Recorder
+    from rotpend_ros.testing.observer import Recorder
     obs = Recorder(domain_id=domain)
     yield obs
     obs.close()
@@ -289,8 +289,8 @@ def test_udp_multicast_swing_up_in_private_netns(tmp_path, domain):
     if not ok:
         pytest.skip(f'cannot create a network namespace here: {why}')
     script = ('ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; '
-              f'exec {sys.executable} -m rotpend_ros.tools.hil --via udp_multicast --hold 3 '
-              f'--timeout 60 --work-dir {tmp_path} -p driver.stale_timeout=0.25 '
+              f'exec {sys.executable} -m rotpend_ros.testing.emulated_rig --via udp_multicast '
+              f'--hold 3 --timeout 60 --work-dir {tmp_path} -p driver.stale_timeout=0.25 '
               f'-p driver.watchdog_timeout=0.25 -p timing.sample_rate_hz={HIL_RATE_HZ}')
     env = {**os.environ, 'PYTHONPATH': REPO, 'ROS_DOMAIN_ID': str(domain),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}

@@ -9,7 +9,7 @@ import pytest
 from rotpend_ros.envs import RotaryPendulumEnv
 from rotpend_ros.envs.topic import TopicPendulumEnv
 from rotpend_ros.tools import gym_example
-from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
+from rotpend_ros.testing.processes import NodeProcess, executable, installed_config, ros_env
 
 pytestmark = pytest.mark.timeout(180)  # simulator or HIL processes
 
@@ -101,7 +101,7 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
     from std_srvs.srv import SetBool, Trigger
 
     from hil_rate import HIL_CFG, HIL_PARAMS, RELAXED_TIMEOUTS
-    from rotpend_ros.tools.hil import HilRig, HilSetup
+    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
 
     # Generous driver timeouts: this test is about the path, not the watchdog's timing.
     setup = HilSetup(via='serial', controller=False,

@@ -194,7 +194,7 @@ def test_emulator_control_lines_over_current_and_a_timed_settle():
 @pytest.mark.timeout(400)
 def test_campaign_one_of_each_kind_over_serial_no_violation(tmp_path, ros_domain):
     from hil_rate import hil_config
-    from rotpend_ros.tools.faults import main
+    from rotpend_ros.campaigns.faults import main
     out = tmp_path / 'faults.json'
     # one injection of each kind shows every rule; make faults runs 20 of each
     code = main(['--per-kind', '1', '--seed', '3', '--via', 'serial', '--json', str(out),

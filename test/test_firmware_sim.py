@@ -2,7 +2,7 @@
 
 The plant is driven by the firmware's PWM/enable pins read back as the amplifier input, its
 angles drive the encoder interrupt pins, and the host (DriverCore + the controller core)
-answers the Feedback on the UART (rotpend_ros/tools/firmware_sim.py). The Debian packages
+answers the Feedback on the UART (rotpend_ros/testing/firmware_sim.py). The Debian packages
 come from `make firmware-deps`, which .ci/run calls before the tests.
 """
 import dataclasses
@@ -18,9 +18,9 @@ from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, Status,
     SYNC)
 from rotpend_ros.core.wire.serial_codec import crc16_ccitt_false
-from rotpend_ros.tools.firmware_sim import (
+from rotpend_ros.testing.firmware_sim import (
     build, BYTE_NS, FirmwareRig, FirmwareSim, FirmwareSimError, timing_budget)
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 pytestmark = pytest.mark.process  # builds the firmware (gcc) and runs it as a child
 
@@ -274,7 +274,7 @@ def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw):
     master, slave = os.openpty()
     try:
         proc = subprocess.Popen(
-            [sys.executable, '-m', 'rotpend_ros.tools.firmware_sim', '--serve',
+            [sys.executable, '-m', 'rotpend_ros.testing.firmware_sim', '--serve',
              os.ttyname(slave), '--config', str(config_file('furuta_rig.yaml')),
              '--build', str(fw.elf.parent), '--duration', '0.4'],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -341,7 +341,7 @@ def test_a_bad_firmware_file_is_a_clear_error(fw, tmp_path):
 def test_three_encoders_in_the_loop(build_dir):
     """Serial double pendulum: N = 3 (encoder 2 on INT2/INT3), the full scale from its
     current limit; with every joint turning, the host reads each joint on its own channel."""
-    from rotpend_ros.tools.firmware_sim import firmware_settings
+    from rotpend_ros.testing.firmware_sim import firmware_settings
     cfg = RigConfig.from_file(config_file('double_serial.yaml'))
     settings = firmware_settings(cfg)
     assert settings['CHANNELS'] == 3 and settings['CURRENT_FULL_SCALE_MA'] == 12000

@@ -124,7 +124,7 @@ def test_topics_the_section_reads_exist():
 
 @pytest.mark.dds
 def test_installed_pty_bridge_answers_help(installed, ros_domain):
-    from rotpend_ros.tools.launch import executable, ros_env
+    from rotpend_ros.testing.processes import executable, ros_env
     done = subprocess.run([str(executable(installed, 'pty_bridge')), '--help'],
                           capture_output=True, text=True, timeout=60,
                           env=ros_env(installed, ros_domain))  # what sourcing setup.bash sets

@@ -67,7 +67,7 @@ def test_a_gap_is_the_hosts_only_when_the_stall_inside_it_explains_it():
 @pytest.mark.process
 def test_host_latency_tool_runs_one_probe_per_cpu(tmp_path):
     out = tmp_path / 'report.json'
-    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.tools.host_latency',
+    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.benchmarks.host_latency',
                            '--duration', '0.5', '--json', str(out)], cwd=REPO,
                           capture_output=True, text=True, timeout=60,
                           env={'PYTHONPATH': str(REPO), 'PATH': '/usr/bin:/bin'})

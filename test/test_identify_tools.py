@@ -21,9 +21,9 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import (experiments, MEASURED, off_model_values,
                                                    write_params_file)
 from rotpend_ros.tools import identify
-from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced, wait_driver_ready
-from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_balanced, wait_driver_ready
+from rotpend_ros.testing.processes import NodeProcess, ros_env, wait_for
+from rotpend_ros.testing.observer import Recorder
 
 REPO = Path(__file__).resolve().parents[1]
 FURUTA = REPO / 'config' / 'furuta.yaml'

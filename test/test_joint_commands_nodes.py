@@ -10,9 +10,10 @@ import pytest
 from hil_rate import HIL_CFG, HIL_PARAMS
 from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.tools.hil import HilRig, HilSetup, wait_driver_ready
-from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env, wait_for
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_driver_ready
+from rotpend_ros.testing.processes import (NodeProcess, executable, installed_config, ros_env,
+                                           wait_for)
+from rotpend_ros.testing.observer import Recorder
 
 pytestmark = pytest.mark.timeout(150)
 

@@ -9,7 +9,7 @@ import pytest
 
 from rotpend_ros.core.config import read_params_file, schema_for
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.tools.launch_args import parameter_overrides
+from rotpend_ros.ros.launch_args import parameter_overrides
 
 pytestmark = pytest.mark.unit
 

@@ -8,8 +8,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.tools.launch import NodeProcess, executable, installed_config, ros_env
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.testing.processes import NodeProcess, executable, installed_config, ros_env
+from rotpend_ros.testing.observer import Recorder
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -182,7 +182,7 @@ def test_default_qos_subscriber_and_absolute_diagnostics_in_a_namespace(installe
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from rotpend_ros.tools.launch import wait_for
+    from rotpend_ros.testing.processes import wait_for
 
     config = installed_config(installed, 'furuta')
     sim = NodeProcess([str(executable(installed, 'simulator_node')), '--ros-args',

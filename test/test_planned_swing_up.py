@@ -16,7 +16,7 @@ from rotpend_ros.core.control.planned_swing_up import (PlannedSwingUp, plan_furu
                                                        volts_dynamics)
 from rotpend_ros.core.control.swing_up import EnergySwingParams, PflEnergySwingUp
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 pytestmark = pytest.mark.slow
 

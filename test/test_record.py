@@ -21,8 +21,8 @@ from rotpend_ros.core.bag import (BagError, BagWriter, continuous_time, read_run
 from rotpend_ros.core.msgdef import (SEPARATOR, DefinitionError, dependencies, full_definition,
                                      header_stamp_ns, starts_with_header)
 from rotpend_ros.tools import plot
-from rotpend_ros.tools.hil import wait_for
-from rotpend_ros.tools.launch import NodeProcess, executable, ros_env
+from rotpend_ros.testing.emulated_rig import wait_for
+from rotpend_ros.testing.processes import NodeProcess, executable, ros_env
 from rotpend_ros.tools.record import progress_counts
 
 pytestmark = pytest.mark.timeout(120)
@@ -218,7 +218,7 @@ class Publishers:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64, Int32, String
 
-        from rotpend_ros.nodes.common import LATCHED_QOS, SENSOR_QOS
+        from rotpend_ros.ros.contract import LATCHED_QOS, SENSOR_QOS
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -395,7 +395,7 @@ def test_recording_simulator_and_controller_in_lockstep(installed, ros_domain, t
     """The real nodes: joint_states stamps and /clock are the same simulated instants, the
     commands follow the samples, the controller's latched mode is there."""
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.tools.launch import installed_config
+    from rotpend_ros.testing.processes import installed_config
     config = installed_config(installed, 'furuta')
     dt = RigConfig.from_file(config).dt
     env = ros_env(installed, ros_domain)

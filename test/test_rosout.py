@@ -13,9 +13,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from repo_paths import REPO
-from rotpend_ros.nodes.common import SENSOR_QOS
-from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.ros.contract import SENSOR_QOS
+from rotpend_ros.testing.processes import NodeProcess, ros_env, wait_for
+from rotpend_ros.testing.observer import Recorder
 
 pytestmark = pytest.mark.timeout(120)
 FURUTA = str(REPO / 'config' / 'furuta.yaml')
@@ -161,7 +161,7 @@ def test_simulator_logs_start_refused_and_clamped_commands_and_reset(ros_domain,
 @pytest.mark.hil
 def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         ros_domain, tmp_path):
-    from rotpend_ros.tools.hil import HilRig, HilSetup, wait_driver_ready
+    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_driver_ready
 
     def find(level, *parts):
         return next((t for t in driver.output().splitlines()
@@ -197,7 +197,7 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
 
 @pytest.mark.process
 def test_a_throttle_lets_one_warning_through_per_period():
-    from rotpend_ros.nodes.common import Throttle
+    from rotpend_ros.ros.log import Throttle
     gate, other = Throttle(60.0), Throttle(60.0)
     assert gate() and not gate() and not gate()
     assert other()  # one gate per kind of warning

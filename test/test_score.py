@@ -14,7 +14,7 @@ from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
                                     case_configs, make_cases, performance, run_case)
 from rotpend_ros.tools import score as score_tool
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 pytestmark = pytest.mark.unit
 

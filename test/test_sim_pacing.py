@@ -15,8 +15,8 @@ import pytest
 
 from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.tools.launch import NodeProcess, ros_env, wait_for
-from rotpend_ros.tools.recorder import Recorder
+from rotpend_ros.testing.processes import NodeProcess, ros_env, wait_for
+from rotpend_ros.testing.observer import Recorder
 
 pytestmark = pytest.mark.hil  # simulator_node as a process, real time
 

@@ -77,7 +77,7 @@ def test_soak_40_s_no_fd_growth_rss_below_5_mb_every_disturbance_recovered(
     # The soak's subject is recovery from taps and restarts, not the timing checks: relaxed.
     import json
     from hil_rate import hil_config
-    from rotpend_ros.tools.soak import main
+    from rotpend_ros.campaigns.soak import main
     out, png = tmp_path / 'soak.json', tmp_path / 'soak.png'
     # two taps (11.3 and 23.9 s with seed 1) and a restart at 30 s, 10 s to catch again
     assert main(['--duration', '40', '--restart-every', '30', '--seed', '1', '--json',

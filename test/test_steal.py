@@ -11,7 +11,7 @@ pytestmark = [pytest.mark.timeout(60), pytest.mark.process]
 
 
 def steal(*args):
-    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.tools.steal', *args],
+    done = subprocess.run([sys.executable, '-m', 'rotpend_ros.testing.steal', *args],
                           capture_output=True, text=True, cwd=REPO, timeout=50)
     return done.returncode, done.stdout.strip().splitlines(), done.stderr
 

@@ -24,7 +24,7 @@ def _run_tool(module, args, tmp_path, timeout):
 @pytest.mark.hil
 def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wire(
         tmp_path, ros_domain):
-    code, report = _run_tool('rotpend_ros.tools.stress', [
+    code, report = _run_tool('rotpend_ros.campaigns.stress', [
         '--duration', '15', '--via', 'serial', '--hogs', '1', '--work-dir', str(tmp_path)],
         tmp_path, 300)
     link, = report['links']
@@ -57,13 +57,13 @@ OUTAGE_MS = 500
 @pytest.mark.netns
 def test_two_hosts_balance_across_a_veth_and_a_link_outage_needs_clear_fault(
         tmp_path, ros_domain):
-    from rotpend_ros.tools.netns import netns_problem
+    from rotpend_ros.testing.netns import netns_problem
     problem = netns_problem()
     if problem:
         pytest.skip(f'cannot make network namespaces here: {problem}')
     from hil_rate import hil_config
     before = _namespaces()
-    code, report = _run_tool('rotpend_ros.tools.two_hosts', [
+    code, report = _run_tool('rotpend_ros.campaigns.two_hosts', [
         '--hold', '3', '--work-dir', str(tmp_path), '--outage-ms', str(OUTAGE_MS),
         '--config', str(hil_config(tmp_path, relaxed=True))],
         tmp_path, 400)

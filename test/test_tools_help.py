@@ -1,4 +1,5 @@
-"""Every console script that is a tool (not a node) answers --help with its usage, exit 0."""
+"""Every console script that is not a node (tools, benchmarks, campaigns) answers --help with
+its usage, exit 0."""
 import ast
 import importlib
 from pathlib import Path
@@ -19,7 +20,7 @@ def executables() -> dict[str, str]:
     raise AssertionError('setup.py has no EXECUTABLES')
 
 
-TOOLS = {name: target for name, target in executables().items() if '.tools.' in target}
+TOOLS = {name: target for name, target in executables().items() if '.nodes.' not in target}
 
 
 @pytest.mark.parametrize('name', sorted(TOOLS))

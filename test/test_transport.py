@@ -17,7 +17,7 @@ from rotpend_ros.core.link.transport import (
     BulkReadSlcanBus, CanTransport, check_can_interface, SerialTransport, TransportError)
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SetpointMode, Status, WireConfig)
-from rotpend_ros.tools.launch import wait_for
+from rotpend_ros.testing.processes import wait_for
 from rotpend_ros.tools.wire_echo import echo_process, link_args, ping
 
 #: every test here moves bytes over a real (or virtual) link
@@ -381,7 +381,7 @@ def test_echo_device_in_another_process(kind):
 
 @pytest.mark.hil
 def test_bench_wire_prints_figures_and_a_json_line(capsys):
-    from rotpend_ros.tools import bench_wire
+    from rotpend_ros.benchmarks import bench_wire
     assert bench_wire.main(['--frames', '300', '--pings', '20']) == 0
     lines = capsys.readouterr().out.splitlines()
     figures = json.loads(lines[-1])
@@ -393,7 +393,7 @@ def test_bench_wire_prints_figures_and_a_json_line(capsys):
 
 @pytest.mark.hil
 def test_bench_wire_reports_a_failed_link_and_measures_the_other(capsys, monkeypatch):
-    from rotpend_ros.tools import bench_wire
+    from rotpend_ros.benchmarks import bench_wire
     measured = bench_wire.bench_round_trip
 
     def serial_fails(kind, count):

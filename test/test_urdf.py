@@ -146,7 +146,7 @@ def test_rviz_config_shows_the_robot_description():
 def test_colcon_installs_urdf_rviz_launch_and_the_urdf_executable(installed, tmp_path):
     import subprocess
 
-    from rotpend_ros.tools.launch import executable, ros_env
+    from rotpend_ros.testing.processes import executable, ros_env
     share = installed / 'rotpend_ros' / 'share' / 'rotpend_ros'
     for rig in RIGS:
         assert (share / 'urdf' / f'{rig}.urdf').read_text() == Path(

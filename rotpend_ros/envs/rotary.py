@@ -41,7 +41,7 @@ from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.sim.simulation import PlantSimulator
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 #: bound of the rate observations, rad/s
 RATE_LIMIT = 100.0

@@ -35,7 +35,7 @@ from std_srvs.srv import Trigger
 
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.envs.rotary import RotaryPendulumEnv
-from rotpend_ros.nodes.common import SENSOR_QOS
+from rotpend_ros.ros.contract import SENSOR_QOS
 
 
 class TopicPendulumEnv(RotaryPendulumEnv):

@@ -22,9 +22,11 @@ from rotpend_ros.core.fast.loop import node_controller
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import (DIAGNOSTICS_TOPIC, declare_config, diagnostic,
-                                      hardware_id, LATCHED_QOS, LATE_PERIODS, rig_text, run,
-                                      SENSOR_QOS, Throttle)
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
+from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
+from rotpend_ros.ros.log import LATE_PERIODS, Throttle
+from rotpend_ros.ros.parameters import declare_config
+from rotpend_ros.ros.runtime import run
 
 SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
 

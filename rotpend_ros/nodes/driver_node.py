@@ -29,8 +29,11 @@ from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
-from rotpend_ros.nodes.common import (CommandWarnings, DIAGNOSTICS_TOPIC, declare_config,
-                                      diagnostic, hardware_id, rig_text, run, SENSOR_QOS, Throttle)
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS
+from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
+from rotpend_ros.ros.log import CommandWarnings, Throttle
+from rotpend_ros.ros.parameters import declare_config
+from rotpend_ros.ros.runtime import run
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver', 'io')
 

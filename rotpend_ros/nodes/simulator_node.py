@@ -18,9 +18,11 @@ from rotpend_ros.core.fast.loop import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.nodes.common import (CommandWarnings, DIAGNOSTICS_TOPIC, declare_config,
-                                      diagnostic, hardware_id, rig_text, run, SENSOR_QOS,
-                                      STATE_PUB_QOS, Throttle)
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS, STATE_PUB_QOS
+from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
+from rotpend_ros.ros.log import CommandWarnings, Throttle
+from rotpend_ros.ros.parameters import declare_config
+from rotpend_ros.ros.runtime import run
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator', 'io')
 

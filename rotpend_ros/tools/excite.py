@@ -39,7 +39,8 @@ from rotpend_ros.core.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, override_values, SENSOR_QOS
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS
+from rotpend_ros.ros.parameters import override_values
 from rotpend_ros.tools.record import RecordNode
 
 #: the topic that pairs each command with the sample it answers

@@ -16,7 +16,7 @@ import numpy as np
 
 from rotpend_ros.core.bag import BagError, Run, read_run
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.tools.plots import MODE_LEVEL, plt
+from rotpend_ros.plotting import MODE_LEVEL, plt
 
 
 @dataclass

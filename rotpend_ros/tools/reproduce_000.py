@@ -25,8 +25,8 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.oscillation import measure
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.tools.paths import config_file
-from rotpend_ros.tools.plots import plt
+from rotpend_ros.ros.paths import config_file
+from rotpend_ros.plotting import plt
 
 DEFAULT_CONFIG = config_file('double_parallel.yaml')
 CASES = {'fig3': (68.0, 70.0), 'fig4': (175.0, 178.0)}

@@ -27,8 +27,8 @@ from scipy.optimize import minimize
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
-from rotpend_ros.tools.paths import config_file
-from rotpend_ros.tools.plots import plt
+from rotpend_ros.ros.paths import config_file
+from rotpend_ros.plotting import plt
 
 DEFAULT_CONFIG = config_file('double_serial.yaml')
 SPAN = 2.0 * math.pi

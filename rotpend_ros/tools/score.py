@@ -17,7 +17,7 @@ from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.score import (CONDITIONS, CONTROLLERS, Outcome, ScoreError,
                                     default_controllers, make_cases, run_cases, success_table)
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 #: nominal figures in the table: (field, label, format)
 ROWS = (('success', 'success', '{}'), ('settle_s', 'within 2 deg and held from, s', '{:.2f}'),

@@ -18,7 +18,7 @@ import yaml
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.urdf import describe, ros2_control_for, to_xml
-from rotpend_ros.tools.paths import config_file
+from rotpend_ros.ros.paths import config_file
 
 #: the rigs whose URDFs are checked in under urdf/ and installed to share/rotpend_ros/urdf
 RIGS = ('furuta', 'double_parallel', 'double_serial')

@@ -137,8 +137,9 @@ def run_role(role: str, rate: float, out: Path | None) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from rotpend_ros.nodes.common import (SENSOR_QOS, STATE_PUB_QOS, StopRequest,
-                                          default_to_udp, make_executor)
+    from rotpend_ros.ros.contract import SENSOR_QOS, STATE_PUB_QOS
+    from rotpend_ros.ros.dds import default_to_udp
+    from rotpend_ros.ros.runtime import make_executor, StopRequest
 
     default_to_udp()  # the nodes' transport: like with like
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -335,25 +336,25 @@ class Paths:
     """Starts each process path in a fresh DDS domain and observes it."""
 
     def __init__(self, install: Path, plant: str, window: float, log_dir: Path) -> None:
-        from rotpend_ros.tools.launch import installed_config
+        from rotpend_ros.testing.processes import installed_config
         self.install = install
         self.config = installed_config(install, plant)
         self.window = window
         self.log_dir = log_dir
-        from rotpend_ros.tools.launch import default_domain_id
+        from rotpend_ros.testing.processes import default_domain_id
         # One domain for the whole bench (ROS_DOMAIN_ID, else from the pid): the paths run
         # one after the other, each stopped before the next starts.
         self.domain = default_domain_id()
 
     def _env(self) -> dict[str, str]:
-        from rotpend_ros.tools.launch import ros_env
+        from rotpend_ros.testing.processes import ros_env
         os.environ['ROS_DOMAIN_ID'] = str(self.domain)
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         return ros_env(self.install, self.domain)
 
     def _run(self, start: Callable[[dict[str, str]], dict[str, Any]], arm: Callable[[Any], Any],
              rate: float, lockstep: bool = False) -> dict[str, Any]:
-        from rotpend_ros.tools.recorder import Recorder
+        from rotpend_ros.testing.observer import Recorder
         env = self._env()
         obs = StampObserver()
         rec = Recorder()  # arms the loop (services) as make demo does
@@ -373,7 +374,7 @@ class Paths:
         return result
 
     def _node(self, name: str, env: dict[str, str], params: Sequence[str]) -> Any:
-        from rotpend_ros.tools.launch import NodeProcess, executable
+        from rotpend_ros.testing.processes import NodeProcess, executable
         args = ['--ros-args', '--params-file', str(self.config)]
         for p in params:
             args += ['-p', p]
@@ -382,11 +383,11 @@ class Paths:
 
     def baseline(self, rate: float) -> dict[str, Any]:
         """The bare two-process ping-pong."""
-        from rotpend_ros.tools.launch import NodeProcess
+        from rotpend_ros.testing.processes import NodeProcess
         trips_file = self.log_dir / f'ping_{rate:g}.json'
 
         def start(env: dict[str, str]) -> dict[str, Any]:
-            me = [sys.executable, '-m', 'rotpend_ros.tools.bench', '--role']
+            me = [sys.executable, '-m', 'rotpend_ros.benchmarks.bench', '--role']
             return {'pong': NodeProcess([*me, 'pong'], env, self.log_dir / 'pong.log'),
                     'ping': NodeProcess([*me, 'ping', '--rate', str(rate), '--trips',
                                          str(trips_file)], env, self.log_dir / 'ping.log')}
@@ -427,7 +428,7 @@ class Paths:
 
     def driver(self, via: str, rate: float) -> dict[str, Any]:
         """device_emulator + driver_node + controller_node over a pty pair."""
-        from rotpend_ros.tools.hil import hil_summary, start_demo_processes
+        from rotpend_ros.testing.emulated_rig import hil_summary, start_demo_processes
         names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
 
         # The device paces the loop and reads only the params file: the rate goes in there.
@@ -459,8 +460,8 @@ def arm_driver(rec: Any, attempts: int = 3) -> str:
     stall the device long enough for the driver's stale-encoder check)."""
     from std_srvs.srv import Trigger
 
-    from rotpend_ros.tools.hil import arm_demo
-    from rotpend_ros.tools.recorder import DRIVER_SERVICES
+    from rotpend_ros.testing.emulated_rig import arm_demo
+    from rotpend_ros.testing.observer import DRIVER_SERVICES
     for attempt in range(attempts):
         try:
             return arm_demo(rec)
@@ -611,7 +612,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {'quick': a.quick, 'load_average': load}
     config_dir = Path(__file__).resolve().parents[2] / 'config'
     if not config_dir.is_dir():  # installed: the configs are in share/
-        from rotpend_ros.tools.launch import installed_config
+        from rotpend_ros.testing.processes import installed_config
         config_dir = installed_config(install, 'furuta').parent
     started = time.monotonic()
     if not a.no_ros:
@@ -641,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
     results['core'] = core_figures(a.quick, config_dir)
     results['core_elapsed_s'] = round(time.monotonic() - started, 1)
     if not a.quick:
-        from rotpend_ros.tools import bench_wire
+        from rotpend_ros.benchmarks import bench_wire
         print('wire protocol (tools/bench_wire.py):')
         bench_wire.main(['--frames', '20000', '--pings', '1000'])
     print_table(results)

@@ -1,4 +1,4 @@
-"""Emulated hypervisor steal: ``python -m rotpend_ros.tools.steal [--share F] [--burst-ms MS]
+"""Emulated hypervisor steal: ``python -m rotpend_ros.testing.steal [--share F] [--burst-ms MS]
 [--max-ms MS] [--duration S | -- COMMAND ...]`` (root: SCHED_FIFO).
 
 These 2-vCPU machines are shared: in CI the hypervisor took 15-45 % of the CPU for minutes

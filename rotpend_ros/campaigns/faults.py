@@ -1,4 +1,4 @@
-"""The fault campaign (issue 11 section 2): ``python -m rotpend_ros.tools.faults [--per-kind N]
+"""The fault campaign (issue 11 section 2): ``python -m rotpend_ros.campaigns.faults [--per-kind N]
 [--seed S] [--via serial|can] [--json FILE]`` (``make faults``).
 
 Starts device_emulator + driver_node + controller_node (tools/hil.py), arms the driver, and
@@ -31,8 +31,8 @@ from rotpend_ros.core.device.emulator import CommandRecord, parse_wire_lines
 from rotpend_ros.core.studies.faults import (
     evaluate, expected_bounds, format_table, Injection, kind, KIND_NAMES, KindRow, Outcome,
     schedule, ScheduleParams, summarise)
-from rotpend_ros.tools.hil import HilRig, HilSetup
-from rotpend_ros.tools.launch import default_domain_id, SOURCE_ROOT, wait_for
+from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
+from rotpend_ros.testing.processes import default_domain_id, SOURCE_ROOT, wait_for
 
 #: the emulator's control line that starts / ends each emulator-side kind
 EMULATOR_LINES: dict[str, tuple[str, str | None]] = {
@@ -331,7 +331,7 @@ class Campaign:
 def run_campaign(args: argparse.Namespace, say: Callable[[str], None] = print
                  ) -> dict[str, Any]:
     """Start the rig, run the campaign, return the report (rows and injections)."""
-    from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
+    from rotpend_ros.testing.observer import Recorder  # rclpy only where a run needs it
     kinds = [k.strip() for k in args.kinds.split(',')] if args.kinds else list(KIND_NAMES)
     # --quick injects sooner after arming: the criterion needs a driving rig, not a balance
     ranges = ScheduleParams(delay_s=(0.1, 0.6)) if args.quick else ScheduleParams()

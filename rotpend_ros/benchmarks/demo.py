@@ -20,9 +20,9 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.tools.hil import arm_demo, hil_summary, start_demo_processes
-from rotpend_ros.tools.launch import (NodeProcess, default_domain_id, executable,
-                                      installed_config, ros_env)
+from rotpend_ros.testing.emulated_rig import arm_demo, hil_summary, start_demo_processes
+from rotpend_ros.testing.processes import (NodeProcess, default_domain_id, executable,
+                                           installed_config, ros_env)
 
 
 @dataclass
@@ -102,7 +102,7 @@ def run_demo(opts: DemoOptions) -> dict:
     env = ros_env(opts.install, domain)
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from rotpend_ros.tools.recorder import Recorder  # after the environment is set
+    from rotpend_ros.testing.observer import Recorder  # after the environment is set
 
     overrides = {}
     if opts.rate_hz:
@@ -249,7 +249,7 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
               f"from {firmware.get('upright_within_2deg_for_1s_at_simulated_s')} s after "
               'power-up')
     if opts.plot:
-        from rotpend_ros.tools.plots import plot_run
+        from rotpend_ros.plotting import plot_run
         rx = np.asarray(d.state_rx)
         keep = rx >= start
         if keep.any():
@@ -273,7 +273,7 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; exit 0 when balanced."""
-    from rotpend_ros.tools.firmware_sim import FirmwareSimError
+    from rotpend_ros.testing.firmware_sim import FirmwareSimError
     try:
         summary = run_demo(parse(argv))
     except FirmwareSimError as err:  # --via firmware: toolchain, build or simulator

@@ -21,7 +21,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.cdr import CdrError, float64_or_nan, JointStateDecoder
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 
 #: driver_node's private services (README: the controller's enable shares the namespace)
 DRIVER_SERVICES = ('driver_node/enable', 'driver_node/clear_fault')

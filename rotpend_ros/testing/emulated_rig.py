@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from rotpend_ros.core.device.emulator import CommandRecord, read_wire_log
-from rotpend_ros.tools.launch import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
-                                      wait_for)
+from rotpend_ros.testing.processes import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
+                                           wait_for)
 from rotpend_ros.tools.pty_bridge import BridgeProcess
 
 
@@ -344,7 +344,7 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
     ``hold_s`` with |wrapped pendulum| < 2 deg; returns the figures of the run."""
     setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
                                       **(params or {})}, rt_priority=rt_priority)
-    from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
+    from rotpend_ros.testing.observer import Recorder  # rclpy only where a run needs it
     observer = Recorder(domain_id=domain_id)
     result: dict[str, Any] = {'via': via, 'balanced': False}
     try:
@@ -381,8 +381,8 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m rotpend_ros.tools.hil --via serial|can|udp_multicast``: one swing-up over
-    emulated hardware; the last stdout line is JSON."""
+    """``python -m rotpend_ros.testing.emulated_rig --via serial|can|udp_multicast``: one
+    swing-up over emulated hardware; the last stdout line is JSON."""
     import argparse
     import json
     import tempfile
@@ -430,9 +430,9 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     """Start pty bridge, device_emulator, driver_node and controller_node from an install
     tree (what ``ros2 run`` starts); returns them in the order to stop them (each has
     ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`."""
-    from rotpend_ros.tools.launch import NodeProcess, executable
+    from rotpend_ros.testing.processes import NodeProcess, executable
     if via == 'firmware':  # the firmware sources are not installed: build from the tree
-        from rotpend_ros.tools.firmware_sim import build, firmware_settings
+        from rotpend_ros.testing.firmware_sim import build, firmware_settings
         from rotpend_ros.core.config import RigConfig
         build(SOURCE_ROOT / 'build' / 'firmware',
               **firmware_settings(RigConfig.from_file(config)))
@@ -451,7 +451,7 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     if via == 'firmware':  # the reference firmware under simavr instead of the emulator
         source_env = {**env, 'PYTHONPATH': os.pathsep.join(
             p for p in (str(SOURCE_ROOT), env.get('PYTHONPATH')) if p)}
-        emulator = NodeProcess([sys.executable, '-m', 'rotpend_ros.tools.firmware_sim',
+        emulator = NodeProcess([sys.executable, '-m', 'rotpend_ros.testing.firmware_sim',
                                 '--serve', device, '--config', str(config)], source_env,
                                log_dir / 'firmware_device.log')
     else:

@@ -1,4 +1,4 @@
-"""The stress run (issue 11 section 0): ``python -m rotpend_ros.tools.stress [--duration S]
+"""The stress run (issue 11 section 0): ``python -m rotpend_ros.campaigns.stress [--duration S]
 [--via serial,can] [--rt all|driver|none] [--hogs N] [--churn-period S] [--json FILE]``
 (``make stress``, ``STRESS_S=``, default 300 s per link).
 
@@ -36,11 +36,11 @@ from rotpend_ros.core.device.emulator import CommandRecord
 from rotpend_ros.core.measure.host_latency import split_gaps
 from rotpend_ros.core.studies.soak import balance_report, GraphEvents, wire_minutes
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.tools.hil import HilSetup, wait_balanced
-from rotpend_ros.tools.host_latency import HostProbes, stalls_of, summary
-from rotpend_ros.tools.launch import (default_domain_id, emit_report, ros_env, SOURCE_ROOT,
-                                      wait_for)
-from rotpend_ros.tools.soak import graph_names, HilSoakRig
+from rotpend_ros.testing.emulated_rig import HilSetup, wait_balanced
+from rotpend_ros.benchmarks.host_latency import HostProbes, stalls_of, summary
+from rotpend_ros.testing.processes import (default_domain_id, emit_report, ros_env, SOURCE_ROOT,
+                                           wait_for)
+from rotpend_ros.campaigns.soak import graph_names, HilSoakRig
 
 #: --rt mode -> SCHED_FIFO priorities (0: normal) of the driver's I/O thread, the rest of the
 #: driver process, and the controller process
@@ -60,7 +60,8 @@ def churn(domain: int, period_s: float) -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from rotpend_ros.nodes.common import DIAGNOSTICS_TOPIC, default_to_udp, SENSOR_QOS
+    from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS
+    from rotpend_ros.ros.dds import default_to_udp
     default_to_udp()  # the same discovery set-up as the rig's nodes, so it meets them
     print(f'churn: up in domain {domain}', flush=True)
     stop = []
@@ -103,7 +104,7 @@ class Load:
         self.log_path = work / 'churn.log'
         self._churn_log = open(self.log_path, 'wb')
         self.churn = subprocess.Popen(
-            [sys.executable, '-m', 'rotpend_ros.tools.stress', '--churn-domain', str(domain),
+            [sys.executable, '-m', 'rotpend_ros.campaigns.stress', '--churn-domain', str(domain),
              '--churn-period', str(churn_period_s)], env=env, stdout=self._churn_log,
             stderr=subprocess.STDOUT, start_new_session=True)
         # Its imports take seconds on a busy host: the window starts once it churns.

@@ -1,4 +1,4 @@
-"""How late this host wakes a real-time thread: ``python -m rotpend_ros.tools.host_latency
+"""How late this host wakes a real-time thread: ``python -m rotpend_ros.benchmarks.host_latency
 [--duration S] [--period S] [--threshold S] [--priority P] [--json FILE]`` (``ros2 run
 rotpend_ros host_latency``).
 
@@ -24,7 +24,7 @@ from typing import Any
 
 from rotpend_ros.core.host.driver_loop import lock_memory, set_realtime, unlock_memory
 from rotpend_ros.core.measure.host_latency import merge, run_probe, Stall, stalled_within
-from rotpend_ros.tools.launch import emit_report
+from rotpend_ros.testing.processes import emit_report
 
 DEFAULT_PRIORITY = 99  # above every node, the emulator and the bridge: it measures the host
 BINS_MS = (1.0, 3.0, 6.0, 20.0)
@@ -71,7 +71,7 @@ class HostProbes:
             ready_path(out).unlink(missing_ok=True)
             self.outputs.append(out)
             self.children.append(subprocess.Popen(
-                [sys.executable, '-m', 'rotpend_ros.tools.host_latency', '--probe-cpu',
+                [sys.executable, '-m', 'rotpend_ros.benchmarks.host_latency', '--probe-cpu',
                  str(cpu), '--duration', str(duration_s), '--period', str(period_s),
                  '--threshold', str(threshold_s), '--priority', str(priority),
                  '--json', str(out)], start_new_session=True))

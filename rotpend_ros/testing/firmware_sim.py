@@ -10,7 +10,7 @@ the firmware's PWM output read back as the amplifier input, its angles become en
 a host made of the driver's core (DriverCore: calibration at rest, safety rules)
 and the controller core answers each Feedback on the UART like driver_node does.
 
-Used by test/test_firmware_sim.py; ``python -m rotpend_ros.tools.firmware_sim`` prints the
+Used by test/test_firmware_sim.py; ``python -m rotpend_ros.testing.firmware_sim`` prints the
 timing budget at 500 Hz and 1 kHz; with ``--serve PORT --config CFG`` it is the simulated rig
 behind a serial port for a driver_node (``make demo VIA=firmware``).
 """

@@ -1,4 +1,4 @@
-"""Two hosts over DDS (issue 11 section 3): ``python -m rotpend_ros.tools.two_hosts [--via
+"""Two hosts over DDS (issue 11 section 3): ``python -m rotpend_ros.campaigns.two_hosts [--via
 serial|can] [--hold S] [--outage-ms MS] [--json FILE]`` (``make two-hosts``; root).
 
 Makes two network namespaces joined by a veth pair (tools/netns.py; removed at the end) and
@@ -56,8 +56,8 @@ def balance_phase(obs: Any, rig: Any, since: float, hold_s: float, timeout_s: fl
                   dt: float) -> dict[str, Any]:
     """Arm once the controller's commands reach the driver's host, wait for a held balance;
     the driver's round trip and the device-side Command gaps of the held window."""
-    from rotpend_ros.tools.hil import arm_and_balance
-    from rotpend_ros.tools.launch import wait_for
+    from rotpend_ros.testing.emulated_rig import arm_and_balance
+    from rotpend_ros.testing.processes import wait_for
     out: dict[str, Any] = {}
     if not wait_for(lambda: _fresh_commands(obs, since)
                     and obs.driver_diag().get('state') in ('disarmed', 'fault'), timeout_s):
@@ -89,8 +89,8 @@ def balance_phase(obs: Any, rig: Any, since: float, hold_s: float, timeout_s: fl
 def outage_phase(obs: Any, rig: Any, veth: str, outage_s: float, hold_s: float,
                  timeout_s: float, dt: float) -> dict[str, Any]:
     """The link down while balancing: fault, zero on the wire, stays zero, explicit recovery."""
-    from rotpend_ros.tools.launch import wait_for
-    from rotpend_ros.tools.netns import link_outage
+    from rotpend_ros.testing.processes import wait_for
+    from rotpend_ros.testing.netns import link_outage
     t_down, t_up = link_outage(veth, outage_s)
     faulted = wait_for(lambda: obs.driver_diag().get('state') == 'fault', 5.0)
     reason = obs.driver_diag().get('fault_reason', '')
@@ -115,10 +115,10 @@ def run_inside(args: argparse.Namespace) -> dict[str, Any]:
     """On host *a* (this process is inside its namespace): the three phases."""
     os.environ.update(ACROSS_HOSTS_ENV)
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.tools.hil import HilRig, HilSetup
-    from rotpend_ros.tools.launch import default_domain_id
-    from rotpend_ros.tools.netns import link_counters
-    from rotpend_ros.tools.recorder import Recorder
+    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
+    from rotpend_ros.testing.processes import default_domain_id
+    from rotpend_ros.testing.netns import link_counters
+    from rotpend_ros.testing.observer import Recorder
     dt = RigConfig.from_file(args.config).dt
     domain = default_domain_id()
     work = Path(args.work_dir)
@@ -154,7 +154,7 @@ def run_inside(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rotpend_ros.tools.launch import emit_report, SOURCE_ROOT
+    from rotpend_ros.testing.processes import emit_report, SOURCE_ROOT
     parser = argparse.ArgumentParser(prog='two_hosts', description=__doc__.split('\n')[0])
     parser.add_argument('--via', choices=('serial', 'can'), default='serial')
     parser.add_argument('--config', default=str(SOURCE_ROOT / 'config' / 'furuta.yaml'))
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.inside:
         print(json.dumps(run_inside(args)))
         return 0
-    from rotpend_ros.tools.netns import netns_problem, TwoHosts
+    from rotpend_ros.testing.netns import netns_problem, TwoHosts
     problem = netns_problem()
     if problem:
         print(f'two_hosts: cannot make network namespaces here: {problem}', file=sys.stderr)
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     with TwoHosts() as hosts:
         inner = ['ip', 'netns', 'exec', hosts.a.netns, sys.executable, '-m',
-                 'rotpend_ros.tools.two_hosts', '--inside', '--peer-netns', hosts.b.netns,
+                 'rotpend_ros.campaigns.two_hosts', '--inside', '--peer-netns', hosts.b.netns,
                  '--veth', hosts.a.veth, '--via', args.via, '--config', args.config,
                  '--hold', str(args.hold), '--outage-ms', str(args.outage_ms),
                  '--timeout', str(args.timeout), '--work-dir', str(work)]

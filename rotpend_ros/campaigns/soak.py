@@ -1,4 +1,4 @@
-"""The soak (issue 11 section 1): ``python -m rotpend_ros.tools.soak [--duration S] [--seed S]
+"""The soak (issue 11 section 1): ``python -m rotpend_ros.campaigns.soak [--duration S] [--seed S]
 [--rigs hil_serial,sim] [--json FILE] [--plot PNG]`` (``make soak``, ``SOAK_S=``, default
 1800 s).
 
@@ -29,10 +29,10 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEvents, growth,
                                            wire_minutes)
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.tools.faults import WireTail
-from rotpend_ros.tools.hil import HilRig, HilSetup, wait_balanced, wait_driver_ready
-from rotpend_ros.tools.launch import (default_domain_id, emit_report, NodeProcess, ros_env,
-                                      SOURCE_ROOT, wait_for)
+from rotpend_ros.campaigns.faults import WireTail
+from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_balanced, wait_driver_ready
+from rotpend_ros.testing.processes import (default_domain_id, emit_report, NodeProcess, ros_env,
+                                           SOURCE_ROOT, wait_for)
 
 OFF_S = 3.0  # a restart: the driver disarmed this long (the pendulum falls), then enabled
 
@@ -60,7 +60,7 @@ class HilSoakRig:
 
     def __init__(self, config: str, work: Path, domain: int,
                  setup: HilSetup | None = None) -> None:
-        from rotpend_ros.tools.recorder import Recorder  # rclpy only where a run needs it
+        from rotpend_ros.testing.observer import Recorder  # rclpy only where a run needs it
         self.obs = Recorder(domain_id=domain)
         self.rig = HilRig(setup or HilSetup(via='serial', config=config,
                                             params={'controller.executor': 'events'}),
@@ -125,7 +125,7 @@ class SimSoakRig:
     name = 'sim'
 
     def __init__(self, config: str, work: Path, domain: int) -> None:
-        from rotpend_ros.tools.recorder import Recorder
+        from rotpend_ros.testing.observer import Recorder
         self.obs = Recorder(domain_id=domain)
         self.config, self.work, self.domain = config, Path(work), domain
         self.children: dict[str, NodeProcess] = {}
@@ -297,7 +297,7 @@ def _float(text: Any) -> float | None:
 def plot(report: dict[str, Any], path: Path) -> None:
     """Per-minute p99 round trip (and the device-side largest Command gap), and the RSS of
     each process at start and end, per rig."""
-    from rotpend_ros.tools.plots import plt
+    from rotpend_ros.plotting import plt
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6))
     names: list[str] = []
     start_mb: list[float] = []

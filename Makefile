@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts
+	firmware-deps faults soak stress two-hosts docs
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -48,6 +48,11 @@ test-fast: venv
 lint: venv
 	$(BIN)/flake8 rotpend_ros test launch setup.py
 
+# The documentation (doc/: Sphinx + MyST, rosdoc2 layout) as HTML in build/doc; warnings are
+# errors. The parameter table and the API pages are generated from rotpend_ros.core.
+docs: venv
+	$(BIN)/sphinx-build -W --keep-going -b html doc build/doc
+
 # Real-time figures of every loop against a bare rclpy baseline, and the core (tools/bench.py):
 # a table, out/bench.json and out/bench.png.  BENCH_ARGS=--quick is what CI runs (test_bench).
 BENCH_ARGS ?=
@@ -70,13 +75,13 @@ MC_ARGS ?=
 montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50 $(MC_ARGS)
 
-# The benchmark of issue 10: every controller on each rig, nominal and robustness table
+# The controller benchmark: every controller on each rig, nominal and robustness table
 # (SCORE_ARGS, e.g. "--draws 100 --controller previous --controller smooth").
 SCORE_ARGS ?=
 score: venv
 	$(BIN)/python -m rotpend_ros.tools.score $(SCORE_ARGS)
 
-# The fault campaign of issue 11 (tools/faults.py): emulator + driver + controller over
+# The fault campaign (tools/faults.py): emulator + driver + controller over
 # FAULTS_VIA, every fault kind FAULTS_PER_KIND times at seeded instants; the table per kind and
 # out/faults.json. Exit 1 on any violation or missed zero. Run it on a quiet machine.
 FAULTS_PER_KIND ?= 20
@@ -88,7 +93,7 @@ faults: venv
 	$(BIN)/python -m rotpend_ros.tools.faults --per-kind $(FAULTS_PER_KIND) --seed $(FAULTS_SEED) \
 	  --via $(FAULTS_VIA) --json out/faults.json $(FAULTS_ARGS)
 
-# The soak of issue 11 (tools/soak.py): emulator + driver + controller over serial, balancing,
+# The soak (tools/soak.py): emulator + driver + controller over serial, balancing,
 # a seeded tap on the pendulum every 10-20 s and a swing-up restart every 3 min, for SOAK_S s;
 # one JSON line (also out/soak.json) and out/soak.png. Run it on a quiet machine.
 SOAK_S ?= 1800
@@ -98,7 +103,7 @@ soak: venv
 	$(BIN)/python -m rotpend_ros.tools.soak --duration $(SOAK_S) --seed $(SOAK_SEED) \
 	  --json out/soak.json --plot out/soak.png
 
-# The stress run of issue 11 (tools/stress.py): emulator + driver + controller balancing over
+# The stress run (tools/stress.py): emulator + driver + controller balancing over
 # each link in turn for STRESS_S s, with a CPU hog per core and a DDS participant joining and
 # leaving every second; device-side gaps longer than 3 samples (goal: 0). STRESS_RT=all|driver|
 # none (SCHED_FIFO for the driver's I/O thread and the controller). Run it on a quiet machine.
@@ -110,7 +115,7 @@ stress: venv
 	$(BIN)/python -m rotpend_ros.tools.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
 	  --json out/stress.json $(STRESS_ARGS)
 
-# Two hosts over DDS (tools/two_hosts.py, issue 11 section 3; root): the emulator + driver in
+# Two hosts over DDS (tools/two_hosts.py; root): the emulator + driver in
 # one network namespace, the controller in another, joined by a veth pair the run makes and
 # removes; balance on one host, across the link, and a 200 ms link outage.
 TWO_HOSTS_ARGS ?=

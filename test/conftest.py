@@ -33,7 +33,7 @@ def no_leaks():
     assert _open_fds() - fds == set(), 'file descriptors left open'
 
 
-# --- ROS process tests: one colcon build per session, one DDS domain per test ---------------
+# --- ROS process tests: one colcon build per pytest run, one DDS domain per test -------------
 import itertools  # noqa: E402
 import pathlib  # noqa: E402
 import subprocess  # noqa: E402

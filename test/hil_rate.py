@@ -2,7 +2,7 @@
 and the test's observer as separate processes over a pty or a network namespace).
 
 These 2-vCPU VMs are shared: in CI the hypervisor took 15-45 % of the CPU for minutes at a
-time (/proc/stat steal, session 12), and such a rig at the default 500 Hz needs about 1.4 CPUs
+time (/proc/stat steal), and such a rig at the default 500 Hz needs about 1.4 CPUs
 (the observer 38 %, emulator 34 %, controller 32 %, driver 31 %), so its loops overran half
 their periods and the watchdogs tripped on the host, not on the software. At 250 Hz the same
 processes need about 1.07 CPUs. The rate is a parameter of every node and of the device;

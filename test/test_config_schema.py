@@ -124,10 +124,10 @@ def test_every_cross_rule_names_two_schema_keys():
         assert {rule.first, rule.second} <= keys, rule
 
 
-def test_readme_lists_every_cross_rule():
+def test_parameters_page_lists_every_cross_rule():
     from repo_paths import REPO
     from rotpend_ros.core.config import CROSS_RULES
-    rows = [line for line in (REPO / 'README.md').read_text().splitlines()
+    rows = [line for line in (REPO / 'doc' / 'parameters.md').read_text().splitlines()
             if line.startswith('| `') and ('>=' in line or '<' in line or '>' in line)]
     for rule in CROSS_RULES:
         assert any(f'`{rule.first}`' in row and f'`{rule.second}`' in row for row in rows), rule

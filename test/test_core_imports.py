@@ -126,11 +126,12 @@ def test_the_walk_finds_a_planted_cycle_and_a_type_checking_import(tmp_path):
     assert cycle is not None and cycle[0] == cycle[-1] and {'pkg.a', 'pkg.sub.b'} <= set(cycle)
 
 
-def test_readme_layout_lists_every_module_of_core():
-    """The README's layout block names each core module under its folder, and no other."""
+def test_architecture_layout_lists_every_module_of_core():
+    """doc/architecture.md's layout block names each core module under its folder, and no
+    other."""
     import re
-    readme = (REPO / 'README.md').read_text()
-    block = readme[readme.index('## Layout'):]
+    page = (REPO / 'doc' / 'architecture.md').read_text()
+    block = page[page.index('## Layout'):]
     block = block[block.index('```') + 4:]
     block = block[:block.index('```')]
     listed, folder = set(), None

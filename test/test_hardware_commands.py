@@ -1,6 +1,7 @@
-"""The README's hardware section is commands a user types: each names an installed executable,
-a schema key with a valid value, a service of the right type, a lifecycle transition, a topic
-the nodes publish.  pty_bridge is installed as an executable and answers --help."""
+"""The hardware page's section "A rig, command by command" (doc/hardware.md) is commands a
+user types: each names an installed executable, a schema key with a valid value, a service of
+the right type, a lifecycle transition, a topic the nodes publish.  pty_bridge is installed as
+an executable and answers --help."""
 import ast
 import re
 import subprocess
@@ -14,9 +15,9 @@ from rotpend_ros.core.config import RigConfig, schema_for
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.host.driver import DriverParams
 
-README = (REPO / 'README.md').read_text()
-SECTION = README[README.index('### A rig, command by command'):
-                 README.index('### Logging conventions (/rosout)')]
+PAGE = (REPO / 'doc' / 'hardware.md').read_text()
+SECTION = PAGE[PAGE.index('## A rig, command by command'):
+               PAGE.index('## Logging conventions (/rosout)')]
 RIG = CONFIG / 'furuta_rig.yaml'
 NODES = REPO / 'rotpend_ros' / 'nodes'
 

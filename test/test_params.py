@@ -1,5 +1,5 @@
 """Defaults in one place: the shipped configs resolve as they did, the params tool and the
-README table show the schema."""
+docs' parameter table (generated at build time, doc/_ext/rotpend_params.py) show the schema."""
 import json
 
 import pytest
@@ -21,12 +21,27 @@ def test_every_shipped_config_is_in_the_record():
     assert sorted(RESOLVED) == sorted(p.name for p in SHIPPED_CONFIGS) and len(RESOLVED) >= 5
 
 
-def test_readme_table_is_the_generated_one():
-    readme = (REPO / 'README.md').read_text()
-    start = readme.index('<!-- params table')
-    start = readme.index('\n', start) + 1
-    end = readme.index('<!-- end of params table -->')
-    assert readme[start:end] == markdown_table()
+def test_docs_parameter_table_is_the_schema():
+    """The parameters page includes the table doc/_ext generates, and that table has the
+    params tool's rows (key, applies to, default, unit, range, description), in its order."""
+    import importlib.util
+    path = REPO / 'doc' / '_ext' / 'rotpend_params.py'
+    spec = importlib.util.spec_from_file_location('rotpend_params', path)
+    ext = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ext)
+    page = (REPO / 'doc' / 'parameters.md').read_text()
+    assert '{include} _generated/parameters_table.md' in page
+
+    def cells(line):
+        return [c.strip() for c in line.strip('|').split(' | ')]
+    tool = [cells(line) for line in markdown_table().splitlines()[2:]]
+    docs = [cells(line) for line in ext.parameters_markdown().splitlines()[2:]]
+    assert len(docs) == len(tool) == len(schema_catalogue())
+    for row, ref in zip(docs, tool):
+        key, applies, _type, default, unit, range_, read_only, description = row
+        assert [key, applies, default, unit, description] == [ref[0], ref[1], ref[2], ref[3],
+                                                              ref[5]]
+        assert range_.startswith(ref[4]) and read_only in ('yes', 'no')
 
 
 def test_catalogue_has_every_key_of_every_plant_type():

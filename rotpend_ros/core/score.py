@@ -327,15 +327,15 @@ class Performance:
     balance_s : float or None
         First entry into balance mode.
     peak_volts : float
-        Largest |u|.
+        Largest ``|u|``.
     energy : float
         Integral of u^2 dt, V^2 s.
     smoothness : float or None
         RMS of the per-sample command change in balance mode, V.
     max_step_steady : float or None
-        Largest per-sample |du| in the steady window, V.
+        Largest per-sample ``|du|`` in the steady window, V.
     arm_excursion_deg : float
-        Largest |arm angle|.
+        Largest ``|arm angle|``.
     arm_return_s : float or None
         Time after the last entry into balance from which the arm stays within
         ``TOLERANCE_DEG`` of its zero to the end.

@@ -44,7 +44,7 @@ def installed_config(install: Path, plant: str) -> Path:
 
 def domain_id_for(index: int = 0) -> int:
     """A ROS domain id of this process's own, 1..200: the ``index``-th of this pid (each
-    test of a session takes the next index, so concurrent runs and tests do not meet)."""
+    test of a pytest run takes the next index, so concurrent runs and tests do not meet)."""
     return 1 + (os.getpid() * 7 + index) % 200
 
 

@@ -35,7 +35,7 @@ class IntegralLqr:
     k_integral : float
         Gain on the arm error integral, V / (rad s).
     integral_limit : float
-        Anti-windup: |z| stays below this, rad s.
+        Anti-windup: ``|z|`` stays below this, rad s.
     closed_loop : array
         Eigenvalues of the augmented closed loop.
     """

@@ -5,7 +5,7 @@ turning at about 6.5 rad/s; stopping that arm takes the balance about a second o
 (README, issue 10), so the pendulum is within 2 deg only 0.9 s after the catch.  A plan can
 arrive with the arm at rest instead:
 
-1. :func:`plan_furuta_swing_up` solves for the minimum-effort voltage profile, |V| <=
+1. :func:`plan_furuta_swing_up` solves for the minimum-effort voltage profile, ``|V|`` <=
    ``plan_voltage`` (a value below the amplifier's limit leaves the tracking a margin), that
    takes the rig's full nonlinear volts-input model from hanging rest to upright rest with the
    arm back where it started, in ``plan_duration`` (trapezoidal collocation,

@@ -87,7 +87,7 @@ def model_jacobians(dynamics: Dynamics, x: Array, u: float, step: float = 1e-6
 
 class Collocation:
     """Minimum-effort trapezoidal collocation from ``start`` to ``end`` in ``duration``:
-    z = [x_0..x_N, u_0..u_N], optionally with |u| <= ``input_limit``."""
+    z = [x_0..x_N, u_0..u_N], optionally with ``|u|`` <= ``input_limit``."""
 
     def __init__(self, dynamics: Dynamics, start: Array, end: Array, duration: float,
                  intervals: int, input_limit: float | None = None) -> None:

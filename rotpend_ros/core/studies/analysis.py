@@ -98,7 +98,8 @@ def continuous_equivalent(design: LqrDesign) -> list[list[float]]:
 
 
 def peak_command(design: LqrDesign, x0: Array, duration: float) -> float:
-    """Largest |u| of the linear discrete closed loop from deviation ``x0`` (delay included)."""
+    """Largest ``|u|`` of the linear discrete closed loop from deviation ``x0`` (delay
+    included)."""
     x, u_prev, peak = np.asarray(x0, dtype=float), 0.0, 0.0
     for _ in range(int(round(duration / design.dt))):
         u = design.command(x, u_prev)

@@ -22,7 +22,7 @@ class Oscillation:
     damping_ratio : float or None
         zeta from the logarithmic decrement delta = -ln(ratio): delta / sqrt(4 pi^2 + delta^2).
     first_peak : float
-        Largest |signal|, same unit as the signal.
+        Largest ``|signal|``, same unit as the signal.
     """
 
     period: float | None

@@ -22,7 +22,7 @@ status          u8     bit 0 ENABLED: output stage armed and driving the set-poi
                        bits 5-7 reserved, 0 (a frame with any of them set is refused)
 current_ma      i16    measured motor current, mA; positive drives the arm counter-clockwise
 timestamp_us    u32    device clock at the sampling instant, microseconds, wraps at 2**32
-counts[N]       B each raw hardware counter register of each channel, modulo 2**W, unsigned;
+counts[N]       B      raw counter register of each channel, B bytes, modulo 2**W, unsigned;
                        a value >= 2**W is refused. The host unwraps (core/measure/encoder.py)
 ==============  =====  ==========================================================================
 

@@ -12,8 +12,10 @@ from rotpend_ros.core.config import schema_catalogue
 
 pytestmark = pytest.mark.process
 
-# pytest's own fixture scope (test/conftest.py) is a name of its API, not prose.
-ALLOWED = re.compile(r"scope='session'")
+# The word the docs must not use, split so that this file does not match itself; pytest's own
+# fixture scope (test/conftest.py) is a name of its API, not prose.
+WORD = 'sess' 'ions?'
+ALLOWED = re.compile(r"scope='sess" r"ion'")
 
 
 @pytest.fixture(scope='module')
@@ -59,7 +61,7 @@ def test_readme_is_at_most_300_lines():
 
 
 def test_no_tracked_file_speaks_of_sessions():
-    done = subprocess.run(['git', 'grep', '-n', '-i', '-w', '-E', 'sessions?'],
+    done = subprocess.run(['git', 'grep', '-n', '-i', '-w', '-E', WORD],
                           capture_output=True, text=True, cwd=REPO)
     assert done.returncode in (0, 1), done.stderr  # 1: nothing found
     hits = [line for line in done.stdout.splitlines() if not ALLOWED.search(line)]

@@ -63,7 +63,7 @@ def no_leaks():
     assert _open_fds() - fds == set(), 'file descriptors left open'
 
 
-# --- ROS process tests: one colcon build per session, one DDS domain per test ---------------
+# --- ROS process tests: one colcon build per pytest run, one DDS domain per test -------------
 import itertools  # noqa: E402
 import pathlib  # noqa: E402
 import sys  # noqa: E402
@@ -87,7 +87,8 @@ def host_stalls(tmp_path):
     meter.close()
 
 
-@pytest.fixture(scope='session')
+# package: test/ is one directory, so this is the whole run (each xdist worker its own)
+@pytest.fixture(scope='package')
 def installed(tmp_path_factory):
     """A colcon install tree of this checkout: ``ROTPEND_TEST_INSTALL`` where the caller built
     one (``make test`` uses ``make build``'s, shared by both phases and every xdist worker),
@@ -118,7 +119,7 @@ def installed(tmp_path_factory):
     return ws / 'install'
 
 
-@pytest.fixture(scope='session', autouse=True)
+@pytest.fixture(scope='package', autouse=True)
 def compiled_kernels():
     """The source tree's numba kernels compiled (or loaded) once, before any test starts a
     node from this checkout."""

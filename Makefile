@@ -39,14 +39,20 @@ demo: build
 # The tiers (test/conftest.py: every test has exactly one): the pure ones (unit, slow) and the
 # processes that keep no real-time loop run on both cores; the real-time tiers (hil, dds,
 # netns) after them, one test at a time, since two real-time rigs on 2 cores spoil each other.
-# Both phases use the colcon install tree of `make build` (ROTPEND_TEST_INSTALL). The firmware
-# tests build the reference firmware and run it under simavr: firmware-deps installs the Debian
-# toolchain first if it is missing (a no-op otherwise).
+# loadscope keeps a module's tests on one worker, so its module fixtures (identification
+# studies, plans) are computed once. Both phases use the colcon install tree of `make build`
+# (ROTPEND_TEST_INSTALL). The firmware tests build the reference firmware and run it under
+# simavr: firmware-deps installs the Debian toolchain first if it is missing (a no-op
+# otherwise).
 PYTEST := $(BIN)/python -m pytest -q test
+TEST_ENV := ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install
+# Both phases run whatever the first gives; the exit status is non-zero if either failed.
 test: build firmware-deps
-	ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install $(PYTEST) -n 2 -m 'unit or slow or process' \
-	  --durations=10
-	ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install $(PYTEST) -m 'hil or dds or netns' --durations=15
+	@status=0; \
+	$(TEST_ENV) $(PYTEST) -n 2 --dist loadscope -m 'unit or slow or process' --durations=10 \
+	  || status=1; \
+	$(TEST_ENV) $(PYTEST) -m 'hil or dds or netns' --durations=15 || status=1; \
+	exit $$status
 
 # The unit tier on both cores: the pure core, no process started (the tier's guard fails any).
 test-fast: venv

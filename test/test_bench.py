@@ -1,15 +1,13 @@
-"""`make bench --quick` (tools/bench.py) runs: figures printed and written, none asserted."""
+"""`make bench --quick` (rotpend_ros/benchmarks/bench.py) runs: figures printed and written,
+none asserted."""
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
-
 import pytest
 
+from repo_paths import REPO
 from rotpend_ros.benchmarks import bench
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.dds

@@ -13,6 +13,7 @@ import uuid
 import numpy as np
 import pytest
 
+from repo_paths import REPO as REPO_ROOT
 from rotpend_ros.core.model.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.host.driver import DriverCore, DriverParams, Fault
@@ -29,7 +30,7 @@ from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(60)
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = str(REPO_ROOT)
 FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
 DT = 0.002
 

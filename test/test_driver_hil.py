@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from repo_paths import REPO as REPO_ROOT
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.driver import TIMING_FAULTS
 from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wait_balanced,
@@ -19,7 +20,7 @@ from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wa
 from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(150)
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = str(REPO_ROOT)
 DT = CFG.dt  # these rigs run at the hardware-path tests' rate (hil_rate.py)
 STALE = CFG.values['driver.stale_timeout']
 

@@ -6,6 +6,7 @@ import os
 
 import pytest
 
+from repo_paths import REPO as REPO_ROOT
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.device.emulator import CommandRecord, FaultInjection
 from rotpend_ros.core.host.driver import Fault
@@ -14,7 +15,7 @@ from rotpend_ros.core.studies.faults import (
     summarise)
 from rotpend_ros.core.wire import Command, Status
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = str(REPO_ROOT)
 FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
 DT = 0.002
 

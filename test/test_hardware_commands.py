@@ -2,7 +2,6 @@
 user types: each names an installed executable, a schema key with a valid value, a service of
 the right type, a lifecycle transition, a topic the nodes publish.  pty_bridge is installed as
 an executable and answers --help."""
-import ast
 import re
 import subprocess
 import sys
@@ -10,7 +9,7 @@ import sys
 import pytest
 import yaml
 
-from repo_paths import CONFIG, REPO
+from repo_paths import CONFIG, executables, REPO
 from rotpend_ros.core.config import RigConfig, schema_for
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.host.driver import DriverParams
@@ -20,15 +19,6 @@ SECTION = PAGE[PAGE.index('## A rig, command by command'):
                PAGE.index('## Logging conventions (/rosout)')]
 RIG = CONFIG / 'furuta_rig.yaml'
 NODES = REPO / 'rotpend_ros' / 'nodes'
-
-
-def executables() -> dict[str, str]:
-    """setup.py's EXECUTABLES literal (setup.py itself cannot be imported: it calls setup())."""
-    tree = ast.parse((REPO / 'setup.py').read_text())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], 'id', '') == 'EXECUTABLES':
-            return ast.literal_eval(node.value)
-    raise AssertionError('setup.py has no EXECUTABLES')
 
 
 def services() -> dict[str, str]:

@@ -1,17 +1,15 @@
 """Host stalls (core/measure/host_latency.py): the probe's bookkeeping on a scripted clock,
 the union of stalls and the split of device-side gaps into the host's and the software's; the
-probe processes of tools/host_latency.py run for real, briefly."""
+probe processes of rotpend_ros/benchmarks/host_latency.py run for real, briefly."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from repo_paths import REPO
 from rotpend_ros.core.measure.host_latency import (merge, run_probe, split_gaps, Stall,
                                                    stalled_within)
-
-REPO = Path(__file__).resolve().parent.parent
 
 
 class ScriptedClock:

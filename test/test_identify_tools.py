@@ -7,7 +7,6 @@ import math
 import re
 import subprocess
 import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,6 +14,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
+from repo_paths import REPO
 from rotpend_ros.core import experiments as ex
 from rotpend_ros.core.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
@@ -25,7 +25,6 @@ from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_balanced, wa
 from rotpend_ros.testing.processes import NodeProcess, ros_env, wait_for
 from rotpend_ros.testing.observer import Recorder
 
-REPO = Path(__file__).resolve().parents[1]
 FURUTA = REPO / 'config' / 'furuta.yaml'
 SEED = 3
 #: identified within 5 % of the truth (issue 8); Coulomb within 20 %

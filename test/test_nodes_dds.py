@@ -88,7 +88,7 @@ def test_swing_up_and_balance_in_real_time(installed, ros_domain, tmp_path):
     assert int(diag['commands_rejected']) == 0
 
 
-@pytest.mark.process
+@pytest.mark.dds  # lockstep, but its observer must keep up with a faster-than-real-time run
 def test_swing_up_and_balance_in_lockstep_with_single_threaded_controller(
         installed, ros_domain, tmp_path):
     data, diag = swing_up_over_dds(installed, ros_domain, tmp_path,

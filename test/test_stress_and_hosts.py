@@ -1,4 +1,4 @@
-"""Issue 11's stress run (section 0) and two hosts over DDS (section 3), CI-sized: the tools
+"""The stress run and two hosts over DDS, CI-sized: the tools
 run as a user runs them, and their reports are checked for what the runs must show. Timing
 figures (gaps, round trips) are printed, never asserted: these machines are shared."""
 import json
@@ -8,7 +8,9 @@ import sys
 
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from repo_paths import REPO as REPO_ROOT
+
+REPO = str(REPO_ROOT)
 
 
 def _run_tool(module, args, tmp_path, timeout):

@@ -12,6 +12,7 @@ import uuid
 import pytest
 from can.interfaces.slcan import slcanBus
 
+from repo_paths import REPO as REPO_ROOT
 from rotpend_ros.core.link.ptybridge import PtyBridge
 from rotpend_ros.core.link.transport import (
     BulkReadSlcanBus, CanTransport, check_can_interface, SerialTransport, TransportError)
@@ -28,7 +29,7 @@ SAMPLES = [Feedback(7, (1, 2**32 - 1, 12345), Status.ENABLED, -250, 99),
            Command(8, True, -1200), Command(9, False, 32767, SetpointMode.DUTY_Q15),
            Heartbeat(10)]
 SLCAN = {'interface': 'slcan', 'bitrate': 500000, 'sleep_after_open': 0}
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = str(REPO_ROOT)
 
 
 def receive(transport, count, timeout_s=2.0):

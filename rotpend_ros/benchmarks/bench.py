@@ -38,6 +38,7 @@ from rotpend_ros.core.fast.loop import run_closed_loop_fast
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import monte_carlo
+from rotpend_ros.ros.paths import SOURCE_ROOT
 
 RIGS = ('furuta', 'double_parallel_strong', 'double_serial')
 RATES = (500.0, 1000.0)
@@ -610,7 +611,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     load = [round(v, 2) for v in os.getloadavg()]
     results: dict[str, Any] = {'quick': a.quick, 'load_average': load}
-    config_dir = Path(__file__).resolve().parents[2] / 'config'
+    config_dir = SOURCE_ROOT / 'config'
     if not config_dir.is_dir():  # installed: the configs are in share/
         from rotpend_ros.testing.processes import installed_config
         config_dir = installed_config(install, 'furuta').parent

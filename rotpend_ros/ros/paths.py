@@ -1,12 +1,16 @@
-"""Where the tools find the package's config files: the source tree, else the install share."""
+"""Where the package finds its files: the source checkout, else the install share."""
 from __future__ import annotations
 
 from pathlib import Path
 
+#: the source checkout holding this package (config/, firmware/; what ``python -m`` children
+#: import without an install tree)
+SOURCE_ROOT = Path(__file__).resolve().parents[2]
+
 
 def config_file(name: str) -> Path:
     """``config/<name>`` of the source checkout, or of the installed package (colcon)."""
-    source = Path(__file__).resolve().parents[2] / 'config' / name
+    source = SOURCE_ROOT / 'config' / name
     if source.exists():
         return source
     from ament_index_python.packages import (PackageNotFoundError,

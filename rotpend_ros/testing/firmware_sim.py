@@ -34,12 +34,12 @@ import numpy as np
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.ros.paths import SOURCE_ROOT
 from rotpend_ros.core.wire import (
     Command, encode_serial, Feedback, Heartbeat, SerialFrameDecoder, SetpointMode, Status,
     WireConfig)
 
-ROOT = Path(__file__).resolve().parents[2]
-FIRMWARE_DIR = ROOT / 'firmware'
+FIRMWARE_DIR = SOURCE_ROOT / 'firmware'
 F_CPU = 16_000_000
 PWM_HZ = 20_000
 BYTE_NS = 10_000  # one byte on the wire at 1 Mbaud, 8N1
@@ -584,7 +584,7 @@ def serve(cfg: RigConfig, fw: FirmwareBuild, port: str, baud: int,
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--build', default=str(ROOT / 'build' / 'firmware'),
+    parser.add_argument('--build', default=str(SOURCE_ROOT / 'build' / 'firmware'),
                         help='build directory (default build/firmware)')
     parser.add_argument('--seconds', type=float, default=1.0, help='simulated time per rate')
     parser.add_argument('--serve', metavar='PORT',

@@ -14,10 +14,9 @@ import time
 from pathlib import Path
 from typing import Any, Callable, IO, Mapping, Sequence
 
+from rotpend_ros.ros.paths import SOURCE_ROOT
+
 PACKAGE = 'rotpend_ros'
-#: the source checkout holding this package (what ``python -m`` children import without an
-#: install tree)
-SOURCE_ROOT = Path(__file__).resolve().parents[2]
 
 
 def site_packages(install: Path) -> Path:

@@ -21,8 +21,9 @@ import numpy as np
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import MEASURED, OFF_MODEL, run_study, StudyRow
+from rotpend_ros.ros.paths import config_file
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'furuta.yaml'
+DEFAULT_CONFIG = config_file('furuta.yaml')
 
 
 def table(cfg: RigConfig, row: StudyRow) -> list[str]:

@@ -18,9 +18,9 @@ from typing import Iterator
 from rotpend_ros.core.link.transport import (CanTransport, SerialTransport, Transport,
                                              TransportError)
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat, WireConfig
+from rotpend_ros.ros.paths import SOURCE_ROOT
 
 WARMUP_SEQ = 0x8000
-_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def link_args(kind: str, device: str, bitrate: int = 500000) -> list[str]:
@@ -39,7 +39,7 @@ def echo_process(link: list[str], count: int,
     """Run an echo device in a child process for the ``with`` block; it is killed if still
     running at the end. Its stdout (one JSON line when it finishes) is a pipe."""
     env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
-        p for p in (_PACKAGE_ROOT, os.environ.get('PYTHONPATH')) if p)}
+        p for p in (str(SOURCE_ROOT), os.environ.get('PYTHONPATH')) if p)}
     proc = subprocess.Popen(
         [sys.executable, '-m', 'rotpend_ros.tools.wire_echo', 'echo', '--count', str(count),
          '--timeout', str(timeout_s), *link], stdout=subprocess.PIPE, text=True, env=env)

@@ -89,7 +89,7 @@ montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50 $(MC_ARGS)
 
 # The controller benchmark: every controller on each rig, nominal and robustness table
-# (SCORE_ARGS, e.g. "--draws 100 --controller previous --controller smooth").
+# (SCORE_ARGS, e.g. "--draws 100 --controller energy_lqr --controller smooth").
 SCORE_ARGS ?=
 score: venv
 	$(BIN)/python -m rotpend_ros.tools.score $(SCORE_ARGS)

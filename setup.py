@@ -41,6 +41,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/config/controllers', sorted(glob('config/controllers/*.yaml'))),
         ('share/' + PACKAGE + '/urdf', sorted(glob('urdf/*.urdf') + glob('urdf/*.rviz'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],

@@ -77,7 +77,9 @@ def test_the_plan_is_read_back_from_disk(rig, params):
 
 def test_from_hanging_rest_within_2_deg_by_1_5_s_with_the_arm_at_rest(cfg):
     """Issue 10's nominal target, in the core simulation (score's `planned` controller)."""
-    case = score.make_cases(cfg.values, ['planned'], [], 0, 0, 7.0, 7.0)[0]
+    presets = score.read_presets(config_file('controllers'))
+    case = score.make_cases(cfg.values, {'planned': presets['planned']}, [], 0, 0, 7.0,
+                            7.0)[0]
     outcome = score.run_case(case)
     p = outcome.performance
     assert p.success and p.settle_s <= 1.5, p

@@ -11,14 +11,21 @@ from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.control.supervisor import Mode
-from rotpend_ros.core.score import (Case, Disturbance, DisturbedSimulator, ScoreError,
-                                    case_configs, make_cases, performance, run_case)
+from rotpend_ros.core.score import (Case, case_configs, controller_overrides,
+                                    default_controllers, Disturbance, DisturbedSimulator,
+                                    make_cases, performance, read_presets, run_case, ScoreError)
 from rotpend_ros.tools import score as score_tool
 from rotpend_ros.ros.paths import config_file
 
 pytestmark = pytest.mark.unit
 
 VALUES = read_params_file(config_file('furuta.yaml'))
+PRESETS = read_presets(config_file('controllers'))
+
+
+def named(*names: str) -> dict:
+    """The presets called ``names``, as make_cases takes them."""
+    return {n: PRESETS[n] for n in names}
 
 
 def synthetic(n: int = 1001, dt: float = 0.01):
@@ -74,7 +81,7 @@ def test_a_short_hold_a_late_excursion_or_a_fault_is_no_success():
 
 
 def simulator(d: Disturbance, seed: int = 3) -> tuple[RigConfig, DisturbedSimulator]:
-    cfg, plant_cfg = case_configs(VALUES, 'previous', d, seed)
+    cfg, plant_cfg = case_configs(VALUES, PRESETS['energy_lqr'], d, seed)
     timing = cfg.timing()
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
                              timing.command_delay_samples, timing.substeps, d, seed)
@@ -118,9 +125,10 @@ def test_torque_noise_reaches_the_arm_torque():
 
 def test_the_compiled_plant_and_law_run_the_reference_case():
     """run_case steps the compiled plant with the float law; both give the reference's run."""
-    case = Case(VALUES, 'robust', 'nominal', Disturbance(), 0, 0, 1.6, keep_trace=True)
+    case = Case(VALUES, 'robust', PRESETS['robust'], 'nominal', Disturbance(), 0, 0, 1.6,
+                keep_trace=True)
     fast = run_case(case).trace
-    cfg, plant_cfg = case_configs(VALUES, 'robust', Disturbance(), 0)
+    cfg, plant_cfg = case_configs(VALUES, PRESETS['robust'], Disturbance(), 0)
     controller = cfg.controller_core(cfg.rig())
     controller.enable(True)
     timing = cfg.timing()
@@ -148,7 +156,7 @@ def test_encoder_and_velocity_noise_reach_the_measurements():
 
 
 def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_plant():
-    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(), 0)
+    cfg, plant_cfg = case_configs(VALUES, PRESETS['energy_lqr'], Disturbance(), 0)
     d = Disturbance(stall_every_s=0.05, stall_max_s=0.02)
     timing = cfg.timing()
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),
@@ -207,28 +215,28 @@ def test_jitter_varies_the_sample_interval_around_the_period():
 
 
 def test_model_error_perturbs_the_plant_only_and_the_rate_reaches_the_design():
-    cfg, plant_cfg = case_configs(VALUES, 'previous', Disturbance(model_spread=0.2), 5)
+    cfg, plant_cfg = case_configs(VALUES, PRESETS['energy_lqr'], Disturbance(model_spread=0.2), 5)
     assert cfg.values['plant.m2'] == VALUES['plant.m2']  # the design sees the nominal model
     keys = ('plant.m2', 'plant.l21', 'actuator.k_t')
     ratios = [plant_cfg.values[k] / cfg.values[k] for k in keys]
     assert all(0.8 <= r <= 1.2 for r in ratios) and any(abs(r - 1.0) > 1e-3 for r in ratios)
-    slow, _ = case_configs(VALUES, 'previous', Disturbance(sample_rate_hz=250.0), 5)
+    slow, _ = case_configs(VALUES, PRESETS['energy_lqr'], Disturbance(sample_rate_hz=250.0), 5)
     assert slow.dt == pytest.approx(1.0 / 250.0)
 
 
 def test_every_controller_meets_the_same_draws():
-    cases = make_cases(VALUES, ['previous', 'smooth'], ['model +-20 %', 'delay +2 samples'], 3,
-                       7, 8.0, 10.0)
+    cases = make_cases(VALUES, named('energy_lqr', 'smooth'),
+                       ['model +-20 %', 'delay +2 samples'], 3, 7, 8.0, 10.0)
     by = {}
     for c in cases:
         by.setdefault(c.controller, []).append((c.condition, c.draw, c.seed))
-    assert by['previous'] == by['smooth']
-    assert len(by['previous']) == 1 + 3 + 1  # nominal, three model draws, one delay run
+    assert by['energy_lqr'] == by['smooth']
+    assert len(by['energy_lqr']) == 1 + 3 + 1  # nominal, three model draws, one delay run
 
 
 def test_benchmarks_of_other_seeds_or_other_condition_lists_share_no_draw():
     def seeds(seed, conditions):
-        return {(c.condition, c.seed) for c in make_cases(VALUES, ['previous'], conditions,
+        return {(c.condition, c.seed) for c in make_cases(VALUES, named('energy_lqr'), conditions,
                                                           100, seed, 8.0, 10.0)
                 if c.condition != 'nominal'}
     model = seeds(0, ['model +-20 %'])
@@ -242,21 +250,22 @@ def test_benchmarks_of_other_seeds_or_other_condition_lists_share_no_draw():
 
 def test_unknown_names_are_refused():
     with pytest.raises(ScoreError, match='unknown controller'):
-        make_cases(VALUES, ['nope'], [], 1, 0, 1.0, 1.0)
+        controller_overrides('nope', PRESETS)
     with pytest.raises(ScoreError, match='unknown condition'):
-        make_cases(VALUES, ['previous'], ['earthquake'], 1, 0, 1.0, 1.0)
+        make_cases(VALUES, named('energy_lqr'), ['earthquake'], 1, 0, 1.0, 1.0)
 
 
 def test_double_rigs_run_their_configured_controller_and_refuse_a_furuta_design():
     values = read_params_file(config_file('double_parallel_strong.yaml'))
-    with pytest.raises(ScoreError, match='Furuta design'):
-        make_cases(values, ['robust'], [], 1, 0, 1.0, 1.0)
-    cases = make_cases(values, ['configured'], ['model +-10 %'], 2, 0, 1.0, 1.0)
+    with pytest.raises(ScoreError, match='weighs 4 states'):
+        make_cases(values, named('robust'), [], 1, 0, 1.0, 1.0)
+    assert default_controllers(PRESETS, values) == ['configured']
+    cases = make_cases(values, named('configured'), ['model +-10 %'], 2, 0, 1.0, 1.0)
     assert [(c.controller, c.condition) for c in cases] == [
         ('configured', 'nominal'), ('configured', 'model +-10 %'),
         ('configured', 'model +-10 %')]
     # A switch of the model (paper_inertia_terms) is not scaled by a model draw.
-    cfg, plant_cfg = case_configs(values, 'configured', Disturbance(model_spread=0.1), 3)
+    cfg, plant_cfg = case_configs(values, PRESETS['configured'], Disturbance(model_spread=0.1), 3)
     assert plant_cfg.values['plant.paper_inertia_terms'] is False
     ratios = [plant_cfg.values[k] / cfg.values[k] for k in ('plant.m1', 'actuator.k_m')]
     assert all(0.9 <= r <= 1.1 for r in ratios) and any(abs(r - 1.0) > 1e-3 for r in ratios)
@@ -284,7 +293,8 @@ def test_score_refuses_bad_names_with_a_message(args, message, capsys, tmp_path)
 
 
 def test_a_nominal_case_reaches_balance():
-    outcome = run_case(Case(VALUES, 'previous', 'nominal', Disturbance(), 0, 0, 2.0))
+    outcome = run_case(Case(VALUES, 'energy_lqr', PRESETS['energy_lqr'], 'nominal',
+                            Disturbance(), 0, 0, 2.0))
     assert outcome.performance.balance_s is not None and outcome.performance.balance_s < 2.0
 
 
@@ -341,3 +351,18 @@ def test_the_absolute_filter_predicts_with_the_command_actually_sent(coordinates
     # absolute: the filter's model input is the command sent; reference: the unsaturated LQR
     assert (controller.previous_lqr == pytest.approx(volts)) == saturated
     assert abs(controller.previous_lqr) >= 10.0 - 1e-9
+
+
+def test_presets_are_params_files_a_node_takes_beside_its_rig(tmp_path):
+    """config/controllers/*.yaml: each loads beside furuta.yaml as a node would take both
+    (--params-file twice), and the Furuta rig's defaults are every preset written for it."""
+    assert set(PRESETS) == {'energy_lqr', 'observed', 'smooth', 'robust', 'planned',
+                            'configured'}
+    assert PRESETS['configured'] == {}
+    for name, overrides in PRESETS.items():
+        cfg = RigConfig({**VALUES, **overrides})
+        assert all(cfg.values[k] == v for k, v in overrides.items()), name
+    assert sorted(default_controllers(PRESETS, VALUES)) == sorted(set(PRESETS) - {'configured'})
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ScoreError, match='no controller presets'):
+        read_presets(tmp_path / 'empty')

@@ -29,11 +29,12 @@ import math
 import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.config import read_params_file, RigConfig
 from rotpend_ros.core.fast.control import FastSwitchingController
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import perturbed_values
@@ -56,79 +57,68 @@ class ScoreError(ValueError):
 
 
 # --- controllers ------------------------------------------------------------------------------
-#: Named controllers: config overrides on top of a rig's YAML.  ``previous`` pins the
-#: behaviour before issue 10 (so it stays comparable when defaults change); ``smooth`` is the
-#: issue 10 controller (Kalman-filtered balance states, integral action on the arm).
-CONTROLLERS: dict[str, dict[str, Any]] = {
-    'previous': {'controller.observer': False, 'controller.balance_law': 'lqr',
-                 'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
-    # the Kalman filter on the measured states, engaged once the catch is within 3 deg
-    'observed': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-                 'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 0.5,
-                 'controller.balance_law': 'lqr',
-                 'controller.q_weights': [5.0, 50.0, 0.1, 0.5]},
-    # and integral action on the arm, with a stiffer arm and pendulum
-    'smooth': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-               'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 0.5,
-               'controller.balance_law': 'lqr_integral',
-               'controller.q_weights': [50.0, 200.0, 0.1, 0.5],
-               'controller.arm_integral_weight': 20.0},
-    # 'observed' with the arm rate weighted 30 instead of 0.1 in the LQR (pendulum rate 1
-    # instead of 0.5) and the filter trusting its model less (2 V of input noise): the slow arm
-    # mode that model error left under-damped, whose arm accelerations
-    # kept the pendulum leaning by 1-2 deg and lost catches, is damped.  Chosen on draws of
-    # seed 7 and checked on seed 3, never on the benchmark's seed 0 (README).
-    'robust': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-               'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
-               'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
-               'controller.r_weight': 5.0},
-    # 'robust' with the planned swing-up (swing_up.law: planned): tracked from hanging rest,
-    # the energy law wherever no plan fits.  That fallback starts mid-swing, far from the
-    # energy its nominal target assumes: it adapts twice as fast, on the pendulum angle (the
-    # measured rate's sign changes on a noisy encoder faked turning points), and a lost catch
-    # lowers the target by two steps.  The catch keeps robust's soft arm (a stiff one lost
-    # catches under model error); 1 s after it, a stiff arm takes the arm back to its zero.
-    # Chosen on draws of seeds 7 and 3 (README).
-    'planned': {'controller.observer': True, 'controller.observer_coordinates': 'absolute',
-                'controller.observer_engage_deg': 3.0, 'controller.observer_input_noise': 2.0,
-                'controller.balance_law': 'lqr', 'controller.q_weights': [5.0, 50.0, 30.0, 1.0],
-                'controller.r_weight': 5.0, 'swing_up.law': 'planned',
-                'swing_up.adapt_step': 0.02, 'swing_up.adapt_max': 0.1,
-                'swing_up.adapt_hysteresis_deg': 2.0, 'swing_up.adapt_fall_factor': 2.0,
-                # once settled, a stiff arm brings the arm back to its zero
-                'controller.settled_q_weights': [200.0, 50.0, 30.0, 1.0]},
-    # the rig's YAML as it stands (any rig: the double rigs' only entry)
-    'configured': {},
-}
-#: controllers whose overrides are written for the Furuta rig's four-state design
-FURUTA_ONLY = ('previous', 'observed', 'smooth', 'robust', 'planned')
+#: the rig's YAML as it stands (any rig: the double rigs' only entry)
+CONFIGURED = 'configured'
 
 
-def default_controllers(plant_type: str) -> list[str]:
-    """The controllers a benchmark of ``plant_type`` runs unless named."""
-    return list(FURUTA_ONLY) if plant_type == 'furuta' else ['configured']
+def read_presets(directory: str | Path) -> dict[str, dict[str, Any]]:
+    """The named controllers: ``<directory>/<name>.yaml`` (config/controllers/, params files
+    a node takes beside its rig's) as flat config overrides, and :data:`CONFIGURED` (none).
+
+    Raises
+    ------
+    ScoreError
+        The directory holds no preset.
+    ConfigError
+        A preset names an unknown key or an invalid value.
+    """
+    paths = sorted(Path(directory).glob('*.yaml'))
+    if not paths:
+        raise ScoreError(f'no controller presets (*.yaml) in {directory}')
+    presets = {path.stem: read_params_file(path) for path in paths}
+    presets[CONFIGURED] = {}
+    return presets
 
 
-def check_controller(name: str, plant_type: str) -> None:
-    """ScoreError for an unknown controller or a Furuta one named for another rig."""
-    controller_overrides(name)
-    if name in FURUTA_ONLY and plant_type != 'furuta':
-        raise ScoreError(f'controller {name!r} is a Furuta design (four-state weights); for '
-                         f'the {plant_type} rig choose configured')
+def _state_size(values: Mapping[str, Any]) -> int:
+    """Length of the rig's state vector (two per joint)."""
+    return 2 * len(RigConfig(dict(values)).plant().joint_names)
 
 
-def controller_overrides(name: str) -> dict[str, Any]:
+def check_controller(name: str, overrides: Mapping[str, Any],
+                     values: Mapping[str, Any]) -> None:
+    """ScoreError for a preset whose state weights do not fit the rig of ``values``."""
+    weights = overrides.get('controller.q_weights')
+    states = _state_size(values)
+    if weights is not None and len(weights) != states:
+        raise ScoreError(f'controller {name!r} weighs {len(weights)} states; the '
+                         f'{values["plant.type"]} rig has {states}: choose {CONFIGURED} or a '
+                         'preset written for it')
+
+
+def default_controllers(presets: Mapping[str, Mapping[str, Any]],
+                        values: Mapping[str, Any]) -> list[str]:
+    """The controllers a benchmark of the rig of ``values`` runs unless named: every preset
+    written for its state size, else :data:`CONFIGURED`."""
+    states = _state_size(values)
+    fitting = [name for name, o in presets.items() if name != CONFIGURED
+               and len(o.get('controller.q_weights', ())) == states]
+    return fitting or [CONFIGURED]
+
+
+def controller_overrides(name: str, presets: Mapping[str, Mapping[str, Any]]
+                         ) -> dict[str, Any]:
     """Config overrides of the named controller.
 
     Raises
     ------
     ScoreError
-        ``name`` is not in :data:`CONTROLLERS`.
+        ``name`` is not a preset.
     """
-    if name not in CONTROLLERS:
+    if name not in presets:
         raise ScoreError(f'unknown controller {name!r}; choose from '
-                         + ', '.join(sorted(CONTROLLERS)))
-    return dict(CONTROLLERS[name])
+                         + ', '.join(sorted(presets)))
+    return dict(presets[name])
 
 
 # --- disturbances -----------------------------------------------------------------------------
@@ -445,6 +435,7 @@ class Case:
 
     values: Mapping[str, Any]
     controller: str
+    overrides: Mapping[str, Any]
     condition: str
     disturbance: Disturbance
     draw: int
@@ -464,11 +455,11 @@ class Outcome:
     trace: dict[str, np.ndarray] | None = field(default=None, repr=False)
 
 
-def case_configs(values: Mapping[str, Any], controller: str, d: Disturbance,
+def case_configs(values: Mapping[str, Any], overrides: Mapping[str, Any], d: Disturbance,
                  seed: int) -> tuple[RigConfig, RigConfig]:
-    """(controller's config, plant's config) of a case: the controller sees the nominal
-    model at the case's rate; the plant gets the model error and the encoder noise."""
-    overrides = controller_overrides(controller)
+    """(controller's config, plant's config) of a case: the controller's ``overrides`` on the
+    nominal model at the case's rate; the plant gets the model error and the encoder noise."""
+    overrides = dict(overrides)
     if d.sample_rate_hz is not None:
         overrides['timing.sample_rate_hz'] = d.sample_rate_hz
     cfg = RigConfig({**values, **overrides})
@@ -485,7 +476,7 @@ def case_configs(values: Mapping[str, Any], controller: str, d: Disturbance,
 
 def run_case(case: Case) -> Outcome:
     """Simulate one case from hanging rest and score it."""
-    cfg, plant_cfg = case_configs(case.values, case.controller, case.disturbance, case.seed)
+    cfg, plant_cfg = case_configs(case.values, case.overrides, case.disturbance, case.seed)
     rig = cfg.rig()
     # The per-sample law on floats (the same commands as the reference, test/test_fast.py).
     controller = FastSwitchingController.from_controller(cfg.controller_core(rig))
@@ -512,27 +503,28 @@ def case_seed(seed: int, condition: str, draw: int) -> int:
     return int(np.random.SeedSequence([seed, tag, draw]).generate_state(1)[0])
 
 
-def make_cases(values: Mapping[str, Any], controllers: Sequence[str],
+def make_cases(values: Mapping[str, Any], controllers: Mapping[str, Mapping[str, Any]],
                conditions: Sequence[str], draws: int, seed: int, duration: float,
                nominal_duration: float) -> list[Case]:
-    """Every case of a benchmark: per controller the nominal run, then ``draws`` draws of each
-    condition (one for a deterministic condition).  Draw ``i`` of a condition gets the same
-    seed for every controller, so controllers meet the same plants and noise."""
-    for name in controllers:
-        check_controller(name, str(values['plant.type']))
+    """Every case of a benchmark: per controller (name -> overrides) the nominal run, then
+    ``draws`` draws of each condition (one for a deterministic condition).  Draw ``i`` of a
+    condition gets the same seed for every controller, so controllers meet the same plants
+    and noise."""
+    for name, overrides in controllers.items():
+        check_controller(name, overrides, values)
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown:
         raise ScoreError(f'unknown condition {unknown[0]!r}; choose from '
                          + ', '.join(CONDITIONS))
     cases = []
-    for name in controllers:
-        cases.append(Case(values, name, 'nominal', Disturbance(), 0, seed, nominal_duration,
-                          keep_trace=True))
+    for name, overrides in controllers.items():
+        cases.append(Case(values, name, overrides, 'nominal', Disturbance(), 0, seed,
+                          nominal_duration, keep_trace=True))
         for cond in conditions:
             d = CONDITIONS[cond]
             for i in range(draws if d.random else 1):
-                cases.append(Case(values, name, cond, d, i, case_seed(seed, cond, i),
-                                  duration))
+                cases.append(Case(values, name, overrides, cond, d, i,
+                                  case_seed(seed, cond, i), duration))
     return cases
 
 

@@ -1,6 +1,6 @@
 """`score`: leaderboard of controllers per rig: nominal performance and a robustness table.
 
-Each controller (a named set of config overrides, rotpend_ros.core.score.CONTROLLERS) runs
+Each controller (a preset: config/controllers/<name>.yaml, config overrides; or configured) runs
 from hanging rest on the nominal model, then over seeded draws of every robustness condition;
 the same draw meets every controller.  Prints the table, writes JSON and one PNG.
 """
@@ -15,8 +15,9 @@ from typing import Any, Sequence
 
 from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.score import (CONDITIONS, CONTROLLERS, Outcome, ScoreError,
-                                    default_controllers, make_cases, run_cases, success_table)
+from rotpend_ros.core.score import (CONDITIONS, controller_overrides, default_controllers,
+                                    make_cases, Outcome, read_presets, run_cases, ScoreError,
+                                    success_table)
 from rotpend_ros.ros.paths import config_file
 
 #: nominal figures in the table: (field, label, format)
@@ -94,12 +95,13 @@ def plot(path: Path, results: dict[str, list[Outcome]],
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; exit 1 with a one-line message on an unknown rig or controller."""
+    presets = read_presets(config_file('controllers'))
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--config', action='append', help='rig config file or shipped name '
                     '(repeatable; default: furuta)')
     ap.add_argument('--controller', action='append',
-                    help='controller (repeatable; default: the Furuta designs on the Furuta '
-                    'rig, configured on the others): ' + ', '.join(CONTROLLERS))
+                    help='controller (repeatable; default: every preset written for the rig, '
+                    'else configured): ' + ', '.join(presets))
     ap.add_argument('--condition', action='append',
                     # argparse %-formats help: the descriptions' own % signs doubled
                     help=('robustness condition (repeatable; default: all): '
@@ -121,10 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         for name in a.config or ['furuta']:
             path = resolve_config(name)
             values = read_params_file(path)
-            names = a.controller or default_controllers(str(values['plant.type']))
+            names = a.controller or default_controllers(presets, values)
             controllers[path.stem] = names
-            rigs[path.stem] = make_cases(values, names, conditions, a.draws, a.seed,
-                                         a.duration, a.nominal_duration)
+            rigs[path.stem] = make_cases(
+                values, {n: controller_overrides(n, presets) for n in names}, conditions,
+                a.draws, a.seed, a.duration, a.nominal_duration)
         start = time.perf_counter()
         results = {rig: run_cases(cases, a.workers) for rig, cases in rigs.items()}
     except (ScoreError, ConfigError) as err:

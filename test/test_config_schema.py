@@ -42,7 +42,10 @@ def test_integers_are_accepted_for_floats_and_converted():
 
 
 def test_ros_owned_parameters_are_ignored():
-    RigConfig({'use_sim_time': True, 'qos_overrides./clock.subscription.depth': 1})
+    cfg = RigConfig({'use_sim_time': True, 'qos_overrides./clock.subscription.depth': 1})
+    assert cfg.values == RigConfig({}).values  # accepted, and changes nothing of the rig's
+    with pytest.raises(ConfigError, match="unknown parameter 'use_sim_timer'"):
+        RigConfig({'use_sim_timer': True})  # a look-alike is not ROS's
 
 
 def test_params_file_sections_flatten_like_ros(tmp_path):

@@ -74,4 +74,6 @@ def test_host_latency_tool_runs_one_probe_per_cpu(tmp_path):
     assert len(report['cpus']) >= 1
     for row in report['cpus']:
         assert 300 <= row['cycles'] <= 600, row      # about 1 kHz for 0.5 s
-        assert row['late_max_ms'] >= 0
+        assert 0.0 <= row['late_max_ms'] < 500.0, row  # within the 0.5 s run
+        bins = [v for k, v in row.items() if k.startswith('over_')]
+        assert len(bins) >= 2 and bins == sorted(bins, reverse=True), row  # nested bins

@@ -31,6 +31,9 @@ def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wi
         tmp_path, 300)
     link, = report['links']
     print({k: v for k, v in link.items() if k != 'minutes'})
+    # the verdict is the software's gaps and the operator's re-arms, and the exit code says it
+    assert report['ok'] == (link['gaps_over_3_samples_software'] == 0
+                            and link['operator_rearms'] == 0), link
     assert code == (0 if report['ok'] else 1)
     # A participant a second once the churn process is up (a few s), slower on a busy host.
     assert link['participants_joined'] >= 3, link
@@ -42,7 +45,8 @@ def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wi
     # The host probes ran beside the rig, and every long gap is charged to one cause.
     assert link['gaps_over_3_samples'] == (link['gaps_over_3_samples_host']
                                            + link['gaps_over_3_samples_software']), link
-    assert link['host_stall_max_ms'] >= 0 and 'host_realtime' in link, link
+    assert 0.0 <= link['host_stall_max_ms'] <= 15_000.0, link   # within the 15 s run
+    assert isinstance(link['host_realtime'], bool), link
     assert all(c == 0 for c in link['exit_codes'].values()), link['exit_codes']
 
 

@@ -372,3 +372,30 @@ def test_the_one_zoh_agrees_with_python_control_c2d(scale):
     x, u_prev, u = rng.normal(size=6), 0.3, -0.7
     np.testing.assert_allclose(a_aug @ np.append(x, u_prev) + b_aug[:, 0] * u,
                                np.append(a_d @ x + b_d[:, 0] * u_prev, u))
+
+
+@pytest.mark.unit
+def test_riccati_gains_are_python_controls_to_the_last_bits():
+    """lqr.dare_gain / dlqe_gain solve what python-control's dlqr / dlqe solve (scipy method),
+    on random discrete systems of the rigs' sizes."""
+    import control
+    from rotpend_ros.core.control.lqr import dare_gain, dlqe_gain, is_controllable
+    rng = np.random.default_rng(3)
+    for n in (4, 5, 6, 7):
+        a = np.eye(n) + 0.05 * rng.standard_normal((n, n))
+        b = rng.standard_normal((n, 1))
+        q = np.diag(rng.uniform(0.1, 50.0, n))
+        r = np.array([[rng.uniform(0.5, 5.0)]])
+        k_ref, _, eig_ref = control.dlqr(a, b, q, r)
+        _, k, eig = dare_gain(a, b, q, r, np.zeros((n, 1)))
+        np.testing.assert_allclose(k, k_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(eig_ref), atol=1e-12)
+        assert is_controllable(a, b) == (np.linalg.matrix_rank(control.ctrb(a, b)) == n)
+        c = np.hstack([np.eye(2), np.zeros((2, n - 2))])
+        g = np.hstack([b, np.eye(n)])
+        qn = np.diag([0.25] + [1e-6] * n)
+        rn = np.eye(2) * 1e-6
+        l_ref, _, _ = control.dlqe(a, g, c, qn, rn)
+        np.testing.assert_allclose(dlqe_gain(a, g, c, qn, rn), l_ref, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match='symmetric'):
+        dare_gain(np.eye(2), np.ones((2, 1)), np.array([[1.0, 0.5], [0.0, 1.0]]), np.eye(1))

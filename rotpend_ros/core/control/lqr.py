@@ -1,12 +1,18 @@
-"""Discrete LQR balance design (python-control) with optional one-sample delay compensation."""
+"""Discrete LQR balance design with optional one-sample delay compensation.
+
+The Riccati equations are scipy's (``solve_discrete_are``), solved exactly as python-control's
+``dlqr`` and ``dlqe`` solve them without slycot (test/test_control_core.py holds the gains and
+eigenvalues to python-control's on random systems). Called here directly because importing
+python-control (matplotlib.pyplot, scipy.signal) took 1.4 of every node's 2.3 s of start-up
+imports; the analysis tools still use python-control.
+"""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-import control
-from control.exception import ControlArgument
 import numpy as np
+from scipy.linalg import solve, solve_discrete_are
 
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
@@ -48,7 +54,7 @@ class LqrDesign:
 
 def is_controllable(a: Array, b: Array, tol: float = 1e-9) -> bool:
     """Kalman rank test on a column-scaled controllability matrix."""
-    c = np.asarray(control.ctrb(a, b))
+    c = np.hstack([np.linalg.matrix_power(a, k) @ b for k in range(a.shape[0])])
     c = c / np.maximum(np.linalg.norm(c, axis=0), 1e-300)
     return bool(np.linalg.matrix_rank(c, tol=tol) == a.shape[0])
 
@@ -104,9 +110,37 @@ def delay_augmented(a_d: Array, b_d: Array) -> tuple[Array, Array]:
     return a, b
 
 
+def dare_gain(a: Array, b: Array, q: Array, r: Array, s: Array | None = None
+              ) -> tuple[Array, Array, Array]:
+    """The discrete algebraic Riccati equation as python-control's ``dare`` (scipy method):
+    solution X, gain G = (B'XB + R)^-1 (B'XA + S') and eigenvalues of A - BG.
+
+    Raises
+    ------
+    ValueError, numpy.linalg.LinAlgError
+        A weight is not symmetric, or the solver failed.
+    """
+    a, b, q, r = (np.array(m, ndmin=2, dtype=float) for m in (a, b, q, r))
+    for name, m in (('Q', q), ('R', r)):
+        if np.any(m - m.T):
+            raise ValueError(f'{name} must be a symmetric matrix')
+    x = solve_discrete_are(a, b, q, r, s=s)
+    rhs = b.T @ x @ a if s is None else b.T @ x @ a + s.T
+    g = solve(b.T @ x @ b + r, rhs)
+    return x, g, np.linalg.eigvals(a - b @ g)
+
+
+def dlqe_gain(a: Array, g: Array, c: Array, qn: Array, rn: Array) -> Array:
+    """Steady-state Kalman gain L of x+ = A x + G w, y = C x + v (w ~ QN, v ~ RN), as
+    python-control's ``dlqe``: the dual Riccati equation."""
+    g = np.array(g, ndmin=2, dtype=float)
+    _, lt, _ = dare_gain(np.asarray(a).T, np.asarray(c).T, g @ np.asarray(qn) @ g.T, rn)
+    return lt.T
+
+
 def solve_dlqr(a: Array, b: Array, q: Array, r_weight: float, what: str
                ) -> tuple[Array, Array]:
-    """python-control ``dlqr`` for a single input: gain row and closed-loop eigenvalues.
+    """``dlqr`` for a single input: gain row and closed-loop eigenvalues.
 
     Raises
     ------
@@ -114,8 +148,9 @@ def solve_dlqr(a: Array, b: Array, q: Array, r_weight: float, what: str
         ``what`` named: the solver failed, or the result is not stabilising.
     """
     try:
-        k, _, eig = control.dlqr(a, b, q, np.array([[r_weight]]))
-    except (ValueError, np.linalg.LinAlgError, ControlArgument) as err:
+        n = np.asarray(a).shape[0]
+        _, k, eig = dare_gain(a, b, q, np.array([[r_weight]]), np.zeros((n, 1)))
+    except (ValueError, np.linalg.LinAlgError) as err:
         raise LqrDesignError(f'{what} design failed: {err}') from err
     if not np.all(np.abs(eig) < 1.0):
         raise LqrDesignError(f'{what} design is not stabilising (check the weights)')

@@ -3,16 +3,16 @@
 A 2048-count encoder sampled at 1 kHz makes a differenced velocity jump by 3 rad/s per count;
 through an LQR velocity gain of ~10 V s/rad that is volts of chatter.  Near the balance point
 the plant is linear and its input is known, so the optimal estimator is a Kalman filter on the
-design model (python-control dlqe), which knows the one-sample command delay as well.
+design model (the dual Riccati equation, as python-control's dlqe), which knows the
+one-sample command delay as well.
 """
 from __future__ import annotations
 
 from collections import deque
 
-import control
 import numpy as np
 
-from rotpend_ros.core.control.lqr import LqrDesign
+from rotpend_ros.core.control.lqr import dlqe_gain, LqrDesign
 from rotpend_ros.core.plants.base import Array
 
 
@@ -43,8 +43,7 @@ class BalanceObserver:
         g = np.hstack([b, np.eye(n2)])
         qn = np.diag([input_noise ** 2] + [1e-10] * self.n + [1e-6] * self.n)
         rn = np.eye(self.n) * angle_step ** 2 / 12.0
-        gain, _, _ = control.dlqe(a, g, self.c, qn, rn)
-        self.gain = np.asarray(gain)
+        self.gain = dlqe_gain(a, g, self.c, qn, rn)
         self.delay_samples = delay_samples
         self.x_pred = np.zeros(n2)
         self._inputs: deque[float] = deque([0.0] * (delay_samples + 1),

@@ -34,7 +34,7 @@ build: venv
 
 demo: build
 	$(BIN)/python -m rotpend_ros.benchmarks.demo --install $(WS)/install --plant $(PLANT) \
-	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png $(DEMO_ARGS)
+	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png --results doc/results $(DEMO_ARGS)
 
 # The tiers (test/conftest.py: every test has exactly one): the pure ones (unit, slow) and the
 # processes that keep no real-time loop run on both cores; the real-time tiers (hil, dds,
@@ -66,11 +66,13 @@ lint: venv
 docs: venv
 	$(BIN)/sphinx-build -W --keep-going -b html doc build/doc
 
-# Real-time figures of every loop against a bare rclpy baseline, and the core (rotpend_ros/benchmarks/bench.py):
-# a table, out/bench.json and out/bench.png.  BENCH_ARGS=--quick is what CI runs (test_bench).
+# Real-time figures of every loop against a bare rclpy baseline, and the core
+# (rotpend_ros/benchmarks/bench.py): a table, out/bench.json, out/bench.png and the generated
+# page doc/results/bench.md. BENCH_ARGS=--quick is what CI runs (test_bench).
 BENCH_ARGS ?=
 bench: build
-	$(BIN)/python -m rotpend_ros.benchmarks.bench --install $(WS)/install $(BENCH_ARGS)
+	$(BIN)/python -m rotpend_ros.benchmarks.bench --install $(WS)/install --results doc/results \
+	  $(BENCH_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.
@@ -88,11 +90,12 @@ MC_ARGS ?=
 montecarlo: venv
 	$(BIN)/python -m rotpend_ros.tools.montecarlo --draws 50 $(MC_ARGS)
 
-# The controller benchmark: every controller on each rig, nominal and robustness table
+# The controller benchmark: every controller on each rig, nominal and robustness table, also
+# as the generated page doc/results/score.md
 # (SCORE_ARGS, e.g. "--draws 100 --controller energy_lqr --controller smooth").
 SCORE_ARGS ?=
 score: venv
-	$(BIN)/python -m rotpend_ros.tools.score $(SCORE_ARGS)
+	$(BIN)/python -m rotpend_ros.tools.score --results doc/results $(SCORE_ARGS)
 
 # The fault campaign (rotpend_ros/campaigns/faults.py): emulator + driver + controller over
 # FAULTS_VIA, every fault kind FAULTS_PER_KIND times at seeded instants; the table per kind and

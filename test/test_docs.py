@@ -9,7 +9,6 @@ import pytest
 from repo_paths import REPO
 from rotpend_ros.core.config import schema_catalogue
 
-pytestmark = pytest.mark.process
 
 # The word the repository must not use, split so that this file does not match itself.
 WORD = 'sess' 'ions?'
@@ -25,12 +24,14 @@ def built(tmp_path_factory):
     return done, out
 
 
+@pytest.mark.process
 def test_docs_build_with_warnings_as_errors(built):
     done, out = built
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-4000:]
     assert (out / 'index.html').exists() and (out / 'api.html').exists()
 
 
+@pytest.mark.process
 def test_parameters_page_lists_every_schema_key(built):
     done, out = built
     assert done.returncode == 0, done.stderr[-4000:]
@@ -42,6 +43,7 @@ def test_parameters_page_lists_every_schema_key(built):
     assert not missing, missing
 
 
+@pytest.mark.process
 def test_api_page_documents_the_core_modules(built):
     done, out = built
     assert done.returncode == 0, done.stderr[-4000:]
@@ -53,12 +55,27 @@ def test_api_page_documents_the_core_modules(built):
         assert f'{name}.html' in pages, name
 
 
+@pytest.mark.unit
 def test_readme_is_at_most_300_lines():
     assert len((REPO / 'README.md').read_text().splitlines()) <= 300
 
 
+@pytest.mark.process
 def test_no_tracked_file_tells_how_the_project_was_built():
     done = subprocess.run(['git', 'grep', '-n', '-i', '-w', '-E', WORD],
                           capture_output=True, text=True, cwd=REPO)
     assert done.returncode in (0, 1), done.stderr  # 1: nothing found
     assert done.stdout == ''
+
+
+@pytest.mark.process  # git names the commit
+def test_a_results_page_carries_its_provenance_and_the_table(tmp_path):
+    from rotpend_ros.results import publish
+    page = publish(tmp_path, 'demo_x', 'A title', 'demo --x', {'a': 1}, 'row 1\nrow 2\n')
+    text = page.read_text()
+    assert text.startswith('# A title\n') and 'row 1\nrow 2\n```' in text
+    assert 'demo --x' in text and 'CPUs, load average' in text
+    import json
+    data = json.loads((tmp_path / 'demo_x.json').read_text())
+    assert data['report'] == {'a': 1} and data['command'] == 'demo --x'
+    assert data['commit'] and data['machine']['cpus'] >= 1 and data['date'].endswith('UTC')

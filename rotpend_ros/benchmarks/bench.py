@@ -19,6 +19,8 @@ are for ratios measured in one run (the machine is shared).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import math
 import os
@@ -38,6 +40,7 @@ from rotpend_ros.core.fast.loop import run_closed_loop_fast
 from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
 from rotpend_ros.core.fast.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import monte_carlo
+from rotpend_ros.results import publish
 from rotpend_ros.ros.paths import SOURCE_ROOT
 
 RIGS = ('furuta', 'double_parallel_strong', 'double_serial')
@@ -501,8 +504,17 @@ def ratio(value: float | None, base: float | None) -> str:
     return f'{value / base:.2f}x'
 
 
-def print_table(results: dict[str, Any]) -> None:
-    """The human table: process paths against the baseline, then the core."""
+def print_table(results: dict[str, Any]) -> str:
+    """The human table: process paths against the baseline, then the core; printed, and
+    returned as text."""
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        _print_table(results)
+    print(buffer.getvalue(), end='')
+    return buffer.getvalue()
+
+
+def _print_table(results: dict[str, Any]) -> None:
     print(f"rotpend_ros bench ({'quick' if results['quick'] else 'full'}), load average "
           f"{results['load_average']} on {os.cpu_count()} cores")
     paths = results.get('paths', {})
@@ -598,6 +610,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--plant', default='furuta', help='rig of the process paths')
     ap.add_argument('--out', type=Path, default=Path('out/bench.json'))
     ap.add_argument('--png', type=Path, default=Path('out/bench.png'))
+    ap.add_argument('--results', type=Path, help='also write the generated results page '
+                    'bench.md (and bench.json) into this directory (make bench: doc/results)')
     ap.add_argument('--role', choices=['ping', 'pong'], help=argparse.SUPPRESS)
     ap.add_argument('--rate', type=float, default=1000.0, help=argparse.SUPPRESS)
     ap.add_argument('--trips', type=Path, help=argparse.SUPPRESS)
@@ -646,7 +660,13 @@ def main(argv: list[str] | None = None) -> int:
         from rotpend_ros.benchmarks import bench_wire
         print('wire protocol (tools/bench_wire.py):')
         bench_wire.main(['--frames', '20000', '--pings', '1000'])
-    print_table(results)
+    text = print_table(results)
+    if a.results:
+        page = publish(a.results, 'bench_quick' if a.quick else 'bench',
+                       f"Real-time loops and the core (make bench{' --quick' if a.quick else ''})",
+                       'bench ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+                       results, text)
+        print(f'results page {page}')
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(results, indent=1))
     plot(results, a.png)

@@ -40,6 +40,8 @@ class DemoOptions:
     log_dir: Path
     extra: list[str]
     record: Path | None = None
+    results: Path | None = None
+    command: str = 'demo'
 
 
 def parse(argv: list[str] | None) -> DemoOptions:
@@ -64,11 +66,15 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     help='record the run to this MCAP file (the record executable)')
     ap.add_argument('-p', '--param', action='append', default=[],
                     help='extra ROS parameter for both nodes, key:=value')
+    ap.add_argument('--results', type=Path, help='also write the generated results page '
+                    'demo_<plant>_<via>.md (and .json) into this directory (make demo: '
+                    'doc/results)')
     a = ap.parse_args(argv)
     install = a.install.resolve()
     config = a.config.resolve() if a.config else installed_config(install, a.plant)
     return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
-                       a.plot, a.log_dir, a.param, a.record)
+                       a.plot, a.log_dir, a.param, a.record, a.results,
+                       'demo ' + ' '.join(argv if argv is not None else sys.argv[1:]))
 
 
 def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
@@ -236,10 +242,17 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
             ('achieved sample rate (Hz)', summary['sample_rate_hz']),
             ('state-to-command round trip p50 / p99 (ms)',
              f"{summary['round_trip_p50_ms']} / {summary['round_trip_p99_ms']}")]
-    print(f"rotpend_ros demo: {summary['plant']} via {summary['via']}"
-          f"{' (lockstep)' if summary['lockstep'] else ''}")
+    head = (f"rotpend_ros demo: {summary['plant']} via {summary['via']}"
+            f"{' (lockstep)' if summary['lockstep'] else ''}")
+    print(head)
     for name, value in rows:
         print(f'  {name:44s} {value}')
+    if opts.results:
+        from rotpend_ros.results import publish
+        name = f"demo_{summary['plant']}_{summary['via']}" + (
+            '_lockstep' if summary['lockstep'] else '')
+        text = '\n'.join([head] + [f'  {n:44s} {v}' for n, v in rows])
+        print(f"  results page {publish(opts.results, name, head, opts.command, summary, text)}")
     firmware = summary.get('firmware')
     if firmware:
         factor = firmware.get('real_time_factor')

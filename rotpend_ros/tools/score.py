@@ -18,6 +18,7 @@ from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.score import (CONDITIONS, controller_overrides, default_controllers,
                                     make_cases, Outcome, read_presets, run_cases, ScoreError,
                                     success_table)
+from rotpend_ros.results import publish
 from rotpend_ros.ros.paths import config_file
 
 #: nominal figures in the table: (field, label, format)
@@ -114,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--json', action='store_true', help='print the results as JSON on stdout')
     ap.add_argument('--out', type=Path, default=Path('out/score.json'),
                     help='JSON file (the PNG lands beside it)')
+    ap.add_argument('--results', type=Path, help='also write the generated results page '
+                    'score.md (and score.json) into this directory (make score: doc/results)')
     a = ap.parse_args(argv)
     conditions = a.condition or list(CONDITIONS)
     try:
@@ -143,11 +146,18 @@ def main(argv: list[str] | None = None) -> int:
     a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
     png = a.out.with_suffix('.png')
     plot(png, results, controllers, conditions)
+    tables = [table(rig, outs, controllers[rig], conditions, a.draws)
+              for rig, outs in results.items()]
+    text = '\n\n'.join(tables)
+    if a.results:
+        page = publish(a.results, 'score', 'Controller benchmark (score)',
+                       'score ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+                       report, text)
+        print(f'results page {page}', file=sys.stderr)
     if a.json:
         print(json.dumps(report))
     else:
-        for rig, outs in results.items():
-            print(table(rig, outs, controllers[rig], conditions, a.draws))
+        print(text)
         print(f'({wall:.0f} s wall; JSON {a.out}, PNG {png})')
     return 0
 

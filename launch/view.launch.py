@@ -34,8 +34,7 @@ def generate_launch_description():
     from launch_ros.actions import Node
     from launch.substitutions import LaunchConfiguration
 
-    from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.core.urdf import urdf_for
+    from rotpend_ros.core.config import RigConfig, urdf_for
     from rotpend_ros.ros.launch_args import rig_config
 
     share = get_package_share_directory(PACKAGE)

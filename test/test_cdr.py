@@ -1,4 +1,4 @@
-"""core/cdr.py against rclpy's own serialisation, byte for byte, both ways."""
+"""core/messages/cdr.py against rclpy's own serialisation, byte for byte, both ways."""
 import math
 import random
 import struct
@@ -8,8 +8,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from rotpend_ros.core.cdr import (CdrError, decode_float64, decode_joint_state, encode_float64,
-                                  JointStateDecoder, JointStateEncoder)
+from rotpend_ros.core.messages.cdr import (CdrError, decode_float64, decode_joint_state,
+                                           encode_float64, JointStateDecoder, JointStateEncoder)
 
 pytestmark = pytest.mark.unit
 

@@ -1,5 +1,5 @@
 """JointState commands (ros2_control's topic-based system) into amplifier volts, and the
-arbitration between them and motor_command (core/command_input.py), without ROS."""
+arbitration between them and motor_command (core/command/inputs.py), without ROS."""
 import math
 import xml.etree.ElementTree as ET
 
@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG
-from rotpend_ros.core.command_input import (JointCommandConverter, JointCommandError,
-                                            WARN_PERIOD_S)
+from rotpend_ros.core.command.inputs import (JointCommandConverter, JointCommandError,
+                                             WARN_PERIOD_S)
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.model.integrate import integrate
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
-from rotpend_ros.core.urdf import TOPIC_SYSTEM_PLUGIN
+from rotpend_ros.core.model.urdf import TOPIC_SYSTEM_PLUGIN
 from rotpend_ros.tools.urdf import main as urdf_tool
 
 pytestmark = pytest.mark.unit

@@ -745,7 +745,7 @@ def test_a_counter_jump_is_a_device_reset_not_a_motion():
 
 @pytest.mark.unit
 def test_clock_map_follows_a_fast_device_clock_through_jitter_and_stalls():
-    from rotpend_ros.core.clock_map import ClockMap
+    from rotpend_ros.core.host.clock_map import ClockMap
     rng = np.random.default_rng(4)
     ppm = 200.0
     clock = ClockMap()
@@ -781,7 +781,7 @@ def _envelope_fit_by_masks(dev, host, bins):
 @pytest.mark.unit
 @pytest.mark.parametrize('pairs', [300, 4096, 4097, 9000])  # before, at and past the ring's wrap
 def test_clock_map_fit_equals_the_plain_envelope_fit(pairs):
-    from rotpend_ros.core.clock_map import ClockMap, ENVELOPE_BINS
+    from rotpend_ros.core.host.clock_map import ClockMap, ENVELOPE_BINS
     rng = np.random.default_rng(pairs)
     clock = ClockMap(refit_every=10**9)  # fitted below, on the whole ring
     for k in range(pairs):

@@ -36,7 +36,7 @@ def observer(domain):
     obs = Recorder(domain_id=domain)
     yield obs
     obs.close()
-    # every joint_states / motor_command the nodes published decoded (core/cdr's layout)
+    # every joint_states / motor_command the nodes published decoded (core/messages/cdr's layout)
     assert obs.undecodable == 0
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rotpend_ros.core import experiments as ex
+from rotpend_ros.core.identification import experiments as ex
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification import decay
 from rotpend_ros.core.identification.fit import identify

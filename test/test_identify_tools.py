@@ -15,8 +15,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from rotpend_ros.core import experiments as ex
-from rotpend_ros.core.bag import BagWriter
+from rotpend_ros.core.identification import experiments as ex
+from rotpend_ros.core.messages.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import (experiments, MEASURED, off_model_values,
                                                    write_params_file)

@@ -6,7 +6,7 @@ import pytest
 from repo_paths import CONFIG
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.cdr import JointStateDecoder, JointStateEncoder
+from rotpend_ros.core.messages.cdr import JointStateDecoder, JointStateEncoder
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 

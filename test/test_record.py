@@ -1,7 +1,7 @@
 """Recording to MCAP: the record executable, the core reader, the plot tool.
 
-Messages published by an in-test node are recorded by the installed `record` process and read
-back with `rosbags` (an independent reader) and with rotpend_ros.core.bag; files written by
+Messages published by an in-test node are recorded by the installed `record` process and read back
+with `rosbags` (an independent reader) and with rotpend_ros.core.messages.bag; files written by
 BagWriter from messages serialised by rosbags test the reader and its errors without ROS.
 """
 import io
@@ -16,10 +16,10 @@ from mcap.reader import NonSeekingReader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from rotpend_ros.core.bag import (BagError, BagWriter, continuous_time, read_run,
-                                  topic_summary)
-from rotpend_ros.core.msgdef import (SEPARATOR, DefinitionError, dependencies, full_definition,
-                                     header_stamp_ns, starts_with_header)
+from rotpend_ros.core.messages.bag import (BagError, BagWriter, continuous_time, read_run,
+                                           topic_summary)
+from rotpend_ros.core.messages.msgdef import (SEPARATOR, DefinitionError, dependencies,
+                                              full_definition, header_stamp_ns, starts_with_header)
 from rotpend_ros.tools import plot
 from rotpend_ros.testing.emulated_rig import wait_for
 from rotpend_ros.testing.processes import NodeProcess, executable, ros_env

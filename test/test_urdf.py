@@ -8,8 +8,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.urdf import describe, urdf_for
+from rotpend_ros.core.config import RigConfig, urdf_description, urdf_for
 from rotpend_ros.tools import urdf as tool
 
 RIGS = tool.RIGS
@@ -126,7 +125,7 @@ def test_paper_inertia_terms_note_goes_to_stderr(tmp_path, capsys):
     path.write_text(yaml.safe_dump(cfg))
     assert tool.main(['--config', str(path), '--out', str(tmp_path / 'p.urdf')]) == 0
     assert 'note: plant.paper_inertia_terms is true' in capsys.readouterr().err
-    assert describe(RigConfig.from_file(path)).notes
+    assert urdf_description(RigConfig.from_file(path)).notes
 
 
 @pytest.mark.unit

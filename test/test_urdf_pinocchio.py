@@ -17,8 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.urdf import urdf_for
+from rotpend_ros.core.config import RigConfig, urdf_for
 
 pytestmark = pytest.mark.unit
 

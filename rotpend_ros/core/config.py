@@ -2,12 +2,14 @@
 
 One YAML per rig (``config/*.yaml``, ROS params-file format with ``/**:`` keys) configures every
 node.  The schema depends on ``plant.type`` and ``actuator.type``; each plant type registers its
-physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.
+physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.  A configured rig's
+robot description (:func:`urdf_for`) is built here too, from core/model/urdf.py.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -17,8 +19,8 @@ import yaml
 
 from rotpend_ros.core.model.actuators import (Actuator, amplifier_gains, CurrentAmplifier,
                                               CurrentAmplifierParams, DcMotor, DcMotorParams)
-from rotpend_ros.core.command_input import (CommandInputParams, CommandInputs,
-                                            JointCommandConverter)
+from rotpend_ros.core.command.inputs import (CommandInputParams, CommandInputs,
+                                             JointCommandConverter)
 from rotpend_ros.core.control.integral_lqr import IntegralLqr, design_integral_lqr
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
@@ -35,6 +37,7 @@ from rotpend_ros.core.plants.double_parallel import DoubleParallelParams, Double
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant
 from rotpend_ros.core.plants.furuta import FurutaParams, FurutaPlant
 from rotpend_ros.core.model.rig import Rig
+from rotpend_ros.core.model.urdf import BUILDERS, Description, ros2_control_block, to_xml
 from rotpend_ros.core.schema import (build, check_cross_rules, ConfigError, CrossRule,
                                      ParamSpec, spec, specs_of, validate)
 from rotpend_ros.core.measure.sensing import SensingParams
@@ -462,3 +465,32 @@ class RigConfig:
         return SwitchingController(design, swing, self.target(), rig.voltage_limit,
                                    supervisor, friction_volts, observer,
                                    self.settled_design(rig))
+
+
+# The robot description (URDF) of a configured rig: core/model/urdf.py on its plant section.
+
+def urdf_description(cfg: RigConfig) -> Description:
+    """The description of a configured rig."""
+    try:
+        builder = BUILDERS[cfg.plant_type]
+    except KeyError:
+        raise ConfigError(f'parameter \'plant.type\': no URDF for {cfg.plant_type!r}') from None
+    description = builder(cfg.section(cfg.entry.params, 'plant'))
+    joints = tuple(link.joint for link in description.links if link.joint and not link.mimic)
+    if joints != cfg.plant().joint_names:  # a guard for a new plant type, not user input
+        raise AssertionError(f'URDF joints {joints} != joint_states names')
+    return description
+
+
+def ros2_control_for(cfg: RigConfig) -> ET.Element:
+    """The topic-based ``<ros2_control>`` element of a configured rig (its joint names, its
+    arm torque limit, its ``io.joint_commands_topic``)."""
+    rig = cfg.rig()
+    limit = abs(rig.torque(np.zeros(2 * rig.n_dof), rig.voltage_limit))
+    return ros2_control_block(cfg.plant_type, rig.plant.joint_names, limit,
+                              joint_commands_topic=cfg.values['io.joint_commands_topic'])
+
+
+def urdf_for(cfg: RigConfig, source: str = '', ros2_control: bool = False) -> str:
+    """URDF text of a configured rig (with the topic-based ``<ros2_control>`` element)."""
+    return to_xml(urdf_description(cfg), source, ros2_control_for(cfg) if ros2_control else None)

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
-from rotpend_ros.core.cdr import CdrError, encode_float64, JointStateDecoder
+from rotpend_ros.core.messages.cdr import CdrError, encode_float64, JointStateDecoder
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.fast.loop import node_controller
@@ -63,7 +63,7 @@ class ControllerNode(Node):
     # --- the control loop --------------------------------------------------------------
     def on_state(self, data: bytes) -> None:
         """Compute and publish the command for this sample (serialised JointState in,
-        serialised Float64 out: core/cdr.py)."""
+        serialised Float64 out: core/messages/cdr.py)."""
         start = time.perf_counter()
         try:
             msg = self.decoder.decode(data)

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.cdr import float64_or_nan, JointStateEncoder
+from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.host.driver import DriverParams, DriverSample
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link.spec import LinkSpec

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.cdr import CdrError, float64_or_nan, JointStateDecoder
+from rotpend_ros.core.messages.cdr import CdrError, float64_or_nan, JointStateDecoder
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 
@@ -58,8 +58,8 @@ class Recorder:
         self._clients: dict[str, Any] = {}
         self._joint_cmd_pubs: dict[str, Any] = {}
         n = self.node
-        # The two sample-rate topics as bytes, decoded by core/cdr (what the nodes do): the
-        # observer shares its process and CPU with the test that waits on it.
+        # The two sample-rate topics as bytes, decoded by core/messages/cdr (what the nodes do):
+        # the observer shares its process and CPU with the test that waits on it.
         self._states = JointStateDecoder()
         self.undecodable = 0
         n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS, raw=True)

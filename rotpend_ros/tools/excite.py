@@ -5,13 +5,13 @@
 
 The rig is simulator_node or driver_node, already running and unchanged; no controller may
 publish motor_command meanwhile (refused otherwise). The tool arms driver_node where there is
-one, answers every joint_states sample with the experiment's command (core/experiments.py,
-with the rig's limits from the same YAML), and records the run to MCAP in-process: the contract
-topics plus ``excite/command`` (sensor_msgs/JointState: header.stamp = the sample the command
-answers, effort[0] = its volts), which pairs every command with its sample exactly for
-``identify``. It refuses to start unless the rig is at rest, and stops with zero output on a
-fault (a driver or simulator reporting ERROR on /diagnostics), an arm-window breach, the end
-of the experiment or Ctrl-C. Exit code 0 when the experiment finished, 1 otherwise.
+one, answers every joint_states sample with the experiment's command
+(core/identification/experiments.py, with the rig's limits from the same YAML), and records the run
+to MCAP in-process: the contract topics plus ``excite/command`` (sensor_msgs/JointState:
+header.stamp = the sample the command answers, effort[0] = its volts), which pairs every command
+with its sample exactly for ``identify``. It refuses to start unless the rig is at rest, and stops
+with zero output on a fault (a driver or simulator reporting ERROR on /diagnostics), an arm-window
+breach, the end of the experiment or Ctrl-C. Exit code 0 when the experiment finished, 1 otherwise.
 """
 from __future__ import annotations
 
@@ -34,8 +34,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
-from rotpend_ros.core import experiments as ex
-from rotpend_ros.core.bag import BagWriter
+from rotpend_ros.core.identification import experiments as ex
+from rotpend_ros.core.messages.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError

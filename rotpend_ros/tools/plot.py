@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.bag import BagError, Run, read_run
+from rotpend_ros.core.messages.bag import BagError, Run, read_run
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.plotting import MODE_LEVEL, plt
 

@@ -29,8 +29,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from rotpend_ros.core.bag import BagWriter
-from rotpend_ros.core.msgdef import DefinitionError, split_type
+from rotpend_ros.core.messages.bag import BagWriter
+from rotpend_ros.core.messages.msgdef import DefinitionError, split_type
 
 # Best effort never makes a reliable publisher wait for the recorder (a best-effort reader
 # matches a reliable writer); the deep queue absorbs bursts while the recorder writes a chunk.

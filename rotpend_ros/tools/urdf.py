@@ -15,9 +15,9 @@ from typing import Sequence
 
 import yaml
 
-from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.config import RigConfig, ros2_control_for, urdf_description
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.urdf import describe, ros2_control_for, to_xml
+from rotpend_ros.core.model.urdf import to_xml
 from rotpend_ros.ros.paths import config_file
 
 #: the rigs whose URDFs are checked in under urdf/ and installed to share/rotpend_ros/urdf
@@ -29,7 +29,7 @@ def generate(config: Path, source: str | None = None, ros2_control: bool = False
     """URDF text and notes for the params file ``config`` (with the topic-based
     ``<ros2_control>`` element if asked)."""
     cfg = RigConfig.from_file(config)
-    description = describe(cfg)
+    description = urdf_description(cfg)
     block = ros2_control_for(cfg) if ros2_control else None
     return to_xml(description, source or f'config/{config.name}', block), description.notes
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rotpend_ros.core.clock_map import ClockMap
+from rotpend_ros.core.host.clock_map import ClockMap
 from rotpend_ros.core.model.actuators import Actuator, amplifier_gains, CurrentAmplifier
 from rotpend_ros.core.measure.encoder import (count_step, CounterUnwrapper, EncoderChannel,
                                               rest_positions)
@@ -151,7 +151,7 @@ class DriverSample:
     ----------
     host_t : float
         Host monotonic time at which the device took the sample: its device timestamp mapped
-        onto host time (core/clock_map.py), s.
+        onto host time (core/host/clock_map.py), s.
     device_t : float
         Device clock at the sampling instant, continuous, s.
     position : array

@@ -1,4 +1,5 @@
 """Identification of a rig's parameters from recorded runs (issue 8).
 
-Trajectories, the regressor, the fit, validation, the YAML writer and the study.
+The excitation experiments, trajectories, the regressor, the fit, validation, the YAML writer
+and the study.
 """

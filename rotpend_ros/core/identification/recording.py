@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.bag import BagError, iter_decoded, read_run
+from rotpend_ros.core.messages.bag import BagError, iter_decoded, read_run
 from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
 
 EXCITE_TOPIC = 'excite/command'

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from rotpend_ros.core import experiments as ex
+from rotpend_ros.core.identification import experiments as ex
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify
 from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory

@@ -1,5 +1,5 @@
 """joint_states into the contract state vector, checked (the other way, a sample into the
-message simulator_node and driver_node publish, is core/cdr.JointStateEncoder)."""
+message simulator_node and driver_node publish, is core/messages/cdr.JointStateEncoder)."""
 from __future__ import annotations
 
 import math

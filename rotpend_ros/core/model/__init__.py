@@ -1,1 +1,2 @@
-"""The rig model beside the plants: actuators, rig (plant + actuator), integrator."""
+"""The rig model beside the plants: actuators, rig (plant + actuator), integrator, and the
+robot description (URDF) generated from it."""

@@ -147,7 +147,7 @@ For firmware authors: what each end relies on
   again at once (and a device fault if ENABLED persists for ``driver.stale_timeout``);
   CURRENT_VALID -> ``current_ma`` times ``actuator.k_t`` is the arm effort on joint_states
   (otherwise the model's torque for the set-point). ``timestamp_us`` gives the velocities'
-  time base and, mapped onto host time (core/clock_map.py), the joint_states stamps.
+  time base and, mapped onto host time (core/host/clock_map.py), the joint_states stamps.
 - Set-points: the host clamps the command to ``actuator.voltage_limit`` first, then converts
   (current mode: mA = round(k_a V * 1000), clamped to ``actuator.current_limit``; duty mode:
   round(V / ``driver.supply_voltage`` * 32767), clamped to +-32767), round half to even. A

@@ -19,8 +19,8 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
-from rotpend_ros.core.cdr import JointStateDecoder, JointStateFields
-from rotpend_ros.core.msgdef import full_definition, header_stamp_ns, starts_with_header
+from rotpend_ros.core.messages.cdr import JointStateDecoder, JointStateFields
+from rotpend_ros.core.messages.msgdef import full_definition, header_stamp_ns, starts_with_header
 
 MAGIC = b'\x89MCAP0\r\n'
 
@@ -50,7 +50,7 @@ class _Header:
 
 class JointStateMessage:
     """A decoded JointState with the attributes of the ROS message (``header.stamp.sec``,
-    ``name``, ``position``, ...), from core/cdr's decoder."""
+    ``name``, ``position``, ...), from core/messages/cdr's decoder."""
 
     __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
 
@@ -61,7 +61,7 @@ class JointStateMessage:
 
 
 class _Decoders(DecoderFactory):
-    """mcap_ros2's decoders, JointState's by core/cdr: the generic decoder took 170 us a
+    """mcap_ros2's decoders, JointState's by core/messages/cdr: the generic decoder took 170 us a
     message, most of ``identify``'s time on a few minutes of 500 Hz runs; the layout-cached
     one a few us. Same values (both read the CDR bytes as they are)."""
 
@@ -232,7 +232,7 @@ class BagWriter:
 
         Raises
         ------
-        rotpend_ros.core.msgdef.DefinitionError
+        rotpend_ros.core.messages.msgdef.DefinitionError
             No .msg definition found (when ``definition`` is not given).
         """
         if type_name not in self._schemas:

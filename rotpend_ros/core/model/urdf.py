@@ -1,4 +1,5 @@
-"""Robot description (URDF) of a configured rig, for robot_state_publisher, RViz and Pinocchio.
+"""Robot description (URDF) of a rig from its plant parameters, for robot_state_publisher, RViz
+and Pinocchio; :func:`rotpend_ros.core.config.urdf_for` is a configured rig's.
 
 The URDF is generated from the same plant parameters the simulator integrates, so its inertial
 data are the model's: test/test_urdf_pinocchio.py loads it with Pinocchio and compares the mass
@@ -32,13 +33,9 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.plants.double_parallel import DoubleParallelParams
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams
 from rotpend_ros.core.plants.furuta import FurutaParams
-from rotpend_ros.core.schema import ConfigError
 
 #: rod radius of the visual and collision cylinders, m (geometry only)
 ROD_RADIUS = 0.006
@@ -213,19 +210,6 @@ COLOURS = {'grey': (0.6, 0.6, 0.6, 1.0), 'dark': (0.2, 0.2, 0.2, 1.0),
            'orange': (0.9, 0.5, 0.1, 1.0)}
 
 
-def describe(cfg: RigConfig) -> Description:
-    """The description of a configured rig."""
-    try:
-        builder = BUILDERS[cfg.plant_type]
-    except KeyError:
-        raise ConfigError(f'parameter \'plant.type\': no URDF for {cfg.plant_type!r}') from None
-    description = builder(cfg.section(cfg.entry.params, 'plant'))
-    joints = tuple(link.joint for link in description.links if link.joint and not link.mimic)
-    if joints != cfg.plant().joint_names:  # a guard for a new plant type, not user input
-        raise AssertionError(f'URDF joints {joints} != joint_states names')
-    return description
-
-
 def _geometry(parent: ET.Element, tag: str, link: Link) -> None:
     element = ET.SubElement(parent, tag)
     shape = link.shape
@@ -334,17 +318,3 @@ def to_xml(description: Description, source: str = '',
         robot.append(ros2_control)
     ET.indent(robot, space='  ')
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding='unicode') + '\n'
-
-
-def ros2_control_for(cfg: RigConfig) -> ET.Element:
-    """The topic-based ``<ros2_control>`` element of a configured rig (its joint names, its
-    arm torque limit, its ``io.joint_commands_topic``)."""
-    rig = cfg.rig()
-    limit = abs(rig.torque(np.zeros(2 * rig.n_dof), rig.voltage_limit))
-    return ros2_control_block(cfg.plant_type, rig.plant.joint_names, limit,
-                              joint_commands_topic=cfg.values['io.joint_commands_topic'])
-
-
-def urdf_for(cfg: RigConfig, source: str = '', ros2_control: bool = False) -> str:
-    """URDF text of a configured rig (with the topic-based ``<ros2_control>`` element)."""
-    return to_xml(describe(cfg), source, ros2_control_for(cfg) if ros2_control else None)

@@ -302,7 +302,7 @@ def test_a_fall_is_no_short_swing_and_lowers_the_target_by_its_factor():
 @pytest.mark.unit
 def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
     """The same turning-point verdicts as the Furuta law, on the first energy term only."""
-    from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, \
+    from rotpend_ros.core.control.double_parallel_swing_up import ParallelSwingParams, \
         make_parallel_swing_up
     from rotpend_ros.core.fast.control import FastEnergyShapingSwingUp
     rig = RigConfig.from_file('config/double_parallel_strong.yaml').rig()

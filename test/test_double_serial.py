@@ -21,7 +21,7 @@ SERIAL = Path(__file__).resolve().parent.parent / 'config' / 'double_serial.yaml
 @pytest.fixture(scope='module', autouse=True)
 def plan_cache(tmp_path_factory):
     """Plans are cached on disk: keep this module's in a fresh directory of its own."""
-    from rotpend_ros.core.control.serial_swing_up import plan_swing_up, tracking_lqr
+    from rotpend_ros.core.control.double_serial_swing_up import plan_swing_up, tracking_lqr
     plan_swing_up.cache_clear()
     tracking_lqr.cache_clear()
     with pytest.MonkeyPatch.context() as mp:
@@ -132,7 +132,7 @@ def test_balance_from_tilt_holds_within_one_degree(cfg):
 
 @pytest.mark.slow
 def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
-    from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, plan_swing_up
+    from rotpend_ros.core.control.double_serial_swing_up import SerialSwingParams, plan_swing_up
     p = cfg.section(SerialSwingParams, 'swing_up')
     plan = plan_swing_up(rig.plant.params, p.duration, p.intervals)
     np.testing.assert_allclose(plan.x[0], [0, math.pi, math.pi, 0, 0, 0], atol=1e-9)
@@ -154,7 +154,8 @@ def test_planned_swing_up_meets_model_and_boundaries(cfg, rig):
 
 @pytest.mark.slow
 def test_swing_up_settles_first_when_not_at_rest(cfg, rig):
-    from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, TrajectorySwingUp
+    from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams,
+                                                                 TrajectorySwingUp)
     law = TrajectorySwingUp(rig, cfg.section(SerialSwingParams, 'swing_up'))
     law.prepare(cfg.dt)
     swinging = np.array([0.0, 2.5, 3.6, 0.0, 1.0, -2.0])
@@ -179,8 +180,8 @@ def test_swing_up_from_hanging_rest_to_balance(cfg):
 
 @pytest.mark.slow
 def test_plan_is_reloaded_from_disk(cfg, rig):
-    from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, cache_path,
-                                                          plan_swing_up)
+    from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams, cache_path,
+                                                                 plan_swing_up)
     p = cfg.section(SerialSwingParams, 'swing_up')
     first = plan_swing_up(rig.plant.params, p.duration, p.intervals)
     assert cache_path(rig.plant.params, p.duration, p.intervals).exists()
@@ -191,9 +192,9 @@ def test_plan_is_reloaded_from_disk(cfg, rig):
 
 @pytest.mark.slow
 def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig):
-    from rotpend_ros.core.control.serial_swing_up import (SerialSwingParams, TimeVaryingLqr,
-                                                          cache_path, plan_swing_up,
-                                                          tracking_lqr)
+    from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams, TimeVaryingLqr,
+                                                                 cache_path, plan_swing_up,
+                                                                 tracking_lqr)
     p = cfg.section(SerialSwingParams, 'swing_up')
     args = (rig.plant.params, p.duration, p.intervals, cfg.dt, tuple(p.track_q_weights),
             p.track_r_weight)

@@ -18,8 +18,8 @@ from rotpend_ros.core.identification.fit import identify
 from rotpend_ros.core.identification.regressor import (MECHANICAL, base_parameters,
                                                        base_values, joint_torques,
                                                        plant_type_of, regressor)
-from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
-                                                        differentiate)
+from rotpend_ros.core.identification.recorded import (IdentificationError, Trajectory,
+                                                      differentiate)
 from rotpend_ros.core.identification.validation import fit_metrics, identified_config, validate
 from rotpend_ros.core.identification.writer import write_identified, yaml_float
 

@@ -24,8 +24,10 @@ from rotpend_ros.core.command.inputs import (CommandInputParams, CommandInputs,
 from rotpend_ros.core.control.integral_lqr import IntegralLqr, design_integral_lqr
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
-from rotpend_ros.core.control.double_swing_up import ParallelSwingParams, make_parallel_swing_up
-from rotpend_ros.core.control.serial_swing_up import SerialSwingParams, make_serial_swing_up
+from rotpend_ros.core.control.double_parallel_swing_up import (ParallelSwingParams,
+                                                               make_parallel_swing_up)
+from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams,
+                                                             make_serial_swing_up)
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.planned_swing_up import make_furuta_swing_up
 from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw

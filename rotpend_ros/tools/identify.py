@@ -23,7 +23,7 @@ from typing import Sequence
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify, IdentificationResult
 from rotpend_ros.core.identification.recording import trajectories_from_recording
-from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
+from rotpend_ros.core.identification.recorded import IdentificationError, Trajectory
 from rotpend_ros.core.identification.validation import (identified_config, replay,
                                                         validate)
 from rotpend_ros.core.identification.writer import write_identified

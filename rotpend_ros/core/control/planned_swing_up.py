@@ -9,8 +9,8 @@ arrive with the arm at rest instead:
    ``plan_voltage`` (a value below the amplifier's limit leaves the tracking a margin), that
    takes the rig's full nonlinear volts-input model from hanging rest to upright rest with the
    arm back where it started, in ``plan_duration`` (trapezoidal collocation,
-   :mod:`trajectory`); at +-10 V the Furuta rig's shortest is about 1.2 s;
-2. :class:`~rotpend_ros.core.control.trajectory.TimeVaryingLqr` gives delay-compensated gains
+   :mod:`planning`); at +-10 V the Furuta rig's shortest is about 1.2 s;
+2. :class:`~rotpend_ros.core.control.planning.TimeVaryingLqr` gives delay-compensated gains
    along it, ending in the upright LQR of the same weights;
 3. :class:`PlannedSwingUp` tracks it from hanging rest and hands over to the balance LQR within
    ``handover_deg`` of upright.  Everywhere a plan does not fit (the pendulum not hanging at
@@ -27,10 +27,9 @@ import numpy as np
 
 from rotpend_ros.core.control.swing_up import (EnergySwingParams, SwingUpLaw,
                                                make_energy_swing_up)
-from rotpend_ros.core.control.trajectory import (Collocation, SwingUpTrajectory,
-                                                 TimeVaryingLqr, at_hanging_rest, cache_file,
-                                                 cached_plan, cached_tracking,
-                                                 tracking_sample)
+from rotpend_ros.core.control.planning import (Collocation, SwingUpTrajectory, TimeVaryingLqr,
+                                               at_hanging_rest, cache_file, cached_plan,
+                                               cached_tracking, tracking_sample)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array

@@ -18,10 +18,10 @@ import math
 
 import numpy as np
 
-from rotpend_ros.core.control.double_swing_up import EnergyShapingSwingUp
+from rotpend_ros.core.control.double_parallel_swing_up import EnergyShapingSwingUp
 from rotpend_ros.core.control.lqr import LqrDesign
 from rotpend_ros.core.control.planned_swing_up import PlannedSwingUp
-from rotpend_ros.core.control.serial_swing_up import TrajectorySwingUp
+from rotpend_ros.core.control.double_serial_swing_up import TrajectorySwingUp
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
 from rotpend_ros.core.fast.rig import FastRig

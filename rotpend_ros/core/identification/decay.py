@@ -30,7 +30,7 @@ from scipy import optimize
 
 from rotpend_ros.core.fast import kernels
 from rotpend_ros.core.fast.rig import FastRig
-from rotpend_ros.core.identification.trajectory import Z95, Trajectory, zero_phase
+from rotpend_ros.core.identification.recorded import Z95, Trajectory, zero_phase
 from rotpend_ros.core.plants.base import Array
 
 if TYPE_CHECKING:  # only the type is needed here

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import signal
 
-from rotpend_ros.core.identification.trajectory import Trajectory
+from rotpend_ros.core.identification.recorded import Trajectory
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 

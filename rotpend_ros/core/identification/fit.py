@@ -31,9 +31,8 @@ from rotpend_ros.core.model.actuators import CurrentAmplifier
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.decay import DecayFit, fit_decay
 from rotpend_ros.core.identification.regressor import base_parameters, base_values, regressor
-from rotpend_ros.core.identification.trajectory import (Z95, Derivatives,
-                                                        IdentificationError, Trajectory,
-                                                        differentiate)
+from rotpend_ros.core.identification.recorded import (Z95, Derivatives, IdentificationError,
+                                                      Trajectory, differentiate)
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
 

@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.messages.bag import BagError, iter_decoded, read_run
-from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
+from rotpend_ros.core.identification.recorded import IdentificationError, Trajectory
 
 EXCITE_TOPIC = 'excite/command'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'

@@ -19,7 +19,7 @@ import yaml
 from rotpend_ros.core.identification import experiments as ex
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify
-from rotpend_ros.core.identification.trajectory import IdentificationError, Trajectory
+from rotpend_ros.core.identification.recorded import IdentificationError, Trajectory
 from rotpend_ros.core.identification.validation import identified_config
 from rotpend_ros.core.studies.montecarlo import simulate
 

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from rotpend_ros.core.identification.trajectory import (IdentificationError, Trajectory,
-                                                        differentiate, trim_samples)
+from rotpend_ros.core.identification.recorded import (IdentificationError, Trajectory,
+                                                      differentiate, trim_samples)
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import IdentificationResult
-from rotpend_ros.core.identification.trajectory import IdentificationError
+from rotpend_ros.core.identification.recorded import IdentificationError
 from rotpend_ros.core.schema import ConfigError
 
 _KEY_LINE = re.compile(r'^(?P<indent>\s*)(?P<key>[A-Za-z_][\w]*):(?P<rest>.*)$')

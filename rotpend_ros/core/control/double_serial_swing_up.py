@@ -32,14 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rotpend_ros.core.control.double_swing_up import (EnergyShapingSwingUp, EnergyTerm,
-                                                      hanging_energy)
+from rotpend_ros.core.control.double_parallel_swing_up import (EnergyShapingSwingUp, EnergyTerm,
+                                                               hanging_energy)
 from rotpend_ros.core.control.swing_up import (SwingUpLaw, arm_acceleration_gains,
                                                arm_torque_for_acceleration)
-from rotpend_ros.core.control.trajectory import (Collocation, SwingUpTrajectory,
-                                                 TimeVaryingLqr, at_hanging_rest, cache_file,
-                                                 cached_plan, cached_tracking,
-                                                 tracking_sample)
+from rotpend_ros.core.control.planning import (Collocation, SwingUpTrajectory, TimeVaryingLqr,
+                                               at_hanging_rest, cache_file, cached_plan,
+                                               cached_tracking, tracking_sample)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_serial import DoubleSerialParams, DoubleSerialPlant

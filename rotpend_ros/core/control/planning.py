@@ -1,7 +1,7 @@
 """Planned swing-ups: direct collocation of a rig model, and time-varying LQR along the plan.
 
-Shared by the serial double pendulum (arm-acceleration input, :mod:`serial_swing_up`) and the
-Furuta rig (volts input, :mod:`planned_swing_up`).  A model is a function
+Shared by the serial double pendulum (arm-acceleration input, :mod:`double_serial_swing_up`) and
+the Furuta rig (volts input, :mod:`planned_swing_up`).  A model is a function
 ``dynamics(x, u) -> dx/dt``; the plan is trapezoidal direct collocation solved by scipy's
 trust-constr SQP with the sparse constraint Jacobian (Graichen et al., Automatica 2007, plan
 the swing-up of a double pendulum on a cart the same way); the tracking gains are a backward

@@ -1,4 +1,5 @@
-"""Swing-up laws for the rotary double pendulums.
+"""Swing-up of the parallel double pendulum: energy shaping of both pendulums at once (the
+serial rig's swing-up settles its rods with the same law).
 
 :class:`EnergyShapingSwingUp` drives several pendulum energies to their targets at once through
 the arm acceleration (collocated partial feedback linearisation realises it as a torque).  With

@@ -30,7 +30,7 @@ build: venv
 	  --base-paths . --build-base $(WS)/build --install-base $(WS)/install \
 	  --event-handlers console_direct- >/dev/null
 	cd $(WS) && PYTHONPATH=$$(ls -d $(CURDIR)/$(WS)/install/rotpend_ros/lib/python3*/site-packages) \
-	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.fast import kernels; kernels.warm_up()'
+	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.compiled import kernels; kernels.warm_up()'
 
 demo: build
 	$(BIN)/python -m rotpend_ros.benchmarks.demo --install $(WS)/install --plant $(PLANT) \

@@ -111,7 +111,7 @@ def installed(tmp_path_factory):
     # cache beside the installed sources: compile now, not inside the first test's nodes.
     site = next((ws / 'install').glob('rotpend_ros/lib/python3*/site-packages'))
     warm = subprocess.run(
-        [sys.executable, '-P', '-c', 'from rotpend_ros.core.fast import kernels; '
+        [sys.executable, '-P', '-c', 'from rotpend_ros.core.compiled import kernels; '
          'kernels.warm_up(); print(kernels.__file__)'],
         cwd=ws, env={**env, 'PYTHONPATH': str(site)}, capture_output=True, text=True,
         timeout=600)
@@ -123,7 +123,7 @@ def installed(tmp_path_factory):
 def compiled_kernels():
     """The source tree's numba kernels compiled (or loaded) once, before any test starts a
     node from this checkout."""
-    from rotpend_ros.core.fast import kernels
+    from rotpend_ros.core.compiled import kernels
     kernels.warm_up()
 
 

@@ -70,7 +70,7 @@ def test_catch_keeps_the_arm_speed_in_the_reference_and_brakes_it_at_the_set_rat
 @pytest.mark.parametrize('observer', [False, True])
 def test_once_settled_the_balance_takes_the_settled_gains_and_a_slow_arm_return(
         cfg_1khz, observer):
-    from rotpend_ros.core.fast.control import FastSwitchingController
+    from rotpend_ros.core.compiled.control import FastSwitchingController
     cfg = cfg_1khz.with_values(controller__settled_q_weights=[200.0, 50.0, 30.0, 1.0],
                                controller__settled_after_s=0.5, controller__observer=observer,
                                controller__observer_coordinates='absolute')
@@ -304,7 +304,7 @@ def test_the_parallel_swing_up_adapts_pendulum_1s_energy_target():
     """The same turning-point verdicts as the Furuta law, on the first energy term only."""
     from rotpend_ros.core.control.double_parallel_swing_up import ParallelSwingParams, \
         make_parallel_swing_up
-    from rotpend_ros.core.fast.control import FastEnergyShapingSwingUp
+    from rotpend_ros.core.compiled.control import FastEnergyShapingSwingUp
     rig = RigConfig.from_file('config/double_parallel_strong.yaml').rig()
     law = make_parallel_swing_up(rig, ParallelSwingParams(energy_offset=0.01, adapt_step=0.01,
                                                           adapt_max=0.02))

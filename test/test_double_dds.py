@@ -6,7 +6,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.core.fast.loop import run_as_nodes
+from rotpend_ros.core.node_forms import run_as_nodes
 from rotpend_ros.testing.processes import installed_config
 from rotpend_ros.testing.observer import Recorder
 from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds

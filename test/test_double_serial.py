@@ -214,10 +214,10 @@ def test_tracking_gains_are_reloaded_from_disk_equal_to_a_fresh_design(cfg, rig)
 
 @pytest.mark.unit
 def test_the_fast_tracking_law_commands_what_the_reference_does(cfg, rig):
-    """From hanging rest: plan, track, catch; the float law (core/fast/control.py) gives the
+    """From hanging rest: plan, track, catch; the float law (core/compiled/control.py) gives the
     reference's commands and modes sample by sample."""
-    from rotpend_ros.core.fast.control import FastSwitchingController, FastTrajectorySwingUp
-    from rotpend_ros.core.fast.rig import FastRig
+    from rotpend_ros.core.compiled.control import FastSwitchingController, FastTrajectorySwingUp
+    from rotpend_ros.core.compiled.rig import FastRig
     from rotpend_ros.core.studies.closed_loop import run_closed_loop
     reference = cfg.controller_core(rig)
     reference.enable(True)

@@ -1,4 +1,4 @@
-"""The fast core (rotpend_ros.core.fast) against the reference models and simulator."""
+"""The fast core (rotpend_ros.core.compiled) against the reference models and simulator."""
 import math
 
 import numpy as np
@@ -7,11 +7,11 @@ import pytest
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.control.swing_up import arm_torque_for_acceleration
-from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
-from rotpend_ros.core.fast.control import FastSwitchingController
-from rotpend_ros.core.fast.loop import fast_path_applies, run_closed_loop_fast
-from rotpend_ros.core.fast.montecarlo import monte_carlo_batched, perturbed_config
-from rotpend_ros.core.fast.rig import FastRig, pack
+from rotpend_ros.core.compiled.batch import BatchSimulation, run_batch
+from rotpend_ros.core.compiled.control import FastSwitchingController
+from rotpend_ros.core.compiled.loop import fast_path_applies, run_closed_loop_fast
+from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched, perturbed_config
+from rotpend_ros.core.compiled.rig import FastRig, pack
 from rotpend_ros.core.studies.montecarlo import perturbed_values, simulate
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
@@ -69,7 +69,7 @@ def test_fast_derivative_and_step_equal_the_reference(name):
 
 @pytest.mark.unit
 def test_warm_up_loads_every_kernel():
-    from rotpend_ros.core.fast import kernels
+    from rotpend_ros.core.compiled import kernels
     kernels.warm_up()  # raises on a singular mass matrix or a kernel that does not compile
     for f in (kernels.derivative, kernels.integrate, kernels.integrate_batch,
               kernels.torque_for_arm_acceleration):

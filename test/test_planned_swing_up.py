@@ -147,9 +147,9 @@ def test_while_tracking_the_supervisor_neither_coasts_nor_catches_wide(cfg, rig,
 
 
 def test_the_fast_planned_law_commands_what_the_reference_does(cfg, rig):
-    """From hanging rest: plan, track, hand over; the float controller (core/fast) gives the
+    """From hanging rest: plan, track, hand over; the float controller (core/compiled) gives the
     reference's commands, modes and phases sample by sample."""
-    from rotpend_ros.core.fast.control import FastPflEnergySwingUp, FastSwitchingController
+    from rotpend_ros.core.compiled.control import FastPflEnergySwingUp, FastSwitchingController
     reference = cfg.controller_core(rig)
     reference.enable(True)
     run = run_closed_loop(cfg.plant_simulator(), reference, 2.5).arrays()

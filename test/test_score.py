@@ -7,7 +7,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig, read_params_file
 from rotpend_ros.core.control.integral_lqr import design_integral_lqr
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.control.supervisor import Mode

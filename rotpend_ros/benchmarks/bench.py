@@ -7,7 +7,7 @@ One run measures, on this machine and under its current load (printed):
 * simulator_node <-> controller_node in real time and in lockstep;
 * device_emulator <-> driver_node <-> controller_node over a serial pty and over slcan;
 * the core without ROS: controller update, simulator sample, closed-loop real-time factor and
-  Monte-Carlo draws/s, reference models against rotpend_ros.core.fast side by side;
+  Monte-Carlo draws/s, reference models against rotpend_ros.core.compiled side by side;
 * the wire-protocol figures of tools/bench_wire.py (full run only).
 
 Every process path is observed by one in-process subscriber (tools/recorder.py) over the same
@@ -32,11 +32,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.fast import kernels
-from rotpend_ros.core.fast.control import FastSwitchingController
-from rotpend_ros.core.fast.loop import run_closed_loop_fast
-from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled import kernels
+from rotpend_ros.core.compiled.control import FastSwitchingController
+from rotpend_ros.core.compiled.loop import run_closed_loop_fast
+from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import monte_carlo
 
 RIGS = ('furuta', 'double_parallel_strong', 'double_serial')
@@ -82,7 +82,7 @@ def closed_loop_figures(cfg: RigConfig, fast: bool, duration: float,
     out = {'real_time_factor': round(duration / wall, 2),
            'controller_update': percentiles_us(update),
            'simulator_sample': percentiles_us(sample), 'final_mode': controller.mode.value}
-    if fast:  # the study loop itself on floats (core/fast/loop.py), untimed inside
+    if fast:  # the study loop itself on floats (core/compiled/loop.py), untimed inside
         controller = FastSwitchingController.from_controller(cfg.controller_core(rig))
         controller.enable(True)
         sim = cfg.plant_simulator(x0, FastRig.from_rig(rig))
@@ -408,7 +408,7 @@ class Paths:
     def simulator(self, rate: float, lockstep: bool = False, compiled: bool = True
                   ) -> dict[str, Any]:
         """simulator_node + controller_node (the controller enabled after a reset);
-        ``compiled`` False: both nodes on the reference models (the before of core/fast)."""
+        ``compiled`` False: both nodes on the reference models (the before of core/compiled)."""
         params = [f'timing.sample_rate_hz:={rate}', 'controller.autostart:=false']
         if lockstep:
             params.append('simulator.lockstep:=true')

@@ -101,7 +101,7 @@ class ControllerParams:
     executor: str = field(default='events', metadata=spec(
         'rclpy executor', choices=('events', 'single_threaded')))
     compiled: bool = field(default=True, metadata=spec(
-        'run the per-sample law on floats with the PFL torque compiled (core/fast: the '
+        'run the per-sample law on floats with the PFL torque compiled (core/compiled: the '
         "reference's commands to 1e-12, about 5x less CPU); false: the reference code"))
 
 
@@ -118,7 +118,7 @@ class SimulatorParams:
     realtime_factor: float = field(default=1.0, metadata=spec(
         'real-time mode: simulated seconds per wall second', '', 0.01, 100.0))
     compiled: bool = field(default=True, metadata=spec(
-        "integrate the plant in the compiled kernels (core/fast: the reference's steps to "
+        "integrate the plant in the compiled kernels (core/compiled: the reference's steps to "
         '1e-12, about 10x less CPU per sample); false: the reference model'))
 
 

@@ -34,8 +34,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.fast.control import FastSwitchingController
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled.control import FastSwitchingController
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig

@@ -18,7 +18,7 @@ from std_srvs.srv import SetBool
 from rotpend_ros.core.messages.cdr import CdrError, encode_float64, JointStateDecoder
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
-from rotpend_ros.core.fast.loop import node_controller
+from rotpend_ros.core.node_forms import node_controller
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import percentile_ms

@@ -14,7 +14,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
-from rotpend_ros.core.fast.loop import node_rig
+from rotpend_ros.core.node_forms import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms

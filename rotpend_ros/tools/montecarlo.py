@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.fast.montecarlo import monte_carlo_batched
+from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched
 from rotpend_ros.core.studies.montecarlo import monte_carlo, success_rate, succeeded
 
 
@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=13.0, help='seconds per draw')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--batched', action='store_true',
-                    help='all draws stepped together in one process (rotpend_ros.core.fast): '
+                    help='all draws stepped together in one process (rotpend_ros.core.compiled): '
                     'the same draws, compiled plants, controllers on floats')
     a = ap.parse_args(argv)
     cfg = RigConfig.from_file(a.config, {'timing.sample_rate_hz': a.rate})

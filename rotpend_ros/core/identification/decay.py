@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 from scipy import optimize
 
-from rotpend_ros.core.fast import kernels
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled import kernels
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.identification.recorded import Z95, Trajectory, zero_phase
 from rotpend_ros.core.plants.base import Array
 

@@ -3,7 +3,7 @@
 :class:`BatchSimulation` is :class:`~rotpend_ros.core.sim.simulation.PlantSimulator` and
 :func:`~rotpend_ros.core.studies.closed_loop.run_closed_loop` for N rigs of one plant type: the
 plant states are one (N, 2n) array advanced by one compiled call per sample
-(:func:`rotpend_ros.core.fast.kernels.integrate_batch`), the encoder model and the velocity
+(:func:`rotpend_ros.core.compiled.kernels.integrate_batch`), the encoder model and the velocity
 estimator run as array operations over all draws, and each draw keeps its own controller.  The
 arithmetic per draw is exactly that of a PlantSimulator on a :class:`FastRig`, so the traces are
 equal draw by draw (test/test_fast.py).
@@ -17,8 +17,8 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
-from rotpend_ros.core.fast import kernels
-from rotpend_ros.core.fast.rig import FastRig, pack, plant_kind
+from rotpend_ros.core.compiled import kernels
+from rotpend_ros.core.compiled.rig import FastRig, pack, plant_kind
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.measure.sensing import SensingParams, quantise

@@ -6,12 +6,12 @@ hundred flops.  numba (a well-kept LLVM JIT) runs the same arithmetic on plain f
 functions are cached on disk (``cache=True``), so only the first import on a machine compiles.
 
 The model terms here are the reference plants' own (rotpend_ros/core/plants): the grouped
-constants are read from a reference plant object by :mod:`rotpend_ros.core.fast.rig`, the mass
+constants are read from a reference plant object by :mod:`rotpend_ros.core.compiled.rig`, the mass
 matrix M(q) and its derivatives dM/dq are the reference formulas term by term, and the velocity
 forces follow from dM/dq by the same Lagrange identity as plants/lagrange.py.  test/test_fast.py
 checks every derivative and step against the reference plants to 1e-12 on random states.
 
-Parameter vector ``p`` (float64), laid out by :func:`rotpend_ros.core.fast.rig.pack`:
+Parameter vector ``p`` (float64), laid out by :func:`rotpend_ros.core.compiled.rig.pack`:
 
 ====== ==================================================================================
 index  meaning

@@ -24,7 +24,7 @@ from rotpend_ros.core.control.planned_swing_up import PlannedSwingUp
 from rotpend_ros.core.control.double_serial_swing_up import TrajectorySwingUp
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.plants.base import Array
 
 TWO_PI = 2.0 * math.pi

@@ -1,7 +1,7 @@
 """A :class:`~rotpend_ros.core.model.rig.Rig` whose plant evaluations run in compiled kernels.
 
 :func:`pack` reads the grouped constants of a reference plant and actuator into the parameter
-vector of :mod:`rotpend_ros.core.fast.kernels`; :class:`FastRig` is a drop-in Rig (the
+vector of :mod:`rotpend_ros.core.compiled.kernels`; :class:`FastRig` is a drop-in Rig (the
 PlantSimulator, controllers and analysis take it unchanged) whose ``derivative`` and ``step``
 are the kernels'.  Everything else (linearise, energies) stays the reference plant's.
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rotpend_ros.core.model.actuators import CurrentAmplifier, DcMotor
-from rotpend_ros.core.fast import kernels
+from rotpend_ros.core.compiled import kernels
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.plants.double_parallel import DoubleParallelPlant
 from rotpend_ros.core.plants.double_serial import DoubleSerialPlant

@@ -1,8 +1,8 @@
-"""run_closed_loop on plain floats, and the rig and controller forms the nodes run.
+"""run_closed_loop on plain floats.
 
 :func:`run_closed_loop_fast` is :func:`~rotpend_ros.core.studies.closed_loop.run_closed_loop`
 for a :class:`~rotpend_ros.core.sim.simulation.PlantSimulator` on a
-:class:`~rotpend_ros.core.fast.rig.FastRig` without angle noise: the encoder model
+:class:`~rotpend_ros.core.compiled.rig.FastRig` without angle noise: the encoder model
 (``quantise``), the filtered-difference velocity (``VelocityEstimator.update``) and the command
 timing (``accept``, ``advance``) are the reference's arithmetic in the same order on Python
 floats, the plant step is the compiled kernel the FastRig already uses, and the trace goes into
@@ -11,8 +11,8 @@ the simulator is left in the state run_closed_loop would leave it in. Anything e
 simulator subclass that disturbs the plant, a reference rig) runs run_closed_loop itself.
 Hand-written rather than compiled as a whole: the controller is Python (its modes, catch and
 observers are the reference code), so one loop per sample stays in Python either way.
-:func:`node_rig` and :func:`node_controller` are what simulator_node and controller_node run
-(``simulator.compiled``, ``controller.compiled``), :func:`run_as_nodes` their lockstep loop.
+The rig and controller forms the nodes run, and their lockstep loop on this one, live in
+:mod:`rotpend_ros.core.node_forms`.
 """
 from __future__ import annotations
 
@@ -22,14 +22,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control.supervisor import Mode, SwitchingController
-from rotpend_ros.core.fast import kernels
-from rotpend_ros.core.fast.control import FastSwitchingController
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled import kernels
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.measure.encoder import count_step
-from rotpend_ros.core.model.rig import Rig
-from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 
@@ -120,33 +116,3 @@ def run_closed_loop_fast(sim: PlantSimulator, controller: SwitchingController,
     est._last, est._last_t, est.velocity = np.array(last), last_t, np.array(vel)
     return ArrayTrace(ts[:length], xs[:length], measured_out[:length], volts_out[:length],
                       modes)
-
-
-def node_rig(cfg: RigConfig) -> Rig:
-    """The rig simulator_node simulates: compiled unless ``simulator.compiled`` is false (the
-    kernels compiled or loaded from numba's cache now, not in the first sample)."""
-    if not cfg.simulator().compiled:
-        return cfg.rig()
-    kernels.warm_up()
-    return FastRig.from_rig(cfg.rig())
-
-
-def node_controller(cfg: RigConfig) -> SwitchingController:
-    """The controller controller_node runs: the float law with the compiled PFL torque unless
-    ``controller.compiled`` is false; a planned swing-up is planned now, not on a sample."""
-    core = cfg.controller_core()
-    core.swing_up.warm_up()
-    if not cfg.controller().compiled:
-        return core
-    kernels.warm_up()
-    return FastSwitchingController.from_controller(core)
-
-
-def run_as_nodes(cfg: RigConfig, duration: float, x0: Array | None = None
-                 ) -> dict[str, np.ndarray]:
-    """The closed loop simulator_node + controller_node run in lockstep, in one process: the
-    same rig and controller forms, enabled from ``x0``; the trace arrays."""
-    controller = node_controller(cfg)
-    controller.enable(True)
-    return run_closed_loop_fast(cfg.plant_simulator(x0, node_rig(cfg)), controller,
-                                duration).arrays()

@@ -1,16 +1,16 @@
 """The Monte-Carlo study of core/studies/montecarlo.py with all draws stepped together.
 
 Same draws (seeded factors), same controllers (designed on the nominal model), same summary;
-the plants run in one :class:`~rotpend_ros.core.fast.batch.BatchSimulation`.
+the plants run in one :class:`~rotpend_ros.core.compiled.batch.BatchSimulation`.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.fast.batch import BatchSimulation, run_batch
-from rotpend_ros.core.fast.control import FastSwitchingController
-from rotpend_ros.core.fast.rig import FastRig
+from rotpend_ros.core.compiled.batch import BatchSimulation, run_batch
+from rotpend_ros.core.compiled.control import FastSwitchingController
+from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.studies.montecarlo import Draw, perturbed_values
 

@@ -15,7 +15,9 @@ import pytest
 
 from rotpend_ros.core.model.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.host.driver import DriverCore, DriverParams, Fault
+from rotpend_ros.core.host.driver import DriverCore
+from rotpend_ros.core.host.faults import Fault
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop
 from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
 from rotpend_ros.core.measure.encoder import EncoderChannel

@@ -13,7 +13,7 @@ import time
 import pytest
 
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
-from rotpend_ros.core.host.driver import TIMING_FAULTS
+from rotpend_ros.core.host.faults import TIMING_FAULTS
 from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wait_balanced,
                                               wait_driver_ready)
 from rotpend_ros.testing.processes import wait_for

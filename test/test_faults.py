@@ -8,7 +8,7 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.device.emulator import CommandRecord, FaultInjection
-from rotpend_ros.core.host.driver import Fault
+from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.studies.faults import (
     evaluate, expected_bounds, format_table, kind, KIND_NAMES, KINDS, schedule, ScheduleParams,
     summarise)

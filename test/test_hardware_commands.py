@@ -13,7 +13,7 @@ import yaml
 from repo_paths import CONFIG, REPO
 from rotpend_ros.core.config import RigConfig, schema_for
 from rotpend_ros.core.link.spec import LinkSpec
-from rotpend_ros.core.host.driver import DriverParams
+from rotpend_ros.core.host.params import DriverParams
 
 PAGE = (REPO / 'doc' / 'hardware.md').read_text()
 SECTION = PAGE[PAGE.index('## A rig, command by command'):

@@ -31,7 +31,8 @@ from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams,
 from rotpend_ros.core.control.supervisor import SupervisorParams, SwitchingController
 from rotpend_ros.core.control.planned_swing_up import make_furuta_swing_up
 from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw
-from rotpend_ros.core.host.driver import DriverCore, DriverParams
+from rotpend_ros.core.host.driver import DriverCore
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.device.emulator import DeviceEmulator, EmulatorParams, FaultInjection
 from rotpend_ros.core.measure.encoder import count_step, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Plant

@@ -24,7 +24,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
-from rotpend_ros.core.host.driver import DriverParams, DriverSample
+from rotpend_ros.core.host.driver import DriverSample
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError

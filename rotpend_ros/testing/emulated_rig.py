@@ -275,11 +275,11 @@ def arm_and_balance(observer: Any, hold_s: float, timeout_s: float,
                     rearms: int = TIMING_REARMS) -> BalanceRun:
     """Enable the controller and the driver, wait for a balance held ``hold_s``.
 
-    A fault of core.host.driver.TIMING_FAULTS meanwhile (a stall of a shared host: no
+    A fault of core.host.faults.TIMING_FAULTS meanwhile (a stall of a shared host: no
     command or no device frame within the driver's timeout) is cleared and the rig armed
     again, as an operator would, at most ``rearms`` times; any other fault ends the run.
     """
-    from rotpend_ros.core.host.driver import TIMING_FAULTS
+    from rotpend_ros.core.host.faults import TIMING_FAULTS
     run = BalanceRun()
     for attempt in range(1 + rearms):
         observer.enable_controller(True)
@@ -307,12 +307,12 @@ def wait_driver_ready(observer: Any, timeout_s: float, commands: int = 0,
     > 0) the observer has seen that many motor_commands (a driver armed before the
     controller's commands flow trips its watchdog).
 
-    A fault of core.host.driver.TIMING_FAULTS latched while the processes start (a stall of
+    A fault of core.host.faults.TIMING_FAULTS latched while the processes start (a stall of
     a shared host: no device frame or no command for longer than the timeout) is cleared, as
     an operator would, at most ``clears`` times; any other fault is left latched and ends
     the wait. Returns (ready, the fault reasons cleared).
     """
-    from rotpend_ros.core.host.driver import TIMING_FAULTS
+    from rotpend_ros.core.host.faults import TIMING_FAULTS
     deadline = time.monotonic() + timeout_s
     cleared: list[str] = []
 

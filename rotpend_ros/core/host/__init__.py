@@ -1,2 +1,2 @@
-"""The host side of the link: the hardware driver's logic, its I/O loop, and the map of the
-device clock onto the host's."""
+"""The host side of the link: the hardware driver's logic (driver.py, with its settings, faults
+and counter checks beside it), its I/O loop, and the map of the device clock onto the host's."""

@@ -10,13 +10,16 @@ stretch), which is the minimum-delay filter of clock synchronisation (NTP, PTP):
 never negative, so the earliest arrivals carry the clock relation.
 
 No library offers this for one stream of (device, arrival) pairs; it is a least-squares line
-(numpy) through per-stretch minima.
+(numpy) through per-stretch minima.  :class:`DeviceClock` first turns the device's wrapping
+u32 microsecond timestamps into continuous seconds.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+from rotpend_ros.core.wrapping import wrap_delta
 
 #: stretches of the window whose least-delayed arrivals define the envelope line
 ENVELOPE_BINS = 16
@@ -136,3 +139,20 @@ class ClockMap:
         offset = self._last_mapped - self._last_device if self._count else 0.0
         return {'clock_offset_s': offset, 'clock_drift_ppm': self.drift_ppm,
                 'clock_jitter_p99_ms': self.jitter_p99 * 1e3, 'clock_pairs': self._count}
+
+
+class DeviceClock:
+    """Device timestamps (u32 microseconds, wrapping) as continuous seconds."""
+
+    def __init__(self) -> None:
+        self._last: int | None = None
+        self._us = 0
+
+    def update(self, timestamp_us: int) -> float:
+        """Continuous device time in s of a new timestamp."""
+        if self._last is None:
+            self._us = timestamp_us
+        else:
+            self._us += wrap_delta(timestamp_us, self._last, 32)
+        self._last = timestamp_us
+        return self._us * 1e-6

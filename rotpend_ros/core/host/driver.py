@@ -27,120 +27,24 @@ same filtered difference as the simulator (core/measure/sensing.py), on the devi
 """
 from __future__ import annotations
 
-import enum
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from rotpend_ros.core.host.clock_map import ClockMap
+from rotpend_ros.core.host.checks import RestCheck, StallCheck
+from rotpend_ros.core.host.clock_map import ClockMap, DeviceClock
+from rotpend_ros.core.host.faults import DriverCounters, Fault, FAULT_COUNTER
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.model.actuators import Actuator, amplifier_gains, CurrentAmplifier
 from rotpend_ros.core.measure.encoder import (count_step, CounterUnwrapper, EncoderChannel,
                                               rest_positions)
 from rotpend_ros.core.plants.base import Array
-from rotpend_ros.core.schema import spec
 from rotpend_ros.core.measure.sensing import VelocityEstimator
 from rotpend_ros.core.wire import Command, Feedback, SeqTracker, Status
-from rotpend_ros.core.wire.params import check_length, WireParams
 from rotpend_ros.core.wire.setpoint import ma_to_amps, SetpointConverter
 from rotpend_ros.core.wrapping import wrap_delta
-
-
-@dataclass(frozen=True)
-class DriverParams(WireParams):
-    """driver_node settings (section ``driver``): the link both ends share (wire/params.py)
-    and what only the host does."""
-
-    autostart: bool = field(default=True, metadata=spec(
-        'configure and activate at start (no lifecycle manager needed)'))
-    offsets: tuple[float, ...] = field(default=(), metadata=spec(
-        'per channel angle added at calibration: arm reads offset, pendulums pi + offset '
-        '(empty: zeros)', 'rad', -10.0, 10.0))
-    watchdog_timeout: float = field(default=0.05, metadata=spec(
-        'armed: no motor_command for this long -> zero output and fault', 's', 0.001, 10.0))
-    stale_timeout: float = field(default=0.05, metadata=spec(
-        'no device frame for this long -> zero output and fault', 's', 0.001, 10.0))
-    arm_limit: float = field(default=15.0, metadata=spec(
-        'arm angle magnitude beyond which the driver faults (latched)', 'rad', 0.01, 1000.0))
-    heartbeat_period: float = field(default=0.02, metadata=spec(
-        'longest silence toward the device, in every lifecycle state from configure to '
-        'cleanup (a Command repeating the current state fills the gap)', 's', 0.001, 10.0))
-    stall_command: float = field(default=0.5, metadata=spec(
-        'stall protection: armed, a command of at least this fraction of the voltage limit '
-        'held for stall_time while the arm counter moves at most stall_counts -> fault (a '
-        'blocked arm or a frozen arm encoder; 0: off)', '', 0.0, 1.0))
-    stall_time: float = field(default=0.3, metadata=spec(
-        'stall protection: how long the large command may meet a still arm counter '
-        '(device clock)', 's', 0.01, 10.0))
-    stall_counts: int = field(default=2, metadata=spec(
-        'stall protection: arm counter span within stall_time that still counts as still',
-        'counts', 0, 1000))
-    calibration_rest_s: float = field(default=0.25, metadata=spec(
-        'calibration waits until no counter has moved for this long (device clock): a pendulum '
-        'still swinging would give a wrong zero (0: the first frame)', 's', 0.0, 10.0))
-    calibration_rest_counts: int = field(default=1, metadata=spec(
-        'largest counter change within the rest window that still counts as at rest',
-        'counts', 0, 1000))
-    max_joint_speed: float = field(default=50.0, metadata=spec(
-        'fastest any joint can turn: a Feedback gap in which a counter could move half its '
-        'range at this speed makes the unwrapped angles untrustworthy (fault, recalibrate)',
-        'rad/s', 0.1, 10000.0))
-    connect_timeout: float = field(default=5.0, metadata=spec(
-        'configure waits this long for the first device frame (calibration)', 's', 0.01, 600.0))
-    reconnect_period: float = field(default=0.25, metadata=spec(
-        'link lost: interval between attempts to reopen it', 's', 0.01, 60.0))
-    rt_priority: int = field(default=0, metadata=spec(
-        'SCHED_FIFO priority of the I/O thread (0: normal scheduling)', '', 0, 99))
-    lock_memory: bool = field(default=False, metadata=spec(
-        'mlockall(MCL_CURRENT | MCL_FUTURE) at activate, where the OS permits'))
-    executor: str = field(default='events', metadata=spec(
-        'rclpy executor of the node (the I/O has its own thread)',
-        choices=('single_threaded', 'events')))
-
-    def channel_offsets(self, n: int) -> list[float]:
-        """Per-channel calibration offset, rad."""
-        offsets = list(self.offsets) or [0.0] * n
-        check_length('driver.offsets', offsets, n)
-        return offsets
-
-
-class DeviceClock:
-    """Device timestamps (u32 microseconds, wrapping) as continuous seconds."""
-
-    def __init__(self) -> None:
-        self._last: int | None = None
-        self._us = 0
-
-    def update(self, timestamp_us: int) -> float:
-        """Continuous device time in s of a new timestamp."""
-        if self._last is None:
-            self._us = timestamp_us
-        else:
-            self._us += wrap_delta(timestamp_us, self._last, 32)
-        self._last = timestamp_us
-        return self._us * 1e-6
-
-
-class Fault(str, enum.Enum):
-    """Why the driver forced zero output (latched until clear_fault)."""
-
-    COMMAND_WATCHDOG = 'command_watchdog'
-    STALE_ENCODER = 'stale_encoder'
-    ARM_LIMIT = 'arm_limit'
-    DEVICE_FAULT = 'device_fault'
-    DEVICE_WATCHDOG = 'device_watchdog'
-    LINK_LOST = 'link_lost'
-    UNWRAP_LOST = 'unwrap_lost'
-    DEVICE_RESET = 'device_reset'
-    ARM_STALL = 'arm_stall'
-
-
-#: The faults a stall of the host alone can latch (a late I/O thread or controller, a device
-#: that heard nothing for its watchdog's time): what a test or a two-host run may clear and
-#: arm again after, where the stall is not its subject.
-TIMING_FAULTS = (Fault.STALE_ENCODER.value, Fault.COMMAND_WATCHDOG.value,
-                 Fault.DEVICE_WATCHDOG.value)
 
 
 @dataclass
@@ -170,39 +74,6 @@ class DriverSample:
 
 
 @dataclass
-class DriverCounters:
-    """Monotonic counters of the driver, all in diagnostics."""
-
-    feedback_received: int = 0
-    feedback_stale_seq: int = 0
-    commands_received: int = 0
-    commands_rejected: int = 0
-    commands_clamped: int = 0
-    commands_sent: int = 0
-    faults: int = 0
-    watchdog_faults: int = 0
-    stale_faults: int = 0
-    arm_limit_faults: int = 0
-    device_faults: int = 0
-    device_watchdog_faults: int = 0
-    link_faults: int = 0
-    unwrap_faults: int = 0
-    device_reset_faults: int = 0
-    stall_faults: int = 0
-    lost_disables: int = 0
-    disable_resends: int = 0
-    calibrations: int = 0
-    samples_uncalibrated: int = 0
-    enables: int = 0
-    enables_refused: int = 0
-    clears: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        """Counters by name."""
-        return dict(self.__dict__)
-
-
-@dataclass
 class Gaps:
     """Longest host-side silences seen, s: between accepted motor_commands while armed,
     and between device Feedbacks (what the watchdog and stale timeouts are compared with)."""
@@ -211,103 +82,9 @@ class Gaps:
     feedback: float = 0.0
 
 
-_FAULT_COUNTER = {Fault.COMMAND_WATCHDOG: 'watchdog_faults', Fault.STALE_ENCODER: 'stale_faults',
-                  Fault.ARM_LIMIT: 'arm_limit_faults', Fault.DEVICE_FAULT: 'device_faults',
-                  Fault.DEVICE_WATCHDOG: 'device_watchdog_faults', Fault.LINK_LOST: 'link_faults',
-                  Fault.UNWRAP_LOST: 'unwrap_faults', Fault.DEVICE_RESET: 'device_reset_faults',
-                  Fault.ARM_STALL: 'stall_faults'}
-
 #: Feedbacks that may still report ENABLED after the host sent a disable: sampled before the
 #: device received it (in flight, or queued while the host was late).
 DISABLE_GRACE_FRAMES = 3
-
-
-class StallCheck:
-    """Stall protection, as a drive's: a large command that does not move the arm.
-
-    A blocked arm, or an arm encoder that stopped counting (the arm-limit check cannot see an
-    arm it does not see move), meets a command of at least ``volts`` for ``duration`` s of
-    device time with the arm counter's span (largest minus smallest) within ``counts``. In
-    swing-up and catch the arm moves many counts within a few samples of any such command.
-
-    Parameters
-    ----------
-    volts : float
-        Smallest command magnitude that counts, V (0: the check is off).
-    duration : float
-        Device time the large command may meet a still counter, s.
-    counts : int
-        Counter span that still counts as still.
-    """
-
-    def __init__(self, volts: float, duration: float, counts: int) -> None:
-        self.volts, self.duration, self.counts = volts, duration, counts
-        self._since: float | None = None
-        self._low = self._high = 0
-
-    def update(self, volts: float, arm_count: int, device_t: float) -> str:
-        """One sample: the command being driven (V, 0 when not driving), the arm's unwrapped
-        count and the device time (s); the fault's reason once stalled, else ''."""
-        if self.volts <= 0.0 or abs(volts) < self.volts:
-            self._since = None
-            return ''
-        low, high = min(self._low, arm_count), max(self._high, arm_count)
-        if self._since is None or high - low > self.counts:  # it moved: a new window
-            self._since, self._low, self._high = device_t, arm_count, arm_count
-            return ''
-        self._low, self._high = low, high
-        held = device_t - self._since
-        if held < self.duration:
-            return ''
-        self._since = None
-        return (f'{abs(volts):.2f} V for {held:.3f} s with the arm counter within '
-                f'{self.counts} counts (arm blocked or its encoder frozen)')
-
-
-class RestCheck:
-    """Whether every counter stayed still (within ``tolerance`` counts) for ``duration`` s
-    of device time; a movement restarts the window and keeps the reason.
-
-    Parameters
-    ----------
-    names : sequence of str
-        Joint names, for the reason text.
-    bits : int
-        Counter width (readings are compared modulo 2**bits).
-    duration : float
-        Rest window, s (0: the first reading is at rest).
-    tolerance : int
-        Largest spread of a counter within the window, counts.
-    """
-
-    def __init__(self, names: tuple[str, ...], bits: int, duration: float,
-                 tolerance: int) -> None:
-        self.names, self.bits, self.duration, self.tolerance = names, bits, duration, tolerance
-        self.reason = ''
-        self.restarts = 0
-        self._start_t: float | None = None
-        self._first: tuple[int, ...] = ()
-        self._lo: list[int] = []
-        self._hi: list[int] = []
-
-    def update(self, counts: tuple[int, ...], t: float) -> bool:
-        """Take one reading at device time ``t`` (s); True once at rest for the window."""
-        if self._start_t is None:
-            self._restart(counts, t)
-        for i, (raw, first) in enumerate(zip(counts, self._first)):
-            d = wrap_delta(raw, first, self.bits)
-            self._lo[i], self._hi[i] = min(self._lo[i], d), max(self._hi[i], d)
-            if self._hi[i] - self._lo[i] > self.tolerance:
-                self.reason = (f'{self.names[i]} moved {self._hi[i] - self._lo[i]} counts within '
-                               f'{t - self._start_t:.3f} s')
-                self.restarts += 1
-                self._restart(counts, t)
-                break
-        return t - self._start_t >= self.duration
-
-    def _restart(self, counts: tuple[int, ...], t: float) -> None:
-        self._start_t, self._first = t, tuple(counts)
-        self._lo, self._hi = [0] * len(counts), [0] * len(counts)
 
 
 class DriverCore:
@@ -401,7 +178,7 @@ class DriverCore:
         if kind not in self.faults:
             self.faults.add(kind)
             self.counters.faults += 1
-            name = _FAULT_COUNTER[kind]
+            name = FAULT_COUNTER[kind]
             setattr(self.counters, name, getattr(self.counters, name) + 1)
             text = f'{kind.value}: {reason}'
             self.fault_reason = f'{self.fault_reason}; {text}' if self.fault_reason else text

@@ -19,7 +19,9 @@ from rotpend_ros.core.host.driver import DriverCore
 from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop
-from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.device.emulator import FaultInjection
+from rotpend_ros.core.device.runner import EmulatorRunner
+from rotpend_ros.core.device.wire_log import WireLog
 from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.ptybridge import PtyBridge

@@ -7,7 +7,8 @@ import os
 import pytest
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.device.emulator import CommandRecord, FaultInjection
+from rotpend_ros.core.device.emulator import FaultInjection
+from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.studies.faults import (
     evaluate, expected_bounds, format_table, kind, KIND_NAMES, KINDS, schedule, ScheduleParams,
@@ -174,7 +175,7 @@ def test_emulator_over_current_reports_while_driving_and_the_driver_faults():
 
 @pytest.mark.unit
 def test_emulator_control_lines_over_current_and_a_timed_settle():
-    from rotpend_ros.core.device.emulator import EmulatorRunner
+    from rotpend_ros.core.device.runner import EmulatorRunner
     from rotpend_ros.tools.device_emulator import control_action
     cfg = RigConfig.from_file(FURUTA)
     runner = EmulatorRunner(cfg.device_emulator(), lambda: None)
@@ -244,7 +245,7 @@ def test_emulator_impulse_changes_the_momentum_by_the_impulse_and_not_the_angles
 
 @pytest.mark.unit
 def test_emulator_impulse_control_line():
-    from rotpend_ros.core.device.emulator import EmulatorRunner
+    from rotpend_ros.core.device.runner import EmulatorRunner
     from rotpend_ros.tools.device_emulator import control_action
     runner = EmulatorRunner(RigConfig.from_file(FURUTA).device_emulator(), lambda: None)
     control_action(runner, 'impulse 0.002')()

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEvents, growth,
                                            wire_minutes)
 

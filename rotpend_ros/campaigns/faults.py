@@ -8,7 +8,7 @@ SIGSTOP, driver SIGTERM). After each injection it waits for the kind's outcome o
 ends the injection (restarting a killed process), recovers as an operator does (a hand settles
 the rig, calibrate when the driver needs it, clear_fault, enable) and, unless ``--quick``,
 waits for the swing-up to balance again before the next one. Every time is taken from the
-emulator's log of the Commands it received (core/device/emulator.py, WireLog): the instant the
+emulator's log of the Commands it received (core/device/wire_log.py, WireLog): the instant the
 fault was applied in the emulator (or the signal sent), to the first zero Command that arrived.
 
 Prints the table per kind; exit code 1 on any violation or a missed zero, 0 otherwise.
@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.device.emulator import CommandRecord, parse_wire_lines
+from rotpend_ros.core.device.wire_log import CommandRecord, parse_wire_lines
 from rotpend_ros.core.studies.faults import (
     evaluate, expected_bounds, format_table, Injection, kind, KIND_NAMES, KindRow, Outcome,
     schedule, ScheduleParams, summarise)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.measure.host_latency import split_gaps
 from rotpend_ros.core.studies.soak import balance_report, GraphEvents, wire_minutes
 from rotpend_ros.core.wrapping import wrap_deg

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from rotpend_ros.core.device.emulator import CommandRecord, read_wire_log
+from rotpend_ros.core.device.wire_log import CommandRecord, read_wire_log
 from rotpend_ros.testing.processes import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
                                            wait_for)
 from rotpend_ros.tools.pty_bridge import BridgeProcess

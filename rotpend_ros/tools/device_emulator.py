@@ -12,7 +12,7 @@ start) or at run time by lines on stdin with ``--control-stdin``: ``mute``, ``un
 hand stops the pendulums for S s, default 3), ``impulse NMS [JOINT]`` (a tap: a torque impulse
 in N m s on a joint, default the pendulum), ``quit``.  ``--log FILE`` records every
 received Command with its host monotonic arrival time, and every event (see
-core/device/emulator.py, WireLog).  SIGTERM or SIGINT end the run; the last stdout line is a
+core/device/wire_log.py, WireLog).  SIGTERM or SIGINT end the run; the last stdout line is a
 JSON summary.
 """
 from __future__ import annotations
@@ -33,7 +33,9 @@ import yaml
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.host.driver_loop import set_realtime
-from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.device.emulator import FaultInjection
+from rotpend_ros.core.device.runner import EmulatorRunner
+from rotpend_ros.core.device.wire_log import WireLog
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError

@@ -1,1 +1,2 @@
-"""The device side of the link: the firmware twin (device emulator)."""
+"""The device side of the link: the firmware twin (device emulator), its real-time runner on a
+transport, and the log of what it received."""

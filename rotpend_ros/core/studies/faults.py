@@ -1,7 +1,7 @@
 """The fault campaign's pure part: the seeded schedule of injections, the evaluation of the
 device-side command log around each one, and the table per fault kind.
 
-Every figure comes from the device's own log (core/device/emulator.py, WireLog): the Commands
+Every figure comes from the device's own log (core/device/wire_log.py, WireLog): the Commands
 it received with their host monotonic arrival times, and the instant a fault was applied in the
 emulator (its event line) or the signal was sent to a process. Nothing here asks the driver.
 
@@ -27,7 +27,7 @@ import random
 from dataclasses import dataclass, field
 from typing import Sequence
 
-from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.device.wire_log import CommandRecord
 
 
 @dataclass(frozen=True)

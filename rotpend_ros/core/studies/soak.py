@@ -2,7 +2,7 @@
 figures per minute, balance held between disturbances and the recoveries, resource growth.
 
 Times are host monotonic seconds; the wire figures come from the emulator's log of the
-Commands it received (core/device/emulator.py, WireLog), the balance from the joint_states a
+Commands it received (core/device/wire_log.py, WireLog), the balance from the joint_states a
 recorder saw.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rotpend_ros.core.device.emulator import CommandRecord
+from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.stats import percentile_ms
 
 

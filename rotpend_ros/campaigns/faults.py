@@ -29,8 +29,8 @@ from typing import Any, Callable
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.device.wire_log import CommandRecord, parse_wire_lines
 from rotpend_ros.core.studies.faults import (
-    evaluate, expected_bounds, format_table, Injection, kind, KIND_NAMES, KindRow, Outcome,
-    schedule, ScheduleParams, summarise)
+    evaluate, expected_bounds, format_table, Injection, InjectionOutcome, kind, KIND_NAMES,
+    KindRow, schedule, ScheduleParams, summarise)
 from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
 from rotpend_ros.testing.processes import default_domain_id, SOURCE_ROOT, wait_for
 
@@ -278,7 +278,7 @@ class Campaign:
             self.rig.children['controller'].stop()
         raise RuntimeError(f'no restarted controller was heard in {attempts} starts')
 
-    def run_one(self, inj: Injection) -> Outcome:
+    def run_one(self, inj: Injection) -> InjectionOutcome:
         """Prepare, inject, wait for the outcome, end, evaluate."""
         self.prepare()
         self.tail.forget_before(time.monotonic() - 1.0)
@@ -316,7 +316,7 @@ class Campaign:
         out.detail = detail
         return out
 
-    def run(self, injections: list[Injection]) -> list[Outcome]:
+    def run(self, injections: list[Injection]) -> list[InjectionOutcome]:
         """Every injection in order; prints one line each."""
         outcomes = []
         for inj in injections:

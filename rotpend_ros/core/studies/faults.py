@@ -161,7 +161,7 @@ def schedule(kinds: Sequence[str], per_kind: int, seed: int,
 
 
 @dataclass
-class Outcome:
+class InjectionOutcome:
     """What the device's log shows around one injection.
 
     Attributes
@@ -203,7 +203,7 @@ class Outcome:
 
 def evaluate(commands: Sequence[CommandRecord], kind_name: str, t_inject: float,
              t_end: float, t_enable: float | None = None,
-             device_zeros: Sequence[float] = (), min_run: int = 3) -> Outcome:
+             device_zeros: Sequence[float] = (), min_run: int = 3) -> InjectionOutcome:
     """Evaluate the device's Commands around one injection.
 
     Parameters
@@ -228,7 +228,7 @@ def evaluate(commands: Sequence[CommandRecord], kind_name: str, t_inject: float,
 
     Returns
     -------
-    Outcome
+    InjectionOutcome
         Times to zero and to disarm, violations.
     """
     if not math.isfinite(t_inject) or not math.isfinite(t_end) or t_end < t_inject:
@@ -252,8 +252,9 @@ def evaluate(commands: Sequence[CommandRecord], kind_name: str, t_inject: float,
                 break
     violations = 0 if disarm is None else sum(
         1 for c in window if c.t > disarm and c.enable and c.setpoint != 0)
-    return Outcome(kind_name, t_inject, None if zero is None else zero - t_inject,
-                   None if disarm is None else disarm - t_inject, violations, len(window))
+    return InjectionOutcome(kind_name, t_inject, None if zero is None else zero - t_inject,
+                            None if disarm is None else disarm - t_inject, violations,
+                            len(window))
 
 
 @dataclass
@@ -299,13 +300,13 @@ class KindRow:
     driver_up: int
 
 
-def summarise(outcomes: Sequence[Outcome], bounds_s: dict[str, float] | None = None
+def summarise(outcomes: Sequence[InjectionOutcome], bounds_s: dict[str, float] | None = None
               ) -> list[KindRow]:
     """The table: one row per kind, in :data:`KINDS` order (extra kinds last).
 
     Parameters
     ----------
-    outcomes : sequence of Outcome
+    outcomes : sequence of InjectionOutcome
         Every evaluated injection.
     bounds_s : dict, optional
         Expected bound on the time to zero per kind, s.

@@ -18,7 +18,7 @@ from rotpend_ros.core.stats import percentile_ms
 
 
 @dataclass(frozen=True)
-class Disturbance:
+class SoakDisturbance:
     """One planned disturbance.
 
     Attributes
@@ -39,7 +39,7 @@ class Disturbance:
 def disturbances(duration_s: float, seed: int, period_s: tuple[float, float] = (10.0, 20.0),
                  impulse_nms: tuple[float, float] = (0.003, 0.008),
                  restart_every_s: float = 180.0, quiet_after_restart_s: float = 10.0
-                 ) -> list[Disturbance]:
+                 ) -> list[SoakDisturbance]:
     """Seeded impulses every ``period_s`` and a restart every ``restart_every_s``.
 
     Parameters
@@ -59,14 +59,14 @@ def disturbances(duration_s: float, seed: int, period_s: tuple[float, float] = (
 
     Returns
     -------
-    list of Disturbance
+    list of SoakDisturbance
         In time order.
     """
     if duration_s <= 0 or period_s[0] <= 0 or period_s[1] < period_s[0]:
         raise ValueError(f'need a positive duration and period range, got {duration_s} s, '
                          f'{period_s}')
     rng = random.Random(seed)
-    restarts = [Disturbance(k * restart_every_s, 'restart')
+    restarts = [SoakDisturbance(k * restart_every_s, 'restart')
                 for k in range(1, int(duration_s / restart_every_s) + 1)
                 if k * restart_every_s < duration_s] if restart_every_s > 0 else []
     out = list(restarts)
@@ -75,7 +75,7 @@ def disturbances(duration_s: float, seed: int, period_s: tuple[float, float] = (
         value = rng.uniform(*impulse_nms) * rng.choice((-1.0, 1.0))
         if not any(0.0 <= t - r.t < quiet_after_restart_s or 0.0 <= r.t - t < 2.0
                    for r in restarts):
-            out.append(Disturbance(round(t, 3), 'impulse', round(value, 5)))
+            out.append(SoakDisturbance(round(t, 3), 'impulse', round(value, 5)))
         t += rng.uniform(*period_s)
     return sorted(out, key=lambda d: d.t)
 

@@ -16,9 +16,13 @@ import pytest
 from repo_paths import REPO as REPO_ROOT
 from rotpend_ros.core.model.actuators import DcMotor, DcMotorParams
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.core.host.driver import DriverCore, DriverParams, Fault
+from rotpend_ros.core.host.driver import DriverCore
+from rotpend_ros.core.host.faults import Fault
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop
-from rotpend_ros.core.device.emulator import EmulatorRunner, FaultInjection, WireLog
+from rotpend_ros.core.device.emulator import FaultInjection
+from rotpend_ros.core.device.runner import EmulatorRunner
+from rotpend_ros.core.device.wire_log import WireLog
 from rotpend_ros.core.measure.encoder import EncoderChannel
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.ptybridge import PtyBridge
@@ -746,7 +750,7 @@ def test_a_counter_jump_is_a_device_reset_not_a_motion():
 
 @pytest.mark.unit
 def test_clock_map_follows_a_fast_device_clock_through_jitter_and_stalls():
-    from rotpend_ros.core.clock_map import ClockMap
+    from rotpend_ros.core.host.clock_map import ClockMap
     rng = np.random.default_rng(4)
     ppm = 200.0
     clock = ClockMap()
@@ -782,7 +786,7 @@ def _envelope_fit_by_masks(dev, host, bins):
 @pytest.mark.unit
 @pytest.mark.parametrize('pairs', [300, 4096, 4097, 9000])  # before, at and past the ring's wrap
 def test_clock_map_fit_equals_the_plain_envelope_fit(pairs):
-    from rotpend_ros.core.clock_map import ClockMap, ENVELOPE_BINS
+    from rotpend_ros.core.host.clock_map import ClockMap, ENVELOPE_BINS
     rng = np.random.default_rng(pairs)
     clock = ClockMap(refit_every=10**9)  # fitted below, on the whole ring
     for k in range(pairs):

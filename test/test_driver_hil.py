@@ -14,7 +14,7 @@ import pytest
 
 from repo_paths import REPO as REPO_ROOT
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
-from rotpend_ros.core.host.driver import TIMING_FAULTS
+from rotpend_ros.core.host.faults import TIMING_FAULTS
 from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wait_balanced,
                                               wait_driver_ready)
 from rotpend_ros.testing.processes import wait_for
@@ -37,7 +37,7 @@ def observer(domain):
     obs = Recorder(domain_id=domain)
     yield obs
     obs.close()
-    # every joint_states / motor_command the nodes published decoded (core/cdr's layout)
+    # every joint_states / motor_command the nodes published decoded (core/messages/cdr's layout)
     assert obs.undecodable == 0
 
 

@@ -35,6 +35,10 @@ def test_balance_from_a_tilt_over_dds_stays_within_1_deg_for_10_s(
         with Recorder() as rec:
             rec.wait_for(lambda r: len(r.data.state_t) > 0 and r.data.state_t[-1] > 13.0,
                          180, '13 s of simulated balance')
+            # Lockstep runs faster than real time: wait for the 1 Hz diagnostics that cover
+            # the run, not the ones (if any) from before it.
+            rec.wait_for(lambda r: float(r.diagnostics_of('simulator_node').get(
+                'sim_time_s', 0.0)) > 13.0, 10, 'simulator diagnostics after the run')
             data = rec.data
             sim_diag = rec.diagnostics_of('simulator_node')
     finally:

@@ -1,44 +1,15 @@
-# A real Furuta rig (paper 001) behind driver_node: the plant section describes the rig for the
-# controller; the driver section says how to reach its encoder/amplifier board (wire protocol v1,
-# README). Start: ros2 run rotpend_ros driver_node --ros-args --params-file furuta_rig.yaml
-# Only what describes this rig or is tuned for it; every other key takes its schema default.
+# What the real Furuta rig (paper 001) adds behind driver_node: how to reach its
+# encoder/amplifier board (wire protocol v1, README).  The rig itself (plant, actuator,
+# controller, swing-up) has one home, furuta.yaml; this file only adds the driver section, so it
+# is used beside it, the rig's file first (ROS applies params files in order; later keys win):
+#   ros2 run rotpend_ros driver_node --ros-args --params-file furuta.yaml \
+#       --params-file furuta_rig.yaml
+#   ros2 launch rotpend_ros hardware.launch.py   # rig:=furuta, hardware: config/furuta_rig.yaml
+# Only what this hardware needs; every other driver key takes its schema default.
 # All keys with description, unit, range, default and resolved value:
-#   ros2 run rotpend_ros params --config <this file>
+#   ros2 run rotpend_ros params --config furuta.yaml --config <this file>
 /**:
   ros__parameters:
-    plant:
-      type: furuta
-      g: 9.81
-      rotor_inertia: 4.1e-5     # J, kg m^2 (added to the arm, ERRATA)
-      m1: 0.911
-      l11: -0.01                # counterweighted arm: CM behind the pivot (intentional)
-      l1: 0.210
-      i1z: 0.0169
-      m2: 0.1326
-      l21: 0.1885
-      i2x: 3.5374e-3
-      i2y: 0.0                  # the paper's parameter file uses 0 (computed 2.8457e-5)
-      i2z: 3.5430e-3
-      motor_viscous: 0.0
-      motor_coulomb: 0.0124
-      arm_viscous: 0.0
-      arm_coulomb: 0.0368
-      pendulum_viscous: 2.0e-4
-      pendulum_coulomb: 1.8e-4
-    actuator:
-      type: current_amplifier
-      k_t: 0.0833               # N m/A (paper)
-      k_a: 1.0                  # A/V: ASSUMED, paper 001 gives no value for the amplifier gain
-      current_limit: 10.0       # A: ASSUMED
-      voltage_limit: 10.0       # V: command range of the amplifier input
-    controller:
-      q_weights: [5.0, 50.0, 0.1, 0.5]
-      catch_arm_deceleration: 30.0  # rad/s^2: the arm reference brakes the catch's arm speed
-    swing_up:
-      accel_limit: 45.0         # rad/s^2
-      adapt_step: 0.01          # J: E0 up after a swing turning short of the catch, down
-                                # after a pass over the top (Monte Carlo: README)
-      adapt_max: 0.04           # J, either way
     driver:
       transport: serial         # serial | can
       port: /dev/ttyUSB0        # serial: device path or pyserial URL

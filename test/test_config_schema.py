@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from repo_paths import SHIPPED_CONFIGS
+from repo_paths import CONFIG, layers, SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, read_params_file
 from rotpend_ros.core.schema import ConfigError, flatten
 
@@ -12,8 +12,35 @@ pytestmark = pytest.mark.unit
 
 @pytest.mark.parametrize('path', SHIPPED_CONFIGS, ids=lambda p: p.name)
 def test_every_shipped_config_loads_and_designs(path):
-    cfg = RigConfig.from_file(path)
+    cfg = RigConfig.from_files(layers(path))  # a hardware file on its rig's
     assert cfg.design().k_state.shape == (2 * cfg.n_dof,)
+
+
+def test_from_files_applies_files_in_order_then_the_overrides(tmp_path):
+    first, second = tmp_path / 'first.yaml', tmp_path / 'second.yaml'
+    first.write_text('/**:\n  ros__parameters:\n    plant: {m2: 0.2, l21: 0.15}\n'
+                     '    controller: {r_weight: 2.0}\n')
+    second.write_text('/**:\n  ros__parameters:\n    plant: {m2: 0.3}\n'
+                      '    driver: {port: /dev/ttyACM0}\n')
+    cfg = RigConfig.from_files([first, second], {'controller.r_weight': 3.0})
+    assert (cfg.values['plant.m2'], cfg.values['plant.l21']) == (0.3, 0.15)  # later file wins
+    assert cfg.values['driver.port'] == '/dev/ttyACM0'
+    assert cfg.values['controller.r_weight'] == 3.0  # overrides last
+    assert RigConfig.from_files([second, first]).values['plant.m2'] == 0.2
+    assert RigConfig.from_files([first]).values == RigConfig.from_file(first).values
+    assert RigConfig.from_files(first).values == RigConfig.from_file(first).values
+    assert (RigConfig.from_file(first, {'plant.m2': 0.4}).values
+            == RigConfig.from_files([first], {'plant.m2': 0.4}).values)
+
+
+def test_the_hardware_file_carries_only_what_the_hardware_adds():
+    """config/furuta_rig.yaml: one home per fact, no key of furuta.yaml repeated; it adds
+    the driver section."""
+    rig, hardware = layers(CONFIG / 'furuta_rig.yaml')
+    base, added = read_params_file(rig), read_params_file(hardware)
+    assert not set(base) & set(added), set(base) & set(added)
+    assert added and all(key.startswith('driver.') for key in added), added
+    assert not any(key.startswith('driver.') for key in base)
 
 
 def test_unknown_key_is_named_with_its_neighbours():

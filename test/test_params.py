@@ -4,19 +4,28 @@ import json
 
 import pytest
 
-from repo_paths import REPO, SHIPPED_CONFIGS
+from repo_paths import layers, REPO, SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, schema_catalogue
 from rotpend_ros.tools.params import main, markdown_table
 
 pytestmark = pytest.mark.unit
 
-# Captured from every shipped config before the YAMLs were cut to what describes each rig.
+# Captured from every shipped config before the YAMLs were cut to what describes each rig, and
+# before furuta_rig.yaml was cut to what the hardware adds (it is now checked on furuta.yaml).
 RESOLVED = json.loads((REPO / 'test' / 'data' / 'resolved_configs.json').read_text())
 
 
 @pytest.mark.parametrize('path', SHIPPED_CONFIGS, ids=lambda p: p.name)
 def test_every_shipped_config_resolves_to_the_values_it_always_had(path):
-    assert RigConfig.from_file(path).resolved_values() == RESOLVED[path.name]
+    """A hardware file as it is used, layered on its rig's file: the same values as when it
+    repeated that file's sections."""
+    assert RigConfig.from_files(layers(path)).resolved_values() == RESOLVED[path.name]
+
+
+def test_the_hardware_file_is_layered_on_its_rig():
+    assert [p.name for p in layers(REPO / 'config' / 'furuta_rig.yaml')] == [
+        'furuta.yaml', 'furuta_rig.yaml']
+    assert [p.name for p in layers(REPO / 'config' / 'furuta.yaml')] == ['furuta.yaml']
 
 
 def test_every_shipped_config_is_in_the_record():
@@ -49,7 +58,7 @@ def test_docs_parameter_table_is_the_schema():
 def test_catalogue_has_every_key_of_every_plant_type():
     names = {s.name for s, _ in schema_catalogue()}
     for path in SHIPPED_CONFIGS:
-        assert set(RigConfig.from_file(path).values) <= names
+        assert set(RigConfig.from_files(layers(path)).values) <= names
 
 
 def test_params_with_a_config_lists_every_key_with_its_resolved_value(capsys):

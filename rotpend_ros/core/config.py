@@ -1,8 +1,10 @@
 """Rig configuration: the parameter schema of every node, and builders of the core objects.
 
 One YAML per rig (``config/*.yaml``, ROS params-file format with ``/**:`` keys) configures every
-node.  The schema depends on ``plant.type`` and ``actuator.type``; each plant type registers its
-physics dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.  A configured rig's
+node; a hardware file (``config/<rig>_rig.yaml``: the driver section) is layered on it, later
+files winning as ROS applies several params files (:meth:`RigConfig.from_files`).  The schema
+depends on ``plant.type`` and ``actuator.type``; each plant type registers its physics
+dataclass, balance target and swing-up law in :data:`PLANT_TYPES`.  A configured rig's
 robot description (:func:`urdf_for`) is built here too, from core/model/urdf.py.
 """
 from __future__ import annotations
@@ -12,7 +14,7 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -294,7 +296,21 @@ class RigConfig:
     def from_file(cls, path: str | Path, overrides: Mapping[str, Any] | None = None
                   ) -> 'RigConfig':
         """Load a params file, optionally overriding flat keys."""
-        values = read_params_file(path)
+        return cls.from_files([path], overrides)
+
+    @classmethod
+    def from_files(cls, paths: Sequence[str | Path],
+                   overrides: Mapping[str, Any] | None = None) -> 'RigConfig':
+        """Load params files layered as ROS applies several ``--params-file``: the flat values
+        of each file in order (a later file's key wins), then ``overrides`` (flat keys).
+
+        E.g. ``[furuta.yaml, furuta_rig.yaml]``: the rig, then what its hardware adds.
+        """
+        if isinstance(paths, (str, Path)):  # one file: not its characters
+            paths = [paths]
+        values: dict[str, Any] = {}
+        for path in paths:
+            values.update(read_params_file(path))
         values.update(overrides or {})
         return cls(values)
 

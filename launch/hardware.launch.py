@@ -1,21 +1,26 @@
 """Real rig: driver_node (serial or CAN board, wire protocol v1) + controller_node.
 
-    ros2 launch rotpend_ros hardware.launch.py [rig:=furuta_rig] transport:=serial
+    ros2 launch rotpend_ros hardware.launch.py [rig:=furuta] transport:=serial
         port:=/dev/ttyACM0
     ros2 launch rotpend_ros hardware.launch.py transport:=can can_interface:=socketcan
         can_channel:=can0
 
 The driver starts disarmed: arm it with ``ros2 service call /driver_node/enable
-std_srvs/srv/SetBool "{data: true}"`` (README, hardware).  ``rig`` names config/<rig>.yaml of the
-package; ``config:=`` takes any params file.  Empty arguments leave the file's values.
+std_srvs/srv/SetBool "{data: true}"`` (README, hardware).  Both nodes get two params files in
+order, as ``--params-file RIG --params-file HARDWARE`` (later keys win), then the arguments:
+``rig`` names config/<rig>.yaml of the package (the rig: plant, actuator, controller; or
+``config:=`` any params file instead), ``hardware`` the file of what the real rig adds (its
+driver section; default config/<rig>_rig.yaml).  Empty arguments leave the files' values.
 """
 
 PACKAGE = 'rotpend_ros'
 
 #: launch argument -> (default, description)
 ARGUMENTS = {
-    'rig': ('furuta_rig', 'config/<rig>.yaml of the package (plant + driver sections)'),
+    'rig': ('furuta', 'config/<rig>.yaml of the package (the rig: plant, actuator, controller)'),
     'config': ('', 'params file to use instead of config/<rig>.yaml'),
+    'hardware': ('', 'params file of what the hardware adds (the driver section), layered '
+                     'on the rig\'s (default config/<rig>_rig.yaml)'),
     'namespace': ('', 'namespace of the rig (e.g. rig1)'),
     'transport': ('', 'serial or can (driver.transport)'),
     'port': ('', 'serial port or pyserial URL, e.g. /dev/ttyACM0 (driver.port)'),
@@ -47,7 +52,8 @@ CONTROLLER_PARAMETERS = {
 
 
 def generate_launch_description():
-    """driver_node and controller_node with the rig's params file and the overrides."""
+    """driver_node and controller_node with the rig's and the hardware's params files (in
+    that order) and the overrides."""
     from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
@@ -56,24 +62,27 @@ def generate_launch_description():
     from launch_ros.actions import Node
 
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.ros.launch_args import parameter_overrides, rig_config
+    from rotpend_ros.ros.launch_args import hardware_config, parameter_overrides, rig_config
 
     share = get_package_share_directory(PACKAGE)
 
     def nodes(context):
         given = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
         config = rig_config(share, given['rig'], given['config'])
-        driver = parameter_overrides(config, given, DRIVER_PARAMETERS)
-        controller = parameter_overrides(config, given, CONTROLLER_PARAMETERS)
-        RigConfig.from_file(config, {**driver, **controller})  # checked before anything starts
+        hardware = hardware_config(share, given['rig'], given['hardware'])
+        files = [config, hardware]  # in order: the hardware's keys win, as ROS applies them
+        driver = parameter_overrides(files, given, DRIVER_PARAMETERS)
+        controller = parameter_overrides(files, given, CONTROLLER_PARAMETERS)
+        RigConfig.from_files(files, {**driver, **controller})  # the layered set, before any node
         actions = [
             Node(package=PACKAGE, executable='driver_node', name='driver_node',
-                 namespace=given['namespace'], output='screen', parameters=[config, driver]),
+                 namespace=given['namespace'], output='screen',
+                 parameters=[config, hardware, driver]),
             Node(package=PACKAGE, executable='controller_node', name='controller_node',
                  namespace=given['namespace'], output='screen',
-                 parameters=[config, controller]),
+                 parameters=[config, hardware, controller]),
         ]
-        if given['view'].lower() == 'true':
+        if given['view'].lower() == 'true':  # the URDF is the rig's: its file is enough
             actions.append(IncludeLaunchDescription(
                 PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
                 launch_arguments={'config': config, 'namespace': given['namespace']}.items()))

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from rotpend_ros.core.config import read_params_file, schema_for
+from repo_paths import layers
+from rotpend_ros.core.config import read_params_files, schema_for
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.ros.launch_args import parameter_overrides
+from rotpend_ros.ros.launch_args import hardware_config, parameter_overrides, rig_config
 
 pytestmark = pytest.mark.unit
 
@@ -61,8 +62,19 @@ def setup_executables() -> set[str]:
     return set(module_constants(tree)['EXECUTABLES'])
 
 
-def schema_keys(config: Path) -> set[str]:
-    return {s.name for s in schema_for(read_params_file(config))}
+def schema_keys(configs: Path | list[Path]) -> set[str]:
+    """The schema of a params file, or of files layered in order."""
+    return {s.name for s in schema_for(read_params_files(configs))}
+
+
+def default_files(constants: dict) -> list[Path]:
+    """The params files a launch file uses with its default arguments, in order: the rig's,
+    then (hardware.launch.py) the hardware file layered on it."""
+    rig = constants['ARGUMENTS']['rig'][0]
+    files = [Path('config', f'{rig}.yaml')]
+    if 'hardware' in constants['ARGUMENTS']:
+        files.append(Path('config', f'{rig}_rig.yaml'))
+    return files
 
 
 def parsed(name: str):
@@ -119,8 +131,8 @@ def test_every_executable_exists(name):
 @pytest.mark.parametrize('name', FILES)
 def test_every_file_named_exists(name):
     tree, constants = parsed(name)
-    rig = constants['ARGUMENTS']['rig'][0]
-    assert Path('config', f'{rig}.yaml').exists()
+    for path in default_files(constants):
+        assert path.exists(), path
     for text in (n.value for n in ast.walk(tree)
                  if isinstance(n, ast.Constant) and isinstance(n.value, str)):
         for folder, file in re.findall(r'/(launch|rviz|config|urdf)/([\w.]+\.\w+)', text):
@@ -147,8 +159,7 @@ def test_included_launch_arguments_exist_there(name):
 @pytest.mark.parametrize('name', FILES)
 def test_every_parameter_set_is_a_schema_key(name):
     tree, constants = parsed(name)
-    rig_config = Path('config', f'{constants["ARGUMENTS"]["rig"][0]}.yaml')
-    keys = schema_keys(rig_config)
+    keys = schema_keys(default_files(constants))
     tables = {k: v for k, v in constants.items() if k.endswith('PARAMETERS')}
     for table in tables.values():
         assert set(table) <= set(constants['ARGUMENTS'])
@@ -172,7 +183,7 @@ def test_every_shipped_config_has_the_keys_the_launch_files_set():
         tables.update({f'{name}:{k}': v for k, v in parsed(name)[1].items()
                        if k.endswith('PARAMETERS')})
     for config in sorted(Path('config').glob('*.yaml')):
-        keys = schema_keys(config)
+        keys = schema_keys(layers(config))  # a hardware file on its rig's
         for table in tables.values():
             assert set(table.values()) <= keys, (config, set(table.values()) - keys)
 
@@ -205,3 +216,44 @@ def test_a_bad_launch_argument_names_argument_and_key(value, words):
         parameter_overrides('config/furuta.yaml', {'rate': value},
                             {'rate': 'timing.sample_rate_hz'})
     assert words in str(err.value) and "launch argument 'rate'" in str(err.value)
+
+
+def test_hardware_launch_layers_the_hardware_file_on_the_rig():
+    _, constants = parsed('hardware.launch.py')
+    assert [str(p) for p in default_files(constants)] == ['config/furuta.yaml',
+                                                          'config/furuta_rig.yaml']
+    assert constants['ARGUMENTS']['hardware'][0] == ''  # default: config/<rig>_rig.yaml
+    assert hardware_config('.', 'furuta') == 'config/furuta_rig.yaml'
+    assert hardware_config('.', 'double_serial', 'config/furuta_rig.yaml') == (
+        'config/furuta_rig.yaml')  # any file, for any rig
+
+
+def test_a_missing_hardware_file_names_the_launch_argument(tmp_path):
+    with pytest.raises(ConfigError, match="launch argument 'hardware': no params file .*nope"):
+        hardware_config('.', 'furuta', str(tmp_path / 'nope.yaml'))
+    with pytest.raises(ConfigError, match="launch argument 'hardware': not given, and rig "
+                                          "'double_serial' has no hardware file "
+                                          r'config/double_serial_rig\.yaml .*furuta_rig'):
+        hardware_config('.', 'double_serial')
+
+
+def test_a_hardware_file_is_refused_as_the_rig():
+    with pytest.raises(ConfigError, match="launch argument 'rig': .*furuta_rig.yaml is a "
+                                          'hardware file.*rig:=furuta'):
+        rig_config('.', 'furuta_rig')
+    assert rig_config('.', 'furuta') == 'config/furuta.yaml'
+    assert rig_config('.', 'x', 'config/furuta_rig.yaml') == 'config/furuta_rig.yaml'
+
+
+def test_launch_arguments_get_the_schema_of_the_layered_files(tmp_path):
+    """The layered set's plant type decides the schema: a key only the later file's type has
+    is accepted."""
+    serial = tmp_path / 'serial.yaml'
+    serial.write_text('/**:\n  ros__parameters:\n    plant: {type: double_serial}\n')
+    mapping = {'mb': 'plant.mb'}  # double_serial's, not furuta's
+    assert parameter_overrides(['config/furuta.yaml', serial], {'mb': '0.5'}, mapping) == {
+        'plant.mb': 0.5}
+    with pytest.raises(KeyError):
+        parameter_overrides([serial, 'config/furuta.yaml'], {'mb': '0.5'}, mapping)
+    keys = {s.name for s in schema_for({'plant.type': 'double_serial'})}
+    assert schema_keys(['config/furuta.yaml', serial]) == keys

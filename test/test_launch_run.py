@@ -112,13 +112,74 @@ def test_an_unknown_rig_or_missing_config_is_named(launch_api, tmp_path):
 def test_hardware_splits_driver_and_controller_keys(launch_api):
     nodes, (view,), _ = run('hardware.launch.py', transport='can', can_interface='slcan',
                             can_channel='/dev/ttyACM0', autostart='false', view='true')
-    assert dict(view.kwargs['launch_arguments'])['config'].endswith('/config/furuta_rig.yaml')
+    assert dict(view.kwargs['launch_arguments'])['config'] == f'{SHARE}/config/furuta.yaml'
     assert set(nodes) == {'driver_node', 'controller_node'}
-    assert nodes['driver_node']['parameters'][1] == {
+    assert nodes['driver_node']['parameters'][2] == {
         'driver.transport': 'can', 'driver.can_interface': 'slcan',
         'driver.can_channel': '/dev/ttyACM0'}
-    assert nodes['controller_node']['parameters'][1] == {'controller.autostart': False}
-    assert nodes['driver_node']['parameters'][0].endswith('/config/furuta_rig.yaml')
+    assert nodes['controller_node']['parameters'][2] == {'controller.autostart': False}
+    for kwargs in nodes.values():  # the rig's file, then the hardware's: later keys win
+        assert kwargs['parameters'][:2] == [f'{SHARE}/config/furuta.yaml',
+                                            f'{SHARE}/config/furuta_rig.yaml']
+        assert len(kwargs['parameters']) == 3
+
+
+def test_hardware_defaults_leave_the_files_alone(launch_api):
+    nodes, includes, _ = run('hardware.launch.py')
+    files = [f'{SHARE}/config/furuta.yaml', f'{SHARE}/config/furuta_rig.yaml']
+    assert nodes['driver_node']['parameters'] == [*files, {}]
+    assert nodes['controller_node']['parameters'] == [*files, {}]
+    assert includes == []  # view:=false
+
+
+def test_hardware_config_replaces_the_rig_file_and_hardware_the_hardware_file(
+        launch_api, tmp_path):
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(Path('config/furuta.yaml').read_text().replace('m2: 0.1326', 'm2: 0.14'))
+    board = tmp_path / 'board.yaml'
+    board.write_text('/**:\n  ros__parameters:\n    driver: {port: /dev/ttyACM3}\n')
+    nodes, (view,), _ = run('hardware.launch.py', config=str(rig), hardware=str(board),
+                            view='true')
+    for kwargs in nodes.values():
+        assert kwargs['parameters'] == [str(rig), str(board), {}]
+    assert dict(view.kwargs['launch_arguments'])['config'] == str(rig)
+    nodes, _, _ = run('hardware.launch.py', config=str(rig))  # hardware: the rig's default
+    default_hardware = f'{SHARE}/config/furuta_rig.yaml'
+    assert nodes['driver_node']['parameters'][:2] == [str(rig), default_hardware]
+
+
+def test_hardware_checks_the_layered_files_before_any_node(launch_api, tmp_path):
+    """A value valid in each file alone but refused in the layered set stops the launch: the
+    hardware file's driver.arm_limit below the rig file's controller.arm_hard_limit."""
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(Path('config/furuta.yaml').read_text().replace(
+        '    controller:\n', '    controller:\n      arm_hard_limit: 100.0\n'))
+    board = tmp_path / 'board.yaml'
+    board.write_text('/**:\n  ros__parameters:\n    driver: {port: /dev/ttyACM0, '
+                     'arm_limit: 90.0}\n')
+    with pytest.raises(ConfigError, match="'controller.arm_hard_limit'.*'driver.arm_limit'"):
+        run('hardware.launch.py', config=str(rig), hardware=str(board))
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    driver: {transport: pigeon}\n')
+    with pytest.raises(ConfigError, match="'driver.transport'"):
+        run('hardware.launch.py', hardware=str(bad))
+
+
+def test_hardware_names_a_missing_hardware_file_and_a_hardware_file_as_rig(
+        launch_api, tmp_path):
+    with pytest.raises(ConfigError, match="launch argument 'hardware'"):
+        run('hardware.launch.py', hardware=str(tmp_path / 'missing.yaml'))
+    with pytest.raises(ConfigError, match="launch argument 'hardware'.*'double_serial'"):
+        run('hardware.launch.py', rig='double_serial')
+    with pytest.raises(ConfigError, match="launch argument 'rig'.*hardware file"):
+        run('hardware.launch.py', rig='furuta_rig')
+
+
+def test_hardware_view_include_passes_arguments_view_declares(launch_api):
+    _, (view,), _ = run('hardware.launch.py', view='true')
+    declared = {a.args[0] for a in runpy.run_path('launch/view.launch.py')[
+        'generate_launch_description']().args[0] if a.kwargs.get('description') is not None}
+    assert {k for k, _ in view.kwargs['launch_arguments']} <= declared
 
 
 def test_view_publishes_the_rig_urdf_and_places_it_in_world(launch_api):

@@ -281,6 +281,17 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     return flat
 
 
+def read_params_files(paths: str | Path | Sequence[str | Path]) -> dict[str, Any]:
+    """Flat parameters of params files layered in order, a later file's key winning (as ROS
+    applies several ``--params-file``: e.g. a rig's file, then its hardware file)."""
+    if isinstance(paths, (str, Path)):  # one file: not its characters
+        paths = [paths]
+    flat: dict[str, Any] = {}
+    for path in paths:
+        flat.update(read_params_file(path))
+    return flat
+
+
 class RigConfig:
     """Validated configuration of one rig with builders for its core objects."""
 
@@ -306,11 +317,7 @@ class RigConfig:
 
         E.g. ``[furuta.yaml, furuta_rig.yaml]``: the rig, then what its hardware adds.
         """
-        if isinstance(paths, (str, Path)):  # one file: not its characters
-            paths = [paths]
-        values: dict[str, Any] = {}
-        for path in paths:
-            values.update(read_params_file(path))
+        values = read_params_files(paths)
         values.update(overrides or {})
         return cls(values)
 

@@ -6,12 +6,24 @@ argument leaves the params file's value alone.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
-from rotpend_ros.core.config import read_params_file, schema_for
+from rotpend_ros.core.config import read_params_files, schema_for
 from rotpend_ros.core.schema import ConfigError
+
+
+#: a hardware file is config/<rig>_rig.yaml: what the real rig adds (its driver section),
+#: layered on config/<rig>.yaml
+HARDWARE_SUFFIX = '_rig'
+
+
+def _shipped(share: str | Path) -> tuple[list[str], list[str]]:
+    """The shipped rigs and hardware files (stems) of share/config."""
+    stems = sorted(p.stem for p in (Path(share) / 'config').glob('*.yaml'))
+    return ([s for s in stems if not s.endswith(HARDWARE_SUFFIX)],
+            [s for s in stems if s.endswith(HARDWARE_SUFFIX)])
 
 
 def rig_config(share: str | Path, rig: str, config: str = '') -> str:
@@ -20,14 +32,45 @@ def rig_config(share: str | Path, rig: str, config: str = '') -> str:
     Raises
     ------
     ConfigError
-        The file does not exist (naming the launch argument that chose it).
+        The file does not exist, or ``rig`` names a hardware file (<rig>_rig, which only adds
+        to a rig's file), naming the launch argument that chose it.
     """
     path = Path(config) if config else Path(share) / 'config' / f'{rig}.yaml'
+    rigs, hardware = _shipped(share)
+    if not config and rig.endswith(HARDWARE_SUFFIX) and path.is_file():
+        base = rig[:-len(HARDWARE_SUFFIX)]
+        raise ConfigError(f"launch argument 'rig': {path} is a hardware file (what the real rig "
+                          f'adds, no plant): give rig:={base} (hardware.launch.py layers '
+                          f'config/{rig}.yaml on config/{base}.yaml)')
     if not path.is_file():
         argument = 'config' if config else 'rig'
-        shipped = sorted(p.stem for p in (Path(share) / 'config').glob('*.yaml'))
         raise ConfigError(f'launch argument {argument!r}: no params file {path}'
-                          + ('' if config else f' (rigs: {", ".join(shipped)})'))
+                          + ('' if config else f' (rigs: {", ".join(rigs)}; hardware files, '
+                             f'layered on them: {", ".join(hardware)})'))
+    return str(path)
+
+
+def hardware_config(share: str | Path, rig: str, hardware: str = '') -> str:
+    """The hardware file a launch layers on the rig's file: ``hardware`` if given, else
+    share/config/<rig>_rig.yaml.
+
+    Raises
+    ------
+    ConfigError
+        The file does not exist (naming the launch argument ``hardware``, and ``rig`` when
+        it chose the file).
+    """
+    if hardware:
+        path = Path(hardware)
+        if not path.is_file():
+            raise ConfigError(f"launch argument 'hardware': no params file {path}")
+        return str(path)
+    path = Path(share) / 'config' / f'{rig}{HARDWARE_SUFFIX}.yaml'
+    if not path.is_file():
+        _, shipped = _shipped(share)
+        raise ConfigError(f"launch argument 'hardware': not given, and rig {rig!r} has no "
+                          f'hardware file {path} (shipped: {", ".join(shipped) or "none"}); '
+                          'give hardware:=<params file with the driver section>')
     return str(path)
 
 
@@ -46,14 +89,15 @@ def _typed(text: str, default: Any) -> Any:
         return text
 
 
-def parameter_overrides(config: str | Path, arguments: Mapping[str, str],
+def parameter_overrides(config: str | Path | Sequence[str | Path], arguments: Mapping[str, str],
                         mapping: Mapping[str, str]) -> dict[str, Any]:
     """Node parameters from launch arguments.
 
     Parameters
     ----------
-    config : path
-        The rig's params file (its plant and actuator types decide the schema).
+    config : path or paths
+        The rig's params file, or the files layered in order (rig, hardware): their plant
+        and actuator types decide the schema.
     arguments : mapping
         Launch argument name -> text as given (``''``: not given).
     mapping : mapping
@@ -64,7 +108,7 @@ def parameter_overrides(config: str | Path, arguments: Mapping[str, str],
     ConfigError
         A value the schema rejects, naming the launch argument and the key.
     """
-    specs = {s.name: s for s in schema_for(read_params_file(config))}
+    specs = {s.name: s for s in schema_for(read_params_files(config))}
     out: dict[str, Any] = {}
     for argument, key in mapping.items():
         text = arguments.get(argument, '')

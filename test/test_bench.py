@@ -48,14 +48,21 @@ def test_bench_without_an_install_is_a_one_line_error(tmp_path, capsys):
 
 @pytest.mark.unit
 def test_driver_paths_take_the_rate_from_a_params_file_even_if_the_rig_file_sets_none(tmp_path):
-    # config/furuta_rig.yaml carries no timing section (the schema default applies), which
-    # once made the full bench crash on its first driver path.
-    from repo_paths import CONFIG
-    from rotpend_ros.core.config import RigConfig, read_params_file
-    rig = CONFIG / 'furuta_rig.yaml'
-    assert 'timing.sample_rate_hz' not in read_params_file(rig)
-    out = bench.params_at_rate(rig, 1000.0, tmp_path / 'rig_1k.yaml')
+    # The hardware set config/furuta.yaml + config/furuta_rig.yaml carries no timing section
+    # (the schema default applies), which once made the full bench crash on its first driver
+    # path; the layered files are written as one.
+    from repo_paths import CONFIG, layers
+    from rotpend_ros.core.config import read_params_files, RigConfig
+    files = layers(CONFIG / 'furuta_rig.yaml')
+    assert [p.name for p in files] == ['furuta.yaml', 'furuta_rig.yaml']
+    assert 'timing.sample_rate_hz' not in read_params_files(files)
+    out = bench.params_at_rate(files, 1000.0, tmp_path / 'rig_1k.yaml')
     loaded = RigConfig.from_file(out)
     assert loaded.values['timing.sample_rate_hz'] == 1000.0
+    layered = RigConfig.from_files(files).values
+    assert layered['driver.port'] == '/dev/ttyUSB0'  # the hardware file's, carried over
     assert {k: v for k, v in loaded.values.items() if k != 'timing.sample_rate_hz'} == {
-        k: v for k, v in RigConfig.from_file(rig).values.items() if k != 'timing.sample_rate_hz'}
+        k: v for k, v in layered.items() if k != 'timing.sample_rate_hz'}
+    one = bench.params_at_rate(files[0], 1000.0, tmp_path / 'furuta_1k.yaml')  # one file
+    assert RigConfig.from_file(one).values == RigConfig.from_file(files[0], {
+        'timing.sample_rate_hz': 1000.0}).values

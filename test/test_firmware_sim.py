@@ -25,6 +25,8 @@ from rotpend_ros.ros.paths import config_file
 pytestmark = pytest.mark.process  # builds the firmware (gcc) and runs it as a child
 
 WATCHDOG_S = 0.1
+#: the real rig as driver_node reads it: the rig's file, then what its hardware adds
+HARDWARE_SET = [config_file('furuta.yaml'), config_file('furuta_rig.yaml')]
 FUZZ_FRAMES = 10_000
 
 
@@ -41,7 +43,7 @@ def fw(build_dir):
 
 @pytest.fixture
 def rig(fw):
-    cfg = RigConfig.from_file(config_file('furuta_rig.yaml'))
+    cfg = RigConfig.from_files(HARDWARE_SET)
     with FirmwareRig(cfg, fw) as loop:
         yield loop
 
@@ -275,7 +277,7 @@ def test_serve_puts_the_simulated_rig_behind_a_serial_port(fw):
     try:
         proc = subprocess.Popen(
             [sys.executable, '-m', 'rotpend_ros.testing.firmware_sim', '--serve',
-             os.ttyname(slave), '--config', str(config_file('furuta_rig.yaml')),
+             os.ttyname(slave), *sum((['--config', str(p)] for p in HARDWARE_SET), []),
              '--build', str(fw.elf.parent), '--duration', '0.4'],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         decoder = SerialFrameDecoder(fw.wire)

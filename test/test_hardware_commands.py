@@ -17,7 +17,9 @@ from rotpend_ros.core.host.params import DriverParams
 PAGE = (REPO / 'doc' / 'hardware.md').read_text()
 SECTION = PAGE[PAGE.index('## A rig, command by command'):
                PAGE.index('## Logging conventions (/rosout)')]
-RIG = CONFIG / 'furuta_rig.yaml'
+RIG = CONFIG / 'furuta.yaml'  # $CFG: the rig
+HW = CONFIG / 'furuta_rig.yaml'  # $HW: what its hardware adds, layered on it
+FILES = [RIG, HW]
 NODES = REPO / 'rotpend_ros' / 'nodes'
 
 
@@ -53,9 +55,34 @@ def test_every_key_the_section_sets_is_a_schema_key_with_a_valid_value():
     for key, text in pairs:
         assert key in keys, key
         link = {'driver.transport': 'can'} if key.startswith('driver.can_') else {}
-        cfg = RigConfig.from_file(RIG, {**link, key: yaml.safe_load(text)})
+        cfg = RigConfig.from_files(FILES, {**link, key: yaml.safe_load(text)})
         LinkSpec.from_params(cfg.section(DriverParams, 'driver'), cfg.n_dof)  # a known CAN iface
     assert {v for k, v in pairs if k == 'driver.can_interface'} == {'socketcan', 'slcan', 'pcan'}
+
+
+@pytest.mark.unit
+def test_every_command_passes_the_rig_file_then_the_hardware_file():
+    """$CFG is the rig's file, $HW the hardware file that adds the driver section; every node
+    and the emulator get both, in that order (ROS: later params files win)."""
+    assert re.search(r'^CFG=.*/share/rotpend_ros/config/furuta\.yaml\s', SECTION, re.M)
+    assert re.search(r'^HW=.*/share/rotpend_ros/config/furuta_rig\.yaml\s', SECTION, re.M)
+    text = SECTION.replace('\n', ' ')
+    nodes = re.findall(r'ros2 run rotpend_ros (\w+_node) --ros-args (.*?)(?: -p |`|$)', text)
+    assert len(nodes) >= 3, nodes
+    for name, args in nodes:
+        assert args.split()[:4] == ['--params-file', '$CFG', '--params-file', '$HW'], name
+    for args in re.findall(r'device_emulator (--config.*?)(?:`|$)', text):
+        assert args.split()[:4] == ['--config', '$CFG', '--config', '$HW'], args
+    assert '--params-file $CFG' in text
+    assert text.count('$CFG') == text.count('$HW'), 'every $CFG layered with $HW'
+
+
+@pytest.mark.unit
+def test_a_single_emulator_config_keeps_working():
+    from rotpend_ros.tools.device_emulator import parse_args
+    args = parse_args(['--config', str(RIG), '--transport', 'serial', '--port', '/dev/null'])
+    assert args.config == [str(RIG)]
+    assert RigConfig.from_files(args.config).values == RigConfig.from_file(RIG).values
 
 
 @pytest.mark.unit
@@ -86,14 +113,17 @@ def test_param_set_example_is_refused_naming_both_keys():
     from rotpend_ros.core.schema import ConfigError
     with pytest.raises(ConfigError, match=f"'{key}' = {float(value)!r} and "
                                           r"'controller\.catch_deg' = 20\.0"):
-        RigConfig.from_file(RIG, {key: float(value)})
+        RigConfig.from_files(FILES, {key: float(value)})
 
 
 @pytest.mark.process
 def test_emulator_and_bridge_options_exist():
     from rotpend_ros.tools.device_emulator import parse_args
-    for line in re.findall(r'device_emulator (--config.*?)(?:`|\n)', SECTION.replace('\n', ' ')):
-        parse_args(line.replace('$CFG', str(RIG)).split())  # SystemExit on an unknown option
+    lines = re.findall(r'device_emulator (--config.*?)(?:`|\n)', SECTION.replace('\n', ' '))
+    assert len(lines) == 2, lines
+    for line in lines:  # SystemExit on an unknown option
+        args = parse_args(line.replace('$CFG', str(RIG)).replace('$HW', str(HW)).split())
+        assert args.config == [str(RIG), str(HW)]  # layered in that order
     help_text = subprocess.run(
         [sys.executable, '-m', 'rotpend_ros.tools.pty_bridge', '--help'], capture_output=True,
         text=True, cwd=REPO, check=True).stdout

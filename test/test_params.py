@@ -6,7 +6,7 @@ import pytest
 
 from repo_paths import layers, REPO, SHIPPED_CONFIGS
 from rotpend_ros.core.config import RigConfig, schema_catalogue
-from rotpend_ros.tools.params import main, markdown_table
+from rotpend_ros.tools.params import main, markdown_table, text_listing
 
 pytestmark = pytest.mark.unit
 
@@ -70,6 +70,18 @@ def test_params_with_a_config_lists_every_key_with_its_resolved_value(capsys):
     assert 'swing_up.accel_limit = 45.0\n' in out  # tuned in the YAML
     assert 'timing.sample_rate_hz = 500.0\n' in out  # from the schema
     assert 'unit kg, range 0.0001 .. 100.0' in out
+
+
+def test_params_layers_several_configs_in_order(capsys):
+    """--config once per file: the rig's, then the hardware file (later keys win)."""
+    files = layers(REPO / 'config' / 'furuta_rig.yaml')
+    assert main([arg for path in files for arg in ('--config', str(path))]) == 0
+    out = capsys.readouterr().out
+    assert out == text_listing(RigConfig.from_files(files))
+    assert 'driver.port = "/dev/ttyUSB0"\n' in out  # the hardware file's
+    assert 'swing_up.accel_limit = 45.0\n' in out  # the rig file's
+    assert main(['--config', str(files[1]), '--config', str(files[0])]) == 0  # other order
+    assert capsys.readouterr().out == text_listing(RigConfig.from_files(files[::-1]))
 
 
 def test_params_refuses_a_bad_config_by_name(tmp_path, capsys):

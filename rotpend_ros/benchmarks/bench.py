@@ -449,13 +449,15 @@ class Paths:
         return out
 
 
-def params_at_rate(source: Path, rate: float, out: Path) -> Path:
-    """``source`` (a params file) with ``timing.sample_rate_hz`` set to ``rate``, written to
-    ``out``; the rig file need not set the rate itself (the schema's default applies)."""
-    from rotpend_ros.core.config import read_params_file
+def params_at_rate(source: Path | Sequence[Path], rate: float, out: Path) -> Path:
+    """``source`` (a params file, or files layered in order: a rig's, then its hardware file)
+    with ``timing.sample_rate_hz`` set to ``rate``, written to ``out`` as one file; the files
+    need not set the rate themselves (the schema's default applies)."""
+    from rotpend_ros.core.config import read_params_files
     from rotpend_ros.core.identification.study import write_params_file
-    write_params_file({**read_params_file(source), 'timing.sample_rate_hz': rate}, out,
-                      f'{source.name} at {rate:g} Hz (bench)')
+    sources = [source] if isinstance(source, (str, Path)) else list(source)
+    write_params_file({**read_params_files(sources), 'timing.sample_rate_hz': rate}, out,
+                      f'{" + ".join(Path(s).name for s in sources)} at {rate:g} Hz (bench)')
     return out
 
 

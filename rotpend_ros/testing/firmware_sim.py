@@ -590,14 +590,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--serve', metavar='PORT',
                         help='instead of the timing budget: the simulated rig behind this '
                         'serial port (a pty end) for a driver_node, until SIGTERM')
-    parser.add_argument('--config', help='serve: the rig params file')
+    parser.add_argument('--config', action='append',
+                        help='serve: the rig params file; again to layer another on it (e.g. '
+                        'the hardware file <rig>_rig.yaml), later keys winning')
     parser.add_argument('--duration', type=float, help='serve: stop after this simulated time')
     args = parser.parse_args(argv)
     try:
         if args.serve:
             if not args.config:
                 parser.error('--serve needs --config')
-            cfg = RigConfig.from_file(args.config)
+            cfg = RigConfig.from_files(args.config)
             fw = build(Path(args.build), **firmware_settings(cfg))
             summary = serve(cfg, fw, args.serve, int(cfg.values['driver.baud']),
                             args.duration)

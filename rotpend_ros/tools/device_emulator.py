@@ -1,8 +1,11 @@
 """device_emulator: the firmware twin of a configured rig on a serial port or a CAN bus.
 
     device_emulator --config config/furuta.yaml --transport serial --port /dev/pts/N
-    device_emulator --config config/furuta.yaml --transport can --interface slcan \\
-        --channel /dev/pts/N
+    device_emulator --config config/furuta.yaml --config config/furuta_rig.yaml \\
+        --transport can --interface slcan --channel /dev/pts/N
+
+``--config`` more than once layers the files in order, later keys winning (as ROS applies
+several ``--params-file``): the rig's file, then its hardware file.
 
 Faults by option (``--drop-rate``, ``--corrupt-rate``, ``--bus-error-rate``, ``--freeze CH@T``,
 ``--mute-at T``, ``--disconnect-at T --disconnect-for S``, ``--amp-fault-at T``; T in s after
@@ -56,7 +59,9 @@ def _timed(text: str) -> tuple[int, float]:
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='device_emulator', description=__doc__.split('\n')[0])
-    parser.add_argument('--config', required=True, help='rig params file (config/*.yaml)')
+    parser.add_argument('--config', required=True, action='append',
+                        help='rig params file (config/*.yaml); again to layer another on it '
+                        '(e.g. the hardware file <rig>_rig.yaml), later keys winning')
     parser.add_argument('--param', action='append', default=[], type=_option,
                         metavar='KEY=VALUE', help='override a flat key, e.g. emulator.'
                         'watchdog_timeout=0.05')
@@ -176,7 +181,7 @@ def schedule_faults(runner: EmulatorRunner, args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
-        cfg = RigConfig.from_file(args.config, dict(args.param))
+        cfg = RigConfig.from_files(args.config, dict(args.param))
         spec = link_spec(cfg, args)
         faults = FaultInjection(args.drop_rate, args.corrupt_rate, args.bus_error_rate,
                                 seed=args.seed)

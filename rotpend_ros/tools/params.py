@@ -65,14 +65,16 @@ def text_listing(cfg: RigConfig | None) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (ros2 run rotpend_ros params)."""
     ap = argparse.ArgumentParser(prog='params', description=__doc__.split('\n')[0])
-    ap.add_argument('--config', help='a rig params file: show its resolved values')
+    ap.add_argument('--config', action='append',
+                    help='a rig params file: show its resolved values; again to layer another '
+                    'on it (e.g. the hardware file <rig>_rig.yaml), later keys winning')
     ap.add_argument('--markdown', action='store_true', help='the README table instead')
     args = ap.parse_args(argv)
     if args.markdown:
         sys.stdout.write(markdown_table())
         return 0
     try:
-        cfg = RigConfig.from_file(args.config) if args.config else None
+        cfg = RigConfig.from_files(args.config) if args.config else None
     except (ConfigError, OSError) as err:
         print(f'params: {err}', file=sys.stderr)
         return 1

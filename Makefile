@@ -56,7 +56,7 @@ test: build firmware-deps
 
 # The unit tier on both cores: the pure core, no process started (the tier's guard fails any).
 test-fast: venv
-	$(PYTEST) -n 2 -m unit
+	$(PYTEST) -n 2 --dist loadscope -m unit
 
 lint: venv
 	$(BIN)/flake8 rotpend_ros test launch setup.py

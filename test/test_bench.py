@@ -66,3 +66,17 @@ def test_driver_paths_take_the_rate_from_a_params_file_even_if_the_rig_file_sets
     one = bench.params_at_rate(files[0], 1000.0, tmp_path / 'furuta_1k.yaml')  # one file
     assert RigConfig.from_file(one).values == RigConfig.from_file(files[0], {
         'timing.sample_rate_hz': 1000.0}).values
+
+
+@pytest.mark.unit
+def test_a_counter_reset_inside_the_window_does_not_count():
+    """The simulator's reset zeroes its samples counter: the rate is taken after it."""
+    diag = [(0.0, '/simulator_node', {'samples': '9000'}),
+            (1.0, '/simulator_node', {'samples': '9500'}),
+            (1.2, '/controller_node', {'samples': '3'}),
+            (2.0, '/simulator_node', {'samples': '400'}),
+            (3.0, '/simulator_node', {'samples': '900'}),
+            (4.0, '/simulator_node', {'samples': '1400'})]
+    assert bench.counter_rate(diag, 'simulator_node', 'samples', 1.0, 4.0) == 500.0
+    assert bench.counter_rate(diag[:3], 'simulator_node', 'samples', 0.0, 1.0) == 500.0
+    assert bench.counter_rate(diag[:1], 'simulator_node', 'samples', 0.0, 1.0) is None

@@ -280,9 +280,15 @@ class StampObserver:
 
 def counter_rate(diagnostics: list[tuple[float, str, dict[str, str]]], name_part: str,
                  key: str, t0: float, t1: float) -> float | None:
-    """Rate (1/s) of a node's own diagnostic counter ``key`` between ``t0`` and ``t1``."""
-    points = [(at, float(v[key])) for at, name, v in diagnostics
-              if name_part in name and key in v and t0 - 1.5 <= at <= t1 + 1.5]
+    """Rate (1/s) of a node's own diagnostic counter ``key`` between ``t0`` and ``t1``; the
+    points before a reset of the counter (the simulator's ``reset`` zeroes its samples) do not
+    count."""
+    points: list[tuple[float, float]] = []
+    for at, name, v in diagnostics:
+        if name_part in name and key in v and t0 - 1.5 <= at <= t1 + 1.5:
+            if points and float(v[key]) < points[-1][1]:
+                points = []  # the counter started again
+            points.append((at, float(v[key])))
     if len(points) < 2 or points[-1][0] <= points[0][0]:
         return None
     return round((points[-1][1] - points[0][1]) / (points[-1][0] - points[0][0]), 1)

@@ -6,9 +6,12 @@ the parameter table, from the schema of ``rotpend_ros.core`` (``_ext/rotpend_par
 and the API stubs of every module of ``rotpend_ros.core`` (autosummary, recursive).
 """
 import pathlib
+import shutil
 import sys
 
 DOC = pathlib.Path(__file__).resolve().parent
+# The API stubs are made anew each build: a module that moved leaves no stale stub behind.
+shutil.rmtree(DOC / '_generated' / 'api', ignore_errors=True)
 sys.path.insert(0, str(DOC.parent))  # rotpend_ros from this checkout
 sys.path.insert(0, str(DOC / '_ext'))
 

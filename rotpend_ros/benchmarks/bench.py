@@ -33,6 +33,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from rotpend_ros.core.topics import DIAGNOSTICS, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.compiled import kernels
 from rotpend_ros.core.compiled.control import FastSwitchingController
@@ -152,12 +153,12 @@ def run_role(role: str, rate: float, out: Path | None) -> int:
     trips: list[tuple[float, float]] = []
     ticks: list[float] = []
     if role == 'pong':
-        pub = node.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+        pub = node.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
         reply = Float64()
-        node.create_subscription(JointState, 'joint_states', lambda m: pub.publish(reply),
+        node.create_subscription(JointState, JOINT_STATES, lambda m: pub.publish(reply),
                                  SENSOR_QOS)
     else:
-        pub = node.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        pub = node.create_publisher(JointState, JOINT_STATES, STATE_PUB_QOS)
         state = {'at': 0.0, 'waiting': False}
 
         def tick() -> None:
@@ -177,7 +178,7 @@ def run_role(role: str, rate: float, out: Path | None) -> int:
                 trips.append((time.monotonic(), time.perf_counter() - state['at']))
                 state['waiting'] = False
 
-        node.create_subscription(Float64, 'motor_command', on_reply, SENSOR_QOS)
+        node.create_subscription(Float64, MOTOR_COMMAND, on_reply, SENSOR_QOS)
         node.create_timer(1.0 / rate, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
     executor = make_executor('events')
     executor.add_node(node)
@@ -225,9 +226,9 @@ class StampObserver:
         self.states: list[tuple[float, float]] = []
         self.commands: list[float] = []
         self.diagnostics: list[tuple[float, str, dict[str, str]]] = []
-        self.node.create_subscription(JointState, 'joint_states', self._on_state, deep)
-        self.node.create_subscription(Float64, 'motor_command', self._on_command, deep)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+        self.node.create_subscription(JointState, JOINT_STATES, self._on_state, deep)
+        self.node.create_subscription(Float64, MOTOR_COMMAND, self._on_command, deep)
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, 50)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()

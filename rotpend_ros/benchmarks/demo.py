@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.wrapping import wrap_angle
@@ -174,7 +175,7 @@ def recording(rec: object, recorder: NodeProcess) -> bool:
     if not recorder.running:
         raise TimeoutError(f'the recorder exited: {recorder.output()}')
     counts = progress_counts(recorder.output())
-    wanted = ('joint_states', 'motor_command', 'controller/mode')
+    wanted = (JOINT_STATES, MOTOR_COMMAND, CONTROLLER_MODE)
     return all(counts.get(name, 0) > 0 for name in wanted)
 
 

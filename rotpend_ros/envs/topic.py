@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from rotpend_ros.core.topics import JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.envs.rotary import RotaryPendulumEnv
 from rotpend_ros.ros.contract import SENSOR_QOS
@@ -82,8 +83,8 @@ class TopicPendulumEnv(RotaryPendulumEnv):
         self.executor.add_node(self.node)
         self.received = 0
         self.latest: tuple[int, np.ndarray] | None = None  # (stamp ns, state)
-        self.node.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS)
-        self.command_pub = self.node.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+        self.node.create_subscription(JointState, JOINT_STATES, self._on_state, SENSOR_QOS)
+        self.command_pub = self.node.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
         self.reset_client = (self.node.create_client(Trigger, reset_service)
                              if reset_service else None)
         self._stamp0 = 0

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
+from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import CdrError, encode_float64, JointStateDecoder
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
@@ -46,11 +47,11 @@ class ControllerNode(Node):
         self.last_stamp: tuple[int, int] | None = None
         self.late_samples = 0
         self.late_gate, self.refused_gate = Throttle(), Throttle()
-        self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
-        self.mode_pub = self.create_publisher(String, 'controller/mode', LATCHED_QOS)
+        self.command_pub = self.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
+        self.mode_pub = self.create_publisher(String, CONTROLLER_MODE, LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.decoder = JointStateDecoder()
-        self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS,
+        self.create_subscription(JointState, JOINT_STATES, self.on_state, SENSOR_QOS,
                                  raw=True)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)

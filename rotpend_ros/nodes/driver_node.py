@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
+from rotpend_ros.core.topics import JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.params import DriverParams
@@ -60,10 +61,10 @@ class DriverNode(LifecycleNode):
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
-        self.state_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.state_pub = self.create_publisher(JointState, JOINT_STATES, SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.state_cdr = JointStateEncoder(self.names)
-        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS,
+        self.create_subscription(Float64, MOTOR_COMMAND, self.on_command, SENSOR_QOS,
                                  raw=True)
         self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
                                  self.on_joint_commands, SENSOR_QOS)

@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from rotpend_ros.core.topics import CLOCK, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.node_forms import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
@@ -41,18 +42,18 @@ class SimulatorNode(Node):
         self.tick_period = self.cfg.dt / self.params.realtime_factor
         self.late_gate, self.command_warnings = Throttle(), CommandWarnings()
         self.impulses = 0
-        self.state_pub = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS)
+        self.state_pub = self.create_publisher(JointState, JOINT_STATES, STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
         self.state_cdr = JointStateEncoder(self.names)
-        self.create_subscription(Float64, 'motor_command', self.on_command, SENSOR_QOS,
+        self.create_subscription(Float64, MOTOR_COMMAND, self.on_command, SENSOR_QOS,
                                  raw=True)
         self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
                                  self.on_joint_commands, SENSOR_QOS)
         self.create_subscription(Float64, '~/impulse', self.on_impulse, 10)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
-            self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+            self.clock_pub = self.create_publisher(Clock, CLOCK, 10)
             self.create_timer(self.params.lockstep_timeout / 4.0, self.on_lockstep_watch,
                               clock=self._steady())
             self.publish(self.loop.start(time.perf_counter()))

@@ -8,14 +8,9 @@ from __future__ import annotations
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
-#: sensor_msgs/JointState per sample, from driver_node or simulator_node
-JOINT_STATES = 'joint_states'
-#: std_msgs/Float64 amplifier command in volts, from controller_node
-MOTOR_COMMAND = 'motor_command'
-#: std_msgs/String controller mode (idle, swing_up, balance, fault), latched
-CONTROLLER_MODE = 'controller/mode'
-#: rosgraph_msgs/Clock, simulator_node in lockstep only
-CLOCK = '/clock'
+# the names beside their QoS (re-exported for the nodes and tools)
+from rotpend_ros.core.topics import (CLOCK, CONTROLLER_MODE, DIAGNOSTICS,  # noqa: F401
+                                     JOINT_STATES, MOTOR_COMMAND)
 
 #: the loop's subscribers (controller on joint_states, receivers of motor_command) and the
 #: motor_command publisher: best effort, depth 1 (the contract)
@@ -30,7 +25,7 @@ STATE_PUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            history=qos_profile_sensor_data.history)
 #: diagnostics go to the absolute topic whatever the node's namespace (diagnostic_updater's
 #: convention, what the aggregators read); hardware_id names the rig
-DIAGNOSTICS_TOPIC = '/diagnostics'
+DIAGNOSTICS_TOPIC = DIAGNOSTICS
 #: controller/mode: reliable + transient local, so a late subscriber sees the current mode
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

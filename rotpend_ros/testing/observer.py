@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
+from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import CdrError, float64_or_nan, JointStateDecoder
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
@@ -62,9 +63,9 @@ class Recorder:
         # the observer shares its process and CPU with the test that waits on it.
         self._states = JointStateDecoder()
         self.undecodable = 0
-        n.create_subscription(JointState, 'joint_states', self._on_state, SENSOR_QOS, raw=True)
-        n.create_subscription(Float64, 'motor_command', self._on_command, SENSOR_QOS, raw=True)
-        n.create_subscription(String, 'controller/mode', self._on_mode, LATCHED_QOS)
+        n.create_subscription(JointState, JOINT_STATES, self._on_state, SENSOR_QOS, raw=True)
+        n.create_subscription(Float64, MOTOR_COMMAND, self._on_command, SENSOR_QOS, raw=True)
+        n.create_subscription(String, CONTROLLER_MODE, self._on_mode, LATCHED_QOS)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
@@ -190,7 +191,7 @@ class Recorder:
     def publish_command(self, volts: float) -> None:
         """Publish one motor_command (tests of bad input)."""
         if not hasattr(self, '_cmd_pub'):
-            self._cmd_pub = self.node.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+            self._cmd_pub = self.node.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
         self._cmd_pub.publish(Float64(data=volts))
 
     def publish_joint_command(self, names: list[str], effort: list[float],

@@ -34,6 +34,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
+from rotpend_ros.core.topics import JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.identification import experiments as ex
 from rotpend_ros.core.messages.bag import BagWriter
 from rotpend_ros.core.config import RigConfig
@@ -64,9 +65,9 @@ class ExciteNode(Node):
         except TypeError as err:
             raise ConfigError(f'experiment {experiment_name!r}: {err}') from err
         self.joints = JointMap(self.cfg.plant().joint_names)
-        self.command_pub = self.create_publisher(Float64, 'motor_command', SENSOR_QOS)
+        self.command_pub = self.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
         self.record_pub = self.create_publisher(JointState, EXCITE_TOPIC, 100)
-        self.create_subscription(JointState, 'joint_states', self.on_state, SENSOR_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self.on_state, SENSOR_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 10)
         self.last_stamp: tuple[int, int] | None = None
         self.samples = 0
@@ -222,14 +223,14 @@ def start(node: ExciteNode, executor: Any, discovery_s: float = 2.0,
     seen, at most ``timeout_s``); '' or why the experiment must not start."""
     start_t = time.monotonic()
     while time.monotonic() - start_t < discovery_s or (
-            node.count_publishers('joint_states') == 0
+            node.count_publishers(JOINT_STATES) == 0
             and time.monotonic() - start_t < timeout_s):
         executor.spin_once(timeout_sec=0.05)
-    others = node.count_publishers('motor_command') - 1
+    others = node.count_publishers(MOTOR_COMMAND) - 1
     if others > 0:
         return (f'{others} other node(s) publish motor_command (controller_node?): stop them '
                 'first, an experiment must be the only source of commands')
-    if node.count_publishers('joint_states') == 0:
+    if node.count_publishers(JOINT_STATES) == 0:
         return 'no joint_states publisher: start simulator_node or driver_node first'
     return ''
 

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from rotpend_ros.core.topics import JOINT_STATES
 from rotpend_ros.core.messages.bag import BagError, Run, read_run
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.plotting import MODE_LEVEL, plt
@@ -109,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--title', default='')
     a = ap.parse_args(argv)
     try:
-        traces = [trace(read_run(f, require=('joint_states',), namespace=a.namespace),
+        traces = [trace(read_run(f, require=(JOINT_STATES,), namespace=a.namespace),
                         f.stem, a.align) for f in a.files]
     except BagError as err:
         print(f'plot: {err}', file=sys.stderr)

@@ -29,6 +29,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from rotpend_ros.core.topics import (CLOCK, CONTROLLER_MODE, DIAGNOSTICS, JOINT_STATES,
+                                     MOTOR_COMMAND)
 from rotpend_ros.core.messages.bag import BagWriter
 from rotpend_ros.core.messages.msgdef import DefinitionError, split_type
 
@@ -45,11 +47,11 @@ DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 
 #: (name, type, QoS) recorded by default
 DEFAULT_TOPICS = (
-    ('joint_states', 'sensor_msgs/msg/JointState', STREAM_QOS),
-    ('motor_command', 'std_msgs/msg/Float64', STREAM_QOS),
-    ('controller/mode', 'std_msgs/msg/String', LATCHED_QOS),
-    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS),
-    ('/clock', 'rosgraph_msgs/msg/Clock', STREAM_QOS),
+    (JOINT_STATES, 'sensor_msgs/msg/JointState', STREAM_QOS),
+    (MOTOR_COMMAND, 'std_msgs/msg/Float64', STREAM_QOS),
+    (CONTROLLER_MODE, 'std_msgs/msg/String', LATCHED_QOS),
+    (DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS),
+    (CLOCK, 'rosgraph_msgs/msg/Clock', STREAM_QOS),
 )
 
 

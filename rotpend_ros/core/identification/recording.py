@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from rotpend_ros.core.topics import JOINT_STATES
 from rotpend_ros.core.messages.bag import BagError, iter_decoded, read_run
 from rotpend_ros.core.identification.recorded import IdentificationError, Trajectory
 
@@ -50,7 +51,7 @@ def trajectories_from_recording(path: str | Path, joint_names: Sequence[str],
     """
     path = Path(path)
     try:
-        run = read_run(path, require=('joint_states',), namespace=namespace)
+        run = read_run(path, require=(JOINT_STATES,), namespace=namespace)
         stamps, volts = _excite_commands(path)
     except BagError as err:
         raise IdentificationError(str(err)) from None

@@ -19,6 +19,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
+from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import JointStateDecoder, JointStateFields
 from rotpend_ros.core.messages.msgdef import full_definition, header_stamp_ns, starts_with_header
 
@@ -26,9 +27,9 @@ MAGIC = b'\x89MCAP0\r\n'
 
 #: topic base name -> message type, for the contract topics read_run understands
 CONTRACT_TYPES = {
-    'joint_states': 'sensor_msgs/msg/JointState',
-    'motor_command': 'std_msgs/msg/Float64',
-    'controller/mode': 'std_msgs/msg/String',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    MOTOR_COMMAND: 'std_msgs/msg/Float64',
+    CONTROLLER_MODE: 'std_msgs/msg/String',
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     'clock': 'rosgraph_msgs/msg/Clock',
 }
@@ -67,7 +68,7 @@ class _Decoders(DecoderFactory):
 
     def decoder_for(self, message_encoding: str, schema: Any) -> Any:
         if (message_encoding == 'cdr' and schema is not None
-                and schema.name == CONTRACT_TYPES['joint_states']):
+                and schema.name == CONTRACT_TYPES[JOINT_STATES]):
             decoder = JointStateDecoder()
             return lambda data: JointStateMessage(decoder.decode(data))
         return super().decoder_for(message_encoding, schema)

@@ -3,6 +3,7 @@ disable, reset and clear_fault; WARN (throttled) on refused or clamped commands 
 samples; ERROR on a fault with its reason.  Each node runs as a process of the source tree; the
 test reads /rosout (rcl_interfaces/msg/Log) or, for the driver, its stderr."""
 import math
+import re
 import sys
 import threading
 
@@ -85,6 +86,7 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
             start = log.wait(Log.INFO, 'started:')
             assert 'furuta rig' in start and '500 Hz' in start and 'events executor' in start
             assert 'mode idle' in start
+            assert re.search(r'; up \d+\.\d\d s after the process start', start), start
             pub = rec.node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
             assert wait_for(lambda: pub.get_subscription_count() > 0, 20.0)
             assert rec.enable_controller(True).success

@@ -16,6 +16,19 @@ from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.ros.dds import default_to_udp
 
 
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux /proc; None elsewhere): the start-up line's
+    figure, imports and the node's construction included."""
+    try:
+        with open('/proc/self/stat', encoding='ascii') as stat:
+            fields = stat.read().rsplit(')', 1)[1].split()  # after the command name
+        with open('/proc/uptime', encoding='ascii') as uptime:
+            now = float(uptime.read().split()[0])
+        return now - int(fields[19]) / os.sysconf('SC_CLK_TCK')  # field 22: starttime
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def make_executor(kind: str) -> Any:
     """EventsExecutor (default: lowest latency here) or the single-threaded executor."""
     if kind == 'events':
@@ -80,8 +93,10 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         kind = executor_kind(node)
         executor = make_executor(kind)
         describe = getattr(node, 'describe', None)
+        age = process_age_s()
         node.get_logger().info(f'started: {describe() + ", " if describe else ""}'
-                               f'{kind} executor')
+                               f'{kind} executor'
+                               + (f'; up {age:.2f} s after the process start' if age else ''))
         executor.add_node(node)
         spin_until_stopped(executor, node, stop)
     except ConfigError as err:

@@ -35,6 +35,12 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def wrap_float(angle: float) -> float:
+    """:func:`wrap_angle` for one float (the same floor-modulo arithmetic, without numpy's
+    per-call cost on the per-sample paths), rad."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def wrap_deg(angle_rad: ArrayLike) -> np.ndarray:
     """Angle given in rad, wrapped to [-180, 180) and returned in degrees."""
     return np.degrees(wrap_angle(angle_rad))

@@ -2,11 +2,10 @@
 observations (core/control/supervisor.py, designed on the nominal model of the config)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.wrapping import wrap_float
 
 
 class ControllerPolicy:
@@ -42,7 +41,7 @@ class ControllerPolicy:
         if self.arm is None:
             self.arm = float(angles[0])
         else:
-            step = (angles[0] - self.arm + math.pi) % (2.0 * math.pi) - math.pi
+            step = wrap_float(float(angles[0]) - self.arm)
             self.arm += step
         angles[0] = self.arm
         x = np.concatenate([angles, obs[2 * n:3 * n]])

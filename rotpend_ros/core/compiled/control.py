@@ -26,13 +26,7 @@ from rotpend_ros.core.control.supervisor import Mode, SwitchingController
 from rotpend_ros.core.control.swing_up import PflEnergySwingUp, sign_nonzero
 from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.plants.base import Array
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_float(angle: float) -> float:
-    """wrapping.wrap_angle for one float (the same floor-modulo arithmetic), rad."""
-    return (angle + math.pi) % TWO_PI - math.pi
+from rotpend_ros.core.wrapping import wrap_float
 
 
 class _FastLaw:

@@ -133,9 +133,13 @@ def test_emulator_and_bridge_options_exist():
 
 @pytest.mark.unit
 def test_topics_the_section_reads_exist():
+    from rotpend_ros.ros import contract as topics  # the contract's names and QoS
     published = set()
     for path in NODES.glob('*.py'):
-        published |= set(re.findall(r"create_publisher\(\s*\w+, '([^']+)'", path.read_text()))
+        for name in re.findall(r"create_publisher\(\s*\w+, ('[^']+'|[A-Z_]+)", path.read_text()):
+            # a literal, or a name of the contract (ros/contract, core/topics)
+            published.add(name.strip("'") if name.startswith("'") else getattr(topics, name))
+    assert {topics.JOINT_STATES, topics.MOTOR_COMMAND, topics.CONTROLLER_MODE} <= published
     published |= {'/diagnostics', '/rosout'}  # DIAGNOSTICS_TOPIC; rclpy's log topic
     topics = re.findall(r'ros2 topic echo (/[\w/]+)', SECTION)
     assert topics

@@ -14,8 +14,17 @@ TIERS = ('unit', 'slow', 'process', 'hil', 'dds', 'netns')
 PURE_TIERS = ('unit', 'slow')
 
 
+#: the modules whose tests take minutes, started first: the parallel phase hands a worker the
+#: next module when it is done with one, so a long module started last is a tail both wait on
+LONG_MODULES = ('test_identify_over_topics.py', 'test_identify_tools.py',
+                'test_planned_swing_up.py', 'test_identification.py', 'test_docs.py')
+
+
 def pytest_collection_modifyitems(config, items):
-    """Fail the collection when a test has no tier marker or more than one."""
+    """Fail the collection when a test has no tier marker or more than one; the long modules
+    first (each module's own order kept)."""
+    rank = {name: i for i, name in enumerate(LONG_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     bad = []
     for item in items:
         tiers = sorted({m.name for m in item.iter_markers() if m.name in TIERS})

@@ -52,15 +52,16 @@ GAP_LIMIT_SAMPLES = 3  # the goal: no device-side gap between driving Commands b
 
 
 def churn(domain: int, period_s: float) -> int:
-    """Join the domain, echo joint_states and diagnostics for half a period, leave; repeat
-    until SIGTERM. Prints one line per participant that joined; returns 0."""
+    """Join the domain, echo joint_states and diagnostics for half a period once discovery
+    matched the rig, leave; repeat until SIGTERM. Prints one line per participant that joined;
+    returns 0."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS
+    from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, JOINT_STATES, SENSOR_QOS
     from rotpend_ros.ros.dds import default_to_udp
     default_to_udp()  # the same discovery set-up as the rig's nodes, so it meets them
     print(f'churn: up in domain {domain}', flush=True)
@@ -72,10 +73,17 @@ def churn(domain: int, period_s: float) -> int:
         rclpy.init(context=context, domain_id=domain)
         joined_at = time.monotonic()
         node = Node(f'stress_churn_{n}', context=context)
-        node.create_subscription(JointState, 'joint_states', lambda _: None, SENSOR_QOS)
+        states = node.create_subscription(JointState, JOINT_STATES, lambda _: None, SENSOR_QOS)
         node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda _: None, 10)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
+        # A join is complete once discovery matched the rig (its joint_states publisher): on a
+        # slow host that takes longer than half a period, and a participant gone before it
+        # was discovered is not the load this run is about. Then it stays half a period.
+        matched_by = time.monotonic() + 2.0 * period_s
+        while states.get_publisher_count() == 0 and time.monotonic() < matched_by \
+                and not stop:
+            executor.spin_once(timeout_sec=0.05)
         leave = time.monotonic() + period_s / 2
         while time.monotonic() < leave and not stop:
             executor.spin_once(timeout_sec=0.05)

@@ -16,9 +16,6 @@ from typing import Any
 
 from rotpend_ros.ros.paths import SOURCE_ROOT
 
-#: where ``--results`` puts the pages when a Makefile target asks for them
-DOC_RESULTS = SOURCE_ROOT / 'doc' / 'results'
-
 
 def commit() -> str:
     """The checkout's commit (short hash, ``+changes`` when the tree differs from it), or

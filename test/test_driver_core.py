@@ -39,6 +39,18 @@ FURUTA = os.path.join(REPO, 'config', 'furuta.yaml')
 DT = 0.002
 
 
+def enable_live(drv: DriverCore, now: float) -> tuple[bool, str]:
+    """enable as a receiver sees it with a commander running: its last command again."""
+    drv.on_command(drv.volts, now)
+    return drv.enable(True, now)
+
+
+def enable_live_loop(loop: DriverLoop) -> tuple[bool, str]:
+    """enable of an I/O loop whose commander sent 0 V just before."""
+    loop.command(0.0)
+    return loop.enable(True)
+
+
 def config(**overrides):
     '''The Furuta rig; calibration on the first frame unless a test sets the rest window.'''
     overrides.setdefault('driver__calibration_rest_s', 0.0)
@@ -56,7 +68,7 @@ def feedback(seq, counts, t_us=None, status=Status(0)):
 def armed_core(**overrides):
     drv = core(**overrides)
     drv.on_feedback(feedback(0, (0, 0)), 0.0)
-    assert drv.enable(True, 0.0) == (True, 'armed')
+    assert enable_live(drv, 0.0) == (True, 'armed')
     drv.on_command(1.0, 0.0)
     return drv
 
@@ -128,7 +140,7 @@ def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
     duty = DriverCore(DriverParams(setpoint_mode='duty', calibration_rest_s=0.0),
                       ('arm', 'pendulum'), DcMotor(DcMotorParams()), 10.0)
     duty.on_feedback(feedback(0, (0, 0)), 0.0)
-    duty.enable(True, 0.0)
+    enable_live(duty, 0.0)
     duty.on_command(6.0, 0.0)
     assert duty.next_command() == Command(1, True, 16384, SetpointMode.DUTY_Q15)
 
@@ -139,11 +151,11 @@ def test_duty_mode_needs_no_current_amplifier_and_current_mode_does():
 def test_disarmed_at_start_and_enable_refused_before_calibration():
     drv = core()
     assert drv.state == 'disarmed' and drv.setpoint == 0
-    assert drv.enable(True, 0.0)[0] is False
+    assert enable_live(drv, 0.0)[0] is False
     drv.on_feedback(feedback(0, (0, 0)), 0.0)
     drv.on_command(2.0, 0.0)
     assert drv.setpoint == 0 and drv.next_command().enable is False
-    assert drv.enable(True, 0.0)[0]
+    assert enable_live(drv, 0.0)[0]
     assert drv.setpoint == 2000 and drv.next_command() == Command(2, True, 2000)
 
 
@@ -167,10 +179,10 @@ def test_command_watchdog_faults_and_needs_clear_then_enable():
     assert drv.faults == {Fault.COMMAND_WATCHDOG} and drv.setpoint == 0
     drv.on_command(1.0, 0.06)
     assert drv.setpoint == 0, 'a fresh command does not re-arm'
-    assert drv.enable(True, 0.06)[0] is False and drv.counters.enables_refused == 1
+    assert enable_live(drv, 0.06)[0] is False and drv.counters.enables_refused == 1
     ok, text = drv.clear_fault(0.07)
     assert ok and 'command_watchdog' in text and drv.state == 'disarmed'
-    assert drv.enable(True, 0.07)[0] and drv.setpoint == 1000
+    assert enable_live(drv, 0.07)[0] and drv.setpoint == 1000
     assert drv.counters.watchdog_faults == 1 and drv.counters.clears == 1
 
 
@@ -200,7 +212,7 @@ def test_watchdog_inactive_while_disarmed_and_counts_from_enable():
     drv.on_feedback(feedback(0, (0, 0)), 0.0)
     drv.on_command(1.0, 0.0)
     drv.on_feedback(feedback(1, (0, 0)), 1.0)
-    drv.enable(True, 1.0)
+    enable_live(drv, 1.0)
     drv.check(1.019)
     assert drv.driving
 
@@ -226,7 +238,7 @@ def test_arm_limit_is_latched():
     assert drv.faults == {Fault.ARM_LIMIT} and drv.setpoint == 0
     drv.on_feedback(feedback(2, (0, 0), t_us=int(2 * t * 1e6)), 2 * t)
     assert drv.faults == {Fault.ARM_LIMIT}, 'latched after the arm came back'
-    assert drv.clear_fault(2 * t)[0] and drv.enable(True, 2 * t)[0]
+    assert drv.clear_fault(2 * t)[0] and enable_live(drv, 2 * t)[0]
 
 
 def _drive(drv, volts, counts_of, t0, seconds):
@@ -405,7 +417,7 @@ def test_swing_up_and_balance_over_virtual_can_bus(no_leaks):
             assert len(msgs) == 1 and isinstance(msgs[0], Feedback)
             s = drv.on_feedback(msgs[0], t)
             if k == 0:
-                drv.enable(True, t)
+                enable_live(drv, t)
             volts = ctl.update(np.concatenate([s.position, s.velocity]), DT)
             drv.on_command(volts, t)
             drv.check(t)
@@ -455,7 +467,7 @@ class Rig:
 def test_driver_loop_watchdog_zero_on_the_wire(no_leaks, host_stalls):
     cfg = config()
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
-        assert rig.loop.enable(True)[0]
+        assert enable_live_loop(rig.loop)[0]
         # fed while waiting, so a host stall in the wait cannot trip the watchdog before t_last
         assert wait_for(lambda: rig.loop.command(1.0) is not None
                         and any(c.setpoint == 1000 for c in rig.runner.log.commands))
@@ -501,7 +513,7 @@ def test_realtime_requests_report_success_or_why():
 def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks):
     cfg = config(driver__reconnect_period=0.05)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
-        rig.loop.enable(True)
+        enable_live_loop(rig.loop)
         bridge.disconnect(0)
         assert wait_for(lambda: Fault.LINK_LOST in rig.drv.faults)
         assert rig.drv.setpoint == 0 and not rig.drv.link_up
@@ -511,11 +523,11 @@ def test_driver_loop_reconnects_and_drives_only_after_clear_and_enable(no_leaks)
         n0 = rig.drv.counters.feedback_received
         assert wait_for(lambda: rig.drv.counters.feedback_received > n0 + 10)
         rig.loop.command(2.0)
-        assert not rig.drv.driving and rig.loop.enable(True)[0] is False
+        assert not rig.drv.driving and enable_live_loop(rig.loop)[0] is False
         assert rig.loop.clear_fault()[0]
         rig.loop.command(2.0)
         assert not rig.drv.driving, 'clear_fault leaves the driver disarmed'
-        assert rig.loop.enable(True)[0]
+        assert enable_live_loop(rig.loop)[0]
         rig.loop.command(2.0)
         assert wait_for(lambda: any(c.setpoint == 2000 for c in rig.commands_after(t_back)))
 
@@ -603,13 +615,13 @@ def test_a_gap_that_breaks_the_unwrap_needs_a_recalibration():
     assert drv.on_feedback(feedback(6, (20, 0)), 6 * DT) is None  # 10 ms gap, host and device
     assert drv.faults == {Fault.UNWRAP_LOST} and not drv.calibrated
     assert drv.clear_fault(6 * DT)[0]
-    ok, why = drv.enable(True, 6 * DT)
+    ok, why = enable_live(drv, 6 * DT)
     assert not ok and 'calibrate' in why
     assert drv.on_feedback(feedback(7, (30, 0)), 7 * DT) is None, 'nothing published'
     assert drv.request_calibration()[0]
     s = drv.on_feedback(feedback(8, (40, 100)), 8 * DT)
     assert s.position.tolist() == [0.0, pytest.approx(math.pi)]
-    assert drv.enable(True, 8 * DT)[0] and drv.counters.calibrations == 2
+    assert enable_live(drv, 8 * DT)[0] and drv.counters.calibrations == 2
     assert drv.request_calibration() == (False, 'armed: disable first')
 
 
@@ -636,7 +648,7 @@ def test_a_disable_the_board_missed_is_repeated_within_the_grace(no_leaks, host_
     # Not a test of the stale-encoder check: a host stall must not fault it first.
     cfg = config(driver__watchdog_timeout=1.0, driver__stale_timeout=0.5)
     with PtyBridge() as bridge, Rig(bridge, cfg) as rig:
-        assert rig.loop.enable(True)[0]
+        assert enable_live_loop(rig.loop)[0]
         for _ in range(10):
             rig.loop.command(1.0)
         assert wait_for(lambda: rig.emu.applied_setpoint == 1000)
@@ -679,7 +691,7 @@ def test_keep_alive_holds_through_configure_inactive_active_and_deactivate(
             rig.loop.connect(5.0)  # configure: calibrate, then the thread keeps the line alive
             rig.loop.start()
             time.sleep(0.2)  # configured, not yet active
-            assert rig.loop.enable(True)[0]  # activate + enable
+            assert enable_live_loop(rig.loop)[0]  # activate + enable
             for _ in range(50):
                 rig.loop.command(0.5)
                 time.sleep(DT)  # a controller's command rate
@@ -712,7 +724,7 @@ def test_calibration_waits_for_rest_and_says_what_moves():
     drv = core(driver__calibration_rest_s=0.2)
     for k in range(0, 60):  # the pendulum swings: 1 count every 2 ms
         assert drv.on_feedback(feedback(k, (0, k)), k * DT) is None
-    assert not drv.calibrated and drv.enable(True, 60 * DT)[0] is False
+    assert not drv.calibrated and enable_live(drv, 60 * DT)[0] is False
     problem = drv.calibration_problem()
     assert 'not at rest' in problem and 'pendulum moved 2 counts' in problem
     for k in range(60, 60 + 110):  # now still for more than 0.2 s
@@ -734,7 +746,7 @@ def test_a_device_restart_is_detected_and_needs_a_recalibration():
     assert fb.counts == (1000, 2000) and fb.timestamp_us == 0
     assert drv.on_feedback(fb, 0.3) is None
     assert drv.faults == {Fault.DEVICE_RESET} and 'device restarted' in drv.fault_reason
-    assert drv.clear_fault(0.3)[0] and drv.enable(True, 0.3)[0] is False
+    assert drv.clear_fault(0.3)[0] and enable_live(drv, 0.3)[0] is False
     assert drv.request_calibration()[0]
     s = drv.on_feedback(emu.tick(51 * DT), 0.302)
     assert s is not None and s.position[0] == 0.0, 'the new zero is where the arm is now'

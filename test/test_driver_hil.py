@@ -15,8 +15,8 @@ import pytest
 from repo_paths import REPO as REPO_ROOT
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.faults import TIMING_FAULTS
-from rotpend_ros.testing.emulated_rig import (HilRig, HilSetup, run_swing_up, wait_balanced,
-                                              wait_driver_ready)
+from rotpend_ros.testing.emulated_rig import (arm_and_balance, HilRig, HilSetup, run_swing_up,
+                                              wait_balanced, wait_driver_ready)
 from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(150)
@@ -141,6 +141,7 @@ def armed_again(observer, attempts=3):
         print(f'\ntiming fault cleared and re-armed: {reason}')
         if not (observer.clear_fault().success and observer.enable_driver(True).success):
             return False
+        observer.enable_controller(True)  # the fault sent it to idle
     return False
 
 
@@ -218,18 +219,21 @@ def test_can_slcan_swing_up_balance_disconnect_reconnect_then_sigterm(
             'an explicit zero Command follows the reconnect'
         assert all(c.setpoint == 0 and not c.enable for c in rig.commands() if c.t > t_back)
         assert not observer.enable_driver(True).success, 'enable refused while latched'
+        assert observer.mode == 'idle', 'the link fault sent the controller to idle'
         assert observer.clear_fault().success
         t_clear = time.monotonic()
-        assert wait_for(lambda: sum(1 for t, v in zip(observer.data.command_rx,
-                                                      observer.data.command)
-                                    if t > t_clear and v) > 50,
-                        10.0), 'the controller keeps commanding'
-        assert all(c.setpoint == 0 for c in rig.commands() if c.t > t_clear), \
-            'clear_fault alone does not drive'
+        assert wait_for(lambda: sum(1 for t in observer.data.command_rx if t > t_clear) > 50,
+                        10.0), 'the idle controller keeps commanding (0 V)'
         assert observer.enable_driver(True).success
         t_enable = time.monotonic()
+        time.sleep(0.3)
+        assert all(c.setpoint == 0 for c in rig.commands() if c.t > t_clear), \
+            'clear_fault and the driver enable alone do not drive: the controller is idle'
+        assert observer.enable_controller(True).success
+        t_enable = time.monotonic()
         assert wait_for(lambda: any(c.setpoint != 0 and c.enable for c in rig.commands()
-                                    if c.t > t_enable), 5.0), 'drives again after enable'
+                                    if c.t > t_enable), 5.0), \
+            "drives again after the controller's enable"
 
         # SIGTERM while driving: the driver's last word on the wire is zero.
         assert armed_again(observer), f'not armed: {observer.driver_diag()}'
@@ -314,13 +318,48 @@ def test_run_swing_up_helper_reports_figures(tmp_path, domain):
 
 # --- bad configuration exits 1 at start, naming the key -------------------------------------
 
+@pytest.mark.hil
+@pytest.mark.timeout(180)
+def test_failed_configure_stays_unconfigured_and_autostart_retries_until_the_board_answers(
+        tmp_path, domain, observer):
+    """No port: configure fails (ERROR, the reason), the node stays up unconfigured; the port
+    appears with no board behind it: fails again, saying so; the board starts: configured,
+    active, and the rig balances after enable."""
+    port = tmp_path / 'tty'
+    setup = HilSetup(via='serial', params={
+        'controller.executor': 'single_threaded', **HIL_PARAMS, 'driver.port': str(port),
+        'driver.configure_retry_s': 0.5, 'driver.connect_timeout': 0.5})
+    rig = HilRig(setup, tmp_path, domain)
+    try:
+        rig.start(device=False)
+        driver = rig.children['driver']
+
+        def failures():
+            return [line for line in driver.output().splitlines()
+                    if '[ERROR]' in line and 'configure failed, still unconfigured' in line]
+        assert wait_for(lambda: len(failures()) >= 2, 30.0), driver.output()[-2000:]
+        assert 'No such file' in failures()[0] and driver.running
+        assert wait_for(lambda: diag_is(observer, 'state', 'unconfigured'), 10.0)
+        os.symlink(rig.bridge.paths[0], port)  # the port appears, no board answers yet
+        seen = len(failures())
+        assert wait_for(lambda: any('not calibrated within' in line
+                                    for line in failures()[seen:]), 20.0), failures()
+        rig.start_device()
+        assert wait_for(lambda: diag_is(observer, 'state', 'disarmed'), 30.0), \
+            observer.driver_diag()
+        assert 'active: publishing joint_states' in driver.output()
+        run = arm_and_balance(observer, 1.0, 60.0)
+        assert run.began is not None, (run, observer.driver_diag())
+    finally:
+        codes = rig.close()
+    assert codes['driver'] == 0, rig.children['driver'].output()[-2000:]
+
+
 @pytest.mark.process
 @pytest.mark.parametrize('extra, named', [
     ({'driver': {'bogus_key': 1}}, 'driver.bogus_key'),
     ({'driver': {'watchdog_timeout': 100.0}}, 'driver.watchdog_timeout'),
     ({'driver': {'transport': 'can', 'can_interface': 'nosuchcan'}}, 'nosuchcan'),
-    ({'driver': {'port': '/nonexistent/tty', 'connect_timeout': 0.1, 'calibration_rest_s': 0.0}},
-     '/nonexistent/tty'),
     # keys checked against each other: the message names both
     ({'driver': {'port': '/nonexistent/tty'}, 'controller': {'arm_hard_limit': 20.0}},
      "'controller.arm_hard_limit' = 20.0 and 'driver.arm_limit' = 15.0"),

@@ -212,6 +212,13 @@ def test_campaign_one_of_each_kind_over_serial_no_violation(tmp_path, ros_domain
             assert row['zeroed'] == 1, f'{name} not detected: {row}'
         if name != 'driver_sigterm':
             assert row['driver_up'] == 1, row
+    for o in report['injections']:
+        if 'controller_mode_at_rearm' in o['detail']:
+            # the fault sent the controller to idle (or its own checks to fault: a frozen
+            # encoder), out of which only its enable drives; the driver's enable drove nothing
+            assert o['detail']['controller_mode_at_rearm'] in ('idle', 'fault'), o
+            assert o['detail']['moved_before_controller_enable'] is False, o
+    assert sum('controller_mode_at_rearm' in o['detail'] for o in report['injections']) >= 5
     for name in ('corrupted_frames', 'bus_errors'):
         # survived or faulted, the driver saw the bad frames
         assert all(o['detail'].get('decode_errors', 0) > 0 or o['disarm_s'] is not None

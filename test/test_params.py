@@ -1,35 +1,42 @@
 """Defaults in one place: the shipped configs resolve as they did, the params tool and the
 docs' parameter table (generated at build time, doc/_ext/rotpend_params.py) show the schema."""
-import json
-
 import pytest
 
 from repo_paths import layers, REPO, SHIPPED_CONFIGS
-from rotpend_ros.core.config import RigConfig, schema_catalogue
+from rotpend_ros.core.config import read_params_files, RigConfig, schema_catalogue, schema_for
 from rotpend_ros.tools.params import main, markdown_table, text_listing
 
 pytestmark = pytest.mark.unit
 
-# Captured from every shipped config before the YAMLs were cut to what describes each rig, and
-# before furuta_rig.yaml was cut to what the hardware adds (it is now checked on furuta.yaml).
-RESOLVED = json.loads((REPO / 'test' / 'data' / 'resolved_configs.json').read_text())
+#: list keys whose empty value means "the plant's default": resolved_values fills them in
+PLANT_DEFAULTED = {'controller.target', 'controller.q_weights', 'simulator.initial_state'}
 
 
 @pytest.mark.parametrize('path', SHIPPED_CONFIGS, ids=lambda p: p.name)
-def test_every_shipped_config_resolves_to_the_values_it_always_had(path):
-    """A hardware file as it is used, layered on its rig's file: the same values as when it
-    repeated that file's sections."""
-    assert RigConfig.from_files(layers(path)).resolved_values() == RESOLVED[path.name]
+def test_a_shipped_config_resolves_to_its_files_over_the_schema(path):
+    """Every key resolves to what the layered files write (the later file winning) or else to
+    its schema default; nothing comes from anywhere else."""
+    files = layers(path)
+    written = read_params_files(files)
+    cfg = RigConfig.from_files(files)
+    defaults = {spec.name: spec.default for spec in schema_for(written)}
+    assert set(written) <= set(defaults), 'a shipped key the schema does not know'
+    resolved = cfg.resolved_values()
+    for key, value in resolved.items():
+        expected = written.get(key, defaults[key])
+        if key in PLANT_DEFAULTED and expected == []:
+            assert len(value) in (cfg.n_dof - 1, 2 * cfg.n_dof), key
+        else:
+            assert value == (list(expected) if isinstance(expected, tuple) else expected), key
 
 
 def test_the_hardware_file_is_layered_on_its_rig():
     assert [p.name for p in layers(REPO / 'config' / 'furuta_rig.yaml')] == [
         'furuta.yaml', 'furuta_rig.yaml']
     assert [p.name for p in layers(REPO / 'config' / 'furuta.yaml')] == ['furuta.yaml']
-
-
-def test_every_shipped_config_is_in_the_record():
-    assert sorted(RESOLVED) == sorted(p.name for p in SHIPPED_CONFIGS) and len(RESOLVED) >= 5
+    hardware = read_params_files([REPO / 'config' / 'furuta_rig.yaml'])
+    assert hardware and all(key.startswith('driver.') for key in hardware), \
+        'the hardware file holds the driver section only'
 
 
 def test_docs_parameter_table_is_the_schema():

@@ -6,6 +6,7 @@ import math
 import re
 import sys
 import threading
+import time
 
 import pytest
 from rcl_interfaces.msg import Log, Parameter, ParameterType, ParameterValue
@@ -187,7 +188,12 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         assert wait_driver_ready(rec, 30.0)[0], f'driver up: {rec.driver_diag()}'
         publish_until(rec, math.inf, lambda: find('WARN', 'motor_command inf refused'))
         publish_until(rec, 100.0, lambda: find('WARN', 'motor_command 100 V clamped to 10 V'))
-        assert rec.enable_driver(True).success
+        time.sleep(0.1)  # longer than the watchdog: no live commander
+        assert not rec.enable_driver(True).success
+        line('WARN', 'enable refused: no motor_command in the last 50 ms', 'controller_node')
+        # the test's publisher is the commander: one command, then enable within the watchdog
+        assert wait_for(lambda: rec.publish_command(0.0) or rec.enable_driver(True).success,
+                        10.0)
         line('INFO', 'enable: armed')
         # nobody sends motor_command: the watchdog faults, with its reason, at ERROR
         line('ERROR', 'fault command_watchdog: no motor_command for')

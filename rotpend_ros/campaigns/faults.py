@@ -49,6 +49,8 @@ EMULATOR_LINES: dict[str, tuple[str, str | None]] = {
 DISARM_TIMEOUT_S = {'frozen_encoder': 20.0, 'frozen_arm': 20.0}
 HAND_HOLD_S = 60.0  # a hand holds the rig still for a calibration (lifted after it)
 ARM_RECALIBRATE_RAD = 5.0  # an arm this far out is recalibrated (zero where it stands)
+#: after the driver's enable with the controller idle: the device must see no drive this long, s
+IDLE_HOLD_S = 0.3
 
 
 class WireTail:
@@ -124,6 +126,7 @@ class Campaign:
         self.balance_timeouts = 0
         self.rearms = 0
         self.hand_on = False
+        self.idle_checks: list[tuple[str, bool]] = []
 
     # --- operator steps ------------------------------------------------------------------
     def _emulator(self, line: str) -> float:
@@ -152,13 +155,20 @@ class Campaign:
         self.hand_on = on
 
     def arm(self, timeout_s: float = 30.0) -> float:
-        """Clear, calibrate where needed, enable the controller and the driver; returns the
-        instant the successful enable request was sent."""
+        """Clear, calibrate where needed, enable the driver, then the controller; returns the
+        instant the successful enable request was sent.
+
+        The controller left idle by a fault stays so through clear_fault and the driver's
+        enable: the device must see no drive until the controller's own enable
+        (:attr:`idle_checks` holds the controller's mode at the re-arm and whether the device
+        saw a non-zero set-point in IDLE_HOLD_S after the driver's enable).
+        """
         deadline = time.monotonic() + timeout_s
         calibrated_at = -1.0
+        # a controller that was stopped catches up on the hardware's state first
+        wait_for(lambda: self.obs.mode in ('fault', 'idle'), 2.0)
+        mode_at_arm = self.obs.mode
         while time.monotonic() < deadline:
-            if self.obs.mode in ('fault', 'idle'):
-                self.obs.enable_controller(True)
             answer = self.obs.clear_fault()
             if not answer.success:  # the link is still down
                 time.sleep(0.1)  # retry pacing
@@ -171,6 +181,12 @@ class Campaign:
             answer = self.obs.enable_driver(True)
             if answer.success:
                 self._hand(False)
+                if self.obs.mode in ('fault', 'idle'):
+                    time.sleep(IDLE_HOLD_S)  # the window the device must see no drive in
+                    moved = self.tail.command_after(
+                        t_enable, lambda c: c.enable and c.setpoint != 0) is not None
+                    self.idle_checks.append((mode_at_arm, moved))
+                    self.obs.enable_controller(True)
                 return t_enable
             if 'call calibrate' in answer.message and time.monotonic() - calibrated_at > 3.0:
                 self._calibrate()
@@ -306,7 +322,11 @@ class Campaign:
         # The window ends at the fresh enable after clear_fault, or, when the rig drove on
         # through the fault (no disarm on the wire), now.
         disarmed = self.tail.command_after(t_inject, lambda c: not c.enable) is not None
+        checks = len(self.idle_checks)
         t_enable = self.arm() if disarmed else None
+        for mode, moved in self.idle_checks[checks:]:
+            detail['controller_mode_at_rearm'] = mode
+            detail['moved_before_controller_enable'] = moved
         t_end = time.monotonic() if t_enable is None else t_enable
         self.tail.update()
         trips = [t for t, n, _ in self.tail.events if n == 'watchdog_trip']

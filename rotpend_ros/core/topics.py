@@ -8,6 +8,10 @@ JOINT_STATES = 'joint_states'
 MOTOR_COMMAND = 'motor_command'
 #: std_msgs/String controller mode (idle, swing_up, balance, fault), latched
 CONTROLLER_MODE = 'controller/mode'
+#: std_msgs/String the amplifier's state (armed, disarmed, fault, inactive, unconfigured),
+#: latched, from driver_node (simulator_node: armed); controller_node goes idle when it leaves
+#: armed
+HARDWARE_STATE = 'hardware/state'
 #: diagnostic_msgs/DiagnosticArray of every node, about 1 Hz (diagnostic_updater's topic)
 DIAGNOSTICS = '/diagnostics'
 #: rosgraph_msgs/Clock, simulator_node in lockstep only

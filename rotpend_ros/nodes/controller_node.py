@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
-from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
+from rotpend_ros.core.topics import CONTROLLER_MODE, HARDWARE_STATE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.messages.cdr import CdrError, encode_float64, JointStateDecoder
 from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.control.supervisor import Mode
@@ -54,6 +54,8 @@ class ControllerNode(Node):
         self.create_subscription(JointState, JOINT_STATES, self.on_state, SENSOR_QOS,
                                  raw=True)
         self.create_service(SetBool, 'enable', self.on_enable)
+        self.hardware_state = ''
+        self.create_subscription(String, HARDWARE_STATE, self.on_hardware_state, LATCHED_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -124,6 +126,16 @@ class ControllerNode(Node):
         return (f'{rig_text(self, self.cfg)}, balance law {self.cfg.controller().balance_law}, '
                 f'mode {self.core.mode.value}'
                 + ('' if self.cfg.controller().autostart else ' (call enable)'))
+
+    def on_hardware_state(self, msg: String) -> None:
+        """The amplifier left 'armed' (a fault, a disable, a deactivate): idle, zero output;
+        a swing-up starts again only after this node's own enable (DESIGN.md)."""
+        was, self.hardware_state = self.hardware_state, msg.data
+        active = self.core.mode in (Mode.SWING_UP, Mode.BALANCE)
+        if was == 'armed' and msg.data != 'armed' and active:
+            self.core.enable(False)
+            self.get_logger().info(f'hardware {msg.data}: idle until enable')
+            self.publish_mode()
 
     # --- services and parameters -----------------------------------------------------------
     def on_enable(self, request: SetBool.Request, response: SetBool.Response

@@ -20,19 +20,21 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.topics import JOINT_STATES, MOTOR_COMMAND
-from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
+from rotpend_ros.core.topics import HARDWARE_STATE, JOINT_STATES
+from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64_or_nan,
+                                           JointStateEncoder)
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.link.transport import TransportError
-from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
+from rotpend_ros.ros.commander import CommanderInputs
 from rotpend_ros.ros.log import CommandWarnings, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
@@ -54,6 +56,7 @@ class DriverNode(LifecycleNode):
         self.loop: DriverLoop | None = None
         self.active = False
         self.start_error = ''
+        self.retry_timer = None
         self.commands_inactive = 0
         self.overruns_seen = 0
         self.inactive_gate, self.late_gate = Throttle(), Throttle()
@@ -63,16 +66,25 @@ class DriverNode(LifecycleNode):
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
         self.state_pub = self.create_publisher(JointState, JOINT_STATES, SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.hardware_pub = self.create_publisher(String, HARDWARE_STATE, LATCHED_QOS)
+        self.hardware_state = ''
+        self.hardware_lock = threading.Lock()
         self.state_cdr = JointStateEncoder(self.names)
-        self.create_subscription(Float64, MOTOR_COMMAND, self.on_command, SENSOR_QOS,
-                                 raw=True)
-        self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
-                                 self.on_joint_commands, SENSOR_QOS)
+        # Off the executor, each command with its publisher (one commander): a command goes
+        # to the device from the reader thread the moment it arrives.
+        self.commands = CommanderInputs(self, self.inputs.params.joint_commands_topic,
+                                        self.inputs.params.command_input,
+                                        self.inputs.params.commander_hold_s,
+                                        self.on_command, self.on_joint_commands)
         self.create_service(SetBool, '~/enable', self.on_enable)
         self.create_service(Trigger, '~/clear_fault', self.on_clear_fault)
         self.create_service(Trigger, '~/calibrate', self.on_calibrate)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        # A fault with no device frame (stale encoder, link lost) shows within 0.1 s too.
+        self.create_timer(0.1, self.publish_hardware_state,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.publish_hardware_state()
 
     def describe(self) -> str:
         """Start-up text: rig, rate, transport, lifecycle state."""
@@ -87,15 +99,56 @@ class DriverNode(LifecycleNode):
                  f'{self.get_fully_qualified_name()} configure, then activate)')
         return f'{rig_text(self, self.cfg)}, {transport}, {state}'
 
+    def publish_hardware_state(self) -> None:
+        """hardware/state (latched) when it changed: armed, disarmed, fault, inactive or
+        unconfigured (controller_node goes idle when it leaves armed)."""
+        loop = self.loop
+        state = ('unconfigured' if loop is None else
+                 loop.core.state if self.active else 'inactive')
+        with self.hardware_lock:
+            if state == self.hardware_state:
+                return
+            self.hardware_state = state
+            try:
+                self.hardware_pub.publish(String(data=state))
+            except RCLError:
+                pass  # the context is shutting down
+
     # --- lifecycle -----------------------------------------------------------------------
     def autostart(self) -> DriverNode:
-        """configure + activate when driver.autostart; ConfigError if the link cannot start."""
+        """configure + activate when driver.autostart; a failed configure is tried again every
+        driver.configure_retry_s (the node stays up, unconfigured, meanwhile)."""
         if self.params.autostart:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise ConfigError(f"parameter 'driver.port'/'driver.can_channel': cannot start "
-                                  f'the link {self.link_spec.name!r}: {self.start_error}')
-            self.trigger_activate()
+            self._autostart_attempt()
         return self
+
+    def _autostart_attempt(self) -> None:
+        if self.lifecycle_state() != 'unconfigured':  # configured by hand meanwhile
+            self._stop_retrying()
+            return
+        if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self._stop_retrying()
+            self.trigger_activate()
+            return
+        retry = self.params.configure_retry_s
+        if retry <= 0.0:
+            self.get_logger().error('autostart: configure failed; not retried '
+                                    '(driver.configure_retry_s 0): configure by hand')
+            return
+        if self.retry_timer is None:
+            self.retry_timer = self.create_timer(
+                retry, self._autostart_attempt, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().error(f'autostart: trying configure again in {retry:g} s '
+                                '(driver.configure_retry_s)')
+
+    def _stop_retrying(self) -> None:
+        if self.retry_timer is not None:
+            self.destroy_timer(self.retry_timer)
+            self.retry_timer = None
+
+    def lifecycle_state(self) -> str:
+        """The lifecycle state's label: unconfigured, inactive, active, finalized..."""
+        return self._state_machine.current_state[1]
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Open the link, calibrate on the first device frame, start the I/O thread."""
@@ -107,7 +160,8 @@ class DriverNode(LifecycleNode):
             loop.connect(self.params.connect_timeout)
         except TransportError as err:
             self.start_error = str(err)
-            self.get_logger().error(f'configure failed: {err}')
+            self.get_logger().error(f'configure failed, still unconfigured: cannot start the '
+                                    f'link {self.link_spec.name!r}: {err}')
             return TransitionCallbackReturn.FAILURE
         self.loop = loop
         loop.start(self.params.rt_priority, self.params.lock_memory)
@@ -128,6 +182,7 @@ class DriverNode(LifecycleNode):
         self.active = True
         self.get_logger().info('active: publishing joint_states, accepting motor_command; '
                                'disarmed until ~/enable')
+        self.publish_hardware_state()
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -135,6 +190,7 @@ class DriverNode(LifecycleNode):
         self.active = False
         self.loop.zero()
         self.get_logger().info('inactive: disarmed, output zero, keep-alive goes on')
+        self.publish_hardware_state()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -142,6 +198,7 @@ class DriverNode(LifecycleNode):
         self.loop.close()
         self.loop = None
         self.get_logger().info(f'unconfigured: I/O stopped, {self.link_spec.name} closed')
+        self.publish_hardware_state()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -160,11 +217,16 @@ class DriverNode(LifecycleNode):
         volts = float64_or_nan(data)
         self.forward(self.inputs.motor_command(volts), 'motor_command', volts)
 
-    def on_joint_commands(self, msg: JointState) -> None:
+    def on_joint_commands(self, data: bytes) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
         loop = self.loop
-        volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                          loop.arm_rate() if loop is not None else 0.0)
+        try:
+            msg = decode_joint_state(data)
+        except CdrError as err:
+            volts = self.inputs.malformed_joint_command(str(err))
+        else:
+            volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                              loop.arm_rate() if loop is not None else 0.0)
         self.forward(volts, 'joint_commands (arm effort, in volts)', volts)
 
     def forward(self, volts: float | None, source: str, received: float | None) -> None:
@@ -200,6 +262,8 @@ class DriverNode(LifecycleNode):
             self.state_pub.publish(msg)
         except RCLError:
             pass  # the context is shutting down; the I/O thread is being stopped
+        if self.loop is not None and self.loop.core.state != self.hardware_state:
+            self.publish_hardware_state()
 
     def on_enable(self, request: SetBool.Request, response: SetBool.Response
                   ) -> SetBool.Response:
@@ -209,7 +273,10 @@ class DriverNode(LifecycleNode):
             response.success, response.message = not request.data, 'driver not active'
         else:
             response.success, response.message = loop.enable(request.data)
+            if response.success and request.data:
+                self.commands.hand_over()  # the first publisher after enable commands
         self._log_service('enable' if request.data else 'disable', response)
+        self.publish_hardware_state()
         return response
 
     def _log_service(self, name: str, response: SetBool.Response | Trigger.Response) -> None:
@@ -228,6 +295,7 @@ class DriverNode(LifecycleNode):
         else:
             response.success, response.message = loop.clear_fault()
         self._log_service('clear_fault', response)
+        self.publish_hardware_state()
         return response
 
     def on_calibrate(self, request: Trigger.Request, response: Trigger.Response
@@ -261,6 +329,7 @@ class DriverNode(LifecycleNode):
                 self.overruns_seen = overruns
         values['commands_while_inactive'] = self.commands_inactive
         values.update(self.inputs.report())
+        values.update(self.commands.report())
         values['link'] = self.link_spec.name
         self.diag_pub.publish(diagnostic(self, level, str(values['state']), values,
                                          hardware_id(self, self.cfg)))
@@ -270,8 +339,19 @@ class DriverNode(LifecycleNode):
         loop = self.loop
         if loop is not None:
             loop.close()
-            print(f'[driver_node] stopped, output zero: {loop.report()}', file=sys.stderr,
-                  flush=True)
+            counters = loop.core.counters
+            try:
+                self.get_logger().info(
+                    f'stopped: output zero, {self.link_spec.name} closed ({counters.faults} '
+                    f'faults, {counters.enables} enables, {counters.commands_received} '
+                    'commands)')
+            except Exception:  # noqa: BLE001  (logging already shut down: nothing to add)
+                pass
+
+    def destroy_node(self) -> None:
+        """Stop the command reader before the node's handles go."""
+        self.commands.stop()
+        super().destroy_node()
 
 
 def _zero_on_sigterm(node_box: list[DriverNode]) -> None:

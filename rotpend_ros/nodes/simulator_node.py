@@ -1,6 +1,7 @@
 """simulator_node: the plant behind the driver's topics (hardware-in-the-loop over DDS)."""
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -10,17 +11,19 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from rotpend_ros.core.topics import CLOCK, JOINT_STATES, MOTOR_COMMAND
-from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
+from rotpend_ros.core.topics import CLOCK, HARDWARE_STATE, JOINT_STATES
+from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64_or_nan,
+                                           JointStateEncoder)
 from rotpend_ros.core.node_forms import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
 from rotpend_ros.core.stats import percentile_ms
-from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, SENSOR_QOS, STATE_PUB_QOS
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, STATE_PUB_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
+from rotpend_ros.ros.commander import CommanderInputs
 from rotpend_ros.ros.log import CommandWarnings, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
@@ -46,10 +49,16 @@ class SimulatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = self.cfg.command_inputs()
         self.state_cdr = JointStateEncoder(self.names)
-        self.create_subscription(Float64, MOTOR_COMMAND, self.on_command, SENSOR_QOS,
-                                 raw=True)
-        self.create_subscription(JointState, self.inputs.params.joint_commands_topic,
-                                 self.on_joint_commands, SENSOR_QOS)
+        # The commands come on the reader's thread (one commander), the ticks on the
+        # executor's: the loop's state is touched under this lock only.
+        self.loop_lock = threading.Lock()
+        self.commands = CommanderInputs(self, self.inputs.params.joint_commands_topic,
+                                        self.inputs.params.command_input,
+                                        self.inputs.params.commander_hold_s,
+                                        self.on_command, self.on_joint_commands)
+        # The simulated amplifier is always live: a controller sees 'armed' at once.
+        self.hardware_pub = self.create_publisher(String, HARDWARE_STATE, LATCHED_QOS)
+        self.hardware_pub.publish(String(data='armed'))
         self.create_subscription(Float64, '~/impulse', self.on_impulse, 10)
         self.create_service(Trigger, 'reset', self.on_reset)
         if self.params.lockstep:
@@ -79,9 +88,10 @@ class SimulatorNode(Node):
     # --- sampling (the state machine is core.lockstep.SimulatorLoop) ------------------------
     def on_tick(self) -> None:
         """Real time: integrate every sample due (a late tick catches up), publish each."""
-        samples = self.loop.tick(time.perf_counter())
-        for sample in samples:
-            self.publish(sample)
+        with self.loop_lock:
+            samples = self.loop.tick(time.perf_counter())
+            for sample in samples:
+                self.publish(sample)
         if len(samples) > 1 and self.late_gate():  # after the publish: a log line costs ~0.3 ms
             self.get_logger().warning(
                 f'late tick: {len(samples)} samples integrated at once (period '
@@ -94,10 +104,15 @@ class SimulatorNode(Node):
         volts = float64_or_nan(data)
         self.apply(self.inputs.motor_command(volts), 'motor_command', volts)
 
-    def on_joint_commands(self, msg: JointState) -> None:
+    def on_joint_commands(self, data: bytes) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
-        volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                          self.loop.arm_rate)
+        try:
+            msg = decode_joint_state(data)
+        except CdrError as err:
+            volts = self.inputs.malformed_joint_command(str(err))
+        else:
+            volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
+                                              self.loop.arm_rate)
         self.apply(volts, 'joint_commands (arm effort, in volts)', volts)
 
     def on_impulse(self, msg: Float64) -> None:
@@ -116,7 +131,8 @@ class SimulatorNode(Node):
             self.get_logger().warning(text)
         if volts is None:
             return
-        self.publish(self.loop.on_command(volts, time.perf_counter()))
+        with self.loop_lock:
+            self.publish(self.loop.on_command(volts, time.perf_counter()))
         self.command_warnings.report(self, source, received, volts, self.loop.command,
                                      self.sim.commands_rejected, self.sim.commands_clamped,
                                      'applying 0 V')
@@ -124,7 +140,8 @@ class SimulatorNode(Node):
     def on_lockstep_watch(self) -> None:
         """Lockstep: advance anyway (or re-publish the held start) after the timeout."""
         timeouts = self.loop.lockstep_timeouts
-        self.publish(self.loop.watch(time.perf_counter()))
+        with self.loop_lock:
+            self.publish(self.loop.watch(time.perf_counter()))
         if self.loop.lockstep_timeouts != timeouts and self.late_gate():
             self.get_logger().warning(
                 f'late command: none within the lockstep timeout of '
@@ -149,8 +166,10 @@ class SimulatorNode(Node):
     # --- services and health ---------------------------------------------------------------
     def on_reset(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
-        """Back to the configured initial state."""
-        self.loop.reset(self.cfg.initial_state())
+        """Back to the configured initial state; the next publisher commands."""
+        with self.loop_lock:
+            self.loop.reset(self.cfg.initial_state())
+        self.commands.hand_over()
         self.get_logger().info('reset to the initial state '
                                + np.array2string(self.cfg.initial_state(), precision=4))
         response.success = True
@@ -169,6 +188,7 @@ class SimulatorNode(Node):
             'commands_rejected': rejected,
             'commands_clamped': self.sim.commands_clamped,
             **self.inputs.report(),
+            **self.commands.report(),
             'round_trip_p50_ms': percentile_ms(self.loop.round_trips, 50),
             'round_trip_p99_ms': percentile_ms(self.loop.round_trips, 99),
             'round_trip_count': len(self.loop.round_trips),
@@ -185,6 +205,11 @@ class SimulatorNode(Node):
     def safe_stop(self) -> None:
         """Nothing physical to stop: the simulated amplifier is simply dropped."""
         self.loop.command = 0.0
+
+    def destroy_node(self) -> None:
+        """Stop the command reader before the node's handles go."""
+        self.commands.stop()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

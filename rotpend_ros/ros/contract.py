@@ -10,7 +10,7 @@ from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
 
 # the names beside their QoS (re-exported for the nodes and tools)
 from rotpend_ros.core.topics import (CLOCK, CONTROLLER_MODE, DIAGNOSTICS,  # noqa: F401
-                                     JOINT_STATES, MOTOR_COMMAND)
+                                     HARDWARE_STATE, JOINT_STATES, MOTOR_COMMAND)
 
 #: the loop's subscribers (controller on joint_states, receivers of motor_command) and the
 #: motor_command publisher: best effort, depth 1 (the contract)

@@ -154,23 +154,30 @@ class HilRig:
         return out
 
     # --- processes ---------------------------------------------------------------------------
-    def start(self) -> HilRig:
-        """Start the emulator, then the driver (and the controller)."""
-        driver_params, emulator_link = self._link_params()
-        py = sys.executable
-        rt = self.setup.rt_priority
-        self.children['emulator'] = self._start('emulator', [
-            py, '-m', 'rotpend_ros.tools.device_emulator', '--config',
-            self.setup.emulator_config or self.setup.config,
-            *emulator_link, '--log', str(self.wire_log), '--control-stdin',
-            '--rt-priority', str(self.setup.device_priority), *self.emulator_params(),
-            *self.setup.emulator_args],
-            stdin=True)
-        self._driver_params = {**driver_params, 'driver.rt_priority': rt, **self.setup.params}
+    def start(self, device: bool = True) -> HilRig:
+        """Start the emulator, then the driver (and the controller); ``device`` False: the
+        link only, the emulator later by :meth:`start_device` (a board powered late)."""
+        driver_params, self._emulator_link = self._link_params()
+        self._driver_params = {**driver_params, 'driver.rt_priority': self.setup.rt_priority,
+                               **self.setup.params}
+        if device:
+            self.start_device()
         self.start_driver()
         if self.setup.controller:
             self.start_controller()
         return self
+
+    def start_device(self) -> NodeProcess:
+        """Start the emulated board on the link of :meth:`start`."""
+        child = self._start('emulator', [
+            sys.executable, '-m', 'rotpend_ros.tools.device_emulator', '--config',
+            self.setup.emulator_config or self.setup.config,
+            *self._emulator_link, '--log', str(self.wire_log), '--control-stdin',
+            '--rt-priority', str(self.setup.device_priority), *self.emulator_params(),
+            *self.setup.emulator_args],
+            stdin=True)
+        self.children['emulator'] = child
+        return child
 
     def start_driver(self) -> NodeProcess:
         """(Re)start driver_node on the link of :meth:`start` (a restart after it exited)."""

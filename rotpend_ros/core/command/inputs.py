@@ -52,6 +52,10 @@ class CommandInputParams:
     joint_commands_topic: str = field(default='joint_commands', metadata=spec(
         "topic of the JointState commands (the topic-based system's joint_commands_topic; "
         'relative names resolve in the node namespace)'))
+    commander_hold_s: float = field(default=0.5, metadata=spec(
+        'one commander: the publisher followed gives way to the next one after this silence '
+        '(the enable or reset service hands over at once); commands of any other publisher '
+        'are refused and counted', unit='s', low=0.01, high=60.0))
 
     def __post_init__(self) -> None:
         if not _TOPIC.match(self.joint_commands_topic):
@@ -193,6 +197,13 @@ class CommandInputs:
             return None
         self.counters.joint_commands_accepted += 1
         return volts
+
+    def malformed_joint_command(self, why: str) -> None:
+        """A JointState command that does not decode (``why``): counted and refused."""
+        self.counters.joint_commands_received += 1
+        self.counters.joint_commands_malformed += 1
+        self._refuse('malformed', f'JointState command on {self.params.joint_commands_topic!r}'
+                                  f' refused: {why}')
 
     def take_warnings(self, now: float) -> list[str]:
         """Warnings due at ``now`` (s): at most one per kind per WARN_PERIOD_S, each with the

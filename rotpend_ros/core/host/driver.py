@@ -198,6 +198,12 @@ class DriverCore:
             if self.calibrate_pending:
                 return False, 'not calibrated: no device frame yet'
             return False, 'not calibrated: call calibrate with the rig at rest'
+        timeout = self.params.watchdog_timeout
+        if self.last_command_t is None or now - self.last_command_t > timeout:
+            # Armed without a live commander, the command watchdog would trip a period later.
+            self.counters.enables_refused += 1
+            return False, (f'no motor_command in the last {timeout * 1e3:g} ms (the command '
+                           'watchdog): start the commander (controller_node) first')
         self.armed = True
         self.armed_t = now
         self.counters.enables += 1

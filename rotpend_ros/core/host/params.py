@@ -49,6 +49,9 @@ class DriverParams(WireParams):
         'rad/s', 0.1, 10000.0))
     connect_timeout: float = field(default=5.0, metadata=spec(
         'configure waits this long for the first device frame (calibration)', 's', 0.01, 600.0))
+    configure_retry_s: float = field(default=2.0, metadata=spec(
+        'autostart: a failed configure (no port, no device frame) is tried again after this '
+        'long until it succeeds, saying why each time (0: try once)', 's', 0.0, 600.0))
     reconnect_period: float = field(default=0.25, metadata=spec(
         'link lost: interval between attempts to reopen it', 's', 0.01, 60.0))
     rt_priority: int = field(default=0, metadata=spec(

@@ -62,7 +62,9 @@ def generate_launch_description():
     from launch_ros.actions import Node
 
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.ros.launch_args import hardware_config, parameter_overrides, rig_config
+    from rotpend_ros.ros.launch_args import (hardware_config, parameter_overrides,
+                                             require_packages, required_node_exit,
+                                             rig_config, VIEW_PACKAGES)
 
     share = get_package_share_directory(PACKAGE)
 
@@ -74,15 +76,22 @@ def generate_launch_description():
         driver = parameter_overrides(files, given, DRIVER_PARAMETERS)
         controller = parameter_overrides(files, given, CONTROLLER_PARAMETERS)
         RigConfig.from_files(files, {**driver, **controller})  # the layered set, before any node
+        view = given['view'].lower() == 'true'
+        if view:
+            require_packages(VIEW_PACKAGES, 'view')
+        # Every check above passed before any action exists; either node exiting stops the
+        # launch (non-zero if it failed): a rig is never left half running.
         actions = [
             Node(package=PACKAGE, executable='driver_node', name='driver_node',
                  namespace=given['namespace'], output='screen',
-                 parameters=[config, hardware, driver]),
+                 parameters=[config, hardware, driver],
+                 on_exit=required_node_exit('driver_node')),
             Node(package=PACKAGE, executable='controller_node', name='controller_node',
                  namespace=given['namespace'], output='screen',
-                 parameters=[config, hardware, controller]),
+                 parameters=[config, hardware, controller],
+                 on_exit=required_node_exit('controller_node')),
         ]
-        if given['view'].lower() == 'true':  # the URDF is the rig's: its file is enough
+        if view:  # the URDF is the rig's: its file is enough
             actions.append(IncludeLaunchDescription(
                 PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
                 launch_arguments={'config': config, 'namespace': given['namespace']}.items()))

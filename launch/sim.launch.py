@@ -45,7 +45,9 @@ def generate_launch_description():
     from launch_ros.actions import Node
 
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.ros.launch_args import parameter_overrides, rig_config
+    from rotpend_ros.ros.launch_args import (parameter_overrides, require_packages,
+                                             required_node_exit, rig_config,
+                                             VIEW_PACKAGES)
 
     share = get_package_share_directory(PACKAGE)
 
@@ -55,11 +57,16 @@ def generate_launch_description():
         overrides = parameter_overrides(config, given, PARAMETERS)
         # The whole rig checked before anything starts; lockstep stamps are simulated time.
         lockstep = RigConfig.from_file(config, overrides).values['simulator.lockstep']
+        view = given['view'].lower() == 'true'
+        if view:
+            require_packages(VIEW_PACKAGES, 'view')
+        # Every check above passed before any action exists; either node exiting stops the
+        # launch (non-zero if it failed): a rig is never left half running.
         actions = [Node(package=PACKAGE, executable=name, name=name,
                         namespace=given['namespace'], output='screen',
-                        parameters=[config, overrides])
+                        parameters=[config, overrides], on_exit=required_node_exit(name))
                    for name in EXECUTABLES]
-        if given['view'].lower() == 'true':
+        if view:
             actions.append(IncludeLaunchDescription(
                 PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
                 launch_arguments={'config': config, 'namespace': given['namespace'],

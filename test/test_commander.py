@@ -95,3 +95,17 @@ def test_a_second_controller_is_refused_counted_reported_once_and_the_rig_follow
     warnings = [line for line in sim.output().splitlines()
                 if 'refused' in line and 'one commander' in line]
     assert len(warnings) == 1 and '/controller_b' in warnings[0], warnings
+
+
+@pytest.mark.unit
+def test_late_samples_warn_once_when_their_share_rises_over_the_threshold():
+    from rotpend_ros.core.stats import LATE_WARN_FRACTION, LateShare
+    share = LateShare()
+    assert LATE_WARN_FRACTION == 0.05
+    assert share.update(4, 500) == '' and share.fraction == pytest.approx(0.008)
+    assert share.update(4 + 50, 1000) == 'rose' and share.above, '10 % late'
+    assert share.update(54 + 40, 1500) == '', 'still above: no second WARN'
+    assert share.update(94 + 20, 2000) == '', '4 %: under the threshold, over half of it'
+    assert share.update(114, 2000) == '' and share.above, 'no samples: nothing either way'
+    assert share.update(114 + 5, 2500) == 'fell' and not share.above
+    assert 'late' in share.text('samples') and '2.5%' in share.text('samples')

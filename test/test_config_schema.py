@@ -1,5 +1,6 @@
 """Parameter schema: every bad key or value is refused with a message naming it."""
 import math
+import re
 
 import pytest
 
@@ -48,6 +49,15 @@ def test_unknown_key_is_named_with_its_neighbours():
         RigConfig({'plant.m22': 1.0})
 
 
+@pytest.mark.parametrize('key, closest', [
+    ('controller.q_wieghts', 'controller.q_weights'),
+    ('timing.sample_rate', 'timing.sample_rate_hz'),
+    ('driver.watchdog_timout', 'driver.watchdog_timeout')])
+def test_a_misspelt_key_gets_the_closest_one_suggested(key, closest):
+    with pytest.raises(ConfigError, match=rf"did you mean '{re.escape(closest)}'"):
+        RigConfig({key: 1.0})
+
+
 @pytest.mark.parametrize('key, value, message', [
     ('plant.m2', -1.0, r"'plant\.m2'.*out of range \[0\.0001, 100\.0\] kg"),
     ('timing.sample_rate_hz', 5.0, r"'timing\.sample_rate_hz'.*\[10\.0, 10000\.0\] Hz"),
@@ -55,7 +65,9 @@ def test_unknown_key_is_named_with_its_neighbours():
     ('controller.executor', 'multi', r"'controller\.executor'.*one of 'events'"),
     ('plant.type', 'cartpole', r"'plant\.type'.*one of 'furuta'"),
     ('simulator.lockstep', 1, r"'simulator\.lockstep'.*true or false"),
-    ('plant.m1', 'heavy', r"'plant\.m1'.*not \[0\.0, 100\.0\] kg"),
+    ('plant.m1', 'heavy',
+     r"'plant\.m1': 'heavy' is a string, expected a number \[0\.0, 100\.0\] kg"),
+    ('driver.baud', 1.5, r"'driver\.baud': 1\.5 is a number, expected an integer \[1200"),
     ('simulator.initial_state', [0.0, 1.0], r"'simulator\.initial_state'.*needs 4 values"),
 ])
 def test_bad_values_name_the_key_and_the_allowed_range(key, value, message):

@@ -35,7 +35,7 @@ def launch_api(monkeypatch):
     modules = {
         'launch': {'LaunchDescription': Recorded},
         'launch.actions': {'DeclareLaunchArgument': Recorded, 'OpaqueFunction': Recorded,
-                           'IncludeLaunchDescription': Recorded},
+                           'IncludeLaunchDescription': Recorded, 'Shutdown': Recorded},
         'launch.conditions': {'IfCondition': Recorded},
         'launch.launch_description_sources': {'PythonLaunchDescriptionSource': Recorded},
         'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
@@ -204,3 +204,38 @@ def test_sim_view_include_passes_arguments_view_declares(launch_api):
     declared = {a.args[0] for a in runpy.run_path('launch/view.launch.py')[
         'generate_launch_description']().args[0] if a.kwargs.get('description') is not None}
     assert {k for k, _ in view.kwargs['launch_arguments']} <= declared
+
+
+@pytest.mark.parametrize('name, required', [
+    ('sim.launch.py', ('simulator_node', 'controller_node')),
+    ('hardware.launch.py', ('driver_node', 'controller_node'))])
+def test_the_nodes_a_rig_needs_stop_the_launch_when_they_exit(launch_api, name, required):
+    """on_exit of each: a clean exit shuts the launch down, a failed one makes it fail (an
+    exception in launch's handler: ros2 launch exits 1), and while shutting down, nothing."""
+    nodes, _, _ = run(name)
+    for executable in required:
+        on_exit = nodes[executable]['on_exit']
+        running = types.SimpleNamespace(is_shutdown=False)
+        [shutdown] = on_exit(types.SimpleNamespace(returncode=0), running)
+        assert executable in shutdown.kwargs['reason']
+        with pytest.raises(RuntimeError, match=f'{executable} exited with code 1'):
+            on_exit(types.SimpleNamespace(returncode=1), running)
+        assert on_exit(types.SimpleNamespace(returncode=-2),
+                       types.SimpleNamespace(is_shutdown=True)) is None
+
+
+@pytest.mark.parametrize('name', ['sim.launch.py', 'hardware.launch.py'])
+def test_view_without_its_packages_stops_before_any_node(launch_api, monkeypatch, name):
+    """view:=true without robot_state_publisher (a pip-installed Jazzy): the error names the
+    argument and the package, and no action was returned, so nothing runs orphaned."""
+    import ament_index_python.packages as packages
+
+    def share_of(package):
+        if package == 'robot_state_publisher':
+            raise packages.PackageNotFoundError(package)
+        return SHARE
+    monkeypatch.setattr(packages, 'get_package_share_directory', share_of)
+    with pytest.raises(ConfigError, match=r"'view' needs robot_state_publisher.*nothing was "
+                                          r'started'):
+        run(name, view='true')
+    assert run(name, view='false')[0], 'without view it starts its nodes'

@@ -107,8 +107,9 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.0))
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.002))
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.050))  # 24 samples missing
-            late = log.wait(Log.WARN, 'late sample')
-            assert '48.0 ms after the previous' in late and 'period 2 ms' in late
+            # one late sample of three: over the 5 % threshold, one WARN with the figures
+            late = log.wait(Log.WARN, "of the last period's joint_states samples were late")
+            assert 'the longest gap 48.0 ms' in late and 'period 2 ms' in late
             send(sample(('arm', 'link'), (0.0, math.pi), 100.052))
             log.wait(Log.WARN, 'joint_states sample refused', "['arm', 'link']")
             # bytes that are no JointState (a CDR header, then a truncated stamp): refused and
@@ -135,7 +136,8 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
                 result.reason
             log.wait(Log.WARN, 'parameter change refused', "'controller.catch_deg'")
             with log.lock:
-                info = [text for lvl, text in log.lines if lvl == Log.INFO]
+                info = [text for lvl, text in log.lines if lvl == Log.INFO
+                        and 'late joint_states samples back under' not in text]
             assert len(info) == 3, info  # nothing per sample at INFO
     finally:
         assert proc.stop() == 0, proc.output()[-3000:]

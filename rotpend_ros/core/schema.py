@@ -9,6 +9,7 @@ text a user sees when a value is wrong.  Keys are flat, dot-separated ROS parame
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -76,8 +77,12 @@ class ParamSpec:
 
     def _coerce(self, value: Any) -> Any:
         want = self.default
-        bad = ConfigError(f'parameter {self.name!r}: {value!r} is not {self.range_text()} '
-                          f'({self.description})')
+        expected = _TYPE_NAMES.get(type(want), type(want).__name__)
+        allowed = self.range_text()
+        within = f' {allowed}' if allowed.startswith('[') else (
+            f' ({allowed})' if allowed and allowed != expected else '')
+        bad = ConfigError(f'parameter {self.name!r}: {value!r} is {_type_name(value)}, '
+                          f'expected {expected}{within} ({self.description})')
         if isinstance(want, bool):
             if not isinstance(value, bool):
                 raise bad
@@ -181,16 +186,41 @@ def validate(values: Mapping[str, Any], specs: Iterable[ParamSpec],
         if any(key == p or key.startswith(p + '.') for p in ignored_prefixes):
             continue
         if key not in by_name:
-            section = key.split('.')[0] + '.'
-            near = sorted(n for n in by_name if n.startswith(section))
-            hint = f'; known keys in {section[:-1]!r}: ' + ', '.join(near) if near else ''
-            raise ConfigError(f'unknown parameter {key!r}{hint}')
+            raise ConfigError(f'unknown parameter {key!r}{closest_key_hint(key, by_name)}')
         out[key] = by_name[key].check(values[key])
     return out
 
 
+def closest_key_hint(key: str, known: Iterable[str]) -> str:
+    """'; did you mean ...?' for a misspelt ``key`` (difflib's closest known names, the whole
+    key and its last part compared), then the section's keys; '' if nothing is near."""
+    known = sorted(known)
+    leaf = {name: name.rsplit('.', 1)[-1] for name in known}
+    close = difflib.get_close_matches(key, known, n=3, cutoff=0.75)
+    close += [name for name in known if name not in close and name.split('.')[0] ==
+              key.split('.')[0] and leaf[name] in difflib.get_close_matches(
+                  key.rsplit('.', 1)[-1], [leaf[name]], n=1, cutoff=0.75)]
+    section = key.split('.')[0] + '.'
+    near = [n for n in known if n.startswith(section)]
+    hint = f'; did you mean {" or ".join(repr(n) for n in close[:3])}?' if close else ''
+    return hint + (f'; known keys in {section[:-1]!r}: ' + ', '.join(near) if near else '')
+
+
 def _always(values: Mapping[str, Any]) -> bool:
     return True
+
+
+#: the schema's types as a user's message names them
+_TYPE_NAMES = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
+               list: 'a list of numbers'}
+
+
+def _type_name(value: Any) -> str:
+    """'a string', 'an integer', ... for the message about a value of the wrong type."""
+    if isinstance(value, (list, tuple)):
+        return 'a list' + ('' if all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                     for v in value) else ' with a non-number in it')
+    return _TYPE_NAMES.get(type(value), f'a {type(value).__name__}')
 
 
 @dataclass(frozen=True)

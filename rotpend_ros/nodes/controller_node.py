@@ -22,10 +22,10 @@ from rotpend_ros.core.control.supervisor import Mode
 from rotpend_ros.core.node_forms import node_controller
 from rotpend_ros.core.measure.joint_map import JointMap
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.stats import percentile_ms
+from rotpend_ros.core.stats import LateShare, percentile_ms
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
-from rotpend_ros.ros.log import LATE_PERIODS, Throttle
+from rotpend_ros.ros.log import log_crossing, LATE_PERIODS, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
 
@@ -46,7 +46,9 @@ class ControllerNode(Node):
         self.repeated_samples = 0
         self.last_stamp: tuple[int, int] | None = None
         self.late_samples = 0
-        self.late_gate, self.refused_gate = Throttle(), Throttle()
+        self.late_gap_max = 0.0
+        self.late_share = LateShare()
+        self.refused_gate = Throttle()
         self.command_pub = self.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
         self.mode_pub = self.create_publisher(String, CONTROLLER_MODE, LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -92,13 +94,9 @@ class ControllerNode(Node):
             self.compute_times.append(time.perf_counter() - start)
             if self.core.mode != self.published_mode:
                 self.publish_mode()
-        # Warnings after the command is out (a logged line costs ~0.3 ms here).
-        if gap > LATE_PERIODS * self.cfg.dt:
+        if gap > LATE_PERIODS * self.cfg.dt:  # a share in diagnostics, WARN over a threshold
             self.late_samples += 1
-            if self.late_gate():
-                self.get_logger().warning(
-                    f'late sample: joint_states stamped {gap * 1e3:.1f} ms after the previous '
-                    f'one (period {self.cfg.dt * 1e3:g} ms; {self.late_samples} late so far)')
+            self.late_gap_max = max(self.late_gap_max, gap)
 
     def refuse(self, why: str) -> None:
         """A sample no command can come from (undecodable, wrong names, not finite): counted,
@@ -171,7 +169,13 @@ class ControllerNode(Node):
 
     def publish_diagnostics(self) -> None:
         """About 1 Hz: mode, counters, loop timing, gains."""
-        level = DiagnosticStatus.ERROR if self.core.mode == Mode.FAULT else DiagnosticStatus.OK
+        crossing = self.late_share.update(self.late_samples, self.samples)
+        if crossing:
+            log_crossing(self, crossing, self.late_share.text('joint_states samples')
+                         + f' (period {self.cfg.dt * 1e3:g} ms, the longest gap '
+                         f'{self.late_gap_max * 1e3:.1f} ms)')
+        level = (DiagnosticStatus.ERROR if self.core.mode == Mode.FAULT else
+                 DiagnosticStatus.WARN if self.late_share.above else DiagnosticStatus.OK)
         k = self.core.balance
         self.diag_pub.publish(diagnostic(self, level, self.core.mode.value, {
             'mode': self.core.mode.value,
@@ -179,6 +183,9 @@ class ControllerNode(Node):
             'samples': self.samples,
             'bad_samples': self.bad_samples,
             'repeated_samples': self.repeated_samples,
+            'late_samples': self.late_samples,
+            'late_fraction': round(self.late_share.fraction, 4),
+            'late_gap_max_ms': round(self.late_gap_max * 1e3, 2),
             'mode_changes': self.core.mode_changes,
             'compute_p50_ms': percentile_ms(self.compute_times, 50),
             'compute_p99_ms': percentile_ms(self.compute_times, 99),

@@ -31,11 +31,12 @@ from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
+from rotpend_ros.core.stats import LateShare
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
 from rotpend_ros.ros.commander import CommanderInputs
-from rotpend_ros.ros.log import CommandWarnings, Throttle
+from rotpend_ros.ros.log import log_crossing, CommandWarnings, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
 
@@ -58,8 +59,8 @@ class DriverNode(LifecycleNode):
         self.start_error = ''
         self.retry_timer = None
         self.commands_inactive = 0
-        self.overruns_seen = 0
-        self.inactive_gate, self.late_gate = Throttle(), Throttle()
+        self.late_share = LateShare()
+        self.inactive_gate = Throttle()
         self.command_warnings = CommandWarnings()
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
@@ -317,16 +318,18 @@ class DriverNode(LifecycleNode):
             level = DiagnosticStatus.WARN
         else:
             values = loop.report()
+            crossing = self.late_share.update(loop.stats.overruns,
+                                              loop.core.counters.feedback_received)
+            if crossing:  # a share in diagnostics; the log only when it crosses the threshold
+                log_crossing(self, crossing, self.late_share.text(
+                    'device samples (the I/O loop overran its period)')
+                    + f' (period {self.cfg.dt * 1e3:g} ms, the longest '
+                    f'{loop.stats.late_max_s * 1e3:.1f} ms late)')
             level = (DiagnosticStatus.ERROR if values['state'] == 'fault' else
-                     DiagnosticStatus.WARN if loop.rt_warnings else DiagnosticStatus.OK)
+                     DiagnosticStatus.WARN if loop.rt_warnings or self.late_share.above else
+                     DiagnosticStatus.OK)
             values['rt_warnings'] = '; '.join(loop.rt_warnings)
-            overruns = loop.stats.overruns
-            if overruns > self.overruns_seen and self.late_gate():
-                self.get_logger().warning(
-                    f'late samples: the I/O loop overran its {self.cfg.dt * 1e3:g} ms period '
-                    f'{overruns - self.overruns_seen} times in the last second ({overruns} in '
-                    f'all, the longest {loop.stats.late_max_s * 1e3:.1f} ms late)')
-                self.overruns_seen = overruns
+            values['late_fraction'] = round(self.late_share.fraction, 4)
         values['commands_while_inactive'] = self.commands_inactive
         values.update(self.inputs.report())
         values.update(self.commands.report())

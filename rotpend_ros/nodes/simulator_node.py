@@ -20,11 +20,11 @@ from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64
 from rotpend_ros.core.node_forms import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
-from rotpend_ros.core.stats import percentile_ms
+from rotpend_ros.core.stats import LateShare, percentile_ms
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, STATE_PUB_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
 from rotpend_ros.ros.commander import CommanderInputs
-from rotpend_ros.ros.log import CommandWarnings, Throttle
+from rotpend_ros.ros.log import log_crossing, CommandWarnings, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
 
@@ -44,6 +44,7 @@ class SimulatorNode(Node):
         self.names = list(self.cfg.plant().joint_names)
         self.tick_period = self.cfg.dt / self.params.realtime_factor
         self.late_gate, self.command_warnings = Throttle(), CommandWarnings()
+        self.late_share = LateShare()
         self.impulses = 0
         self.state_pub = self.create_publisher(JointState, JOINT_STATES, STATE_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -92,11 +93,6 @@ class SimulatorNode(Node):
             samples = self.loop.tick(time.perf_counter())
             for sample in samples:
                 self.publish(sample)
-        if len(samples) > 1 and self.late_gate():  # after the publish: a log line costs ~0.3 ms
-            self.get_logger().warning(
-                f'late tick: {len(samples)} samples integrated at once (period '
-                f'{self.tick_period * 1e3:g} ms; {self.loop.late_ticks} late ticks, '
-                f'{self.loop.samples_caught_up} samples caught up so far)')
 
     def on_command(self, data: bytes) -> None:
         """motor_command volts (serialised), when it is the active input (io.command_input);
@@ -179,7 +175,14 @@ class SimulatorNode(Node):
     def publish_diagnostics(self) -> None:
         """About 1 Hz: counters, timing, health."""
         rejected = self.sim.commands_rejected
-        level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
+        if not self.params.lockstep:
+            crossing = self.late_share.update(self.loop.samples_caught_up, self.sim.steps)
+            if crossing:  # a share in diagnostics; the log only when it crosses the threshold
+                log_crossing(self, crossing, self.late_share.text(
+                    'samples (integrated late, caught up at once)')
+                    + f' (period {self.tick_period * 1e3:g} ms)')
+        level = (DiagnosticStatus.WARN if rejected or self.late_share.above else
+                 DiagnosticStatus.OK)
         self.diag_pub.publish(diagnostic(self, level, 'simulating', {
             'sim_time_s': self.sim.t,
             'samples': self.sim.steps,
@@ -196,6 +199,7 @@ class SimulatorNode(Node):
             'lockstep_timeouts': self.loop.lockstep_timeouts,
             'late_ticks': self.loop.late_ticks,
             'samples_caught_up': self.loop.samples_caught_up,
+            'late_fraction': round(self.late_share.fraction, 4),
             'resyncs': self.loop.resyncs,
             'applied_command_v': self.sim.applied,
             'impulses': self.impulses,

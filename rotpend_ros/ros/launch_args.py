@@ -120,3 +120,46 @@ def parameter_overrides(config: str | Path | Sequence[str | Path], arguments: Ma
         except ConfigError as err:
             raise ConfigError(f'launch argument {argument!r}: {err}') from None
     return out
+
+
+#: what view.launch.py starts besides this package: C++ packages of a ROS desktop install
+VIEW_PACKAGES = ('robot_state_publisher', 'tf2_ros', 'rviz2')
+
+
+def require_packages(packages: Sequence[str], argument: str) -> None:
+    """Every package of ``packages`` installed (ament index), before a launch returns any
+    action: a launch that fails halfway leaves the nodes it started running.
+
+    Raises
+    ------
+    ConfigError
+        Naming the missing packages and the launch argument that asked for them.
+    """
+    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+    missing = []
+    for name in packages:
+        try:
+            get_package_share_directory(name)
+        except PackageNotFoundError:
+            missing.append(name)
+    if missing:
+        raise ConfigError(f"launch argument {argument!r} needs {', '.join(missing)}, not "
+                          'installed (a ROS desktop install has them); nothing was started')
+
+
+def required_node_exit(name: str) -> Any:
+    """``on_exit`` of a node the rig cannot run without: the launch shuts down when it
+    exits, and fails (``ros2 launch`` exits 1) if it exited with an error.
+
+    Returns a callable ``(event, context)`` as launch's ExecuteProcess takes for on_exit.
+    """
+    def on_exit(event: Any, context: Any) -> Any:
+        from launch.actions import Shutdown
+        if context.is_shutdown:
+            return None  # stopping anyway (Ctrl-C, another node's exit)
+        if event.returncode != 0:
+            # an exception in an event handler is what makes launch return 1
+            raise RuntimeError(f'{name} exited with code {event.returncode}; the rig cannot '
+                               'run without it, so the launch stops everything')
+        return [Shutdown(reason=f'{name} exited')]
+    return on_exit

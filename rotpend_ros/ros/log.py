@@ -1,11 +1,14 @@
 """Logging gates shared by the nodes: throttled warnings that cost one clock read.
 
 /rosout conventions of the three nodes: INFO once at start-up (rig, rate, executor, transport
-where there is one: :func:`rotpend_ros.ros.runtime.run` logs the node's ``describe()``), on
-every controller mode change and on enable / disable / reset / clear_fault; WARN, throttled to
-one per :data:`WARN_THROTTLE_S` per kind (a :class:`Throttle` per call site), on refused or
-clamped commands and late samples; ERROR on a fault, with its reason. Nothing per sample at
-INFO.
+where there is one, how long the start took: :func:`rotpend_ros.ros.runtime.run` logs the
+node's ``describe()``), on every controller mode change, on enable / disable / reset /
+clear_fault / calibrate, on lifecycle transitions and at shutdown. WARN and ERROR are what a
+user must act on: a refused or clamped command (throttled, one :class:`Throttle` per kind), a
+second commander (once per publisher), a refused enable or parameter change, the share of
+late samples crossing core.stats.LATE_WARN_FRACTION (5 %: timing is a figure in the
+diagnostics, not a line per late sample); ERROR on a fault or a failed configure, with its
+reason. Nothing per sample at INFO; nothing printed outside the logger.
 """
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ import time
 
 from rclpy.node import Node
 
-#: a repeated warning (refused or clamped command, late sample) at most this often, s
+#: a repeated warning (refused or clamped command) at most this often, s
 WARN_THROTTLE_S = 2.0
 
 
@@ -63,3 +66,12 @@ class CommandWarnings:
 
 #: a sample counts as late when it comes this many sample periods after the previous one
 LATE_PERIODS = 1.5
+
+
+def log_crossing(node: Node, crossing: str, text: str) -> None:
+    """A threshold crossing (core.stats.LateShare): WARN when it rose, INFO when it fell.
+    Two call sites: rclpy refuses one call site logging at two severities."""
+    if crossing == 'rose':
+        node.get_logger().warning(text)
+    else:
+        node.get_logger().info(text)

@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts docs
+	firmware-deps faults soak stress two-hosts docs startup
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -23,14 +23,13 @@ $(VENV)/.stamp: requirements.txt
 venv: $(VENV)/.stamp
 
 # colcon builds the package exactly as in a ROS 2 workspace; executables land in
-# $(WS)/install/rotpend_ros/lib/rotpend_ros (what `ros2 run` starts).
+# $(WS)/install/rotpend_ros/lib/rotpend_ros (what `ros2 run` starts); the install step compiles
+# the numba kernels into the installed tree's cache (setup.py), as a user's colcon build does.
 build: venv
 	mkdir -p $(WS) && touch $(WS)/COLCON_IGNORE
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/colcon --log-base $(WS)/log build \
 	  --base-paths . --build-base $(WS)/build --install-base $(WS)/install \
 	  --event-handlers console_direct- >/dev/null
-	cd $(WS) && PYTHONPATH=$$(ls -d $(CURDIR)/$(WS)/install/rotpend_ros/lib/python3*/site-packages) \
-	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.compiled import kernels; kernels.warm_up()'
 
 demo: build
 	$(BIN)/python -m rotpend_ros.benchmarks.demo --install $(WS)/install --plant $(PLANT) \
@@ -73,6 +72,12 @@ BENCH_ARGS ?=
 bench: build
 	$(BIN)/python -m rotpend_ros.benchmarks.bench --install $(WS)/install --results doc/results \
 	  $(BENCH_ARGS)
+
+# ros2 run to each node's first sample (warm), a fresh colcon build's first start, and 10
+# autostart starts with the board late (benchmarks/startup.py).
+startup: build
+	$(BIN)/python -m rotpend_ros.benchmarks.startup --install $(WS)/install --results doc/results \
+	  --fresh-build --late-board 10 $(STARTUP_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.

@@ -1,7 +1,11 @@
 """ament_python package definition: every executable lands in lib/rotpend_ros (ros2 run)."""
+import os
+import subprocess
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 PACKAGE = 'rotpend_ros'
 
@@ -33,8 +37,29 @@ EXECUTABLES = {
     'host_latency': 'rotpend_ros.benchmarks.host_latency:main',
 }
 
+
+
+class InstallAndCompile(install):
+    """install, then compile the numba kernels into the installed tree's cache, so a user's
+    first ``ros2 run`` after ``colcon build`` loads them instead of compiling for seconds
+    (numba keys its cache on the source file's path: it must be the installed one)."""
+
+    def run(self):
+        super().run()
+        env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+            [self.install_lib, os.environ.get('PYTHONPATH', '')])}
+        done = subprocess.run(
+            [sys.executable, '-P', '-c',
+             'from rotpend_ros.core.compiled import kernels; kernels.warm_up()'],
+            env=env, cwd=self.install_lib, capture_output=True, text=True)
+        if done.returncode != 0:  # not fatal: the kernels then compile at the first start
+            print('rotpend_ros: kernels not compiled at install: ' + done.stderr[-500:],
+                  file=sys.stderr)
+
+
 setup(
     name=PACKAGE,
+    cmdclass={'install': InstallAndCompile},
     version='0.1.0',
     packages=find_packages(exclude=['test']),
     data_files=[

@@ -11,8 +11,9 @@ import json
 import os
 import platform
 import subprocess
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from rotpend_ros.ros.paths import SOURCE_ROOT
 
@@ -40,6 +41,12 @@ def provenance() -> dict[str, Any]:
             'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
                         'python': platform.python_version(),
                         'load_average': [round(v, 2) for v in os.getloadavg()]}}
+
+
+def command_line(tool: str, argv: Sequence[str] | None) -> str:
+    """The command a results page names: the tool and its arguments (``argv``, else the
+    process's own)."""
+    return ' '.join([tool, *(argv if argv is not None else sys.argv[1:])])
 
 
 def publish(directory: str | Path, name: str, title: str, command: str,

@@ -112,15 +112,22 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
         obs, info = env.reset()
         assert np.cos(np.arctan2(obs[1], obs[3])) < -0.99  # calibrated: hanging is pi
         node, executor = env.node, env.executor
-        for service, kind, request in (('driver_node/clear_fault', Trigger, Trigger.Request()),
-                                       ('driver_node/enable', SetBool,
-                                        SetBool.Request(data=True))):
+
+        def call(service, kind, request):
             client = node.create_client(kind, service)
             assert client.wait_for_service(timeout_sec=30.0), service
             future = client.call_async(request)
             executor.spin_until_future_complete(future, timeout_sec=30.0)
             assert future.done()
-        assert future.result().success, future.result().message  # armed
+            return future.result()
+        call('driver_node/clear_fault', Trigger, Trigger.Request())
+        # The driver arms only for a live commander: the environment's 0 V step just before.
+        for _ in range(5):
+            env.step(np.array([0.0]))
+            answer = call('driver_node/enable', SetBool, SetBool.Request(data=True))
+            if answer.success:
+                break
+        assert answer.success, answer.message  # armed
         env.timeout = 5.0
         # 2 V until the arm turns at 0.5 rad/s (about 0.1 s), at most 0.6 s of samples: held
         # longer, a loaded host's late samples let the arm run to its hard limit.

@@ -41,7 +41,7 @@ from rotpend_ros.core.compiled.loop import run_closed_loop_fast
 from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched
 from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.studies.montecarlo import monte_carlo
-from rotpend_ros.results import publish
+from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import SOURCE_ROOT
 
 RIGS = ('furuta', 'double_parallel_strong', 'double_serial')
@@ -673,7 +673,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.results:
         page = publish(a.results, 'bench_quick' if a.quick else 'bench',
                        f"Real-time loops and the core (make bench{' --quick' if a.quick else ''})",
-                       'bench ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+                       command_line('bench', argv),
                        results, text)
         print(f'results page {page}')
     a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.testing.emulated_rig import arm_demo, hil_summary, start_demo_processes
+from rotpend_ros.results import command_line
 from rotpend_ros.testing.processes import (NodeProcess, default_domain_id, executable,
                                            installed_config, ros_env)
 
@@ -75,7 +76,7 @@ def parse(argv: list[str] | None) -> DemoOptions:
     config = a.config.resolve() if a.config else installed_config(install, a.plant)
     return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
                        a.plot, a.log_dir, a.param, a.record, a.results,
-                       'demo ' + ' '.join(argv if argv is not None else sys.argv[1:]))
+                       command_line('demo', argv))
 
 
 def node_args(opts: DemoOptions, autostart: bool) -> list[str]:

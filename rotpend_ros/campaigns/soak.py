@@ -98,6 +98,7 @@ class HilSoakRig:
         cleared = self.obs.clear_fault()  # 'cleared: <the faults>; disarmed (call enable)'
         reason = cleared.message.removeprefix('cleared: ').split('; disarmed')[0]
         if self.obs.enable_driver(True).success:
+            self.obs.enable_controller(True)  # the fault sent it to idle
             self.rearms += 1
             self.fault_reasons = self.fault_reasons + [reason]
 
@@ -112,6 +113,7 @@ class HilSoakRig:
         if not self.obs.enable_driver(True).success:
             self.obs.clear_fault()
             self.obs.enable_driver(True)
+        self.obs.enable_controller(True)  # the disable sent it to idle
         self.off = False
 
     def close(self) -> dict[str, int]:

@@ -14,8 +14,9 @@ path unchanged.  ``step`` publishes the action on ``motor_command`` and waits fo
 
 ``reset`` calls the simulator's ``reset`` service (back to its ``simulator.initial_state``);
 with ``reset_service=None`` (a driver: nobody can hang the pendulum back for you) it only waits
-for a fresh sample.  A driver must be armed first (``driver_node/enable``).  No controller_node
-may run in the namespace: it would publish motor_command too.  A sample that does not come
+for a fresh sample.  A driver must be armed first (``driver_node/enable``, within its command
+watchdog of a step: it arms only for a live commander).  No controller_node may run in the
+namespace: it would publish motor_command too.  A sample that does not come
 within ``timeout`` truncates the episode with ``info['timed_out']``.
 """
 from __future__ import annotations

@@ -154,17 +154,19 @@ class HilRig:
         return out
 
     # --- processes ---------------------------------------------------------------------------
-    def start(self, device: bool = True) -> HilRig:
+    def start(self, device: bool = True, nodes: bool = True) -> HilRig:
         """Start the emulator, then the driver (and the controller); ``device`` False: the
-        link only, the emulator later by :meth:`start_device` (a board powered late)."""
+        emulator later by :meth:`start_device` (a board powered late); ``nodes`` False: the
+        link and the board only, the nodes later by :meth:`start_driver` (a timed start)."""
         driver_params, self._emulator_link = self._link_params()
         self._driver_params = {**driver_params, 'driver.rt_priority': self.setup.rt_priority,
                                **self.setup.params}
         if device:
             self.start_device()
-        self.start_driver()
-        if self.setup.controller:
-            self.start_controller()
+        if nodes:
+            self.start_driver()
+            if self.setup.controller:
+                self.start_controller()
         return self
 
     def start_device(self) -> NodeProcess:

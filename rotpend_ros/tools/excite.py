@@ -183,7 +183,11 @@ def run(opts: argparse.Namespace, args: list[str]) -> int:
             if problem:
                 print(f'excite: {problem}', file=sys.stderr)
                 return 1
-            armed = call(node, executor, DRIVER_ENABLE, True, 1.0) is not None
+            answer = call(node, executor, DRIVER_ENABLE, True, 1.0)  # None: a simulator
+            armed = answer is not None and answer[0]
+            if answer is not None and not armed:
+                print(f'excite: driver_node refused to arm: {answer[1]}', file=sys.stderr)
+                return 1
             deadline = time.monotonic() + opts.timeout
             while not node.experiment.done and stop['signal'] is None:
                 if time.monotonic() > deadline:

@@ -18,7 +18,7 @@ from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.score import (CONDITIONS, controller_overrides, default_controllers,
                                     make_cases, Outcome, read_presets, run_cases, ScoreError,
                                     success_table)
-from rotpend_ros.results import publish
+from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import config_file
 
 #: nominal figures in the table: (field, label, format)
@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     text = '\n\n'.join(tables)
     if a.results:
         page = publish(a.results, 'score', 'Controller benchmark (score)',
-                       'score ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+                       command_line('score', argv),
                        report, text)
         print(f'results page {page}', file=sys.stderr)
     if a.json:

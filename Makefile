@@ -36,21 +36,28 @@ demo: build
 	  --via $(VIA) --plot out/demo_$(PLANT)_$(VIA).png --results doc/results $(DEMO_ARGS)
 
 # The tiers (test/conftest.py: every test has exactly one): the pure ones (unit, slow) and the
-# processes that keep no real-time loop run on both cores; the real-time tiers (hil, dds,
-# netns) after them, one test at a time, since two real-time rigs on 2 cores spoil each other.
-# loadscope keeps a module's tests on one worker, so its module fixtures (identification
-# studies, plans) are computed once. Both phases use the colcon install tree of `make build`
-# (ROTPEND_TEST_INSTALL). The firmware tests build the reference firmware and run it under
-# simavr: firmware-deps installs the Debian toolchain first if it is missing (a no-op
-# otherwise).
+# processes that keep no real-time loop (process) on both cores (pytest-xdist; loadscope keeps
+# a module's tests on one worker, so its module fixtures are computed once), niced to 19; the
+# real-time tiers (hil, dds, netns) at the same time at normal priority, one test at a time:
+# the scheduler gives them the CPU they need the moment they wake (their device and I/O
+# threads run SCHED_FIFO where permitted), and the parallel phase takes what they leave.
+# Each phase has its own DDS domains (conftest: a band per pytest process) and temporary
+# directory. Both use the colcon install tree of `make build` (ROTPEND_TEST_INSTALL). The
+# firmware tests build the reference firmware and run it under simavr: firmware-deps installs
+# the Debian toolchain first if it is missing (a no-op otherwise).
 PYTEST := $(BIN)/python -m pytest -q test
 TEST_ENV := ROTPEND_TEST_INSTALL=$(CURDIR)/$(WS)/install
-# Both phases run whatever the first gives; the exit status is non-zero if either failed.
+# Both phases run to the end whatever the other gives; the parallel phase's output follows the
+# real-time phase's; the exit status is non-zero if either failed.
 test: build firmware-deps
 	@status=0; \
-	$(TEST_ENV) $(PYTEST) -n 2 --dist loadscope -m 'unit or slow or process' --durations=10 \
-	  || status=1; \
-	$(TEST_ENV) $(PYTEST) -m 'hil or dds or netns' --durations=15 || status=1; \
+	( $(TEST_ENV) nice -n 19 $(PYTEST) -n 2 --dist loadscope -m 'unit or slow or process' \
+	  --durations=10 -p no:cacheprovider --basetemp=$(CURDIR)/$(WS)/tmp-parallel \
+	  > $(WS)/parallel.log 2>&1; echo $$? > $(WS)/parallel.rc ) & \
+	$(TEST_ENV) $(PYTEST) -m 'hil or dds or netns' --durations=15 \
+	  --basetemp=$(CURDIR)/$(WS)/tmp-realtime || status=1; \
+	wait; echo '--- the parallel phase (unit, slow, process):'; cat $(WS)/parallel.log; \
+	[ "$$(cat $(WS)/parallel.rc)" = 0 ] || status=1; \
 	exit $$status
 
 # The unit tier on both cores: the pure core, no process started (the tier's guard fails any).

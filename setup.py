@@ -38,7 +38,6 @@ EXECUTABLES = {
 }
 
 
-
 class InstallAndCompile(install):
     """install, then compile the numba kernels into the installed tree's cache, so a user's
     first ``ros2 run`` after ``colcon build`` loads them instead of compiling for seconds

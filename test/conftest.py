@@ -78,9 +78,22 @@ import pathlib  # noqa: E402
 import sys  # noqa: E402
 
 from repo_paths import REPO  # noqa: E402
-from rotpend_ros.testing.processes import domain_id_for  # noqa: E402
 
 _DOMAINS = itertools.count()
+#: DDS domains per pytest process: make test runs the real-time phase (no xdist worker) beside
+#: the parallel one's two workers (gw0, gw1), each in a band of its own, so no two tests that
+#: run at the same time share a domain; within a band the pid spreads unrelated runs.
+DOMAIN_BAND = 66
+
+
+def _domain(index: int) -> int:
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    band = 1 + int(worker[2:]) if worker.startswith('gw') else 0
+    return 1 + DOMAIN_BAND * (band % 3) + (os.getpid() * 7 + index) % DOMAIN_BAND
+
+
+# A test without ros_domain that still meets DDS stays in this process's band too.
+os.environ.setdefault('ROS_DOMAIN_ID', str(_domain(DOMAIN_BAND - 1)))
 
 
 @pytest.fixture
@@ -139,7 +152,7 @@ def compiled_kernels():
 @pytest.fixture
 def ros_domain(monkeypatch):
     """A DDS domain of this test's own, localhost discovery only (also for in-test nodes)."""
-    domain = domain_id_for(next(_DOMAINS))
+    domain = _domain(next(_DOMAINS))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain

@@ -21,6 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.type_support import check_is_valid_msg_type
 
+#: what a subscription's callback takes: the messages of one wake, (CDR bytes, GID) each
+Batch = Callable[[list[tuple[bytes, bytes]]], None]
 #: rcl_ret_t values (rcl/types.h)
 _RCL_RET_OK = 0
 _RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
@@ -74,15 +76,14 @@ class CommandReader:
     ----------
     node : rclpy.node.Node
         The node the subscriptions belong to (they show in the graph as the node's).
-    topics : sequence of (msg_type, topic, qos, on_message)
+    topics : sequence of (msg_type, topic, qos, on_messages)
         Per subscription: the message class, the topic (relative names resolve in the node's
-        namespace), its QoS, and ``on_message(data, gid)`` called with the CDR bytes and the
-        publisher's 16-byte GID.
+        namespace), its QoS, and ``on_messages(messages)`` called with every message taken at
+        one wake, oldest first, as (CDR bytes, the publisher's 16-byte GID) pairs.
     """
 
     def __init__(self, node: Node,
-                 topics: Sequence[tuple[type, str, QoSProfile, Callable[[bytes, bytes], None]]]
-                 ) -> None:
+                 topics: Sequence[tuple[type, str, QoSProfile, Batch]]) -> None:
         self._rcl, self._rcutils = _libraries()
         self._context = node.context
         self._subs, self._callbacks = [], []
@@ -136,18 +137,21 @@ class CommandReader:
         finally:
             wait_set.destroy_when_not_in_use()
 
-    def _take_all(self, sub: Any, callback: Callable[[bytes, bytes], None]) -> None:
+    def _take_all(self, sub: Any, callback: Batch) -> None:
         pointer = sub.pointer
+        messages = []
         while not self._stop.is_set():
             ret = self._rcl.rcl_take_serialized_message(
                 pointer, ctypes.byref(self._buffer), ctypes.byref(self._info), None)
             if ret == _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
-                return
+                break
             if ret != _RCL_RET_OK:
                 raise RuntimeError(f'rcl_take_serialized_message returned {ret}')
             self.taken += 1
-            callback(ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length),
-                     bytes(self._info.gid))
+            messages.append((ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length),
+                             bytes(self._info.gid)))
+        if messages:
+            callback(messages)
 
 
 def publishers_by_gid(node: Node, topic: str) -> dict[bytes, str]:

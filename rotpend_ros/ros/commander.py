@@ -12,13 +12,23 @@ import time
 from collections.abc import Callable
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from rotpend_ros.core.command.commander import CommanderGate
 from rotpend_ros.core.topics import MOTOR_COMMAND
-from rotpend_ros.ros.command_reader import CommandReader, publishers_by_gid
+from rotpend_ros.ros.command_reader import Batch, CommandReader, publishers_by_gid
 from rotpend_ros.ros.contract import SENSOR_QOS
+
+#: a refused publisher's WARN waits this long for discovery to name its node, s
+NAME_WAIT_S = 2.0
+#: the receivers' command subscriptions: best effort as the loop's (SENSOR_QOS), but keeping
+#: the last 8, so another publisher's message cannot overwrite the commander's before it is
+#: taken (depth 1 keeps one message of all writers); each wake applies only the commander's
+#: newest, so a backlog after a stall is never replayed
+COMMAND_QOS = QoSProfile(depth=8, reliability=SENSOR_QOS.reliability,
+                         durability=SENSOR_QOS.durability, history=SENSOR_QOS.history)
 
 
 class CommanderInputs:
@@ -50,40 +60,65 @@ class CommanderInputs:
         # counters are not shared between threads unguarded.
         self.lock = threading.Lock()
         self.commander_name = ''
+        self.warned: set[bytes] = set()
+        self.first_refused: dict[bytes, float] = {}
         self.reader = CommandReader(node, [
-            (Float64, MOTOR_COMMAND, SENSOR_QOS, self._reader_of(
+            (Float64, MOTOR_COMMAND, COMMAND_QOS, self._reader_of(
                 MOTOR_COMMAND, active_input == 'motor_command', on_motor_command)),
-            (JointState, joint_commands_topic, SENSOR_QOS, self._reader_of(
+            (JointState, joint_commands_topic, COMMAND_QOS, self._reader_of(
                 joint_commands_topic, active_input == 'joint_commands', on_joint_commands)),
         ]).start()
 
     def _reader_of(self, topic: str, active: bool, handler: Callable[[bytes], None]
-                   ) -> Callable[[bytes, bytes], None]:
+                   ) -> Batch:
         if active:
-            return lambda data, gid: self._take(topic, data, gid, handler)
+            return lambda messages: self._take(topic, messages, handler)
 
-        def inactive(data: bytes, gid: bytes) -> None:
+        def inactive(messages: list[tuple[bytes, bytes]]) -> None:
             with self.lock:
-                handler(data)  # refused and counted as the inactive input
+                for data, _ in messages:
+                    handler(data)  # refused and counted as the inactive input
         return inactive
 
-    def _take(self, topic: str, data: bytes, gid: bytes,
+    def _take(self, topic: str, messages: list[tuple[bytes, bytes]],
               handler: Callable[[bytes], None]) -> None:
+        """The commander's newest message of this wake is applied (after a stall a backlog
+        is never replayed); the others' are refused."""
+        now = time.monotonic()
+        newest, refused = None, []
         with self.lock:
             before = self.gate.commander
-            follow, first_refusal = self.gate.admit(gid, time.monotonic())
-            if follow:
-                handler(data)
-        if follow and gid != before:
-            self.commander_name = self._name(topic, gid)
+            for data, gid in messages:
+                if self.gate.admit(gid, now)[0]:
+                    newest = (data, gid)
+                elif gid not in self.warned:
+                    refused.append(gid)
+            if newest is not None:
+                handler(newest[0])
+        if newest is not None and newest[1] != before:
+            gid = newest[1]
+            self.commander_name = self._name(topic, gid) or f'the publisher {gid.hex()}'
             self.node.get_logger().info(f'commander: {self.commander_name} ({topic})')
-        elif first_refusal:
-            self.node.get_logger().warning(
-                f'{topic} from {self._name(topic, gid)} refused: {self.commander_name} '
-                'commands this rig (one commander; the enable or reset service hands over)')
+        for gid in dict.fromkeys(refused):
+            self._warn_refused(topic, gid, now)
+
+    def _warn_refused(self, topic: str, gid: bytes, now: float) -> None:
+        # Once per publisher, with its node's name: discovery can report a writer before its
+        # node's name, so the WARN waits for the name up to NAME_WAIT_S.
+        first = self.first_refused.setdefault(gid, now)
+        name = self._name(topic, gid)
+        if not name and now - first < NAME_WAIT_S:
+            return
+        self.warned.add(gid)
+        self.node.get_logger().warning(
+            f'{topic} from {name or f"the publisher {gid.hex()}"} refused: '
+            f'{self.commander_name} commands this rig (one commander; the enable or reset '
+            'service hands over)')
 
     def _name(self, topic: str, gid: bytes) -> str:
-        return publishers_by_gid(self.node, topic).get(gid, f'a publisher with GID {gid.hex()}')
+        """The publisher's node name, '' while discovery does not know it yet."""
+        name = publishers_by_gid(self.node, topic).get(gid, '')
+        return '' if not name or '_UNKNOWN_' in name else name
 
     def hand_over(self) -> None:
         """The next publisher to send becomes the commander (the enable or reset service)."""

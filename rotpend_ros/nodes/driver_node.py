@@ -29,6 +29,7 @@ from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
+from rotpend_ros.ros.rig_face import rig_face
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import LateShare
@@ -155,8 +156,12 @@ class DriverNode(LifecycleNode):
         """Open the link, calibrate on the first device frame, start the I/O thread."""
         seq_bits = 16 if self.link_spec.kind == 'serial' else 8
         core = self.cfg.driver_core(seq_bits)
-        loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
-                          warn=self.get_logger().warning, error=self.get_logger().error)
+        if self.params.io == 'process':  # driver.io: the link in a rig process (core/rig)
+            loop = rig_face(self)
+            core = loop.core
+        else:
+            loop = DriverLoop(core, self.link_spec.open, self.cfg.dt, self.publish_sample,
+                              warn=self.get_logger().warning, error=self.get_logger().error)
         try:
             loop.connect(self.params.connect_timeout)
         except TransportError as err:
@@ -174,8 +179,9 @@ class DriverNode(LifecycleNode):
         sample = core.last_sample
         where = ', '.join(f'{name} {pos:.4f} rad' for name, pos in
                           zip(self.names, sample.position)) if sample is not None else ''
+        io = 'rig process' if self.params.io == 'process' else 'I/O thread'
         self.get_logger().info(f'configured: calibrated on {self.link_spec.name} ({where}), '
-                               'I/O thread running, disarmed')
+                               f'{io} running, disarmed')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -239,6 +239,65 @@ class HilRig:
         return read_wire_log(str(self.wire_log))[1] if self.wire_log.exists() else []
 
 
+class EmulatedBoard:
+    """device_emulator on a pty null-modem, no ROS: the board a rig process (or any link
+    client) talks to over serial; a context manager.
+
+    Parameters
+    ----------
+    work_dir : Path
+        The emulator's log and wire log go here.
+    config : str
+        Rig params file the device plays.
+    params : dict
+        ``--param key=value`` of the emulator (the rig's rate, its watchdog).
+    rt_priority : int
+        SCHED_FIFO priority of the emulator and the bridge.
+    """
+
+    def __init__(self, work_dir: Path, config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
+                 params: dict[str, Any] | None = None, rt_priority: int = 40) -> None:
+        self.work_dir = Path(work_dir)
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.wire_log = self.work_dir / 'wire.log'
+        env = dict(os.environ)
+        self.bridge = BridgeProcess(env, rt_priority)
+        self.host_port, device = self.bridge.paths
+        options = [f'--param={k}={_ros_value(v)}' for k, v in (params or {}).items()]
+        self.emulator = NodeProcess([
+            sys.executable, '-m', 'rotpend_ros.tools.device_emulator', '--config', config,
+            '--transport', 'serial', '--port', device, '--log', str(self.wire_log),
+            '--rt-priority', str(rt_priority), *options], env, self.work_dir / 'emulator.log')
+
+    def driver_values(self, config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
+                      **overrides: Any) -> dict[str, Any]:
+        """The resolved parameter values of a driver on this board's host end."""
+        from rotpend_ros.core.config import RigConfig
+        return RigConfig.from_file(config, {'driver.transport': 'serial',
+                                            'driver.port': self.host_port,
+                                            **overrides}).resolved_values()
+
+    def commands(self) -> list[CommandRecord]:
+        """Commands the device received so far, with their CLOCK_MONOTONIC arrival times."""
+        return read_wire_log(str(self.wire_log))[0] if self.wire_log.exists() else []
+
+    def events(self) -> list[tuple[float, str, str]]:
+        """Device events so far (watchdog trips, port opened)."""
+        return read_wire_log(str(self.wire_log))[1] if self.wire_log.exists() else []
+
+    def close(self) -> int:
+        """Stop the emulator and the bridge; the emulator's exit code."""
+        code = self.emulator.stop(signal.SIGTERM)
+        self.bridge.close()
+        return code
+
+    def __enter__(self) -> EmulatedBoard:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def wait_balanced(observer: Any, hold_s: float, timeout_s: float,
                   limit_deg: float = 2.0, until_fault: bool = False) -> float | None:
     """Wait until the pendulum stayed within ``limit_deg`` for ``hold_s``; returns the time

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from rotpend_ros.core.host.driver import DriverCore, DriverSample, Gaps
+from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.stats import percentile_ms
 from rotpend_ros.core.link.transport import Transport, TransportError
 from rotpend_ros.core.wire import Command, Feedback, Heartbeat
@@ -234,6 +235,14 @@ class DriverLoop:
         with self.lock:
             self.core.enable(False, time.monotonic())
             self._send_command()
+
+    def fault(self, kind: Fault, reason: str) -> None:
+        """Latch a fault from outside the link (the rig process: its ROS face went silent);
+        the zero Command goes out at once, then ``error`` hears of it."""
+        with self.lock:
+            self.core.fault(kind, reason)
+            self._send_command()
+        self._report_faults()
 
     def report(self) -> dict[str, object]:
         """Core, loop and transport counters for diagnostics."""

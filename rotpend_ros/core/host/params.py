@@ -58,6 +58,11 @@ class DriverParams(WireParams):
         'SCHED_FIFO priority of the I/O thread (0: normal scheduling)', '', 0, 99))
     lock_memory: bool = field(default=False, metadata=spec(
         'mlockall(MCL_CURRENT | MCL_FUTURE) at activate, where the OS permits'))
+    io: str = field(default='thread', metadata=spec(
+        'where the link and its safety rules run: thread (an I/O thread of driver_node) or '
+        'process (a rig process without rclpy, SCHED_FIFO at rt_priority or 40, exchanging '
+        'samples and commands with driver_node through shared memory: doc/hardware.md)',
+        choices=('thread', 'process')))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor of the node (the I/O has its own thread)',
         choices=('single_threaded', 'events')))

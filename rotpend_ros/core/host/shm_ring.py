@@ -1,0 +1,322 @@
+"""Shared memory between the rig process and its ROS face: a sample/event ring and sequenced
+slots, none of which ever makes the rig side wait for its peer.
+
+One ``multiprocessing.shared_memory`` segment holds, in this order (numpy structured dtypes,
+native little-endian, 8-byte aligned; doc/hardware.md "The rig process's shared memory"):
+
+* a header (:data:`HEADER`): magic, layout version, ring capacity, and ``written``, the number
+  of records the rig has published;
+* the slots (:class:`Slot`, one seqlock each): ``command`` (driver_node's latest set-point in
+  volts with its own count), ``request`` / ``reply`` (enable, clear_fault, calibrate and their
+  answers), ``heartbeat`` (driver_node's count and clock), ``status`` (the rig's counters as
+  JSON text);
+* the ring (:data:`RECORD` x capacity): samples and events, record ``k`` in slot
+  ``k % capacity``.
+
+Rules. Every slot and ring record has one writer. A write makes its ``seq`` odd, writes the
+payload, then makes ``seq`` even (ring record ``k``: ``2k + 1`` then ``2k + 2``); the ring's
+``written`` grows after the record is complete. A reader copies, then reads ``seq`` again: a
+copy whose ``seq`` was odd, or changed, or (ring) is not ``2k + 2`` is torn or overwritten and
+is never returned; a ring reader more than ``capacity`` records behind skips to the oldest
+record still there and counts the ones it lost (:attr:`RingReader.lost`). Neither side takes a
+lock, so a reader that stops for seconds costs the writer nothing. The ordering of the stores
+and loads is the CPU's: x86-64 keeps stores in order and loads in order, which is what the
+seqlock needs (tested with a writer in another process, test/test_shm_ring.py); a weakly
+ordered CPU (ARM) would need barriers Python cannot issue, and is not tested.
+
+Hand-written rather than a library: the candidates on PyPI (posix_ipc, a message queue) block
+or copy through the kernel, and the ring must cost the rig one memory write per sample.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from multiprocessing import resource_tracker, shared_memory
+from typing import Any
+
+import numpy as np
+
+MAGIC = b'RPRIG01'
+VERSION = 1
+MAX_JOINTS = 3
+TEXT_BYTES = 192
+STATUS_BYTES = 16384
+
+#: ring record kinds
+SAMPLE, EVENT = 1, 2
+#: event codes (RECORD ``code`` of an EVENT)
+EV_READY, EV_START_FAILED, EV_FAULT, EV_WARNING, EV_STOPPED = 1, 2, 3, 4, 5
+EVENT_NAMES = {EV_READY: 'ready', EV_START_FAILED: 'start_failed', EV_FAULT: 'fault',
+               EV_WARNING: 'warning', EV_STOPPED: 'stopped'}
+#: request ops (REQUEST ``op``)
+OP_ENABLE, OP_DISABLE, OP_CLEAR_FAULT, OP_CALIBRATE = 1, 2, 3, 4
+
+HEADER = np.dtype([('magic', 'S8'), ('version', '<u4'), ('capacity', '<u4'),
+                   ('written', '<u8')], align=True)
+#: one ring record: a sample (host_t, device_t, n joints) or an event (code, text)
+RECORD = np.dtype([('seq', '<u8'), ('kind', '<u4'), ('code', '<u4'), ('host_t', '<f8'),
+                   ('device_t', '<f8'), ('n', '<u4'), ('pad', '<u4'),
+                   ('position', '<f8', (MAX_JOINTS,)), ('velocity', '<f8', (MAX_JOINTS,)),
+                   ('effort', '<f8', (MAX_JOINTS,)), ('text', f'S{TEXT_BYTES}')], align=True)
+#: driver_node's latest command: ``count`` grows by one per command
+COMMAND = np.dtype([('seq', '<u8'), ('count', '<u8'), ('volts', '<f8'), ('host_t', '<f8')],
+                   align=True)
+REQUEST = np.dtype([('seq', '<u8'), ('id', '<u8'), ('op', '<u4'), ('pad', '<u4')], align=True)
+REPLY = np.dtype([('seq', '<u8'), ('id', '<u8'), ('ok', '<u4'), ('pad', '<u4'),
+                  ('text', f'S{TEXT_BYTES}')], align=True)
+#: driver_node's heartbeat: ``count`` and its monotonic clock, s
+HEARTBEAT = np.dtype([('seq', '<u8'), ('count', '<u8'), ('host_t', '<f8')], align=True)
+STATUS = np.dtype([('seq', '<u8'), ('length', '<u4'), ('pad', '<u4'),
+                   ('text', f'S{STATUS_BYTES}')], align=True)
+#: segments this process created (attach must not untrack them)
+_CREATED_HERE: set[str] = set()
+SLOTS = (('command', COMMAND), ('request', REQUEST), ('reply', REPLY),
+         ('heartbeat', HEARTBEAT), ('status', STATUS))
+
+
+class Slot:
+    """One seqlocked record of ``dtype`` (first field ``seq``) with a single writer.
+
+    Parameters
+    ----------
+    view : numpy.ndarray
+        A one-element array of the record's dtype on the shared buffer.
+    """
+
+    def __init__(self, view: np.ndarray) -> None:
+        self.view = view
+        self.seq = view['seq']
+
+    def write(self, **fields: Any) -> None:
+        """Replace the fields given (the writer only; never waits)."""
+        seq = int(self.seq[0])
+        self.seq[0] = seq + 1 if seq % 2 == 0 else seq + 2  # odd: being written
+        for name, value in fields.items():
+            self.view[name][0] = value
+        self.seq[0] = int(self.seq[0]) + 1  # even: complete
+
+    def read(self, attempts: int = 8) -> np.void | None:
+        """A consistent copy, or None when every attempt met a write in progress (the
+        caller tries again later; never waits)."""
+        for _ in range(attempts):
+            before = int(self.seq[0])
+            if before % 2:
+                continue
+            copy = self.view[0].copy()
+            if int(self.seq[0]) == before and int(copy['seq']) == before:
+                return copy
+        return None
+
+    @property
+    def version(self) -> int:
+        """Completed writes so far."""
+        return int(self.seq[0]) // 2
+
+
+def layout_size(capacity: int) -> int:
+    """Bytes of a segment with a ring of ``capacity`` records."""
+    return HEADER.itemsize + sum(dtype.itemsize for _, dtype in SLOTS) + \
+        capacity * RECORD.itemsize
+
+
+@dataclass
+class RigShm:
+    """The segment mapped as numpy views (:func:`create` or :func:`attach`).
+
+    Attributes
+    ----------
+    shm : SharedMemory
+        The mapping (``shm.name`` is what the other side attaches to).
+    header : numpy.ndarray
+        One :data:`HEADER` record.
+    slots : dict
+        Name -> :class:`Slot` (command, request, reply, heartbeat, status).
+    records : numpy.ndarray
+        The ring, :data:`RECORD` x capacity.
+    owner : bool
+        True for the side that created it (and unlinks it).
+    """
+
+    shm: shared_memory.SharedMemory
+    header: np.ndarray
+    slots: dict[str, Slot]
+    records: np.ndarray
+    owner: bool
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    @property
+    def capacity(self) -> int:
+        return int(self.header['capacity'][0])
+
+    def close(self) -> None:
+        """Drop the views and unmap; the owner also unlinks the segment."""
+        self.slots, self.header, self.records = {}, np.zeros(1, HEADER), np.zeros(0, RECORD)
+        self.shm.close()
+        if self.owner:
+            self.shm.unlink()
+            _CREATED_HERE.discard(self.shm.name)
+
+
+def _map(shm: shared_memory.SharedMemory, capacity: int, owner: bool) -> RigShm:
+    buf, offset = shm.buf, 0
+    header = np.ndarray((1,), HEADER, buf, offset)
+    offset += HEADER.itemsize
+    slots = {}
+    for name, dtype in SLOTS:
+        slots[name] = Slot(np.ndarray((1,), dtype, buf, offset))
+        offset += dtype.itemsize
+    records = np.ndarray((capacity,), RECORD, buf, offset)
+    return RigShm(shm, header, slots, records, owner)
+
+
+def create(capacity: int = 4096) -> RigShm:
+    """A zeroed segment with a ring of ``capacity`` records (the parent's side)."""
+    if capacity < 2:
+        raise ValueError(f'ring capacity {capacity}: at least 2 records')
+    shm = shared_memory.SharedMemory(create=True, size=layout_size(capacity))
+    _CREATED_HERE.add(shm.name)
+    shm.buf[:] = b'\0' * len(shm.buf)
+    mapped = _map(shm, capacity, owner=True)
+    mapped.header['magic'], mapped.header['version'] = MAGIC, VERSION
+    mapped.header['capacity'] = capacity
+    return mapped
+
+
+def attach(name: str) -> RigShm:
+    """Map the segment ``name`` another process created (ValueError if it is no rig
+    segment of this layout)."""
+    shm = shared_memory.SharedMemory(name=name)
+    header = np.ndarray((1,), HEADER, shm.buf, 0)
+    if bytes(header['magic'][0]) != MAGIC or int(header['version'][0]) != VERSION:
+        found = (bytes(header['magic'][0]), int(header['version'][0]))
+        del header
+        shm.close()
+        raise ValueError(f'shared memory {name!r} holds {found}, not a rig segment version '
+                         f'{VERSION}')
+    capacity = int(header['capacity'][0])
+    del header
+    if shm.name not in _CREATED_HERE:
+        # Python 3.11's resource tracker would unlink a segment it merely saw attached when
+        # this process exits; the creator owns it.
+        resource_tracker.unregister(shm._name, 'shared_memory')  # type: ignore[attr-defined]
+    return _map(shm, capacity, owner=False)
+
+
+class RingWriter:
+    """The rig's side of the ring: one record per call, never waits for a reader."""
+
+    def __init__(self, mem: RigShm) -> None:
+        self.records = mem.records
+        self.seqs = mem.records['seq']
+        self.capacity = mem.capacity
+        self.written_view = mem.header['written']
+        self.written = int(self.written_view[0])
+
+    def push(self, kind: int, code: int = 0, host_t: float = 0.0, device_t: float = 0.0,
+             position: Any = (), velocity: Any = (), effort: Any = (), text: str = '') -> int:
+        """Publish one record; returns its number ``k``."""
+        k = self.written
+        i = k % self.capacity
+        n = len(position)
+        self.seqs[i] = 2 * k + 1  # odd first: a reader of the record it replaces sees a change
+        pad = MAX_JOINTS - n
+        self.records[i] = (2 * k + 1, kind, code, host_t, device_t, n, 0,
+                           (*position, *(0.0,) * pad), (*velocity, *(0.0,) * pad),
+                           (*effort, *(0.0,) * pad),
+                           text.encode('utf-8', 'replace')[:TEXT_BYTES])
+        self.seqs[i] = 2 * k + 2
+        self.written = k + 1
+        self.written_view[0] = k + 1
+        return k
+
+    def sample(self, host_t: float, device_t: float, position: Any, velocity: Any,
+               effort: Any) -> int:
+        """Publish one sample (angles rad, rates rad/s, efforts N m, times s)."""
+        return self.push(SAMPLE, 0, host_t, device_t, position, velocity, effort)
+
+    def event(self, code: int, text: str, host_t: float = 0.0) -> int:
+        """Publish one event (an ``EV_*`` code and its text, cut to TEXT_BYTES)."""
+        return self.push(EVENT, code, host_t, text=text)
+
+
+class RingReader:
+    """One reader of the ring; any number may read at once, each with its own position.
+
+    Parameters
+    ----------
+    mem : RigShm
+        The mapped segment.
+    from_start : bool
+        Start at the oldest record still in the ring (default); False: at the next one
+        written.
+    """
+
+    def __init__(self, mem: RigShm, from_start: bool = True) -> None:
+        self.records = mem.records
+        self.seqs = mem.records['seq']
+        self.capacity = mem.capacity
+        self.written_view = mem.header['written']
+        head = int(self.written_view[0])
+        self.next = max(0, head - self.capacity) if from_start else head
+        #: records overwritten before this reader copied them (a reader too far behind)
+        self.lost = 0
+        #: records returned so far
+        self.taken = 0
+        #: of the lost: records overwritten while this reader copied them (counted in lost)
+        self.torn = 0
+
+    def read(self, limit: int | None = None) -> np.ndarray:
+        """The records written since the last call, oldest first, as a copy (RECORD)."""
+        head = int(self.written_view[0])
+        if head - self.next > self.capacity:
+            self.lost += head - self.capacity - self.next
+            self.next = head - self.capacity
+        end = head if limit is None else min(head, self.next + limit)
+        if end <= self.next:
+            return np.zeros(0, RECORD)
+        ks = np.arange(self.next, end, dtype=np.uint64)
+        idx = (ks % np.uint64(self.capacity)).astype(np.intp)
+        copy = self.records[idx]  # fancy indexing: a copy
+        after = self.seqs[idx]
+        expected = 2 * ks + 2
+        good = (copy['seq'] == expected) & (after == expected)
+        taken = copy[good]
+        self.torn += int(len(ks) - len(taken))
+        self.lost += int(len(ks) - len(taken))
+        self.taken += len(taken)
+        self.next = end
+        return taken
+
+
+def notify(fd: int) -> None:
+    """Wake the reader of ``fd`` (a non-blocking eventfd): never waits."""
+    try:
+        os.eventfd_write(fd, 1)
+    except OSError:
+        pass  # the counter is full (BlockingIOError) or the peer closed it: the ring has it
+
+
+def record_text(record: np.void) -> str:
+    """The text of a ring record or reply, decoded."""
+    return bytes(record['text']).rstrip(b'\0').decode('utf-8', 'replace')
+
+
+def write_status(slot: Slot, report: dict[str, Any]) -> None:
+    """The rig's counters as JSON into the status slot (cut at STATUS_BYTES)."""
+    data = json.dumps(report, default=str).encode()[:STATUS_BYTES]
+    slot.write(length=len(data), text=data)
+
+
+def read_status(slot: Slot) -> dict[str, Any] | None:
+    """The last complete status, or None (none yet, or a write in progress)."""
+    copy = slot.read()
+    if copy is None or int(copy['length']) == 0:
+        return None
+    try:
+        return json.loads(bytes(copy['text'])[:int(copy['length'])])
+    except ValueError:
+        return None

@@ -1,0 +1,393 @@
+"""The parent's side of the rig process (core/rig/process.py): start it, watch it, stop
+it, and offer driver_node the entry points of :class:`DriverLoop` (``driver.io: process``).
+
+:meth:`RigClient.connect` creates the shared memory (core/host/shm_ring.py), starts
+``python -m rotpend_ros.core.rig.process`` with the rig's parameter values on its stdin
+and waits, for at most ``connect_timeout`` plus :data:`START_ALLOWANCE`, for its ``ready`` or
+``start_failed`` event or its exit: a start that fails raises TransportError with the rig's
+reason, never hangs. :meth:`RigClient.start` starts the reader thread: it sleeps on the rig's
+eventfd and on a pidfd of the process, hands every sample to ``on_sample`` (as a
+:class:`DriverSample`) and every fault to ``error``, and writes the heartbeat the rig watches.
+A rig process that exits or is killed latches a ``rig_process`` fault here at once (the pidfd
+wakes the reader): ``error`` hears of it, :meth:`report` says ``fault``, and the board's own
+watchdog zeroes the amplifier. Commands go to the command slot (non-blocking);
+enable / clear_fault / calibrate are requests answered by the rig within a period.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from typing import Any, Callable, Mapping
+
+from rotpend_ros.core.host import shm_ring as ring
+from rotpend_ros.core.host.driver import DriverSample
+from rotpend_ros.core.host.driver_loop import LoopStats, set_realtime
+from rotpend_ros.core.host.faults import DriverCounters
+from rotpend_ros.core.rig.process import EXIT_CODES
+from rotpend_ros.core.link.transport import TransportError
+
+#: seconds a start may take beyond driver.connect_timeout (the interpreter and its imports)
+START_ALLOWANCE = 20.0
+#: how long a request (enable, clear_fault, calibrate) waits for the rig's answer, s
+REQUEST_TIMEOUT = 1.0
+#: the fault this side latches when the rig process ends
+RIG_FAULT = 'rig_process'
+log = logging.getLogger(__name__)
+
+
+class RigMirror:
+    """What driver_node reads of a DriverCore: the counters of the commands it forwarded and
+    the latest sample."""
+
+    def __init__(self) -> None:
+        self.counters = DriverCounters()
+        self.last_sample: DriverSample | None = None
+
+
+class RigClient:
+    """Starts, watches and stops one rig process; DriverLoop's entry points.
+
+    Parameters
+    ----------
+    values : mapping
+        The rig's resolved parameter values (RigConfig.resolved_values()).
+    on_sample : callable
+        Called in the reader thread with every sample of the ring.
+    warn, error : callable
+        Receive the rig's warnings and each fault's text (the rig's own, and this side's
+        when the process ends).
+    capacity : int
+        Ring records (4096: 4 s at 1 kHz).
+    python : str
+        Interpreter to run the rig process with.
+    """
+
+    def __init__(self, values: Mapping[str, Any], on_sample: Callable[[DriverSample], None],
+                 warn: Callable[[str], None] = log.warning,
+                 error: Callable[[str], None] = log.error, capacity: int = 4096,
+                 python: str = sys.executable) -> None:
+        from rotpend_ros.core.config import RigConfig
+        from rotpend_ros.core.host.params import DriverParams
+        cfg = RigConfig(values)
+        self.values = cfg.resolved_values()
+        self.params: DriverParams = cfg.section(DriverParams, 'driver')
+        self.voltage_limit = cfg.driver_core().voltage_limit
+        self.on_sample, self.warn, self.error = on_sample, warn, error
+        self.capacity, self.python = capacity, python
+        self.core = RigMirror()
+        self.mem: ring.RigShm | None = None
+        self.popen: subprocess.Popen[bytes] | None = None
+        self.reader: ring.RingReader | None = None
+        self.rt_warnings: list[str] = []
+        self.stderr_tail: deque[str] = deque(maxlen=20)
+        self.fault_reason = ''
+        self.lock = threading.Lock()
+        self._request_lock = threading.Lock()
+        self._fds: list[int] = []
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._commands = 0
+        self._request_id = 0
+        self._beats = 0
+        self._status: dict[str, Any] = {}
+        self.died_at: float | None = None
+        self.counts = {'ring_samples': 0, 'ring_events': 0}
+
+    # --- start ---------------------------------------------------------------------------------
+    def connect(self, timeout_s: float) -> None:
+        """Start the rig process and wait until it has calibrated.
+
+        Raises
+        ------
+        TransportError
+            With the rig's reason: bad parameters, a link that cannot open, a board that does
+            not answer, a process that exits or does not answer in time.
+        """
+        self.mem = ring.create(self.capacity)
+        self.reader = ring.RingReader(self.mem)
+        self.notify_fd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
+        self.command_fd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
+        self._fds = [self.notify_fd, self.command_fd]
+        self.beat()
+        self.popen = subprocess.Popen(
+            [self.python, '-m', 'rotpend_ros.core.rig.process', '--shm', self.mem.name,
+             '--parent-pid', str(os.getpid()), '--notify-fd', str(self.notify_fd),
+             '--command-fd', str(self.command_fd)],
+            stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=tuple(self._fds))
+        self.pidfd = os.pidfd_open(self.popen.pid)
+        self._fds.append(self.pidfd)
+        self._stderr_thread = threading.Thread(target=self._forward_stderr, name='rig-stderr',
+                                               daemon=True)
+        self._stderr_thread.start()
+        try:
+            self.popen.stdin.write(json.dumps(self.values).encode())
+            self.popen.stdin.close()
+        except BrokenPipeError:
+            pass  # it exited already: the wait below says why
+        try:
+            self._wait_ready(timeout_s + START_ALLOWANCE)
+        except TransportError:
+            try:
+                self.popen.wait(2.0)  # a failed start exits by itself, with its code
+            except subprocess.TimeoutExpired:
+                pass
+            self.close()
+            raise
+
+    def _wait_ready(self, within_s: float) -> None:
+        deadline = time.monotonic() + within_s
+        poller = select.poll()
+        poller.register(self.notify_fd, select.POLLIN)
+        poller.register(self.pidfd, select.POLLIN)
+        while True:
+            for record in self._drain():
+                if record['kind'] != ring.EVENT:
+                    continue
+                code, text = int(record['code']), ring.record_text(record)
+                if code == ring.EV_READY:
+                    return
+                if code == ring.EV_START_FAILED:
+                    raise TransportError(f'rig process: {text}')
+                if code == ring.EV_WARNING:
+                    self.rt_warnings.append(text)
+                    self.warn(text)
+            if self.popen.poll() is not None:
+                if not self._drain_pending():
+                    raise TransportError(f'rig process exited with code {self.popen.returncode} '
+                                         f'before it was ready: {self._last_words()}')
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TransportError(f'rig process not ready within {within_s:.1f} s: '
+                                     f'{self._last_words()}')
+            poller.poll(min(left, 0.01) * 1e3)
+            self.beat()
+
+    def _drain_pending(self) -> bool:
+        return self.reader is not None and int(self.mem.header['written'][0]) > self.reader.next
+
+    def _drain(self) -> Any:
+        try:
+            os.eventfd_read(self.notify_fd)
+        except BlockingIOError:
+            pass
+        return self.reader.read()
+
+    def _forward_stderr(self) -> None:
+        for raw in self.popen.stderr:
+            line = raw.decode(errors='replace').rstrip()
+            self.stderr_tail.append(line)
+            print(line, file=sys.stderr, flush=True)
+
+    def _last_words(self) -> str:
+        if self.popen is not None and self.popen.poll() is not None:
+            time.sleep(0.05)  # the stderr thread takes the last lines
+        return ' | '.join(self.stderr_tail) or 'no output'
+
+    def start(self, rt_priority: int = 0, mlock: bool = False) -> None:
+        """Start the reader thread (configure, after :meth:`connect`); ``rt_priority`` > 0
+        puts it on SCHED_FIFO (it publishes the samples)."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, args=(rt_priority,),
+                                        name='rig-reader', daemon=True)
+        self._thread.start()
+
+    # --- the reader thread ---------------------------------------------------------------------
+    def beat(self) -> None:
+        """The heartbeat the rig watches (armed and silent for the watchdog: it faults)."""
+        self._beats += 1
+        self.mem.slots['heartbeat'].write(count=self._beats, host_t=time.monotonic())
+
+    def _run(self, rt_priority: int) -> None:
+        if rt_priority > 0:
+            problem = set_realtime(rt_priority)
+            if problem:
+                self.rt_warnings.append(problem)
+                self.warn(problem)
+        poller = select.poll()
+        poller.register(self.notify_fd, select.POLLIN)
+        poller.register(self.pidfd, select.POLLIN)
+        beat_ms = max(1.0, min(10.0, self.params.watchdog_timeout * 1e3 / 5))
+        while not self._stop.is_set():
+            ready = poller.poll(beat_ms)
+            self.beat()
+            for record in self._drain():
+                self._take(record)
+            if any(fd == self.pidfd for fd, _ in ready) or self.popen.poll() is not None:
+                for record in self._drain():
+                    self._take(record)
+                self._died()
+                return
+
+    def _take(self, record: Any) -> None:
+        if record['kind'] == ring.SAMPLE:
+            n = int(record['n'])
+            sample = DriverSample(float(record['host_t']), float(record['device_t']),
+                                  record['position'][:n].copy(), record['velocity'][:n].copy(),
+                                  record['effort'][:n].copy())
+            self.core.last_sample = sample
+            self.counts['ring_samples'] += 1
+            self.on_sample(sample)
+            return
+        self.counts['ring_events'] += 1
+        code, text = int(record['code']), ring.record_text(record)
+        if code == ring.EV_FAULT:
+            self.error(text)
+        elif code == ring.EV_WARNING:
+            self.rt_warnings.append(text)
+            self.warn(text)
+
+    def _died(self) -> None:
+        code = self.popen.wait()
+        self.died_at = time.monotonic()
+        if self._stop.is_set():
+            return  # stopped by close()
+        what = EXIT_CODES.get(code, f'killed by {signal.Signals(-code).name}' if code < 0
+                              else 'unknown')
+        with self.lock:
+            self.fault_reason = (f'{RIG_FAULT}: the rig process exited with code {code} ({what});'
+                                 " no link until cleanup and configure; the board's watchdog "
+                                 'zeroes the amplifier')
+        self.error(f'fault {self.fault_reason}')
+
+    # --- entry points (any thread) -------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return (self.popen is not None and self.popen.poll() is None and
+                self._thread is not None and self._thread.is_alive())
+
+    def command(self, volts: float) -> float:
+        """Put ``volts`` in the command slot and wake the rig; returns the volts it will
+        accept (0 for NaN/inf, clamped to the voltage limit; the rig checks them again)."""
+        counters = self.core.counters
+        counters.commands_received += 1
+        if not math.isfinite(volts):
+            counters.commands_rejected += 1
+            accepted = 0.0
+        else:
+            accepted = max(-self.voltage_limit, min(self.voltage_limit, volts))
+            if accepted != volts:
+                counters.commands_clamped += 1
+        with self.lock:
+            if self.mem is None:
+                return accepted
+            self._commands += 1
+            self.mem.slots['command'].write(count=self._commands, volts=volts,
+                                            host_t=time.monotonic())
+        ring.notify(self.command_fd)
+        return accepted
+
+    def arm_rate(self) -> float:
+        """Arm rate of the latest sample, rad/s (0 before the first)."""
+        sample = self.core.last_sample
+        return 0.0 if sample is None else float(sample.velocity[0])
+
+    def request(self, op: int) -> tuple[bool, str]:
+        """Ask the rig (an ``OP_*``) and wait for its answer, at most REQUEST_TIMEOUT."""
+        with self._request_lock:
+            if not self.running or self.mem is None:
+                return False, self.fault_reason or 'rig process not running'
+            self._request_id += 1
+            rid = self._request_id
+            self.mem.slots['request'].write(id=rid, op=op)
+            ring.notify(self.command_fd)
+            deadline = time.monotonic() + REQUEST_TIMEOUT
+            while time.monotonic() < deadline:
+                reply = self.mem.slots['reply'].read()
+                if reply is not None and int(reply['id']) == rid:
+                    return bool(reply['ok']), ring.record_text(reply)
+                time.sleep(0.0005)
+            return False, f'the rig process did not answer within {REQUEST_TIMEOUT} s'
+
+    def enable(self, on: bool) -> tuple[bool, str]:
+        """Arm or disarm (the rig's answer)."""
+        return self.request(ring.OP_ENABLE if on else ring.OP_DISABLE)
+
+    def clear_fault(self) -> tuple[bool, str]:
+        """Clear the rig's latched faults (refused once the rig process has ended)."""
+        if self.fault_reason:
+            return False, f'{self.fault_reason}: cleanup and configure start it again'
+        return self.request(ring.OP_CLEAR_FAULT)
+
+    def calibrate(self) -> tuple[bool, str]:
+        """Recalibrate on the next device frame (the rig's answer)."""
+        return self.request(ring.OP_CALIBRATE)
+
+    def zero(self) -> None:
+        """Disarm: the rig puts a zero Command on the wire (never raises)."""
+        if self.running:
+            self.request(ring.OP_DISABLE)
+
+    @property
+    def status(self) -> dict[str, Any]:
+        """The rig's last status (its loop's and its own counters)."""
+        if self.mem is not None:
+            fresh = ring.read_status(self.mem.slots['status'])
+            if fresh is not None:
+                self._status = fresh
+        return self._status
+
+    @property
+    def stats(self) -> LoopStats:
+        """The rig's loop timing counters, as the thread mode's."""
+        status = self.status
+        return LoopStats(**{k: status.get(k, 0) for k in LoopStats().as_dict()})
+
+    def report(self) -> dict[str, Any]:
+        """The rig's counters, the ring's, and this side's fault when the process ended."""
+        out: dict[str, Any] = {'state': 'starting', **self.status, 'io': 'process',
+                               **self.counts}
+        if self.reader is not None:
+            out['ring_lost'] = self.reader.lost
+        for key in ('commands_received', 'commands_rejected', 'commands_clamped'):
+            out[f'forwarded_{key}'] = getattr(self.core.counters, key)
+        out['rig_alive'] = self.popen is not None and self.popen.poll() is None
+        with self.lock:
+            if self.fault_reason:
+                out['state'] = 'fault'
+                out['fault_reason'] = self.fault_reason
+        return out
+
+    # --- stop -----------------------------------------------------------------------------------
+    def close(self, grace_s: float = 3.0) -> None:
+        """Zero output, SIGTERM the rig (it zeroes and closes the link), SIGKILL after
+        ``grace_s``; unmap the shared memory. Idempotent."""
+        self.zero()
+        self._stop.set()
+        popen = self.popen
+        if popen is not None and popen.poll() is None:
+            popen.send_signal(signal.SIGTERM)
+            try:
+                popen.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                popen.kill()
+                popen.wait()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        with self.lock:
+            if self.mem is not None and self.reader is not None:
+                for record in self.reader.read():
+                    if record['kind'] == ring.EVENT and int(record['code']) == ring.EV_FAULT:
+                        self.error(ring.record_text(record))
+            for fd in self._fds:
+                os.close(fd)
+            self._fds = []
+            if self.mem is not None:
+                self._status = self.status
+                self.mem.close()
+                self.mem = None
+        if popen is not None and popen.stderr is not None:
+            self._stderr_thread.join(2.0)  # EOF: the process has exited
+            popen.stderr.close()

@@ -1,0 +1,350 @@
+"""The rig process: the link to a board and every rule its motor's safety depends on, outside
+the ROS interpreter (``python -m rotpend_ros.core.rig.process``, started by
+:class:`rotpend_ros.core.rig.client.RigClient`).
+
+It imports no rclpy. It runs core/host/driver_loop.py's :class:`DriverLoop` as it is (framing,
+calibration, unwrap and continuity, velocity estimate, command watchdog, stale encoder, arm
+limit, stall, keep-alive, repeated disable, fault latching, zero on exit) and exchanges with its
+parent only through shared memory (core/host/shm_ring.py) and two eventfds, none of which can
+make it wait for the parent:
+
+* each sample and each fault or warning goes into the ring, then one write to the ``notify``
+  eventfd (non-blocking) wakes the parent;
+* the parent's commands and requests arrive in the ``command`` and ``request`` slots; a write
+  to the ``command`` eventfd wakes this process's command thread, which hands them to the loop
+  (a set-point is sent the moment it arrives, as in the thread mode);
+* the main thread supervises on absolute deadlines (clock_nanosleep, TIMER_ABSTIME): the
+  parent's heartbeat (armed and silent for ``driver.watchdog_timeout``: fault, zero output),
+  the parent's existence (PR_SET_PDEATHSIG SIGTERM and ``os.getppid()``: gone means zero and
+  exit), the I/O thread, and the status slot (the counters, five times a second).
+
+Start-up: SCHED_FIFO (``driver.rt_priority``, 40 when it is 0), mlockall and a frozen, disabled
+garbage collector are tried before the threads start; whatever is not permitted is named in one
+warning line. A start that fails (bad parameters, a port that cannot be opened, a board that
+does not answer within ``driver.connect_timeout``) writes a ``start_failed`` event with its
+reason, prints it on stderr and exits non-zero. Exit codes: :data:`EXIT_CODES`.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import ctypes.util
+import gc
+import json
+import os
+import select
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.host import shm_ring as ring
+from rotpend_ros.core.host.driver import DriverSample
+from rotpend_ros.core.host.driver_loop import DriverLoop, lock_memory, set_realtime
+from rotpend_ros.core.host.faults import Fault
+from rotpend_ros.core.host.params import DriverParams
+from rotpend_ros.core.link.spec import LinkSpec
+from rotpend_ros.core.link.transport import TransportError
+from rotpend_ros.core.schema import ConfigError
+
+#: the rig's SCHED_FIFO priority when driver.rt_priority is 0
+DEFAULT_PRIORITY = 40
+EXIT_OK, EXIT_CONFIG, EXIT_LINK, EXIT_PARENT, EXIT_IO = 0, 2, 3, 4, 5
+EXIT_CODES = {EXIT_OK: 'stopped', EXIT_CONFIG: 'bad parameters or shared memory',
+              EXIT_LINK: 'the link did not start', EXIT_PARENT: 'the parent is gone',
+              EXIT_IO: 'the I/O thread ended'}
+PR_SET_PDEATHSIG = 1
+CLOCK_MONOTONIC, TIMER_ABSTIME = 1, 1
+STATUS_PERIOD = 0.2
+_LIBC = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [('tv_sec', ctypes.c_long), ('tv_nsec', ctypes.c_long)]
+
+
+def sleep_until(deadline: float) -> None:
+    """Sleep to the absolute CLOCK_MONOTONIC time ``deadline`` (s, time.monotonic's clock);
+    a signal ends the sleep early (the caller looks at why)."""
+    sec = int(deadline)
+    _LIBC.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME,
+                          ctypes.byref(_Timespec(sec, int((deadline - sec) * 1e9))), None)
+
+
+def die_with_parent(parent_pid: int) -> bool:
+    """SIGTERM to this process when its parent thread exits (prctl); False if the parent is
+    already gone."""
+    _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    return os.getppid() == parent_pid
+
+
+def go_realtime(priority: int) -> str:
+    """SCHED_FIFO for the process, mlockall, a frozen and disabled gc; '' or one line naming
+    what was not permitted."""
+    problems = [p for p in (set_realtime(priority), lock_memory()) if p]
+    gc.collect()
+    gc.freeze()  # what exists now is never scanned; nothing the loop makes is collected
+    gc.disable()
+    if problems:
+        return 'rig process: ' + '; '.join(problems) + ' (running without them)'
+    return ''
+
+
+class Rig:
+    """The running rig: loop, ring, slots and the threads that serve them.
+
+    Parameters
+    ----------
+    mem : RigShm
+        The attached segment.
+    cfg : RigConfig
+        The rig's parameters (driver section, plant, timing).
+    notify_fd, command_fd : int
+        eventfds: to wake the parent, to be woken by it.
+    parent_pid : int
+        The process that started this one.
+    """
+
+    def __init__(self, mem: ring.RigShm, cfg: RigConfig, notify_fd: int, command_fd: int,
+                 parent_pid: int) -> None:
+        self.mem, self.cfg = mem, cfg
+        self.notify_fd, self.command_fd, self.parent_pid = notify_fd, command_fd, parent_pid
+        self.writer = ring.RingWriter(mem)
+        self.ring_lock = threading.Lock()  # the ring's one producer: I/O and command threads
+        self.params: DriverParams = cfg.section(DriverParams, 'driver')
+        names = cfg.plant().joint_names
+        self.link = LinkSpec.from_params(self.params, len(names))
+        core = cfg.driver_core(16 if self.link.kind == 'serial' else 8)
+        self.loop = DriverLoop(core, self.link.open, cfg.dt, self.on_sample, warn=self.warn,
+                               error=self.on_fault)
+        self.stop = threading.Event()
+        self.exit_code = EXIT_OK
+        self.why = ''
+        self.rt_warning = ''
+        self.counters = {'commands_taken': 0, 'requests_served': 0, 'heartbeat_faults': 0,
+                         'supervise_cycles': 0, 'supervise_overruns': 0}
+        self.supervise_late_max = 0.0
+        self.heartbeat_age_max = 0.0
+        self._command_count = 0
+        self._request_id = 0
+
+    # --- ring ------------------------------------------------------------------------------
+    def event(self, code: int, text: str) -> None:
+        with self.ring_lock:
+            self.writer.event(code, text, time.monotonic())
+        ring.notify(self.notify_fd)
+
+    def on_sample(self, sample: DriverSample) -> None:
+        with self.ring_lock:
+            self.writer.sample(sample.host_t, sample.device_t, sample.position, sample.velocity,
+                               sample.effort)
+        ring.notify(self.notify_fd)
+
+    def warn(self, text: str) -> None:
+        print(f'[rig_process] {text}', file=sys.stderr, flush=True)
+        self.event(ring.EV_WARNING, text)
+
+    def on_fault(self, text: str) -> None:
+        print(f'[rig_process] {text}', file=sys.stderr, flush=True)
+        self.event(ring.EV_FAULT, text)
+
+    # --- start ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Connect and calibrate (TransportError), go real time, start the threads."""
+        # Real time first: mlockall faults every page in (tens of ms), which must not fall
+        # between the calibration and the loop's first period.
+        self.rt_warning = go_realtime(self.params.rt_priority or DEFAULT_PRIORITY)
+        if self.rt_warning:
+            self.loop.rt_warnings.append(self.rt_warning)
+            self.warn(self.rt_warning)
+        self.loop.connect(self.params.connect_timeout)
+        self.loop.start(0, False)  # the threads inherit the process's policy and lock
+        threading.Thread(target=self._serve_commands, name='rig-commands', daemon=True).start()
+        sample = self.loop.core.last_sample
+        where = ', '.join(f'{pos:.4f}' for pos in sample.position) if sample is not None else ''
+        self.event(ring.EV_READY, f'calibrated on {self.link.name} ({where} rad); pid '
+                                  f'{os.getpid()}')
+
+    # --- the command thread ------------------------------------------------------------------
+    def _serve_commands(self) -> None:
+        poller = select.poll()
+        poller.register(self.command_fd, select.POLLIN)
+        while not self.stop.is_set():
+            if poller.poll(50):
+                try:
+                    os.eventfd_read(self.command_fd)
+                except BlockingIOError:
+                    pass
+            self.take_command()
+            self.take_request()
+
+    def take_command(self) -> None:
+        """The latest command, if it is one this process has not taken yet."""
+        copy = self.mem.slots['command'].read()
+        if copy is None or int(copy['count']) == self._command_count:
+            return
+        self._command_count = int(copy['count'])
+        self.counters['commands_taken'] += 1
+        self.loop.command(float(copy['volts']))
+
+    def take_request(self) -> None:
+        """A new enable / disable / clear_fault / calibrate: done, and answered."""
+        copy = self.mem.slots['request'].read()
+        if copy is None or int(copy['id']) == self._request_id:
+            return
+        self._request_id = int(copy['id'])
+        op = int(copy['op'])
+        if op == ring.OP_ENABLE:
+            ok, text = self.loop.enable(True)
+        elif op == ring.OP_DISABLE:
+            ok, text = self.loop.enable(False)
+        elif op == ring.OP_CLEAR_FAULT:
+            ok, text = self.loop.clear_fault()
+        elif op == ring.OP_CALIBRATE:
+            ok, text = self.loop.calibrate()
+        else:
+            ok, text = False, f'unknown request {op}'
+        self.counters['requests_served'] += 1
+        self.mem.slots['reply'].write(id=self._request_id, ok=int(ok),
+                                      text=text.encode()[:ring.TEXT_BYTES])
+
+    # --- the main thread ---------------------------------------------------------------------
+    def supervise(self) -> None:
+        """Until stopped: the parent, its heartbeat, the I/O thread and the status, on
+        absolute deadlines."""
+        period = max(0.001, min(0.005, self.params.watchdog_timeout / 10))
+        next_t, next_status = time.monotonic(), 0.0
+        while not self.stop.is_set():
+            next_t += period
+            sleep_until(next_t)
+            now = time.monotonic()
+            late = now - next_t
+            self.counters['supervise_cycles'] += 1
+            self.supervise_late_max = max(self.supervise_late_max, late)
+            if late > period:
+                self.counters['supervise_overruns'] += 1
+                next_t = now
+            if self.stop.is_set():
+                break
+            if os.getppid() != self.parent_pid:
+                self.end(EXIT_PARENT, f'parent {self.parent_pid} is gone')
+                break
+            if not self.loop.running:
+                self.end(EXIT_IO, 'the I/O thread ended')
+                break
+            self.check_heartbeat(now)
+            if now >= next_status:
+                next_status = now + STATUS_PERIOD
+                ring.write_status(self.mem.slots['status'], self.report())
+
+    def check_heartbeat(self, now: float) -> None:
+        """Armed and the parent silent for the watchdog timeout: fault, zero output."""
+        beat = self.mem.slots['heartbeat'].read()
+        if beat is None:
+            return
+        age = now - float(beat['host_t'])
+        self.heartbeat_age_max = max(self.heartbeat_age_max, age)
+        timeout = self.params.watchdog_timeout
+        if age > timeout and self.loop.core.driving:
+            self.counters['heartbeat_faults'] += 1
+            self.loop.fault(Fault.COMMAND_WATCHDOG, f'driver_node silent for {age:.3f} s (its '
+                                                    f'heartbeat; timeout {timeout} s)')
+
+    def end(self, code: int, why: str) -> None:
+        """Stop the supervisor with an exit code and its reason."""
+        if not self.stop.is_set():
+            self.exit_code, self.why = code, why
+        self.stop.set()
+
+    def report(self) -> dict[str, Any]:
+        """The loop's counters and this process's own."""
+        out = self.loop.report()
+        times = os.times()
+        out.update({f'rig_{k}': v for k, v in self.counters.items()})
+        out.update({'rig_pid': os.getpid(), 'rig_cpu_s': round(times.user + times.system, 4),
+                    'rig_supervise_late_max_s': self.supervise_late_max,
+                    'rig_heartbeat_age_max_s': self.heartbeat_age_max,
+                    'rig_ring_written': self.writer.written,
+                    'rig_rt_warning': self.rt_warning, 'rig_gc_enabled': gc.isenabled()})
+        return out
+
+    def close(self) -> None:
+        """Zero on the wire, stop the threads, close the link; the last status and event."""
+        self.stop.set()
+        self.loop.close()
+        ring.write_status(self.mem.slots['status'], self.report())
+        self.event(ring.EV_STOPPED, f'output zero, link closed: {self.why or "stopped"}')
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='rig_process', description=__doc__.split('\n')[0])
+    parser.add_argument('--shm', required=True, help='shared memory segment the parent made')
+    parser.add_argument('--parent-pid', type=int, required=True)
+    parser.add_argument('--notify-fd', type=int, required=True, help='eventfd to the parent')
+    parser.add_argument('--command-fd', type=int, required=True,
+                        help='eventfd the parent writes after each command or request')
+    parser.add_argument('--values', default='-',
+                        help='JSON file of the rig\'s parameter values (- : stdin)')
+    return parser.parse_args(argv)
+
+
+def _read_values(where: str) -> dict[str, Any]:
+    if where == '-':
+        return json.loads(sys.stdin.read())
+    with open(where) as stream:
+        return json.load(stream)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the rig until SIGTERM / SIGINT or until its parent goes."""
+    args = parse_args(argv)
+    if not die_with_parent(args.parent_pid):
+        print(f'[rig_process] start failed: parent {args.parent_pid} is gone', file=sys.stderr)
+        return EXIT_PARENT
+    try:
+        mem = ring.attach(args.shm)
+    except (OSError, ValueError) as err:
+        print(f'[rig_process] start failed: shared memory: {err}', file=sys.stderr, flush=True)
+        return EXIT_CONFIG
+    rig: Rig | None = None
+    started = False
+    try:
+        try:
+            rig = Rig(mem, RigConfig(_read_values(args.values)), args.notify_fd,
+                      args.command_fd, args.parent_pid)
+        except (ConfigError, ValueError, OSError) as err:
+            return _start_failed(mem, args.notify_fd, EXIT_CONFIG, f'parameters: {err}')
+
+        def on_signal(signum: int, frame: object) -> None:
+            rig.loop.zero()  # at once: the supervisor may be asleep for a few ms
+            rig.end(EXIT_OK, f'signal {signal.Signals(signum).name}')
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        try:
+            rig.start()
+        except TransportError as err:
+            rig.loop.close()
+            return _start_failed(mem, args.notify_fd, EXIT_LINK,
+                                 f'link {rig.link.name}: {err}')
+        started = True
+        rig.supervise()
+        return rig.exit_code
+    finally:
+        if rig is not None and started:
+            rig.close()
+            print(f'[rig_process] {EXIT_CODES[rig.exit_code]}: {rig.why or "stopped"}; output '
+                  'zero', file=sys.stderr, flush=True)
+        mem.close()
+
+
+def _start_failed(mem: ring.RigShm, notify_fd: int, code: int, reason: str) -> int:
+    ring.RingWriter(mem).event(ring.EV_START_FAILED, reason, time.monotonic())
+    ring.notify(notify_fd)
+    print(f'[rig_process] start failed: {reason}', file=sys.stderr, flush=True)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -2,7 +2,8 @@
 it, and offer driver_node the entry points of :class:`DriverLoop` (``driver.io: process``).
 
 :meth:`RigClient.connect` creates the shared memory (core/host/shm_ring.py), starts
-``python -m rotpend_ros.core.rig.process`` with the rig's parameter values on its stdin
+``python -m rotpend_ros.core.rig.process`` with the rig's DriverCore (built and validated here
+from the parameters) and LinkSpec pickled on its stdin
 and waits, for at most ``connect_timeout`` plus :data:`START_ALLOWANCE`, for its ``ready`` or
 ``start_failed`` event or its exit: a start that fails raises TransportError with the rig's
 reason, never hangs. :meth:`RigClient.start` starts the reader thread: it sleeps on the rig's
@@ -15,10 +16,10 @@ enable / clear_fault / calibrate are requests answered by the rig within a perio
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
+import pickle
 import select
 import signal
 import subprocess
@@ -28,11 +29,14 @@ import time
 from collections import deque
 from typing import Any, Callable, Mapping
 
+from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.host import shm_ring as ring
+from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.driver_loop import LoopStats, set_realtime
 from rotpend_ros.core.host.faults import DriverCounters
 from rotpend_ros.core.rig.process import EXIT_CODES
+from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.transport import TransportError
 
 #: seconds a start may take beyond driver.connect_timeout (the interpreter and its imports)
@@ -75,12 +79,12 @@ class RigClient:
                  warn: Callable[[str], None] = log.warning,
                  error: Callable[[str], None] = log.error, capacity: int = 4096,
                  python: str = sys.executable) -> None:
-        from rotpend_ros.core.config import RigConfig
-        from rotpend_ros.core.host.params import DriverParams
         cfg = RigConfig(values)
-        self.values = cfg.resolved_values()
         self.params: DriverParams = cfg.section(DriverParams, 'driver')
-        self.voltage_limit = cfg.driver_core().voltage_limit
+        self.link = LinkSpec.from_params(self.params, cfg.n_dof)
+        core = cfg.driver_core(16 if self.link.kind == 'serial' else 8)
+        self.voltage_limit = core.voltage_limit
+        self.setup = pickle.dumps((core, self.link, float(cfg.dt)))
         self.on_sample, self.warn, self.error = on_sample, warn, error
         self.capacity, self.python = capacity, python
         self.core = RigMirror()
@@ -99,7 +103,9 @@ class RigClient:
         self._request_id = 0
         self._beats = 0
         self._status: dict[str, Any] = {}
+        #: CLOCK_MONOTONIC times the process's end was seen and ``error`` had reported it
         self.died_at: float | None = None
+        self.reported_at: float | None = None
         self.counts = {'ring_samples': 0, 'ring_events': 0}
 
     # --- start ---------------------------------------------------------------------------------
@@ -122,14 +128,15 @@ class RigClient:
             [self.python, '-m', 'rotpend_ros.core.rig.process', '--shm', self.mem.name,
              '--parent-pid', str(os.getpid()), '--notify-fd', str(self.notify_fd),
              '--command-fd', str(self.command_fd)],
-            stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=tuple(self._fds))
+            stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=tuple(self._fds),
+            env={**os.environ, 'OPENBLAS_NUM_THREADS': '1'})  # no BLAS threads in the rig
         self.pidfd = os.pidfd_open(self.popen.pid)
         self._fds.append(self.pidfd)
         self._stderr_thread = threading.Thread(target=self._forward_stderr, name='rig-stderr',
                                                daemon=True)
         self._stderr_thread.start()
         try:
-            self.popen.stdin.write(json.dumps(self.values).encode())
+            self.popen.stdin.write(self.setup)
             self.popen.stdin.close()
         except BrokenPipeError:
             pass  # it exited already: the wait below says why
@@ -260,6 +267,7 @@ class RigClient:
                                  " no link until cleanup and configure; the board's watchdog "
                                  'zeroes the amplifier')
         self.error(f'fault {self.fault_reason}')
+        self.reported_at = time.monotonic()
 
     # --- entry points (any thread) -------------------------------------------------------------
     @property
@@ -357,6 +365,9 @@ class RigClient:
             if self.fault_reason:
                 out['state'] = 'fault'
                 out['fault_reason'] = self.fault_reason
+                out['rig_end_seen_at_s'] = f'{self.died_at:.6f}'
+                if self.reported_at is not None:
+                    out['rig_end_reported_at_s'] = f'{self.reported_at:.6f}'
         return out
 
     # --- stop -----------------------------------------------------------------------------------

@@ -20,7 +20,9 @@ make it wait for the parent:
 
 Start-up: SCHED_FIFO (``driver.rt_priority``, 40 when it is 0), mlockall and a frozen, disabled
 garbage collector are tried before the threads start; whatever is not permitted is named in one
-warning line. A start that fails (bad parameters, a port that cannot be opened, a board that
+warning line. The parameters arrive validated: the parent pickles the DriverCore and LinkSpec it
+built from them (this process imports no schema, no controller, no scipy: 27 MB resident, not
+340). A start that fails (a set-up it cannot read, a port that cannot be opened, a board that
 does not answer within ``driver.connect_timeout``) writes a ``start_failed`` event with its
 reason, prints it on stderr and exits non-zero. Exit codes: :data:`EXIT_CODES`.
 """
@@ -30,8 +32,8 @@ import argparse
 import ctypes
 import ctypes.util
 import gc
-import json
 import os
+import pickle
 import select
 import signal
 import sys
@@ -39,15 +41,13 @@ import threading
 import time
 from typing import Any
 
-from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.host import shm_ring as ring
-from rotpend_ros.core.host.driver import DriverSample
+from rotpend_ros.core.host.driver import DriverCore, DriverSample
 from rotpend_ros.core.host.driver_loop import DriverLoop, lock_memory, set_realtime
 from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.transport import TransportError
-from rotpend_ros.core.schema import ConfigError
 
 #: the rig's SCHED_FIFO priority when driver.rt_priority is 0
 DEFAULT_PRIORITY = 40
@@ -58,6 +58,7 @@ EXIT_CODES = {EXIT_OK: 'stopped', EXIT_CONFIG: 'bad parameters or shared memory'
 PR_SET_PDEATHSIG = 1
 CLOCK_MONOTONIC, TIMER_ABSTIME = 1, 1
 STATUS_PERIOD = 0.2
+THREAD_STACK = 512 * 1024
 _LIBC = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
 
 
@@ -99,25 +100,26 @@ class Rig:
     ----------
     mem : RigShm
         The attached segment.
-    cfg : RigConfig
-        The rig's parameters (driver section, plant, timing).
+    core : DriverCore
+        The safety logic, built and validated by the parent from the rig's parameters.
+    link : LinkSpec
+        The link to open.
+    dt : float
+        Sample period, s.
     notify_fd, command_fd : int
         eventfds: to wake the parent, to be woken by it.
     parent_pid : int
         The process that started this one.
     """
 
-    def __init__(self, mem: ring.RigShm, cfg: RigConfig, notify_fd: int, command_fd: int,
-                 parent_pid: int) -> None:
-        self.mem, self.cfg = mem, cfg
+    def __init__(self, mem: ring.RigShm, core: DriverCore, link: LinkSpec, dt: float,
+                 notify_fd: int, command_fd: int, parent_pid: int) -> None:
+        self.mem, self.link = mem, link
         self.notify_fd, self.command_fd, self.parent_pid = notify_fd, command_fd, parent_pid
         self.writer = ring.RingWriter(mem)
         self.ring_lock = threading.Lock()  # the ring's one producer: I/O and command threads
-        self.params: DriverParams = cfg.section(DriverParams, 'driver')
-        names = cfg.plant().joint_names
-        self.link = LinkSpec.from_params(self.params, len(names))
-        core = cfg.driver_core(16 if self.link.kind == 'serial' else 8)
-        self.loop = DriverLoop(core, self.link.open, cfg.dt, self.on_sample, warn=self.warn,
+        self.params: DriverParams = core.params
+        self.loop = DriverLoop(core, link.open, dt, self.on_sample, warn=self.warn,
                                error=self.on_fault)
         self.stop = threading.Event()
         self.exit_code = EXIT_OK
@@ -160,6 +162,9 @@ class Rig:
             self.loop.rt_warnings.append(self.rt_warning)
             self.warn(self.rt_warning)
         self.loop.connect(self.params.connect_timeout)
+        # Small stacks: under mlockall(MCL_FUTURE) each thread's whole stack is resident and
+        # locked, and a process's exit unlocks page by page (what a SIGKILL costs to be seen).
+        threading.stack_size(THREAD_STACK)
         self.loop.start(0, False)  # the threads inherit the process's policy and lock
         threading.Thread(target=self._serve_commands, name='rig-commands', daemon=True).start()
         sample = self.loop.core.last_sample
@@ -285,16 +290,22 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--notify-fd', type=int, required=True, help='eventfd to the parent')
     parser.add_argument('--command-fd', type=int, required=True,
                         help='eventfd the parent writes after each command or request')
-    parser.add_argument('--values', default='-',
-                        help='JSON file of the rig\'s parameter values (- : stdin)')
     return parser.parse_args(argv)
 
 
-def _read_values(where: str) -> dict[str, Any]:
-    if where == '-':
-        return json.loads(sys.stdin.read())
-    with open(where) as stream:
-        return json.load(stream)
+def read_setup(stream: Any) -> tuple[DriverCore, LinkSpec, float]:
+    """The parent's pickle of (DriverCore, LinkSpec, dt): the parameters it validated, so
+    this process imports neither the schema nor the controllers (tens of MB of scipy, 2 s).
+    ValueError if it is something else."""
+    try:
+        core, link, dt = pickle.load(stream)  # the parent, same user: a trusted stream
+    except (pickle.UnpicklingError, EOFError, TypeError, ValueError, AttributeError) as err:
+        raise ValueError(f'unreadable set-up from the parent: {err}') from err
+    if not (isinstance(core, DriverCore) and isinstance(link, LinkSpec)
+            and isinstance(dt, float) and dt > 0):
+        raise ValueError(f'set-up is not (DriverCore, LinkSpec, dt > 0): {type(core)}, '
+                         f'{type(link)}, {dt!r}')
+    return core, link, dt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -312,9 +323,9 @@ def main(argv: list[str] | None = None) -> int:
     started = False
     try:
         try:
-            rig = Rig(mem, RigConfig(_read_values(args.values)), args.notify_fd,
-                      args.command_fd, args.parent_pid)
-        except (ConfigError, ValueError, OSError) as err:
+            core, link, dt = read_setup(sys.stdin.buffer)
+            rig = Rig(mem, core, link, dt, args.notify_fd, args.command_fd, args.parent_pid)
+        except (ValueError, OSError) as err:
             return _start_failed(mem, args.notify_fd, EXIT_CONFIG, f'parameters: {err}')
 
         def on_signal(signum: int, frame: object) -> None:

@@ -151,16 +151,34 @@ class Load:
         return {'hog_cpu_share': share, 'participants_joined': len(joins), 'join_times': joins}
 
 
+def rig_process_of(driver_pid: int) -> int | None:
+    """The pid of driver_node's rig process (``driver.io: process``), None if it has none."""
+    try:
+        with open(f'/proc/{driver_pid}/task/{driver_pid}/children') as stream:
+            children = stream.read().split()
+        for pid in children:
+            with open(f'/proc/{pid}/cmdline', 'rb') as stream:
+                if b'rotpend_ros.core.rig.process' in stream.read():
+                    return int(pid)
+    except OSError:
+        pass
+    return None
+
+
 def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s: float,
                 work: Path, domain: int, config: str, say: Any = print,
-                executor: str = 'events') -> dict[str, Any]:
-    """One link under load; returns its figures."""
+                executor: str = 'events', io: str = 'thread',
+                rate: float | None = None) -> dict[str, Any]:
+    """One link under load (``io``: driver.io; ``rate``: timing.sample_rate_hz of every
+    process, None: the config's); returns its figures."""
     driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
-    dt = RigConfig.from_file(config).dt
+    extra = {'timing.sample_rate_hz': rate} if rate else {}
+    dt = RigConfig.from_file(config, extra).dt
     setup = HilSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
                      driver_process_rt=driver_process_rt, controller_rt=controller_rt,
-                     params={'controller.executor': executor, 'driver.executor': executor})
-    rig = HilSoakRig(config, work / via, domain, setup=setup)
+                     params={'controller.executor': executor, 'driver.executor': executor,
+                             'driver.io': io, **extra})
+    rig = HilSoakRig(config, work / f'{via}_{io}', domain, setup=setup)
     rig.name = via
     try:
         rig.start()
@@ -172,8 +190,11 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
         graph = GraphEvents.empty()
         graph.poll(0.0, graph_names(rig.obs))
         pids = {name: child.popen.pid for name, child in rig.children.items()}
-        with (Load(hogs, domain, churn_period_s, work / via) as load,
-              HostProbes(work / via / 'probes') as probes):
+        rig_pid = rig_process_of(pids['driver'])
+        if rig_pid is not None:
+            pids['rig_process'] = rig_pid
+        with (Load(hogs, domain, churn_period_s, work / f'{via}_{io}') as load,
+              HostProbes(work / f'{via}_{io}' / 'probes') as probes):
             time.sleep(PROBE_SETTLE_S)
             t0 = time.monotonic()
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
@@ -201,7 +222,8 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
     balance = balance_report(rx, pend, [t0], t1, hold_s=0.0)
     events = graph.summary()
     return {
-        'via': via, 'rt': rt, 'duration_s': round(t1 - t0, 1), 'sample_period_s': dt,
+        'via': via, 'io': io, 'rt': rt, 'duration_s': round(t1 - t0, 1), 'sample_period_s': dt,
+        'on_time_pct': round(100.0 * (1.0 - whole['missed'] * dt / (t1 - t0)), 3),
         'gaps_over_3_samples': whole['over_3'], 'late_samples': whole['late'],
         'missed_samples': whole['missed'], 'gap_max_ms': whole['gap_max_ms'],
         'gap_p99_ms': whole['gap_p99_ms'], 'commands': whole['commands'],
@@ -240,13 +262,14 @@ def host_figures(commands: list[CommandRecord], t0: float, t1: float, dt: float,
 def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
                churn_period_s: float, work: Path,
                config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
-               say: Any = print, executor: str = 'events') -> dict[str, Any]:
-    """Every link in turn; the report."""
+               say: Any = print, executor: str = 'events', ios: tuple[str, ...] = ('thread',),
+               rate: float | None = None) -> dict[str, Any]:
+    """Every link in turn, each in every driver.io mode of ``ios``; the report."""
     domain = default_domain_id()
     links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say,
-                         executor) for via in vias]
+                         executor, io, rate) for via in vias for io in ios]
     return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'executor': executor,
-            'links': links,
+            'rate_hz': rate, 'links': links,
             'load_average': list(os.getloadavg()), 'work_dir': str(work),
             'ok': all(link['gaps_over_3_samples_software'] == 0
                       and link['operator_rearms'] == 0 for link in links)}
@@ -254,12 +277,13 @@ def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
 
 def table(report: dict[str, Any]) -> str:
     """The README's rows: one per link."""
-    rows = ['| link | rt | gaps > 3 samples: all / host / software | host stalls > 3 samples '
-            '(longest) | late | gap max | balance held | re-arms | joined / seen | hogs CPU |',
-            '|---|---|---|---|---|---|---|---|---|---|']
+    rows = ['| link | io | rt | gaps > 3 samples: all / host / software | host stalls > 3 '
+            'samples (longest) | late | gap max | balance held | re-arms | joined / seen | hogs '
+            'CPU |', '|---|---|---|---|---|---|---|---|---|---|---|']
     for link in report['links']:
         rows.append(
-            f"| {link['via']} | {link['rt']} | {link['gaps_over_3_samples']} / "
+            f"| {link['via']} | {link.get('io', 'thread')} | {link['rt']} | "
+            f"{link['gaps_over_3_samples']} / "
             f"{link['gaps_over_3_samples_host']} / {link['gaps_over_3_samples_software']} | "
             f"{link['host_stalls_over_3_samples']} ({link['host_stall_max_ms']:.1f} ms) | "
             f"{link['late_samples']} | {link['gap_max_ms']:.1f} ms | "
@@ -281,6 +305,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executor', choices=('single_threaded', 'events'),
                         default='events',
                         help="the driver's and the controller's rclpy executor")
+    parser.add_argument('--io', default='thread',
+                        help='driver.io modes, comma-separated, each link in each (thread, '
+                        'process)')
+    parser.add_argument('--rate', type=float, help='timing.sample_rate_hz of every process')
     parser.add_argument('--json', help='write the report here too')
     parser.add_argument('--work-dir')
     parser.add_argument('--churn-domain', type=int, help=argparse.SUPPRESS)
@@ -290,12 +318,15 @@ def main(argv: list[str] | None = None) -> int:
     vias = tuple(v.strip() for v in args.via.split(','))
     if set(vias) - {'serial', 'can'} or not vias:
         parser.error(f'--via: use serial and/or can, got {args.via!r}')
+    ios = tuple(v.strip() for v in args.io.split(','))
+    if set(ios) - {'thread', 'process'} or not ios:
+        parser.error(f'--io: use thread and/or process, got {args.io!r}')
     if args.duration < 5.0 or args.churn_period <= 0.1 or args.hogs < 0:
         parser.error('need --duration >= 5 s, --churn-period > 0.1 s and --hogs >= 0')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='stress-'))
     report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work,
-                        executor=args.executor)
+                        executor=args.executor, ios=ios, rate=args.rate)
     print(table(report))
     emit_report(report, args.json)
     return 0 if report['ok'] else 1

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from dataclasses import dataclass
 from multiprocessing import resource_tracker, shared_memory
 from typing import Any
@@ -206,31 +207,39 @@ def attach(name: str) -> RigShm:
     return _map(shm, capacity, owner=False)
 
 
+#: RECORD after its ``seq``, as struct packs it (the writer's fast path: one pack_into is
+#: a few microseconds where a numpy record assignment takes about thirty)
+_BODY = struct.Struct(f'<IIddII{MAX_JOINTS}d{MAX_JOINTS}d{MAX_JOINTS}d{TEXT_BYTES}s')
+_SEQ = struct.Struct('<Q')
+assert _BODY.size + _SEQ.size == RECORD.itemsize
+
+
 class RingWriter:
     """The rig's side of the ring: one record per call, never waits for a reader."""
 
     def __init__(self, mem: RigShm) -> None:
-        self.records = mem.records
-        self.seqs = mem.records['seq']
+        self.buf = mem.shm.buf
+        self.base = mem.records.ctypes.data - mem.header.ctypes.data  # the ring's offset
         self.capacity = mem.capacity
         self.written_view = mem.header['written']
+        self.written_at = HEADER.fields['written'][1]
         self.written = int(self.written_view[0])
 
     def push(self, kind: int, code: int = 0, host_t: float = 0.0, device_t: float = 0.0,
              position: Any = (), velocity: Any = (), effort: Any = (), text: str = '') -> int:
         """Publish one record; returns its number ``k``."""
         k = self.written
-        i = k % self.capacity
+        at = self.base + (k % self.capacity) * RECORD.itemsize
         n = len(position)
-        self.seqs[i] = 2 * k + 1  # odd first: a reader of the record it replaces sees a change
-        pad = MAX_JOINTS - n
-        self.records[i] = (2 * k + 1, kind, code, host_t, device_t, n, 0,
-                           (*position, *(0.0,) * pad), (*velocity, *(0.0,) * pad),
-                           (*effort, *(0.0,) * pad),
-                           text.encode('utf-8', 'replace')[:TEXT_BYTES])
-        self.seqs[i] = 2 * k + 2
+        pad = (0.0,) * (MAX_JOINTS - n)
+        # odd first: a reader of the record this one replaces sees the change
+        _SEQ.pack_into(self.buf, at, 2 * k + 1)
+        _BODY.pack_into(self.buf, at + _SEQ.size, kind, code, host_t, device_t, n, 0,
+                        *position, *pad, *velocity, *pad, *effort, *pad,
+                        text.encode('utf-8', 'replace')[:TEXT_BYTES])
+        _SEQ.pack_into(self.buf, at, 2 * k + 2)
         self.written = k + 1
-        self.written_view[0] = k + 1
+        _SEQ.pack_into(self.buf, self.written_at, k + 1)
         return k
 
     def sample(self, host_t: float, device_t: float, position: Any, velocity: Any,

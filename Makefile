@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts docs startup
+	firmware-deps faults soak stress two-hosts docs startup bench-rig
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -78,6 +78,16 @@ bench: build
 startup: build
 	$(BIN)/python -m rotpend_ros.benchmarks.startup --install $(WS)/install --results doc/results \
 	  --fresh-build --late-board 10 $(STARTUP_ARGS)
+
+# driver.io thread against process in one run (rotpend_ros/benchmarks/bench_rig.py): at 1 kHz
+# over serial, samples on time at the device, software gaps over 3 periods, the rig process's
+# and driver_node's CPU; the page doc/results/bench_rig.md. Measures only below a load
+# average of 1.5 (BENCH_RIG_ARGS=--force measures anyway).
+BENCH_RIG_ARGS ?=
+bench-rig: build
+	mkdir -p out
+	$(BIN)/python -m rotpend_ros.benchmarks.bench_rig --results doc/results \
+	  --json out/bench_rig.json $(BENCH_RIG_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.

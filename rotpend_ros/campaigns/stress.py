@@ -1,6 +1,7 @@
 """The stress run (issue 11 section 0): ``python -m rotpend_ros.campaigns.stress [--duration S]
-[--via serial,can] [--rt all|driver|none] [--hogs N] [--churn-period S] [--json FILE]``
-(``make stress``, ``STRESS_S=``, default 300 s per link).
+[--via serial,can] [--rt all|driver|none] [--hogs N] [--churn-period S] [--io thread,process]
+[--rate HZ] [--json FILE]`` (``make stress``, ``STRESS_S=``, default 300 s per link; ``--io``:
+each link once per ``driver.io`` mode, in turn).
 
 Per link, one after the other: device_emulator + driver_node + controller_node balancing,
 then for ``--duration`` s a CPU hog per core (busy Python loops at normal priority) and a

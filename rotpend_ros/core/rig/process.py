@@ -93,7 +93,7 @@ def go_realtime(priority: int) -> str:
     return ''
 
 
-class Rig:
+class RigRunner:
     """The running rig: loop, ring, slots and the threads that serve them.
 
     Parameters
@@ -319,12 +319,13 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as err:
         print(f'[rig_process] start failed: shared memory: {err}', file=sys.stderr, flush=True)
         return EXIT_CONFIG
-    rig: Rig | None = None
+    rig: RigRunner | None = None
     started = False
     try:
         try:
             core, link, dt = read_setup(sys.stdin.buffer)
-            rig = Rig(mem, core, link, dt, args.notify_fd, args.command_fd, args.parent_pid)
+            rig = RigRunner(mem, core, link, dt, args.notify_fd, args.command_fd,
+                            args.parent_pid)
         except (ValueError, OSError) as err:
             return _start_failed(mem, args.notify_fd, EXIT_CONFIG, f'parameters: {err}')
 

@@ -176,3 +176,23 @@ def test_a_start_that_cannot_succeed_fails_with_its_reason_in_bounded_time(tmp_p
         assert time.monotonic() - t0 < 10.0 and client.popen.poll() == 3
     finally:
         bridge.close()
+
+
+@pytest.mark.unit
+def test_bench_rig_refuses_a_loaded_host_and_tabulates_both_modes(capsys):
+    from rotpend_ros.benchmarks.bench_rig import main, table
+    assert main(['--max-load', '-1']) == 2  # any load is above -1: nothing is started
+    assert 'not measured: load average' in capsys.readouterr().err
+    link = {'via': 'serial', 'on_time_pct': 99.95, 'gaps_over_3_samples_software': 0,
+            'gaps_over_3_samples_host': 1, 'gap_max_ms': 4.2, 'operator_rearms': 0}
+    report = {'rate_hz': 1000.0, 'hogs': 0, 'load_before': [0.5], 'load_average': [0.7],
+              'links': [{**link, 'io': 'thread', 'cpu_share': {'driver': 0.45,
+                                                               'controller': 0.3}},
+                        {**link, 'io': 'process', 'cpu_share': {'driver': 0.2, 'controller':
+                                                                0.3, 'rig_process': 0.12}},
+                        {'via': 'serial', 'io': 'process', 'error': 'no balance'}]}
+    rows = table(report).splitlines()
+    assert '| serial | thread | 99.950 % | 0 / 1 | 4.2 ms | - | 45.0 % | 30.0 % | 0 |' in rows
+    assert '| serial | process | 99.950 % | 0 / 1 | 4.2 ms | 12.0 % | 20.0 % | 30.0 % | 0 |' \
+        in rows
+    assert rows[-1] == '| serial | process | not measured: no balance |'

@@ -57,6 +57,7 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
             assert np.all(steps > 0) and np.median(steps) == pytest.approx(DT, rel=1e-3)
             assert client.reader.lost == 0 and samples[-1].host_t > t0 - 0.1
             assert client.rt_warnings == []  # root here: SCHED_FIFO and mlockall granted
+            client.command(0.0)  # a live commander first: enable refuses without one
             assert client.enable(True) == (True, 'armed')
 
             def drive(seconds, volts=1.0):
@@ -69,6 +70,7 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
             assert driven, 'no driven set-point reached the device'
             status = client.report()
             assert status['state'] == 'armed' and status['command_v'] == 1.0
+            assert client.core.state == 'armed'  # from the samples
             assert status['rig_gc_enabled'] is False and status['rig_commands_taken'] > 10
 
             # the parent stops its heartbeat but commands go on: the rig faults in one
@@ -84,7 +86,9 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
             assert any('heartbeat' in text for text in faults), faults
             assert client.report()['rig_heartbeat_faults'] == 1
             del client.beat
-            assert client.clear_fault()[0] and client.enable(True)[0]
+            assert client.clear_fault()[0]
+            client.command(1.0)
+            assert client.enable(True)[0]
             drive(0.1)
 
             # SIGTERM from outside, armed and driven: zero on the wire, then a clean exit,
@@ -98,6 +102,7 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
             assert all(c.setpoint == 0 and not c.enable for c in board.commands()
                        if c.t >= t_zero)
             assert wait_for(lambda: client.report()['state'] == 'fault', 1.0)
+            assert client.core.state == 'fault'
             assert 'rig_process' in client.report()['fault_reason']
             print(f'\nrig process: {len(samples)} samples; heartbeat silent: zero at the device '
                   f'{silent_zero * 1e3:.1f} ms later (watchdog {WATCHDOG * 1e3:.0f} ms); SIGTERM: '
@@ -114,6 +119,7 @@ from rotpend_ros.core.rig.client import RigClient
 client = RigClient(json.loads(sys.stdin.read()), lambda s: None)
 client.connect(5.0)
 client.start()
+client.command(1.0)
 assert client.enable(True)[0]
 print(client.popen.pid, flush=True)
 while True:

@@ -50,6 +50,8 @@ SAMPLE, EVENT = 1, 2
 EV_READY, EV_START_FAILED, EV_FAULT, EV_WARNING, EV_STOPPED = 1, 2, 3, 4, 5
 EVENT_NAMES = {EV_READY: 'ready', EV_START_FAILED: 'start_failed', EV_FAULT: 'fault',
                EV_WARNING: 'warning', EV_STOPPED: 'stopped'}
+#: the driver's state in a SAMPLE's ``code`` (DriverCore.state when the sample was taken)
+STATES = ('disarmed', 'armed', 'fault')
 #: request ops (REQUEST ``op``)
 OP_ENABLE, OP_DISABLE, OP_CLEAR_FAULT, OP_CALIBRATE = 1, 2, 3, 4
 
@@ -243,9 +245,10 @@ class RingWriter:
         return k
 
     def sample(self, host_t: float, device_t: float, position: Any, velocity: Any,
-               effort: Any) -> int:
-        """Publish one sample (angles rad, rates rad/s, efforts N m, times s)."""
-        return self.push(SAMPLE, 0, host_t, device_t, position, velocity, effort)
+               effort: Any, state: int = 0) -> int:
+        """Publish one sample (angles rad, rates rad/s, efforts N m, times s; ``state`` the
+        index of the driver's state in STATES)."""
+        return self.push(SAMPLE, state, host_t, device_t, position, velocity, effort)
 
     def event(self, code: int, text: str, host_t: float = 0.0) -> int:
         """Publish one event (an ``EV_*`` code and its text, cut to TEXT_BYTES)."""

@@ -49,12 +49,20 @@ log = logging.getLogger(__name__)
 
 
 class RigMirror:
-    """What driver_node reads of a DriverCore: the counters of the commands it forwarded and
-    the latest sample."""
+    """What driver_node reads of a DriverCore: the counters (those of the commands it
+    forwarded, the rest from the rig's status), the latest sample, and the state (each sample
+    carries it, in the ring's order with the fault events)."""
 
     def __init__(self) -> None:
         self.counters = DriverCounters()
         self.last_sample: DriverSample | None = None
+        self.state = 'disarmed'
+
+    def update(self, status: Mapping[str, Any]) -> None:
+        """The rig's counters from its status, but the forwarded commands' (counted here)."""
+        for name in DriverCounters().as_dict():
+            if name in status and not name.startswith('commands_'):
+                setattr(self.counters, name, int(status[name]))
 
 
 class RigClient:
@@ -244,12 +252,15 @@ class RigClient:
                                   record['position'][:n].copy(), record['velocity'][:n].copy(),
                                   record['effort'][:n].copy())
             self.core.last_sample = sample
+            if not self.fault_reason:
+                self.core.state = ring.STATES[int(record['code'])]
             self.counts['ring_samples'] += 1
             self.on_sample(sample)
             return
         self.counts['ring_events'] += 1
         code, text = int(record['code']), ring.record_text(record)
         if code == ring.EV_FAULT:
+            self.core.state = 'fault'
             self.error(text)
         elif code == ring.EV_WARNING:
             self.rt_warnings.append(text)
@@ -262,6 +273,7 @@ class RigClient:
             return  # stopped by close()
         what = EXIT_CODES.get(code, f'killed by {signal.Signals(-code).name}' if code < 0
                               else 'unknown')
+        self.core.state = 'fault'
         with self.lock:
             self.fault_reason = (f'{RIG_FAULT}: the rig process exited with code {code} ({what});'
                                  " no link until cleanup and configure; the board's watchdog "
@@ -344,6 +356,7 @@ class RigClient:
             fresh = ring.read_status(self.mem.slots['status'])
             if fresh is not None:
                 self._status = fresh
+                self.core.update(fresh)
         return self._status
 
     @property

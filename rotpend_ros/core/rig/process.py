@@ -139,9 +139,10 @@ class RigRunner:
         ring.notify(self.notify_fd)
 
     def on_sample(self, sample: DriverSample) -> None:
+        state = ring.STATES.index(self.loop.core.state)
         with self.ring_lock:
             self.writer.sample(sample.host_t, sample.device_t, sample.position, sample.velocity,
-                               sample.effort)
+                               sample.effort, state)
         ring.notify(self.notify_fd)
 
     def warn(self, text: str) -> None:

@@ -8,7 +8,8 @@ and waits, for at most ``connect_timeout`` plus :data:`START_ALLOWANCE`, for its
 ``start_failed`` event or its exit: a start that fails raises TransportError with the rig's
 reason, never hangs. :meth:`RigClient.start` starts the reader thread: it sleeps on the rig's
 eventfd and on a pidfd of the process, hands every sample to ``on_sample`` (as a
-:class:`DriverSample`) and every fault to ``error``, and writes the heartbeat the rig watches.
+:class:`DriverSample`) and every fault to ``error``; and the heartbeat thread, which writes
+the heartbeat the rig watches every ``watchdog_timeout / 5`` (at most 10 ms).
 A rig process that exits or is killed latches a ``rig_process`` fault here at once (the pidfd
 wakes the reader): ``error`` hears of it, :meth:`report` says ``fault``, and the board's own
 watchdog zeroes the amplifier. Commands go to the command slot (non-blocking);
@@ -106,6 +107,7 @@ class RigClient:
         self._request_lock = threading.Lock()
         self._fds: list[int] = []
         self._thread: threading.Thread | None = None
+        self._beat_thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._commands = 0
         self._request_id = 0
@@ -217,6 +219,16 @@ class RigClient:
         self._thread = threading.Thread(target=self._run, args=(rt_priority,),
                                         name='rig-reader', daemon=True)
         self._thread.start()
+        # Its own thread, not the reader's: a publish that blocks (a reliable subscriber that
+        # died) must not read as a hung driver_node.
+        period = max(0.001, min(0.01, self.params.watchdog_timeout / 5))
+        self._beat_thread = threading.Thread(target=self._beat_loop, args=(period,),
+                                             name='rig-heartbeat', daemon=True)
+        self._beat_thread.start()
+
+    def _beat_loop(self, period_s: float) -> None:
+        while not self._stop.wait(period_s):
+            self.beat()
 
     # --- the reader thread ---------------------------------------------------------------------
     def beat(self) -> None:
@@ -233,10 +245,8 @@ class RigClient:
         poller = select.poll()
         poller.register(self.notify_fd, select.POLLIN)
         poller.register(self.pidfd, select.POLLIN)
-        beat_ms = max(1.0, min(10.0, self.params.watchdog_timeout * 1e3 / 5))
         while not self._stop.is_set():
-            ready = poller.poll(beat_ms)
-            self.beat()
+            ready = poller.poll(100)
             for record in self._drain():
                 self._take(record)
             if any(fd == self.pidfd for fd, _ in ready) or self.popen.poll() is not None:
@@ -397,9 +407,10 @@ class RigClient:
             except subprocess.TimeoutExpired:
                 popen.kill()
                 popen.wait()
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
+        for thread in (self._thread, self._beat_thread):
+            if thread is not None:
+                thread.join()
+        self._thread = self._beat_thread = None
         with self.lock:
             if self.mem is not None and self.reader is not None:
                 for record in self.reader.read():

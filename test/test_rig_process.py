@@ -72,6 +72,7 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
             assert status['state'] == 'armed' and status['command_v'] == 1.0
             assert client.core.state == 'armed'  # from the samples
             assert status['rig_gc_enabled'] is False and status['rig_commands_taken'] > 10
+            assert status['rig_imports_rclpy'] is False
 
             # the parent stops its heartbeat but commands go on: the rig faults in one
             # watchdog period and zeroes the wire
@@ -202,3 +203,11 @@ def test_bench_rig_refuses_a_loaded_host_and_tabulates_both_modes(capsys):
     assert '| serial | process | 99.950 % | 0 / 1 | 4.2 ms | 12.0 % | 20.0 % | 30.0 % | 0 |' \
         in rows
     assert rows[-1] == '| serial | process | not measured: no balance |'
+
+
+@pytest.mark.unit
+def test_bad_parameters_are_refused_before_any_process_starts():
+    from rotpend_ros.core.schema import ConfigError
+    values = RigConfig.from_file(FURUTA, {'driver.transport': 'serial'}).resolved_values()
+    with pytest.raises(ConfigError, match='driver.watchdog_timeout'):
+        RigClient({**values, 'driver.watchdog_timeout': -1.0}, lambda s: None)

@@ -273,7 +273,8 @@ class RigRunner:
                     'rig_supervise_late_max_s': self.supervise_late_max,
                     'rig_heartbeat_age_max_s': self.heartbeat_age_max,
                     'rig_ring_written': self.writer.written,
-                    'rig_rt_warning': self.rt_warning, 'rig_gc_enabled': gc.isenabled()})
+                    'rig_rt_warning': self.rt_warning, 'rig_gc_enabled': gc.isenabled(),
+                    'rig_imports_rclpy': 'rclpy' in sys.modules})
         return out
 
     def close(self) -> None:

@@ -88,10 +88,11 @@ def test_slots_and_status_round_trip(mem):
 def test_a_slot_mid_write_is_not_read(mem):
     slot = mem.slots['command']
     slot.write(count=1, volts=1.0)
-    slot.seq[0] += 1  # a writer stopped between its two sequence stores
+    seq = slot.seq
+    ring._SEQ.pack_into(slot.buf, slot.offset, seq + 1)  # a writer stopped mid-write
     assert slot.read() is None
-    slot.seq[0] += 1
-    assert int(slot.read()['count']) == 1
+    ring._SEQ.pack_into(slot.buf, slot.offset, seq + 2)
+    assert int(slot.read()['count']) == 1 and slot.version == 2
 
 
 @pytest.mark.unit

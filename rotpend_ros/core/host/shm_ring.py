@@ -78,43 +78,77 @@ SLOTS = (('command', COMMAND), ('request', REQUEST), ('reply', REPLY),
          ('heartbeat', HEARTBEAT), ('status', STATUS))
 
 
+def struct_format(dtype: np.dtype) -> str:
+    """The struct format of a record dtype (little-endian, no implicit padding)."""
+    codes = {'u8': 'Q', 'u4': 'I', 'f8': 'd'}
+    out = '<'
+    for name in dtype.names:
+        field = dtype.fields[name][0]
+        base, shape = (field.subdtype if field.subdtype else (field, ()))
+        count = int(np.prod(shape)) if shape else 1
+        out += f'{base.itemsize}s' if base.kind == 'S' else \
+            f'{count if count > 1 else ""}{codes[base.str[1:]]}'
+    if struct.calcsize(out) != dtype.itemsize:
+        raise ValueError(f'{dtype} is padded: no struct format')
+    return out
+
+
+_SEQ = struct.Struct('<Q')
+
+
 class Slot:
-    """One seqlocked record of ``dtype`` (first field ``seq``) with a single writer.
+    """One seqlocked record of ``dtype`` (first field ``seq``, scalar or text fields) at
+    ``offset`` of ``buf``, with a single writer; struct reads and writes it in place (a numpy
+    copy of a record costs about ten times as much).
 
     Parameters
     ----------
-    view : numpy.ndarray
-        A one-element array of the record's dtype on the shared buffer.
+    buf : memoryview
+        The shared buffer.
+    offset : int
+        Where the record starts, bytes.
+    dtype : numpy.dtype
+        Its layout.
     """
 
-    def __init__(self, view: np.ndarray) -> None:
-        self.view = view
-        self.seq = view['seq']
+    def __init__(self, buf: memoryview, offset: int, dtype: np.dtype) -> None:
+        self.buf, self.offset = buf, offset
+        self.names = dtype.names
+        self.body = struct.Struct('<' + struct_format(dtype)[2:])  # after the seq
+        self.defaults = tuple(b'' if dtype.fields[n][0].kind == 'S' else 0
+                              for n in self.names[1:])
+
+    @property
+    def seq(self) -> int:
+        """The sequence word: odd while a write is in progress."""
+        return _SEQ.unpack_from(self.buf, self.offset)[0]
 
     def write(self, **fields: Any) -> None:
-        """Replace the fields given (the writer only; never waits)."""
-        seq = int(self.seq[0])
-        self.seq[0] = seq + 1 if seq % 2 == 0 else seq + 2  # odd: being written
-        for name, value in fields.items():
-            self.view[name][0] = value
-        self.seq[0] = int(self.seq[0]) + 1  # even: complete
+        """Replace the record with ``fields`` (missing ones: zero); the writer only, never
+        waits."""
+        seq = self.seq
+        seq += 1 if seq % 2 == 0 else 2
+        _SEQ.pack_into(self.buf, self.offset, seq)  # odd: being written
+        self.body.pack_into(self.buf, self.offset + _SEQ.size, *(
+            fields.get(name, default) for name, default in zip(self.names[1:], self.defaults)))
+        _SEQ.pack_into(self.buf, self.offset, seq + 1)  # even: complete
 
-    def read(self, attempts: int = 8) -> np.void | None:
-        """A consistent copy, or None when every attempt met a write in progress (the
-        caller tries again later; never waits)."""
+    def read(self, attempts: int = 8) -> dict[str, Any] | None:
+        """A consistent copy (field -> value), or None when every attempt met a write in
+        progress (the caller tries again later; never waits)."""
         for _ in range(attempts):
-            before = int(self.seq[0])
+            before = self.seq
             if before % 2:
                 continue
-            copy = self.view[0].copy()
-            if int(self.seq[0]) == before and int(copy['seq']) == before:
-                return copy
+            body = self.body.unpack_from(self.buf, self.offset + _SEQ.size)
+            if self.seq == before:
+                return dict(zip(self.names, (before, *body)))
         return None
 
     @property
     def version(self) -> int:
         """Completed writes so far."""
-        return int(self.seq[0]) // 2
+        return self.seq // 2
 
 
 def layout_size(capacity: int) -> int:
@@ -170,7 +204,7 @@ def _map(shm: shared_memory.SharedMemory, capacity: int, owner: bool) -> RigShm:
     offset += HEADER.itemsize
     slots = {}
     for name, dtype in SLOTS:
-        slots[name] = Slot(np.ndarray((1,), dtype, buf, offset))
+        slots[name] = Slot(buf, offset, dtype)
         offset += dtype.itemsize
     records = np.ndarray((capacity,), RECORD, buf, offset)
     return RigShm(shm, header, slots, records, owner)
@@ -209,11 +243,10 @@ def attach(name: str) -> RigShm:
     return _map(shm, capacity, owner=False)
 
 
-#: RECORD after its ``seq``, as struct packs it (the writer's fast path: one pack_into is
-#: a few microseconds where a numpy record assignment takes about thirty)
-_BODY = struct.Struct(f'<IIddII{MAX_JOINTS}d{MAX_JOINTS}d{MAX_JOINTS}d{TEXT_BYTES}s')
-_SEQ = struct.Struct('<Q')
-assert _BODY.size + _SEQ.size == RECORD.itemsize
+#: RECORD, and RECORD after its ``seq``, as struct packs them (one pack_into is a few
+#: microseconds where a numpy record assignment takes about thirty)
+_RECORD = struct.Struct(struct_format(RECORD))
+_BODY = struct.Struct('<' + struct_format(RECORD)[2:])
 
 
 class RingWriter:
@@ -268,11 +301,11 @@ class RingReader:
     """
 
     def __init__(self, mem: RigShm, from_start: bool = True) -> None:
-        self.records = mem.records
-        self.seqs = mem.records['seq']
+        self.buf = mem.shm.buf
+        self.base = mem.records.ctypes.data - mem.header.ctypes.data  # the ring's offset
         self.capacity = mem.capacity
-        self.written_view = mem.header['written']
-        head = int(self.written_view[0])
+        self.written_at = HEADER.fields['written'][1]
+        head = _SEQ.unpack_from(self.buf, self.written_at)[0]
         self.next = max(0, head - self.capacity) if from_start else head
         #: records overwritten before this reader copied them (a reader too far behind)
         self.lost = 0
@@ -281,27 +314,30 @@ class RingReader:
         #: of the lost: records overwritten while this reader copied them (counted in lost)
         self.torn = 0
 
-    def read(self, limit: int | None = None) -> np.ndarray:
-        """The records written since the last call, oldest first, as a copy (RECORD)."""
-        head = int(self.written_view[0])
+    def read(self, limit: int | None = None) -> list[dict[str, Any]]:
+        """The records written since the last call, oldest first, as copies (field ->
+        value; position, velocity and effort as tuples of MAX_JOINTS)."""
+        head = _SEQ.unpack_from(self.buf, self.written_at)[0]
         if head - self.next > self.capacity:
             self.lost += head - self.capacity - self.next
             self.next = head - self.capacity
         end = head if limit is None else min(head, self.next + limit)
-        if end <= self.next:
-            return np.zeros(0, RECORD)
-        ks = np.arange(self.next, end, dtype=np.uint64)
-        idx = (ks % np.uint64(self.capacity)).astype(np.intp)
-        copy = self.records[idx]  # fancy indexing: a copy
-        after = self.seqs[idx]
-        expected = 2 * ks + 2
-        good = (copy['seq'] == expected) & (after == expected)
-        taken = copy[good]
-        self.torn += int(len(ks) - len(taken))
-        self.lost += int(len(ks) - len(taken))
-        self.taken += len(taken)
-        self.next = end
-        return taken
+        out = []
+        m = MAX_JOINTS
+        for k in range(self.next, end):
+            at = self.base + (k % self.capacity) * RECORD.itemsize
+            v = _RECORD.unpack_from(self.buf, at)
+            if v[0] != 2 * k + 2 or _SEQ.unpack_from(self.buf, at)[0] != 2 * k + 2:
+                self.torn += 1  # overwritten before or while it was copied
+                self.lost += 1
+                continue
+            out.append({'seq': v[0], 'kind': v[1], 'code': v[2], 'host_t': v[3],
+                        'device_t': v[4], 'n': v[5], 'position': v[7:7 + m],
+                        'velocity': v[7 + m:7 + 2 * m], 'effort': v[7 + 2 * m:7 + 3 * m],
+                        'text': v[7 + 3 * m]})
+        self.taken += len(out)
+        self.next = max(self.next, end)
+        return out
 
 
 def notify(fd: int) -> None:
@@ -312,7 +348,7 @@ def notify(fd: int) -> None:
         pass  # the counter is full (BlockingIOError) or the peer closed it: the ring has it
 
 
-def record_text(record: np.void) -> str:
+def record_text(record: dict[str, Any]) -> str:
     """The text of a ring record or reply, decoded."""
     return bytes(record['text']).rstrip(b'\0').decode('utf-8', 'replace')
 

@@ -30,6 +30,8 @@ import time
 from collections import deque
 from typing import Any, Callable, Mapping
 
+import numpy as np
+
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.host import shm_ring as ring
 from rotpend_ros.core.host.params import DriverParams
@@ -258,9 +260,10 @@ class RigClient:
     def _take(self, record: Any) -> None:
         if record['kind'] == ring.SAMPLE:
             n = int(record['n'])
-            sample = DriverSample(float(record['host_t']), float(record['device_t']),
-                                  record['position'][:n].copy(), record['velocity'][:n].copy(),
-                                  record['effort'][:n].copy())
+            sample = DriverSample(record['host_t'], record['device_t'],
+                                  np.array(record['position'][:n]),
+                                  np.array(record['velocity'][:n]),
+                                  np.array(record['effort'][:n]))
             self.core.last_sample = sample
             if not self.fault_reason:
                 self.core.state = ring.STATES[int(record['code'])]

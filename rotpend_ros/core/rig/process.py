@@ -131,6 +131,7 @@ class RigRunner:
         self.heartbeat_age_max = 0.0
         self._command_count = 0
         self._request_id = 0
+        self._request_seq = 0
 
     # --- ring ------------------------------------------------------------------------------
     def event(self, code: int, text: str) -> None:
@@ -197,9 +198,13 @@ class RigRunner:
 
     def take_request(self) -> None:
         """A new enable / disable / clear_fault / calibrate: done, and answered."""
-        copy = self.mem.slots['request'].read()
+        slot = self.mem.slots['request']
+        if slot.seq == self._request_seq:
+            return  # nothing written since the last one (a peek, not a copy)
+        copy = slot.read()
         if copy is None or int(copy['id']) == self._request_id:
             return
+        self._request_seq = int(copy['seq'])
         self._request_id = int(copy['id'])
         op = int(copy['op'])
         if op == ring.OP_ENABLE:
@@ -313,6 +318,7 @@ def read_setup(stream: Any) -> tuple[DriverCore, LinkSpec, float]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the rig until SIGTERM / SIGINT or until its parent goes."""
     args = parse_args(argv)
+    sys.setswitchinterval(0.0005)  # a thread woken for a sample or a signal waits less
     if not die_with_parent(args.parent_pid):
         print(f'[rig_process] start failed: parent {args.parent_pid} is gone', file=sys.stderr)
         return EXIT_PARENT

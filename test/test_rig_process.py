@@ -122,7 +122,7 @@ client.connect(5.0)
 client.start()
 client.command(1.0)
 assert client.enable(True)[0]
-print(client.popen.pid, flush=True)
+print(client.popen.pid, client.mem.name, flush=True)
 while True:
     client.command(1.0)
     time.sleep({dt})
@@ -137,7 +137,9 @@ def test_rig_process_disarms_when_its_parent_is_sigkilled(tmp_path, host_stalls)
         try:
             parent.stdin.write(json.dumps(board.driver_values()))
             parent.stdin.close()
-            rig_pid = int(parent.stdout.readline())
+            rig_pid, segment = parent.stdout.readline().split()
+            rig_pid = int(rig_pid)
+            assert os.path.exists(f'/dev/shm/{segment.lstrip("/")}')
             assert wait_for(lambda: sum(c.enable and c.setpoint != 0
                                         for c in board.commands()) > 50, 10.0)
             t_kill = time.monotonic()
@@ -150,6 +152,9 @@ def test_rig_process_disarms_when_its_parent_is_sigkilled(tmp_path, host_stalls)
                   f'watchdog {WATCHDOG * 1e3:.0f} ms + 1 period)')
             assert delay <= WATCHDOG + DT + host_stalls.within(t_kill, t_zero)
             assert wait_for(lambda: gone(rig_pid), 5.0), 'the rig process outlived its parent'
+            # and the parent's resource tracker unlinked the segment (nothing left in /dev/shm)
+            assert wait_for(lambda: not os.path.exists(f'/dev/shm/{segment.lstrip("/")}'),
+                            5.0)
             assert all(c.setpoint == 0 and not c.enable for c in board.commands()
                        if c.t >= t_zero)
         finally:

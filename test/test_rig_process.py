@@ -45,10 +45,11 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
         tmp_path, host_stalls):
     samples, faults = [], []
     with EmulatedBoard(tmp_path) as board:
+        assert board.wait_ready(), board.emulator.output()
         client = RigClient(board.driver_values(), samples.append, error=faults.append)
         try:
             client.connect(5.0)
-            client.start()
+            client.start(30)  # as driver_node's driver.rt_priority: a busy host starves no beat
             t0 = time.monotonic()
             assert wait_for(lambda: len(samples) > 0.5 / DT, 5.0)
             # every sample of the device, in order, on its clock
@@ -102,9 +103,9 @@ def test_rig_process_streams_obeys_faults_without_heartbeat_and_zeroes_on_sigter
                 t_term, t_zero)
             assert all(c.setpoint == 0 and not c.enable for c in board.commands()
                        if c.t >= t_zero)
-            assert wait_for(lambda: client.report()['state'] == 'fault', 1.0)
-            assert client.core.state == 'fault'
-            assert 'rig_process' in client.report()['fault_reason']
+            assert wait_for(lambda: 'rig_process' in client.report().get('fault_reason', ''),
+                            1.0), client.report().get('fault_reason')
+            assert client.report()['state'] == 'fault' and client.core.state == 'fault'
             print(f'\nrig process: {len(samples)} samples; heartbeat silent: zero at the device '
                   f'{silent_zero * 1e3:.1f} ms later (watchdog {WATCHDOG * 1e3:.0f} ms); SIGTERM: '
                   f'zero {(t_zero - t_term) * 1e3:.2f} ms later')
@@ -119,7 +120,7 @@ sys.path.insert(0, {repo!r})
 from rotpend_ros.core.rig.client import RigClient
 client = RigClient(json.loads(sys.stdin.read()), lambda s: None)
 client.connect(5.0)
-client.start()
+client.start(30)
 client.command(1.0)
 assert client.enable(True)[0]
 print(client.popen.pid, client.mem.name, flush=True)
@@ -132,6 +133,7 @@ while True:
 @pytest.mark.hil
 def test_rig_process_disarms_when_its_parent_is_sigkilled(tmp_path, host_stalls):
     with EmulatedBoard(tmp_path) as board:
+        assert board.wait_ready(), board.emulator.output()
         parent = subprocess.Popen([sys.executable, '-c', PARENT.format(repo=str(REPO), dt=DT)],
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         try:
@@ -154,9 +156,9 @@ def test_rig_process_disarms_when_its_parent_is_sigkilled(tmp_path, host_stalls)
             assert wait_for(lambda: gone(rig_pid), 5.0), 'the rig process outlived its parent'
             # and the parent's resource tracker unlinked the segment (nothing left in /dev/shm)
             assert wait_for(lambda: not os.path.exists(f'/dev/shm/{segment.lstrip("/")}'),
-                            5.0)
-            assert all(c.setpoint == 0 and not c.enable for c in board.commands()
-                       if c.t >= t_zero)
+                            15.0), 'the segment outlived its parent'
+            after = [c for c in board.commands() if c.t >= t_zero]
+            assert all(c.setpoint == 0 and not c.enable for c in after), after[:5]
         finally:
             if parent.poll() is None:
                 parent.kill()

@@ -269,6 +269,13 @@ class EmulatedBoard:
             '--transport', 'serial', '--port', device, '--log', str(self.wire_log),
             '--rt-priority', str(rt_priority), *options], env, self.work_dir / 'emulator.log')
 
+    def wait_ready(self, timeout_s: float = 60.0) -> bool:
+        """Wait until the emulator has opened its port (its imports take seconds on a busy
+        host); False on timeout or if it exited."""
+        return bool(wait_for(lambda: any(name == 'open' for _, name, _ in self.events())
+                             or not self.emulator.running, timeout_s)) and \
+            self.emulator.running
+
     def driver_values(self, config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
                       **overrides: Any) -> dict[str, Any]:
         """The resolved parameter values of a driver on this board's host end."""

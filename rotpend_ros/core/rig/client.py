@@ -213,8 +213,8 @@ class RigClient:
         return ' | '.join(self.stderr_tail) or 'no output'
 
     def start(self, rt_priority: int = 0, mlock: bool = False) -> None:
-        """Start the reader thread (configure, after :meth:`connect`); ``rt_priority`` > 0
-        puts it on SCHED_FIFO (it publishes the samples)."""
+        """Start the reader and heartbeat threads (configure, after :meth:`connect`);
+        ``rt_priority`` > 0 puts them on SCHED_FIFO (the reader publishes the samples)."""
         if self._thread is not None:
             return
         self._stop.clear()
@@ -224,11 +224,14 @@ class RigClient:
         # Its own thread, not the reader's: a publish that blocks (a reliable subscriber that
         # died) must not read as a hung driver_node.
         period = max(0.001, min(0.01, self.params.watchdog_timeout / 5))
-        self._beat_thread = threading.Thread(target=self._beat_loop, args=(period,),
+        self._beat_thread = threading.Thread(target=self._beat_loop,
+                                             args=(period, rt_priority),
                                              name='rig-heartbeat', daemon=True)
         self._beat_thread.start()
 
-    def _beat_loop(self, period_s: float) -> None:
+    def _beat_loop(self, period_s: float, rt_priority: int) -> None:
+        if rt_priority > 0:  # the reader's priority: a starved thread is no hung node
+            set_realtime(rt_priority)  # refused: the reader has said so already
         while not self._stop.wait(period_s):
             self.beat()
 

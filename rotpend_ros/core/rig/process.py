@@ -14,7 +14,8 @@ make it wait for the parent:
   to the ``command`` eventfd wakes this process's command thread, which hands them to the loop
   (a set-point is sent the moment it arrives, as in the thread mode);
 * the main thread supervises on absolute deadlines (clock_nanosleep, TIMER_ABSTIME): the
-  parent's heartbeat (armed and silent for ``driver.watchdog_timeout``: fault, zero output),
+  parent's heartbeat (armed and silent for ``driver.watchdog_timeout`` less one supervisor
+  period: fault, zero output),
   the parent's existence (PR_SET_PDEATHSIG SIGTERM and ``os.getppid()``: gone means zero and
   exit), the I/O thread, and the status slot (the counters, five times a second).
 
@@ -128,6 +129,8 @@ class RigRunner:
         self.counters = {'commands_taken': 0, 'requests_served': 0, 'heartbeat_faults': 0,
                          'supervise_cycles': 0, 'supervise_overruns': 0}
         self.supervise_late_max = 0.0
+        #: the supervisor's period, s
+        self.supervise_period = max(0.001, min(0.005, self.params.watchdog_timeout / 10))
         self.heartbeat_age_max = 0.0
         self._command_count = 0
         self._request_id = 0
@@ -225,7 +228,7 @@ class RigRunner:
     def supervise(self) -> None:
         """Until stopped: the parent, its heartbeat, the I/O thread and the status, on
         absolute deadlines."""
-        period = max(0.001, min(0.005, self.params.watchdog_timeout / 10))
+        period = self.supervise_period
         next_t, next_status = time.monotonic(), 0.0
         while not self.stop.is_set():
             next_t += period
@@ -251,14 +254,15 @@ class RigRunner:
                 ring.write_status(self.mem.slots['status'], self.report())
 
     def check_heartbeat(self, now: float) -> None:
-        """Armed and the parent silent for the watchdog timeout: fault, zero output."""
+        """Armed and the parent silent for the watchdog timeout less one supervisor period
+        (so the zero is out within the timeout of the parent's last beat): fault, zero."""
         beat = self.mem.slots['heartbeat'].read()
         if beat is None:
             return
         age = now - float(beat['host_t'])
         self.heartbeat_age_max = max(self.heartbeat_age_max, age)
         timeout = self.params.watchdog_timeout
-        if age > timeout and self.loop.core.driving:
+        if age > timeout - self.supervise_period and self.loop.core.driving:
             self.counters['heartbeat_faults'] += 1
             self.loop.fault(Fault.COMMAND_WATCHDOG, f'driver_node silent for {age:.3f} s (its '
                                                     f'heartbeat; timeout {timeout} s)')

@@ -17,7 +17,7 @@ import numpy as np
 from rotpend_ros.core.topics import JOINT_STATES
 from rotpend_ros.core.messages.bag import BagError, Run, read_run
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.plotting import MODE_LEVEL, plt
+from rotpend_ros.plotting import finish_run_figure, MODE_LEVEL, run_figure
 
 
 @dataclass
@@ -67,8 +67,7 @@ def plot_traces(path: str | Path, traces: Sequence[Trace], title: str = '') -> P
     """Angles (deg), command (V) and mode of every trace on shared axes, to a PNG."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 8),
-                             gridspec_kw={'height_ratios': [3, 2, 1]})
+    fig, axes = run_figure((10, 8))
     styles = ['-', '--', ':', '-.']
     for k, tr in enumerate(traces):
         ls = styles[k % len(styles)]
@@ -82,21 +81,10 @@ def plot_traces(path: str | Path, traces: Sequence[Trace], title: str = '') -> P
             # Hold the last mode to the end of the run.
             axes[2].step(np.append(tr.mode_t, tr.t[-1]), levels + levels[-1:], ls,
                          where='post', color=f'C{3 + k}', label=tr.label)
-    axes[0].set_ylabel('angle (deg)')
     axes[0].legend(loc='upper right', fontsize='small')
-    axes[1].set_ylabel('command (V)')
     if len(traces) > 1:
         axes[1].legend(loc='upper right', fontsize='small')
-    axes[2].set_yticks(list(MODE_LEVEL.values()), list(MODE_LEVEL.keys()))
-    axes[2].set_xlabel('time (s)')
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return finish_run_figure(fig, axes, path, title)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

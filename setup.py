@@ -35,6 +35,7 @@ EXECUTABLES = {
     'stress': 'rotpend_ros.campaigns.stress:main',
     'two_hosts': 'rotpend_ros.campaigns.two_hosts:main',
     'host_latency': 'rotpend_ros.benchmarks.host_latency:main',
+    'live': 'rotpend_ros.nodes.live_node:main',
 }
 
 
@@ -68,6 +69,7 @@ setup(
         ('share/' + PACKAGE + '/config/controllers', sorted(glob('config/controllers/*.yaml'))),
         ('share/' + PACKAGE + '/urdf', sorted(glob('urdf/*.urdf') + glob('urdf/*.rviz'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
+        ('share/' + PACKAGE + '/foxglove', sorted(glob('foxglove/*.json'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

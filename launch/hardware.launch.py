@@ -32,6 +32,7 @@ ARGUMENTS = {
     'driver_autostart': ('', 'configure and activate the driver at start (driver.autostart)'),
     'autostart': ('', 'controller enabled at start (controller.autostart)'),
     'view': ('false', 'true: also robot_state_publisher and RViz (view.launch.py)'),
+    'live': ('false', 'true: also the live view for Foxglove (live_node, ws://127.0.0.1:8765)'),
 }
 
 #: launch argument -> schema key, driver_node only
@@ -95,6 +96,10 @@ def generate_launch_description():
             actions.append(IncludeLaunchDescription(
                 PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
                 launch_arguments={'config': config, 'namespace': given['namespace']}.items()))
+        if given['live'].lower() == 'true':  # the live view for Foxglove (visualisation page)
+            actions.append(Node(package=PACKAGE, executable='live', name='live_node',
+                                namespace=given['namespace'], output='screen',
+                                parameters=[config, hardware]))
         return actions
 
     return LaunchDescription(

@@ -22,6 +22,7 @@ ARGUMENTS = {
     'lockstep_timeout': ('', 'lockstep: wall time to wait for a command, s'),
     'autostart': ('', 'controller enabled at start (else call its enable service)'),
     'view': ('false', 'true: also robot_state_publisher and RViz (view.launch.py)'),
+    'live': ('false', 'true: also the live view for Foxglove (live_node, ws://127.0.0.1:8765)'),
 }
 
 #: launch argument -> schema key, for both nodes
@@ -71,6 +72,10 @@ def generate_launch_description():
                 PythonLaunchDescriptionSource(f'{share}/launch/view.launch.py'),
                 launch_arguments={'config': config, 'namespace': given['namespace'],
                                   'use_sim_time': str(lockstep).lower()}.items()))
+        if given['live'].lower() == 'true':  # the live view for Foxglove (visualisation page)
+            actions.append(Node(package=PACKAGE, executable='live', name='live_node',
+                                namespace=given['namespace'], output='screen',
+                                parameters=[config, overrides]))
         return actions
 
     return LaunchDescription(

@@ -35,6 +35,7 @@ from rotpend_ros.core.control.planned_swing_up import make_furuta_swing_up
 from rotpend_ros.core.control.swing_up import EnergySwingParams, SwingUpLaw
 from rotpend_ros.core.host.driver import DriverCore
 from rotpend_ros.core.host.params import DriverParams
+from rotpend_ros.core.live import LiveParams
 from rotpend_ros.core.device.emulator import DeviceEmulator, EmulatorParams, FaultInjection
 from rotpend_ros.core.measure.encoder import count_step, EncoderChannel, rest_positions
 from rotpend_ros.core.plants.base import Plant
@@ -167,6 +168,7 @@ EXTRA_SECTIONS: dict[str, type] = {}
 EXTRA_SECTIONS['driver'] = DriverParams
 EXTRA_SECTIONS['emulator'] = EmulatorParams
 EXTRA_SECTIONS['io'] = CommandInputParams
+EXTRA_SECTIONS['live'] = LiveParams
 
 
 def drives_hardware(values: Mapping[str, Any]) -> bool:

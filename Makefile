@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts docs startup bench-rig
+	firmware-deps faults soak stress two-hosts docs startup bench-rig bench-live
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -95,6 +95,14 @@ bench-rig: build
 	mkdir -p out
 	$(BIN)/python -m rotpend_ros.benchmarks.bench_rig --results doc/results \
 	  --json out/bench_rig.json $(BENCH_RIG_ARGS)
+
+# The rig's loop with and without the live view beside it (rotpend_ros/benchmarks/bench_live.py):
+# samples on time, round trips, CPU per process (live's at 500 Hz), a viewer's received rate;
+# a table, out/bench_live.json and the page doc/results/bench_live.md (BENCH_LIVE_ARGS=--quick).
+BENCH_LIVE_ARGS ?=
+bench-live: build
+	$(BIN)/python -m rotpend_ros.benchmarks.bench_live --install $(WS)/install --results doc/results \
+	  $(BENCH_LIVE_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.

@@ -169,3 +169,22 @@ def test_shipped_layout_is_the_generated_one_and_names_the_live_channels():
         assert panel in text, panel
     for topic in channels:
         assert f'"{topic}' in text, topic
+
+
+def test_bench_live_table_has_a_line_per_row(capsys):
+    """bench_live's table from a report (figures made up here: the bench measures them)."""
+    from rotpend_ros.benchmarks.bench_live import ROWS, table
+    row = {'source_rate_hz': 500.1, 'achieved_rate_hz': 500.0, 'missing_percent': 0.0,
+           'late_percent': 0.0, 'period_jitter_p99_ms': 0.0,
+           'inner_round_trip': {'p50_ms': 1.0, 'p99_ms': 7.5},
+           'observed_round_trip': {'p50_ms': 0.1, 'p99_ms': 8.0},
+           'cpu_percent': {'simulator_node': 13.6, 'controller_node': 7.5, 'live': 6.4}}
+    report = {'quick': True, 'window_s': 3.0, 'rate_hz': 500.0, 'load_average': [1, 1, 1],
+              'rows': {'sim+live': row, 'sim+live+viewer': {'error': 'no viewer'}}}
+    text = table(report)
+    assert text == capsys.readouterr().out
+    lines = text.splitlines()
+    assert len(lines) == 4 and lines[2].split()[0] == 'sim+live' and '13.6/7.5/6.4' in lines[2]
+    assert lines[3] == 'sim+live+viewer: not measured: no viewer'
+    assert [r[0] for r in ROWS] == ['sim', 'sim+live', 'sim+live+viewer',
+                                    'sim+live+viewer+stuck']

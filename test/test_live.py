@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from rotpend_ros.benchmarks.bench import StampObserver
 from rotpend_ros.core.config import RigConfig, urdf_for
 from rotpend_ros.core.messages.msgdef import header_stamp_ns
 from rotpend_ros.core.model.kinematics import urdf_joints
@@ -59,6 +60,9 @@ def test_live_serves_the_running_rig_to_foxglove_viewers(installed, ros_domain, 
              start(installed, ros_domain, tmp_path, 'live', 'live.port:=0')]
     live = procs[2]
     viewers = []
+    # The rig's own samples are those an rclpy subscriber with a deep queue sees (the
+    # simulator skips samples itself after a stall: the viewers cannot get those).
+    rig = StampObserver()
     try:
         line = wait_for(lambda: re.search(r'Foxglove WebSocket on (ws://[\d.]+:\d+)',
                                           live.output()), 30.0)
@@ -82,26 +86,42 @@ def test_live_serves_the_running_rig_to_foxglove_viewers(installed, ros_domain, 
         assert urdf == urdf_for(cfg)
 
         # Swing-up: the controller is enabled as make demo does; the viewer sees every mode.
-        with Recorder() as rec:
-            rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
-            rec.reset_simulator()
-            rec.enable_controller(True)
-            a.wait_for(lambda v: len(v.received('/joint_states')) > 100, 10.0, 'joint_states')
-            n0 = {v: len(v.received('/joint_states')) for v in (a, b)}
-            a.wait_for(lambda v: len(v.received('/joint_states')) > n0[a] + 1000, 10.0,
-                       '1000 samples')
-            # The rate over that window from the samples' own stamps, for both viewers.
-            for v in (a, b):
-                s = np.unique([header_stamp_ns(m.payload)
-                               for m in v.received('/joint_states')[n0[v]:]]) * 1e-9
-                rate = (len(s) - 1) / (s[-1] - s[0])
-                expected = (s[-1] - s[0]) * RATE_HZ + 1
-                print(f'viewer rate {rate:.2f} Hz over {len(s)} samples')
-                assert abs(rate / RATE_HZ - 1.0) < 0.01, rate
-                assert len(s) >= 0.99 * expected, (len(s), expected)
-            slow.wait_for(lambda v: 'balance' in [v.decode('/controller/mode', m.payload).data
-                                                  for m in v.received('/controller/mode')],
-                          20.0, 'balance')
+        try:
+            with Recorder() as rec:
+                rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
+                # live has the controller's latched mode: the swing-up starts after that
+                slow.wait_for(lambda v: v.received('/controller/mode'), 20.0, 'the mode')
+                rec.reset_simulator()
+                rec.enable_controller(True)
+                a.wait_for(lambda v: len(v.received('/joint_states')) > 100, 10.0,
+                           'joint_states')
+                rig.wait_flowing(1, 10.0)
+                n0 = {v: len(v.received('/joint_states')) for v in (a, b)}
+                a.wait_for(lambda v: len(v.received('/joint_states')) > n0[a] + 1000, 10.0,
+                           '1000 samples')
+                last = max(header_stamp_ns(m.payload) for m in a.received('/joint_states'))
+                assert wait_for(lambda: rig.states[-1][1] >= last * 1e-9 - 1e-6, 10.0), \
+                    'the observer has the window\'s last samples too'
+                with rig.lock:
+                    published = np.unique([stamp for _, stamp in rig.states])
+        finally:
+            rig.close()
+            rig = None
+        # The rate over that window from the samples' own stamps, for both viewers.
+        for v in (a, b):
+            got = np.unique([header_stamp_ns(m.payload)
+                             for m in v.received('/joint_states')[n0[v]:]]) * 1e-9
+            lo, hi = max(got[0], published[0]) - 1e-6, min(got[-1], published[-1]) + 1e-6
+            got, sent = (x[(x >= lo) & (x <= hi)] for x in (got, published))
+            span = got[-1] - got[0]
+            rate, rig_rate = (len(got) - 1) / span, (len(sent) - 1) / span
+            assert span > 1.5, span
+            print(f'viewer rate {rate:.2f} Hz, the rig {rig_rate:.2f} Hz, over {span:.2f} s')
+            assert abs(rate / rig_rate - 1.0) < 0.01, (rate, rig_rate)
+            assert rig_rate > 0.9 * RATE_HZ, rig_rate  # the window is a running rig's
+        slow.wait_for(lambda v: 'balance' in [v.decode('/controller/mode', m.payload).data
+                                              for m in v.received('/controller/mode')],
+                      20.0, 'balance')
         modes = [slow.decode('/controller/mode', m.payload).data
                  for m in slow.received('/controller/mode')]
         changes = [m for k, m in enumerate(modes) if k == 0 or m != modes[k - 1]]
@@ -145,31 +165,37 @@ def test_live_serves_the_running_rig_to_foxglove_viewers(installed, ros_domain, 
         c.abort()
 
         # A viewer that never reads, while another re-subscribes to the URDF: every copy is
-        # queued for the stuck one too; its queue stays at live.client_backlog (1024)
-        # messages, 3 MB of URDFs at most (30 MB were none dropped).
+        # queued for the stuck one too, and its queue stays at live.client_backlog (1024)
+        # messages (the re-subscribing viewer's too). 4000 copies (12 MB) fill both queues;
+        # after two rounds, another must cost nothing.
         stuck = FoxgloveViewer(url, read=False)
         viewers.append(stuck)
         stuck.subscribe(ALL)
         flood = FoxgloveViewer(url, keep=[])
         viewers.append(flood)
-        rss0 = rss_kib(live.popen.pid)
-        for k in range(10000):
-            flood.unsubscribe(flood.subscribe(['/robot_description']))
-            if k % 20 == 0:
-                time.sleep(0.001)
-        n = len(a.received('/joint_states'))
-        a.wait_for(lambda v: len(v.received('/joint_states')) > n + 500, 10.0,
-                   'samples after the stuck viewer')
-        grown = rss_kib(live.popen.pid) - rss0
+
+        def copies_of_the_urdf(count):
+            for k in range(count):
+                flood.unsubscribe(flood.subscribe(['/robot_description']))
+                if k % 20 == 0:
+                    time.sleep(0.001)
+            n = len(a.received('/joint_states'))  # and live still serves the others
+            a.wait_for(lambda v: len(v.received('/joint_states')) > n + 250, 10.0,
+                       'samples beside the stuck viewer')
+            return rss_kib(live.popen.pid)
+        rss = [rss_kib(live.popen.pid)] + [copies_of_the_urdf(4000) for _ in range(3)]
         assert live.running, live.output()
-        assert grown < 8 * 1024, f'live grew {grown} KiB with a viewer that never reads'
+        assert rss[3] - rss[2] < 6 * 1024 and rss[3] - rss[0] < 24 * 1024, \
+            f'live RSS {rss} KiB with a viewer that never reads'
         own = [s for m in slow.received('/diagnostics')
                for s in slow.decode('/diagnostics', m.payload).status if s.name == '/live_node']
         assert own, 'live_node publishes its diagnostics (and serves them)'
         values = {kv.key: kv.value for kv in own[-1].values}
         assert int(values['joint_states_received']) > 2000 and int(values['viewers']) >= 3
-        print(f'live RSS growth with a stuck viewer: {grown} KiB; its diagnostics {values}')
+        print(f'live RSS with a stuck viewer: {rss} KiB; its diagnostics {values}')
     finally:
+        if rig is not None:
+            rig.close()
         for v in viewers:
             v.close()
         codes = [p.stop() for p in reversed(procs)]

@@ -5,8 +5,8 @@ with foxglove-sdk's server; no ROS desktop install is needed on either side.
 """
 from __future__ import annotations
 
-import threading
 import time
+from typing import Callable
 
 import foxglove
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -40,8 +40,6 @@ VIEW_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: the channels a viewer sees, named relative to the rig (one layout fits every namespace)
 ROBOT_DESCRIPTION = '/robot_description'
 TF = '/tf'
-#: how long after its subscription a viewer gets the URDF and the current mode, s
-LATCHED_DELAY_S = 0.05
 
 
 def channel_name(topic: str) -> str:
@@ -50,35 +48,26 @@ def channel_name(topic: str) -> str:
 
 
 class _Subscriptions(ServerListener):
-    """Which channels viewers subscribe to, and the latched ones a new subscriber is owed.
+    """Which channels viewers subscribe to; a new subscriber of a latched channel (the URDF,
+    the mode) gets its message at once.
 
-    Called on the server's thread before the server registers the subscription: a message
-    logged from here, or just after, does not reach the new subscriber (seen: the mode was
-    lost that way).  The latched messages go out from the node's timer
-    (:meth:`LiveNode.send_latched`), :data:`LATCHED_DELAY_S` after the subscription.
+    Called on the server's thread once the subscription is registered: a message logged from
+    here reaches the new subscriber (and the channel's others again: harmless, rare).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, latched: dict[str, Callable[[], None]]) -> None:
+        self.latched = latched
         self.viewers: dict[int, set[str]] = {}
         self.subscribes = 0
-        self.owed: list[tuple[float, str]] = []
-        self.lock = threading.Lock()
-
-    def take_owed(self, made_before: float) -> list[str]:
-        """The channel of every subscription made before ``made_before`` (monotonic, s) and
-        not taken yet."""
-        with self.lock:
-            owed = [topic for at, topic in self.owed if at < made_before]
-            self.owed = [(at, topic) for at, topic in self.owed if at >= made_before]
-        return owed
 
     def on_subscribe(self, client: foxglove.websocket.Client,
                      channel: foxglove.websocket.ChannelView) -> None:
-        """A viewer subscribed: count it; it is owed the URDF or the current mode."""
+        """A viewer subscribed: count it; send it the URDF or the current mode."""
         self.subscribes += 1
         self.viewers.setdefault(client.id, set()).add(channel.topic)
-        with self.lock:
-            self.owed.append((time.monotonic(), channel.topic))
+        send = self.latched.get(channel.topic)
+        if send is not None:
+            send()
 
     def on_unsubscribe(self, client: foxglove.websocket.Client,
                        channel: foxglove.websocket.ChannelView) -> None:
@@ -118,7 +107,8 @@ class LiveNode(Node):
         self.urdf_ch = channel(ROBOT_DESCRIPTION, 'std_msgs/msg/String')
         self.urdf_cdr = serialize_message(String(data=self.urdf))
         self.tf_ch = FrameTransformsChannel(TF, context=self.fox)
-        self.listener = _Subscriptions()
+        self.listener = _Subscriptions({ROBOT_DESCRIPTION: self.send_urdf,
+                                        self.mode_ch.topic: self.send_mode})
         try:
             self.server = foxglove.start_server(
                 name=f'rotpend_ros live {hardware_id(self, self.cfg)}', host=self.params.host,
@@ -137,7 +127,6 @@ class LiveNode(Node):
                                  raw=True)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self.publish_diagnostics, clock=steady)
-        self.create_timer(LATCHED_DELAY_S / 2.0, self.send_latched, clock=steady)
 
     def describe(self) -> str:
         """Start-up text: rig, the URL to open, the transform rate."""
@@ -199,14 +188,15 @@ class LiveNode(Node):
         self.counts['diagnostics'] += 1
         self.diag_ch.log(data, log_time=time.time_ns())
 
-    def send_latched(self) -> None:
-        """The URDF and the last mode once per subscription to their channels since the
-        last call (the other subscribers of the channel get them again: harmless, rare)."""
-        for topic in self.listener.take_owed(time.monotonic() - LATCHED_DELAY_S):
-            if topic == ROBOT_DESCRIPTION:
-                self.urdf_ch.log(self.urdf_cdr, log_time=time.time_ns())
-            elif topic == self.mode_ch.topic and self.last_mode is not None:
-                self.mode_ch.log(self.last_mode, log_time=time.time_ns())
+    def send_urdf(self) -> None:
+        """The URDF to /robot_description (a viewer subscribed to it)."""
+        self.urdf_ch.log(self.urdf_cdr, log_time=time.time_ns())
+
+    def send_mode(self) -> None:
+        """The last mode again (a viewer subscribed after it was published)."""
+        mode = self.last_mode
+        if mode is not None:
+            self.mode_ch.log(mode, log_time=time.time_ns())
 
     def publish_diagnostics(self) -> None:
         """About 1 Hz: viewers, what was forwarded, lost, skipped and refused."""

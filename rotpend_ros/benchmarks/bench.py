@@ -439,7 +439,8 @@ class Paths:
 
     def driver(self, via: str, rate: float) -> dict[str, Any]:
         """device_emulator + driver_node + controller_node over a pty pair."""
-        from rotpend_ros.testing.emulated_rig import hil_summary, start_demo_processes
+        from rotpend_ros.testing.emulated_rig import (arm_demo, hil_summary,
+                                                      start_demo_processes)
         names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
 
         # The device paces the loop and reads only the params file: the rate goes in there.
@@ -449,7 +450,8 @@ class Paths:
             procs = start_demo_processes(self.install, config, via, env, self.log_dir, [])
             return dict(zip(names, procs))
 
-        out = self._run(start, arm_driver, rate)
+        # a fault a loaded machine latched meanwhile is cleared and the arming tried again
+        out = self._run(start, lambda rec: arm_demo(rec, attempts=3), rate)
         latest = {name: v for _, name, v in out['diagnostics']}
         out = inner_figures(out, 'driver_node', 'feedback_received')
         out['device'] = hil_summary(latest, self.log_dir, '', via)
@@ -466,23 +468,6 @@ def params_at_rate(source: Path | Sequence[Path], rate: float, out: Path) -> Pat
     write_params_file({**read_params_files(sources), 'timing.sample_rate_hz': rate}, out,
                       f'{" + ".join(Path(s).name for s in sources)} at {rate:g} Hz (bench)')
     return out
-
-
-def arm_driver(rec: Any, attempts: int = 3) -> str:
-    """hil.arm_demo, again after clearing a fault latched meanwhile (a loaded machine can
-    stall the device long enough for the driver's stale-encoder check)."""
-    from std_srvs.srv import Trigger
-
-    from rotpend_ros.testing.emulated_rig import arm_demo
-    from rotpend_ros.testing.observer import DRIVER_SERVICES
-    for attempt in range(attempts):
-        try:
-            return arm_demo(rec)
-        except TimeoutError as err:
-            if 'refused to arm' not in str(err) or attempt == attempts - 1:
-                raise
-            rec.call(Trigger, DRIVER_SERVICES[1], Trigger.Request())
-    return ''
 
 
 def inner_figures(out: dict[str, Any], node: str, counter: str) -> dict[str, Any]:

@@ -1,9 +1,12 @@
 """Hardware-in-the-loop over emulated hardware: device_emulator + driver_node (+ controller_node)
 as processes on a pty null-modem (serial, or CAN through slcan) or on a CAN bus such as
-udp_multicast.  The processes are tools/launch.py's NodeProcess; the observer that records the
-topics and calls the services is tools/recorder.py's Recorder.
+udp_multicast.  The processes are testing/processes.NodeProcess; the observer that records the
+topics and calls the services is testing/observer.Recorder. Arming is one rule for all:
+:func:`wait_driver_ready` (up, disarmed, commands flowing; a timing fault of a start on a
+shared host cleared), then the controller's enable, then the driver's (:func:`arm_demo`,
+:func:`arm_and_balance`).
 
-Used by test/test_driver_hil.py and by ``demo --via serial|can``.
+Used by the hardware-path tests, the campaigns and ``demo --via serial|can|firmware``.
 """
 from __future__ import annotations
 
@@ -544,22 +547,23 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     return [controller, driver_node, emulator, _BridgeStopper(bridge)]
 
 
-def arm_demo(recorder: Any, timeout_s: float = 30.0) -> str:
-    """Wait for the driver, enable the controller, clear a fault latched at start-up, arm
-    the driver; returns a note ('' or the fault that was cleared)."""
-    def ready(r: Any) -> bool:  # called with the recorder's lock held
-        return r.driver_diag().get('state') in ('disarmed', 'fault') and len(r.data.command) > 10
-
-    recorder.wait_for(ready, timeout_s, 'driver_node active and commands flowing')
-    note = ''
-    if recorder.driver_diag().get('state') == 'fault':
-        note = recorder.driver_diag().get('fault_reason', '')
-        recorder.clear_fault()
-    recorder.enable_controller(True)
-    answer = recorder.enable_driver(True)
-    if not answer.success:
-        raise TimeoutError(f'driver refused to arm: {answer.message}')
-    return note
+def arm_demo(recorder: Any, timeout_s: float = 30.0, attempts: int = 1) -> str:
+    """Wait for the driver (:func:`wait_driver_ready`: commands flowing, a timing fault of the
+    start cleared), enable the controller, then arm the driver; a refusal (a fault a stall of
+    a loaded machine latched meanwhile) is cleared and the arming tried again, ``attempts``
+    in all. Returns a note ('' or the faults that were cleared)."""
+    ready, cleared = wait_driver_ready(recorder, timeout_s, commands=10)
+    if not ready:
+        raise TimeoutError(f'driver_node not ready to arm: {recorder.driver_diag()}')
+    for attempt in range(attempts):
+        recorder.enable_controller(True)
+        answer = recorder.enable_driver(True)
+        if answer.success:
+            return '; '.join(cleared)
+        if attempt + 1 < attempts:
+            cleared.append(answer.message)
+            recorder.clear_fault()
+    raise TimeoutError(f'driver refused to arm: {answer.message}')
 
 
 def hil_summary(diagnostics: dict[str, dict[str, str]], log_dir: Path,

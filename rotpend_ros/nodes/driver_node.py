@@ -34,7 +34,7 @@ from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.schema import ConfigError
 from rotpend_ros.core.stats import LateShare
 from rotpend_ros.core.link.transport import TransportError
-from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS
+from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS, STATE_PUB_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
 from rotpend_ros.ros.commander import CommanderInputs
 from rotpend_ros.ros.log import log_crossing, CommandWarnings, Throttle
@@ -66,7 +66,10 @@ class DriverNode(LifecycleNode):
         # Best effort, not STATE_PUB_QOS: the I/O thread publishes (holding the GIL), and with
         # a reliable writer the wire went silent for 1.0 s after a subscriber process was
         # SIGKILLed (2 of 2 runs of test_driver_hil's watchdog test; best effort: 48.7, 49.8 ms).
-        self.state_pub = self.create_publisher(JointState, JOINT_STATES, SENSOR_QOS)
+        # With driver.io process the I/O runs in the rig process and a blocked publish cannot
+        # reach the wire: reliable keep-last, as simulator_node, for default-QoS subscribers.
+        self.state_pub = self.create_publisher(
+            JointState, JOINT_STATES, STATE_PUB_QOS if self.params.io == 'process' else SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.hardware_pub = self.create_publisher(String, HARDWARE_STATE, LATCHED_QOS)
         self.hardware_state = ''

@@ -100,12 +100,16 @@ def test_a_second_controller_is_refused_counted_reported_once_and_the_rig_follow
 @pytest.mark.unit
 def test_late_samples_warn_once_when_their_share_rises_over_the_threshold():
     from rotpend_ros.core.stats import LATE_WARN_FRACTION, LateShare
-    share = LateShare()
+    share = LateShare(interval_s=60.0)
     assert LATE_WARN_FRACTION == 0.05
-    assert share.update(4, 500) == '' and share.fraction == pytest.approx(0.008)
-    assert share.update(4 + 50, 1000) == 'rose' and share.above, '10 % late'
-    assert share.update(54 + 40, 1500) == '', 'still above: no second WARN'
-    assert share.update(94 + 20, 2000) == '', '4 %: under the threshold, over half of it'
-    assert share.update(114, 2000) == '' and share.above, 'no samples: nothing either way'
-    assert share.update(114 + 5, 2500) == 'fell' and not share.above
+    assert share.update(4, 500, 0.0) == '' and share.fraction == pytest.approx(0.008)
+    assert share.update(4 + 50, 1000, 1.0) == 'rose' and share.above, '10 % late'
+    assert share.update(54 + 40, 1500, 2.0) == '', 'still above: no second WARN'
+    assert share.update(94 + 20, 2000, 3.0) == '', '4 %: under the threshold, over half of it'
+    assert share.update(114, 2000, 4.0) == '' and share.above, 'no samples: nothing either way'
+    assert share.update(114 + 5, 2500, 5.0) == 'fell' and not share.above
     assert 'late' in share.text('samples') and '2.5%' in share.text('samples')
+    # A busy host flickers around the threshold: one WARN a minute, silent rises counted.
+    assert share.update(119 + 50, 3000, 6.0) == '' and share.above and share.rises == 2
+    assert share.update(169, 3500, 7.0) == '' and not share.above, 'its fall is silent too'
+    assert share.update(169 + 50, 4000, 62.0) == 'rose' and share.rises == 3

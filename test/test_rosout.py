@@ -109,7 +109,7 @@ def test_controller_logs_start_mode_changes_late_and_refused_samples_and_faults(
             send(sample(('arm', 'pendulum'), (0.0, math.pi), 100.050))  # 24 samples missing
             # one late sample of three: over the 5 % threshold, one WARN with the figures
             late = log.wait(Log.WARN, "of the last period's joint_states samples were late")
-            assert 'the longest gap 48.0 ms' in late and 'period 2 ms' in late
+            assert 'the longest gap of the last second 48.0 ms' in late and 'period 2 ms' in late
             send(sample(('arm', 'link'), (0.0, math.pi), 100.052))
             log.wait(Log.WARN, 'joint_states sample refused', "['arm', 'link']")
             # bytes that are no JointState (a CDR header, then a truncated stamp): refused and

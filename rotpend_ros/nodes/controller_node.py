@@ -46,7 +46,7 @@ class ControllerNode(Node):
         self.repeated_samples = 0
         self.last_stamp: tuple[int, int] | None = None
         self.late_samples = 0
-        self.late_gap_max = 0.0
+        self.late_gap_max = self.late_gap_period_max = 0.0
         self.late_share = LateShare()
         self.refused_gate = Throttle()
         self.command_pub = self.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
@@ -97,6 +97,7 @@ class ControllerNode(Node):
         if gap > LATE_PERIODS * self.cfg.dt:  # a share in diagnostics, WARN over a threshold
             self.late_samples += 1
             self.late_gap_max = max(self.late_gap_max, gap)
+            self.late_gap_period_max = max(self.late_gap_period_max, gap)
 
     def refuse(self, why: str) -> None:
         """A sample no command can come from (undecodable, wrong names, not finite): counted,
@@ -169,11 +170,12 @@ class ControllerNode(Node):
 
     def publish_diagnostics(self) -> None:
         """About 1 Hz: mode, counters, loop timing, gains."""
-        crossing = self.late_share.update(self.late_samples, self.samples)
+        crossing = self.late_share.update(self.late_samples, self.samples, time.monotonic())
         if crossing:
             log_crossing(self, crossing, self.late_share.text('joint_states samples')
-                         + f' (period {self.cfg.dt * 1e3:g} ms, the longest gap '
-                         f'{self.late_gap_max * 1e3:.1f} ms)')
+                         + f' (period {self.cfg.dt * 1e3:g} ms, the longest gap of the last '
+                         f'second {self.late_gap_period_max * 1e3:.1f} ms)')
+        self.late_gap_period_max = 0.0
         level = (DiagnosticStatus.ERROR if self.core.mode == Mode.FAULT else
                  DiagnosticStatus.WARN if self.late_share.above else DiagnosticStatus.OK)
         k = self.core.balance

@@ -328,7 +328,8 @@ class DriverNode(LifecycleNode):
         else:
             values = loop.report()
             crossing = self.late_share.update(loop.stats.overruns,
-                                              loop.core.counters.feedback_received)
+                                              loop.core.counters.feedback_received,
+                                              time.monotonic())
             if crossing:  # a share in diagnostics; the log only when it crosses the threshold
                 log_crossing(self, crossing, self.late_share.text(
                     'device samples (the I/O loop overran its period)')

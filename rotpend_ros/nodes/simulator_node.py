@@ -176,7 +176,8 @@ class SimulatorNode(Node):
         """About 1 Hz: counters, timing, health."""
         rejected = self.sim.commands_rejected
         if not self.params.lockstep:
-            crossing = self.late_share.update(self.loop.samples_caught_up, self.sim.steps)
+            crossing = self.late_share.update(self.loop.samples_caught_up, self.sim.steps,
+                                              time.monotonic())
             if crossing:  # a share in diagnostics; the log only when it crosses the threshold
                 log_crossing(self, crossing, self.late_share.text(
                     'samples (integrated late, caught up at once)')

@@ -15,8 +15,8 @@ import pytest
 from repo_paths import REPO as REPO_ROOT
 from hil_rate import FURUTA, HIL_CFG as CFG, HIL_PARAMS, HIL_RATE_HZ, RELAXED_TIMEOUTS
 from rotpend_ros.core.host.faults import TIMING_FAULTS
-from rotpend_ros.testing.emulated_rig import (arm_and_balance, HilRig, HilSetup, run_swing_up,
-                                              wait_balanced, wait_driver_ready)
+from rotpend_ros.testing.emulated_rig import (arm_and_balance, EmulatedRig, EmulatedRigSetup,
+                                              run_swing_up, wait_balanced, wait_driver_ready)
 from rotpend_ros.testing.processes import wait_for
 
 pytestmark = pytest.mark.timeout(150)
@@ -49,9 +49,10 @@ RELAXED_WATCHDOG = {'driver.watchdog_timeout': RELAXED_TIMEOUTS['driver.watchdog
 
 
 def start_rig(tmp_path, domain, observer, via, **kwargs):
-    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded', **HIL_PARAMS,
-                                      **kwargs.pop('params', {})}, **kwargs)
-    rig = HilRig(setup, tmp_path, domain).start()
+    setup = EmulatedRigSetup(via=via, params={'controller.executor': 'single_threaded',
+                                              **HIL_PARAMS, **kwargs.pop('params', {})},
+                             **kwargs)
+    rig = EmulatedRig(setup, tmp_path, domain).start()
     # With a controller: wait for its commands, not only its latched mode (published while it
     # starts): a driver armed before the controller's subscription has matched trips the
     # command watchdog (once in CI, 0.2 s after enable), as hil.arm_demo also waits. A timing
@@ -326,10 +327,10 @@ def test_failed_configure_stays_unconfigured_and_autostart_retries_until_the_boa
     appears with no board behind it: fails again, saying so; the board starts: configured,
     active, and the rig balances after enable."""
     port = tmp_path / 'tty'
-    setup = HilSetup(via='serial', params={
+    setup = EmulatedRigSetup(via='serial', params={
         'controller.executor': 'single_threaded', **HIL_PARAMS, 'driver.port': str(port),
         'driver.configure_retry_s': 0.5, 'driver.connect_timeout': 0.5})
-    rig = HilRig(setup, tmp_path, domain)
+    rig = EmulatedRig(setup, tmp_path, domain)
     try:
         rig.start(device=False)
         driver = rig.children['driver']

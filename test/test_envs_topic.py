@@ -101,12 +101,12 @@ def test_the_same_environment_drives_the_hardware_path(ros_domain, tmp_path):
     from std_srvs.srv import SetBool, Trigger
 
     from hil_rate import HIL_CFG, HIL_PARAMS, RELAXED_TIMEOUTS
-    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
+    from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup
 
     # Generous driver timeouts: this test is about the path, not the watchdog's timing.
-    setup = HilSetup(via='serial', controller=False,
-                     params={**RELAXED_TIMEOUTS, **HIL_PARAMS})
-    rig = HilRig(setup, tmp_path, ros_domain).start()
+    setup = EmulatedRigSetup(via='serial', controller=False,
+                             params={**RELAXED_TIMEOUTS, **HIL_PARAMS})
+    rig = EmulatedRig(setup, tmp_path, ros_domain).start()
     env = TopicPendulumEnv(HIL_CFG, task='swing_up', reset_service=None, timeout=60.0)
     try:
         obs, info = env.reset()

@@ -12,7 +12,8 @@ import pytest
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import write_params_file
-from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_balanced, wait_driver_ready
+from rotpend_ros.testing.emulated_rig import (EmulatedRig, EmulatedRigSetup, wait_balanced,
+                                              wait_driver_ready)
 from rotpend_ros.testing.observer import Recorder
 from rotpend_ros.testing.processes import NodeProcess, ros_env, wait_for
 from rotpend_ros.tools import identify
@@ -74,11 +75,12 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
     # watchdog in five runs of five one afternoon.
     from hil_rate import HIL_PARAMS, hil_config
     rig_config = hil_config(tmp_path)
-    setup = HilSetup(via='serial', config=str(rig_config), emulator_config=str(path),
-                     controller=False, params={**HIL_PARAMS, 'driver.stale_timeout': 1.0,
-                                               'driver.watchdog_timeout': 1.0})
+    setup = EmulatedRigSetup(via='serial', config=str(rig_config), emulator_config=str(path),
+                             controller=False, params={**HIL_PARAMS,
+                                                       'driver.stale_timeout': 1.0,
+                                                       'driver.watchdog_timeout': 1.0})
     observer = Recorder(domain_id=ros_domain)
-    rig = HilRig(setup, tmp_path / 'rig', ros_domain)
+    rig = EmulatedRig(setup, tmp_path / 'rig', ros_domain)
     # UDP only, as driver_node itself does: after a process with a shared-memory port exits
     # (each excite run), Fast DDS can block a publish for its 1 s port health check, and once in
     # CI controller_node's motor_command stopped for exactly 1.000 s (command watchdog).

@@ -10,7 +10,7 @@ import pytest
 from hil_rate import HIL_CFG, HIL_PARAMS
 from repo_paths import CONFIG
 from rotpend_ros.core.config import RigConfig
-from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_driver_ready
+from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup, wait_driver_ready
 from rotpend_ros.testing.processes import (NodeProcess, executable, installed_config, ros_env,
                                            wait_for)
 from rotpend_ros.testing.observer import Recorder
@@ -115,10 +115,10 @@ def test_driver_puts_the_active_input_on_the_wire_and_ignores_the_other(
         tmp_path, ros_domain, active, host_stalls):
     inactive = other(active)
     observer = Recorder(domain_id=ros_domain)
-    setup = HilSetup(via='serial', controller=False, params={
+    setup = EmulatedRigSetup(via='serial', controller=False, params={
         **HIL_PARAMS, 'io.command_input': active, 'driver.watchdog_timeout': WATCHDOG,
         'driver.stale_timeout': STALE})
-    rig = HilRig(setup, tmp_path, ros_domain).start()
+    rig = EmulatedRig(setup, tmp_path, ros_domain).start()
     try:
         ready, cleared = wait_driver_ready(observer, 60.0)
         assert ready, {n: c.output()[-2000:] for n, c in rig.children.items()}

@@ -166,7 +166,7 @@ def test_simulator_logs_start_refused_and_clamped_commands_and_reset(ros_domain,
 @pytest.mark.hil
 def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         ros_domain, tmp_path):
-    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_driver_ready
+    from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup, wait_driver_ready
 
     def find(level, *parts):
         return next((t for t in driver.output().splitlines()
@@ -178,11 +178,12 @@ def test_driver_logs_start_arming_refused_commands_and_faults_with_their_reason(
         return found
 
     with Recorder(domain_id=ros_domain) as rec, \
-            HilRig(HilSetup(via='serial', controller=False, rt_priority=0,
-                            # without real time, one 50 ms feedback gap on a loaded host
-                            # would latch stale_encoder first: this test is the watchdog's
-                            params={'driver.stale_timeout': 0.5}), tmp_path,
-                   ros_domain) as rig:
+            EmulatedRig(EmulatedRigSetup(via='serial', controller=False, rt_priority=0,
+                                         # without real time, one 50 ms feedback gap on a
+                                         # loaded host would latch stale_encoder first:
+                                         # this test is the watchdog's
+                                         params={'driver.stale_timeout': 0.5}), tmp_path,
+                        ros_domain) as rig:
         driver = rig.children['driver']
         start = line('INFO', 'started:')
         assert 'furuta rig' in start and f'transport serial {rig.bridge.paths[0]}' in start

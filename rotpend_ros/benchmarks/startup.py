@@ -34,7 +34,7 @@ from typing import Any, Callable, Sequence
 
 from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import SOURCE_ROOT
-from rotpend_ros.testing.emulated_rig import (arm_and_balance, HilRig, HilSetup,
+from rotpend_ros.testing.emulated_rig import (arm_and_balance, EmulatedRig, EmulatedRigSetup,
                                               wait_driver_ready)
 from rotpend_ros.testing.observer import Recorder
 from rotpend_ros.testing.processes import (default_domain_id, executable, installed_config,
@@ -119,7 +119,8 @@ def time_driver(domain: int, work: Path, runs: int) -> dict[str, Any]:
     out = []
     with Recorder(domain_id=domain) as observer:
         for k in range(runs):
-            rig = HilRig(HilSetup(via='serial', controller=False), work / f'driver{k}', domain)
+            rig = EmulatedRig(EmulatedRigSetup(via='serial', controller=False),
+                              work / f'driver{k}', domain)
             try:
                 rig.start(nodes=False)
                 time.sleep(1.0)  # the board streams before the driver starts
@@ -157,8 +158,8 @@ def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0) -> di
     with Recorder(domain_id=domain) as observer:
         for k in range(starts):
             observer.forget()
-            rig = HilRig(HilSetup(via='serial', params={'driver.configure_retry_s': 0.5}),
-                         work / f'late{k}', domain)
+            setup = EmulatedRigSetup(via='serial', params={'driver.configure_retry_s': 0.5})
+            rig = EmulatedRig(setup, work / f'late{k}', domain)
             try:
                 rig.start(device=False)
                 time.sleep(delay_s)

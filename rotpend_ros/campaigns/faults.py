@@ -31,7 +31,7 @@ from rotpend_ros.core.device.wire_log import CommandRecord, parse_wire_lines
 from rotpend_ros.core.studies.faults import (
     evaluate, expected_bounds, format_table, Injection, InjectionOutcome, kind, KIND_NAMES,
     KindRow, schedule, ScheduleParams, summarise)
-from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
+from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup
 from rotpend_ros.testing.processes import default_domain_id, SOURCE_ROOT, wait_for
 
 #: the emulator's control line that starts / ends each emulator-side kind
@@ -116,7 +116,7 @@ class CampaignSettings:
 class Campaign:
     """Runs the injections on a started rig, observed by a Recorder."""
 
-    def __init__(self, rig: HilRig, observer: Any, settings: CampaignSettings,
+    def __init__(self, rig: EmulatedRig, observer: Any, settings: CampaignSettings,
                  say: Callable[[str], None] = print) -> None:
         self.rig = rig
         self.obs = observer
@@ -364,12 +364,12 @@ def run_campaign(args: argparse.Namespace, say: Callable[[str], None] = print
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     domain = default_domain_id()
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='faults-'))
-    setup = HilSetup(via=args.via, config=args.config,
-                     params={'controller.executor': 'single_threaded'})
+    setup = EmulatedRigSetup(via=args.via, config=args.config,
+                             params={'controller.executor': 'single_threaded'})
     observer = Recorder(domain_id=domain)
     started = time.monotonic()
     try:
-        with HilRig(setup, work, domain) as rig:
+        with EmulatedRig(setup, work, domain) as rig:
             ready = wait_for(lambda: observer.driver_diag().get('state') in
                              ('disarmed', 'fault') and observer.mode, 60.0)
             if not ready:

@@ -30,7 +30,8 @@ from rotpend_ros.core.studies.soak import (balance_report, disturbances, GraphEv
                                            wire_minutes)
 from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.campaigns.faults import WireTail
-from rotpend_ros.testing.emulated_rig import HilRig, HilSetup, wait_balanced, wait_driver_ready
+from rotpend_ros.testing.emulated_rig import (EmulatedRig, EmulatedRigSetup, wait_balanced,
+                                              wait_driver_ready)
 from rotpend_ros.testing.processes import (default_domain_id, emit_report, NodeProcess, ros_env,
                                            SOURCE_ROOT, wait_for)
 
@@ -59,12 +60,12 @@ class HilSoakRig:
     name = 'hil_serial'
 
     def __init__(self, config: str, work: Path, domain: int,
-                 setup: HilSetup | None = None) -> None:
+                 setup: EmulatedRigSetup | None = None) -> None:
         from rotpend_ros.testing.observer import Recorder  # rclpy only where a run needs it
         self.obs = Recorder(domain_id=domain)
-        self.rig = HilRig(setup or HilSetup(via='serial', config=config,
-                                            params={'controller.executor': 'events'}),
-                          work, domain)
+        setup = setup or EmulatedRigSetup(via='serial', config=config,
+                                          params={'controller.executor': 'events'})
+        self.rig = EmulatedRig(setup, work, domain)
         self.tail = WireTail(self.rig.wire_log)
 
     @property

@@ -37,7 +37,7 @@ from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.measure.host_latency import split_gaps
 from rotpend_ros.core.studies.soak import balance_report, GraphEvents, wire_minutes
 from rotpend_ros.core.wrapping import wrap_deg
-from rotpend_ros.testing.emulated_rig import HilSetup, wait_balanced
+from rotpend_ros.testing.emulated_rig import EmulatedRigSetup, wait_balanced
 from rotpend_ros.benchmarks.host_latency import HostProbes, stalls_of, summary
 from rotpend_ros.testing.processes import (default_domain_id, emit_report, ros_env, SOURCE_ROOT,
                                            wait_for)
@@ -175,10 +175,10 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
     driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
     extra = {'timing.sample_rate_hz': rate} if rate else {}
     dt = RigConfig.from_file(config, extra).dt
-    setup = HilSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
-                     driver_process_rt=driver_process_rt, controller_rt=controller_rt,
-                     params={'controller.executor': executor, 'driver.executor': executor,
-                             'driver.io': io, **extra})
+    setup = EmulatedRigSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
+                             driver_process_rt=driver_process_rt, controller_rt=controller_rt,
+                             params={'controller.executor': executor,
+                                     'driver.executor': executor, 'driver.io': io, **extra})
     rig = HilSoakRig(config, work / f'{via}_{io}', domain, setup=setup)
     rig.name = via
     try:

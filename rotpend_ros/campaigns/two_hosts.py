@@ -115,7 +115,7 @@ def run_inside(args: argparse.Namespace) -> dict[str, Any]:
     """On host *a* (this process is inside its namespace): the three phases."""
     os.environ.update(ACROSS_HOSTS_ENV)
     from rotpend_ros.core.config import RigConfig
-    from rotpend_ros.testing.emulated_rig import HilRig, HilSetup
+    from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup
     from rotpend_ros.testing.processes import default_domain_id
     from rotpend_ros.testing.netns import link_counters
     from rotpend_ros.testing.observer import Recorder
@@ -123,8 +123,8 @@ def run_inside(args: argparse.Namespace) -> dict[str, Any]:
     domain = default_domain_id()
     work = Path(args.work_dir)
     obs = Recorder(domain_id=domain)
-    setup = HilSetup(via=args.via, config=args.config, env=dict(ACROSS_HOSTS_ENV))
-    rig = HilRig(setup, work, domain)
+    setup = EmulatedRigSetup(via=args.via, config=args.config, env=dict(ACROSS_HOSTS_ENV))
+    rig = EmulatedRig(setup, work, domain)
     report: dict[str, Any] = {'via': args.via, 'hold_s': args.hold, 'work_dir': str(work)}
     try:
         rig.start()

@@ -26,7 +26,7 @@ from rotpend_ros.tools.pty_bridge import BridgeProcess
 
 
 @dataclass
-class HilSetup:
+class EmulatedRigSetup:
     """What to start.
 
     Attributes
@@ -99,12 +99,12 @@ def _ros_value(value: Any) -> str:
     return str(value)
 
 
-class HilRig:
+class EmulatedRig:
     """Emulator, driver and controller processes on one link; a context manager.
 
     Parameters
     ----------
-    setup : HilSetup
+    setup : EmulatedRigSetup
         What to start.
     work_dir : Path
         Logs and the wire log go here.
@@ -112,7 +112,7 @@ class HilRig:
         ROS_DOMAIN_ID of the children.
     """
 
-    def __init__(self, setup: HilSetup, work_dir: Path, domain_id: int) -> None:
+    def __init__(self, setup: EmulatedRigSetup, work_dir: Path, domain_id: int) -> None:
         self.setup = setup
         self.work_dir = Path(work_dir)
         self.work_dir.mkdir(parents=True, exist_ok=True)
@@ -157,7 +157,7 @@ class HilRig:
         return out
 
     # --- processes ---------------------------------------------------------------------------
-    def start(self, device: bool = True, nodes: bool = True) -> HilRig:
+    def start(self, device: bool = True, nodes: bool = True) -> EmulatedRig:
         """Start the emulator, then the driver (and the controller); ``device`` False: the
         emulator later by :meth:`start_device` (a board powered late); ``nodes`` False: the
         link and the board only, the nodes later by :meth:`start_driver` (a timed start)."""
@@ -215,7 +215,7 @@ class HilRig:
         self.children['controller'] = child
         return child
 
-    def __enter__(self) -> HilRig:
+    def __enter__(self) -> EmulatedRig:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -420,13 +420,13 @@ def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
                  rt_priority: int = 40) -> dict[str, Any]:
     """Start emulator + driver + controller, enable the driver, wait for a balance held
     ``hold_s`` with |wrapped pendulum| < 2 deg; returns the figures of the run."""
-    setup = HilSetup(via=via, params={'controller.executor': 'single_threaded',
-                                      **(params or {})}, rt_priority=rt_priority)
+    setup = EmulatedRigSetup(via=via, params={'controller.executor': 'single_threaded',
+                                              **(params or {})}, rt_priority=rt_priority)
     from rotpend_ros.testing.observer import Recorder  # rclpy only where a run needs it
     observer = Recorder(domain_id=domain_id)
     result: dict[str, Any] = {'via': via, 'balanced': False}
     try:
-        with HilRig(setup, work_dir, domain_id) as rig:
+        with EmulatedRig(setup, work_dir, domain_id) as rig:
             t0 = time.monotonic()
             # The controller's commands, not only its latched mode (published while it
             # starts): a driver armed before they flow trips its command watchdog.

@@ -167,15 +167,23 @@ def test_a_host_stall_keeps_samples_from_the_controller_and_the_command_on_the_p
         mode = Mode.SWING_UP
         calls = 0
 
+        told = 0
+
         def update(self, x, dt):
             self.calls += 1
             return 0.001 * self.calls
+
+        def missed(self, samples):
+            assert samples > 0
+            self.told += samples
 
     law = Counting()
     trace = run_closed_loop(sim, law, 4.0, sim.delivered).arrays()
     n = len(trace['t'])
     held = np.diff(trace['volts']) == 0.0
     assert 0.05 < held.mean() < 0.6 and law.calls == n - np.count_nonzero(held)
+    # every missed sample is told with the next delivered one (a stall at the end is not)
+    assert n - law.calls - round(0.02 / cfg.dt) <= law.told <= n - law.calls
     runs = np.diff(np.flatnonzero(np.concatenate([[True], ~held, [True]])))
     assert runs.max() <= round(0.02 / cfg.dt) + 1  # the last answer, then the stall
     assert np.all(np.diff(trace['volts']) >= 0.0)  # the plant keeps the last command
@@ -357,7 +365,7 @@ def test_presets_are_params_files_a_node_takes_beside_its_rig(tmp_path):
     """config/controllers/*.yaml: each loads beside furuta.yaml as a node would take both
     (--params-file twice), and the Furuta rig's defaults are every preset written for it."""
     assert set(PRESETS) == {'energy_lqr', 'observed', 'smooth', 'robust', 'planned',
-                            'configured'}
+                            'multi_model', 'configured'}
     assert PRESETS['configured'] == {}
     for name, overrides in PRESETS.items():
         cfg = RigConfig({**VALUES, **overrides})

@@ -26,6 +26,7 @@ from rotpend_ros.core.command.inputs import (CommandInputParams, CommandInputs,
 from rotpend_ros.core.control.integral_lqr import IntegralLqr, design_integral_lqr
 from rotpend_ros.core.control.lqr import LqrDesign, design_lqr
 from rotpend_ros.core.control.observer import BalanceObserver
+from rotpend_ros.core.control.robust_lqr import cached_robust_lqr, UncertaintySet
 from rotpend_ros.core.control.double_parallel_swing_up import (ParallelSwingParams,
                                                                make_parallel_swing_up)
 from rotpend_ros.core.control.double_serial_swing_up import (SerialSwingParams,
@@ -93,6 +94,18 @@ class ControllerParams:
     target: tuple[float, ...] = field(default=(), metadata=spec(
         'pendulum angles of the balance equilibrium (empty: plant default)', 'rad',
         -10.0, 10.0))
+    design_uncertainty: float = field(default=0.0, metadata=spec(
+        'robust balance design (core/control/robust_lqr.py): the relative spread of every '
+        'plant and actuator parameter the LQR gains must hold, e.g. 0.2 for +-20 % (0: the '
+        'nominal LQR)', '', 0.0, 0.9, read_only=False))
+    design_delay_samples: int = field(default=0, metadata=spec(
+        'robust design: command delay the gains must hold on top of timing.'
+        'command_delay_samples, up to this many samples', 'samples', 0, 10, read_only=False))
+    design_models: int = field(default=32, metadata=spec(
+        'robust design: sampled models of the stated set', '', 1, 1000, read_only=False))
+    design_seed: int = field(default=0, metadata=spec(
+        "robust design: seed of the models' random stream (its own, disjoint from the score "
+        "benchmark's draws)", '', 0, 2 ** 31 - 1, read_only=False))
     balance_law: str = field(default='lqr', metadata=spec(
         "'lqr': the LQR about the target; 'lqr_integral': the same with integral action on "
         'the arm error (controller.arm_integral_weight), so friction cannot park the arm '
@@ -463,8 +476,24 @@ class RigConfig:
         """The discrete LQR with these state weights about the target (controller.r_weight,
         the sample period and the command delay as configured)."""
         q_eq = np.concatenate([[0.0], self.target()])
-        return design_lqr(rig or self.rig(), q_eq, q_weights, self.values['controller.r_weight'],
-                          self.dt, self.values['timing.command_delay_samples'])
+        spread = self.values['controller.design_uncertainty']
+        delay = self.values['timing.command_delay_samples']
+        if spread <= 0.0 or delay != 1:
+            return design_lqr(rig or self.rig(), q_eq, q_weights,
+                              self.values['controller.r_weight'], self.dt, delay)
+        step = count_step(self.values['sensing.counts_per_rev'])
+        n = self.n_dof
+        uncertainty = UncertaintySet(
+            spread, self.values['controller.design_delay_samples'],
+            tuple([step / math.sqrt(12.0)] * n + [0.0] * n),  # the quantisation of the angles
+            self.values['controller.design_models'], self.values['controller.design_seed'])
+        result = cached_robust_lqr(rig or self.rig(), q_eq, q_weights,
+                                   self.values['controller.r_weight'], self.dt, uncertainty)
+        note = (f'robust LQR over {uncertainty.models} models (+-{100 * spread:g} %, delay '
+                f'+0..{uncertainty.extra_delay_samples}): cost {result.mean_cost_ratio:.3f} of '
+                f"the nominal gain's, worst radius {result.worst_radius:.4f} "
+                f'({result.nominal_worst_radius:.4f} nominal), {result.design_s:.2f} s')
+        return dataclasses.replace(result.design, note=note)
 
     def balance_design(self, rig: Rig | None = None) -> LqrDesign | IntegralLqr:
         """The configured balance law (controller.balance_law) about the target."""

@@ -182,6 +182,7 @@ class Disturbance:
 
 #: The robustness table's rows, in order: name -> disturbance.
 CONDITIONS: dict[str, Disturbance] = {
+    'model +-30 %': Disturbance(model_spread=0.3),
     'model +-20 %': Disturbance(model_spread=0.2),
     'model +-10 %': Disturbance(model_spread=0.1),
     'model +-5 %': Disturbance(model_spread=0.05),

@@ -90,6 +90,9 @@ class ControllerNode(Node):
                         'finite positions and velocities')
         else:
             self.samples += 1
+            unseen = round(gap / self.cfg.dt) - 1  # samples a stall kept from us
+            if unseen > 0:
+                self.core.missed(unseen)
             self.command_pub.publish(encode_float64(self.core.update(x, self.cfg.dt)))
             self.compute_times.append(time.perf_counter() - start)
             if self.core.mode != self.published_mode:
@@ -121,9 +124,10 @@ class ControllerNode(Node):
         self.mode_pub.publish(String(data=new.value))
 
     def describe(self) -> str:
-        """Start-up text: rig, rate, balance law, mode."""
-        return (f'{rig_text(self, self.cfg)}, balance law {self.cfg.controller().balance_law}, '
-                f'mode {self.core.mode.value}'
+        """Start-up text: rig, rate, balance law (and how it was designed), mode."""
+        note = getattr(self.core.balance, 'note', '')
+        return (f'{rig_text(self, self.cfg)}, balance law {self.cfg.controller().balance_law}'
+                + (f' ({note})' if note else '') + f', mode {self.core.mode.value}'
                 + ('' if self.cfg.controller().autostart else ' (call enable)'))
 
     def on_hardware_state(self, msg: String) -> None:

@@ -76,6 +76,7 @@ def run_closed_loop_fast(sim: PlantSimulator, controller: SwitchingController,
     modes: list[str] = []
     rejected = clamped = 0
     volts = 0.0
+    unseen = 0
     length = samples
     for k in range(samples):
         # PlantSimulator.sample: quantise, then VelocityEstimator.update
@@ -89,7 +90,12 @@ def run_closed_loop_fast(sim: PlantSimulator, controller: SwitchingController,
             last, last_t = pos, t
         measured = np.array(pos + vel)
         if delivered is None or delivered():
+            if unseen:  # as run_closed_loop: what the stamps say was missed
+                controller.missed(unseen)
+                unseen = 0
             volts = controller.update(measured, dt)
+        else:
+            unseen += 1
         ts[k] = t
         xs[k] = x
         measured_out[k] = measured

@@ -38,6 +38,8 @@ class LqrDesign:
         Closed-loop eigenvalues of the (augmented) discrete system.
     dt : float
         Design sample period, s.
+    note : str
+        How the gains were designed, for the start-up log ('' for the nominal LQR).
     """
 
     k_state: Array
@@ -46,6 +48,7 @@ class LqrDesign:
     b_d: Array
     closed_loop: Array
     dt: float
+    note: str = ''
 
     def command(self, error: Array, previous_command: float) -> float:
         """Balance command in volts for state error ``error`` (state units)."""

@@ -71,3 +71,10 @@ class BalanceObserver:
         """
         self._inputs.append(command)
         self.x_pred = self.a @ estimate + self.b[:, 0] * self._inputs[0]
+
+    def coast(self, samples: int) -> None:
+        """Advance over ``samples`` samples the controller never saw (a host stall): the plant
+        held the last command sent, so that command is in force over each of them."""
+        for _ in range(samples):
+            self._inputs.append(self._inputs[-1])
+            self.x_pred = self.a @ self.x_pred + self.b[:, 0] * self._inputs[0]

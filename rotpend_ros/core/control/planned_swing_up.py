@@ -20,7 +20,6 @@ arrive with the arm at rest instead:
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 
 import numpy as np
@@ -29,20 +28,13 @@ from rotpend_ros.core.control.swing_up import (EnergySwingParams, SwingUpLaw,
                                                make_energy_swing_up)
 from rotpend_ros.core.control.planning import (Collocation, SwingUpTrajectory, TimeVaryingLqr,
                                                at_hanging_rest, cache_file, cached_plan,
-                                               cached_tracking, tracking_sample)
+                                               cached_tracking, rig_key, tracking_sample)
 from rotpend_ros.core.measure.encoder import rest_positions
 from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
 
 #: bump when the planning problem changes, so stale disk-cached plans are not reused
 PLAN_VERSION = 1
-
-
-def _rig_key(rig: Rig) -> tuple:
-    """Every number the rig's volts-input model depends on."""
-    return (type(rig.plant).__name__, dataclasses.astuple(rig.plant.params),
-            type(rig.actuator).__name__, dataclasses.astuple(rig.actuator.params),
-            rig.voltage_limit)
 
 
 def volts_dynamics(rig: Rig):
@@ -62,7 +54,7 @@ def plan_furuta_swing_up(rig: Rig, p: EnergySwingParams) -> SwingUpTrajectory:
     RuntimeError
         No trajectory within ``plan_voltage`` in ``plan_duration`` (give it more of either).
     """
-    key = (PLAN_VERSION, _rig_key(rig), p.plan_duration, p.plan_intervals, p.plan_voltage)
+    key = (PLAN_VERSION, rig_key(rig), p.plan_duration, p.plan_intervals, p.plan_voltage)
     if key not in _PLANS:
         n = rig.n_dof
         start = np.concatenate([rest_positions(n), np.zeros(n)])
@@ -74,7 +66,7 @@ def plan_furuta_swing_up(rig: Rig, p: EnergySwingParams) -> SwingUpTrajectory:
 
 def furuta_tracking_lqr(rig: Rig, p: EnergySwingParams, dt: float) -> TimeVaryingLqr:
     """Tracking gains along :func:`plan_furuta_swing_up`'s plan, sampled every ``dt`` s."""
-    key = (PLAN_VERSION, _rig_key(rig), p.plan_duration, p.plan_intervals, p.plan_voltage,
+    key = (PLAN_VERSION, rig_key(rig), p.plan_duration, p.plan_intervals, p.plan_voltage,
            dt, tuple(p.track_q_weights), p.track_r_weight)
     if key not in _TRACKING:
         def design() -> TimeVaryingLqr:

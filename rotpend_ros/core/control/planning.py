@@ -13,6 +13,7 @@ Plans and gains take seconds to compute, so they are cached per parameter set on
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import os
@@ -28,6 +29,7 @@ from scipy.linalg import solve_discrete_are
 from scipy.optimize import Bounds, NonlinearConstraint, SR1, minimize
 
 from rotpend_ros.core.control.lqr import delay_augmented, discretise
+from rotpend_ros.core.model.rig import Rig
 from rotpend_ros.core.plants.base import Array
 from rotpend_ros.core.wrapping import wrap_angle
 
@@ -195,6 +197,13 @@ class Collocation:
             return None
         defect = float(np.abs(self.constraints(np.concatenate([x.ravel(), u]))).max())
         return SwingUpTrajectory(t, x, u, defect) if defect < 1e-6 else None
+
+
+def rig_key(rig: Rig) -> tuple:
+    """Every number the rig's volts-input model depends on (a cache key's rig part)."""
+    return (type(rig.plant).__name__, dataclasses.astuple(rig.plant.params),
+            type(rig.actuator).__name__, dataclasses.astuple(rig.actuator.params),
+            rig.voltage_limit)
 
 
 def cache_file(name: str, key: tuple) -> Path:

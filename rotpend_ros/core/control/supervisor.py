@@ -182,6 +182,21 @@ class SwitchingController:
         self.mode = mode
 
     # --- the per-sample law ----------------------------------------------------------------
+    def missed(self, samples: int) -> None:
+        """``samples`` samples went by unseen (a host stall: the sample stamps say so) while
+        the plant held the last command: in balance the observer predicts through them from
+        that command and the arm reference moves on by their time."""
+        if samples <= 0 or self.mode != Mode.BALANCE:
+            return
+        dt = self.balance.dt
+        samples = min(samples, int(round(1.0 / dt)))  # beyond a second nothing is held anyway
+        if self.observer is not None and not self._observer_needs_reset:
+            self.observer.coast(samples)
+        for _ in range(samples):
+            brake = self.params.catch_arm_deceleration * dt
+            self.arm_reference_rate -= min(max(self.arm_reference_rate, -brake), brake)
+            self.arm_reference += self.arm_reference_rate * dt
+
     def pendulum_errors(self, x: Array) -> Array:
         """Wrapped pendulum angle errors from the target (rad)."""
         return wrap_angle(x[1:self.n] - self.target)

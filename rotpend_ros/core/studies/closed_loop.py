@@ -40,15 +40,23 @@ def run_closed_loop(sim: PlantSimulator, controller: SwitchingController,
 
     ``delivered`` (called once per sample) says whether the controller gets the sample; when
     it does not (a host stall), the controller is not called and the plant keeps the last
-    command.  None: every sample is delivered.
+    command; the next delivered sample first tells the controller how many it missed
+    (:meth:`SwitchingController.missed`, as controller_node does from the stamps).  None:
+    every sample is delivered.
     """
     trace = Trace()
     volts = 0.0
+    unseen = 0
     for _ in range(int(round(duration / sim.dt))):
         s = sim.sample()
         measured = np.concatenate([s.position, s.velocity])
         if delivered is None or delivered():
+            if unseen:  # the stamps of the next sample tell a controller what it missed
+                controller.missed(unseen)
+                unseen = 0
             volts = controller.update(measured, sim.dt)
+        else:
+            unseen += 1
         trace.t.append(s.t)
         trace.x.append(sim.x.copy())
         trace.measured.append(measured)

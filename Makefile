@@ -30,6 +30,11 @@ build: venv
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/colcon --log-base $(WS)/log build \
 	  --base-paths . --build-base $(WS)/build --install-base $(WS)/install \
 	  --event-handlers console_direct- >/dev/null
+	# the default controller's swing-up plan and robust gains, cached now, not at a node's start
+	cd $(WS) && PYTHONPATH=$$(ls -d $(CURDIR)/$(WS)/install/rotpend_ros/lib/python3*/site-packages) \
+	  $(CURDIR)/$(BIN)/python -P -c 'from rotpend_ros.core.config import RigConfig; \
+	  from rotpend_ros.core.node_forms import node_controller; \
+	  node_controller(RigConfig.from_file("$(CURDIR)/config/furuta.yaml"))'
 
 demo: build
 	$(BIN)/python -m rotpend_ros.benchmarks.demo --install $(WS)/install --plant $(PLANT) \

@@ -143,3 +143,12 @@ def test_missed_samples_reach_the_observer_only_in_balance(cfg):
     core.observer.reset(np.array([0.0, 0.01, 0.0, 0.0]), 0.0)
     core.missed(5)
     assert not np.array_equal(core.observer.x_pred, np.array([0.0, 0.01, 0.0, 0.0]))
+
+
+def test_missed_samples_move_a_tracked_plan_on():
+    core = RigConfig.from_file(CONFIG, {'swing_up.law': 'planned'}).controller_core()
+    core.enable(True)
+    core.update(np.array([0.0, math.pi, 0.0, 0.0]), core.balance.dt)
+    assert core.swing_up.phase == 'track' and core.swing_up.step == 1
+    core.missed(7)
+    assert core.swing_up.step == 8

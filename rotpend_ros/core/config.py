@@ -492,7 +492,9 @@ class RigConfig:
         note = (f'robust LQR over {uncertainty.models} models (+-{100 * spread:g} %, delay '
                 f'+0..{uncertainty.extra_delay_samples}): cost {result.mean_cost_ratio:.3f} of '
                 f"the nominal gain's, worst radius {result.worst_radius:.4f} "
-                f'({result.nominal_worst_radius:.4f} nominal), {result.design_s:.2f} s')
+                f'({result.nominal_worst_radius:.4f} nominal), '
+                + ('read from the cache' if result.from_cache else 'designed')
+                + f' in {result.design_s:.2f} s')
         return dataclasses.replace(result.design, note=note)
 
     def balance_design(self, rig: Rig | None = None) -> LqrDesign | IntegralLqr:

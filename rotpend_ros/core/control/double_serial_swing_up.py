@@ -174,6 +174,10 @@ class TrajectorySwingUp(SwingUpLaw):
         self.previous = 0.0
         self.attempts = 0
 
+    def missed(self, samples: int) -> None:
+        if self.phase == 'track':  # the plan's time went on; the plant held the last command
+            self.step += samples
+
     def at_hanging_rest(self, x: Array) -> bool:
         """Rods within rest_deg of hanging and every rate below rest_rate."""
         return at_hanging_rest(x, 3, self.params.rest_deg, self.params.rest_rate)

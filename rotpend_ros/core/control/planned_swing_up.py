@@ -121,6 +121,10 @@ class PlannedSwingUp(SwingUpLaw):
     def fell(self) -> None:
         self.fallback.fell()
 
+    def missed(self, samples: int) -> None:
+        if self.phase == 'track':  # the plan's time went on; the plant held the last command
+            self.step += samples
+
     def forget(self) -> None:
         self.fallback.forget()
 

@@ -104,7 +104,9 @@ class RobustLqrDesign:
     worst_radius, nominal_worst_radius : float
         Largest closed-loop spectral radius over the models with K and with K_nominal.
     design_s : float
-        Wall time of the design, s.
+        Wall time of the design (or of its read from the cache), s.
+    from_cache : bool
+        Read back from the disk cache (:func:`cached_robust_lqr`).
     """
 
     design: LqrDesign
@@ -113,6 +115,7 @@ class RobustLqrDesign:
     worst_radius: float
     nominal_worst_radius: float
     design_s: float
+    from_cache: bool = False
 
 
 def design_rng(seed: int) -> np.random.Generator:
@@ -322,7 +325,7 @@ def cached_robust_lqr(rig: Rig, q_eq: Array, q_weights: Array, r_weight: float, 
                            b_d=nominal.b_d, dt=dt,
                            closed_loop=np.linalg.eigvals(a_aug - b_aug @ gain[None, :]))
         return RobustLqrDesign(design, nominal_gain, float(figures[0]), float(figures[1]),
-                               float(figures[2]), time.perf_counter() - start)
+                               float(figures[2]), time.perf_counter() - start, True)
     result = design_robust_lqr(rig, q_eq, q_weights, r_weight, dt, uncertainty)
     d = result.design
     store_arrays(path, gain=np.concatenate([d.k_state, [d.k_delay]]),

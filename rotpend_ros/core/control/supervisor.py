@@ -185,8 +185,13 @@ class SwitchingController:
     def missed(self, samples: int) -> None:
         """``samples`` samples went by unseen (a host stall: the sample stamps say so) while
         the plant held the last command: in balance the observer predicts through them from
-        that command and the arm reference moves on by their time."""
-        if samples <= 0 or self.mode != Mode.BALANCE:
+        that command and the arm reference moves on by their time; in swing-up a tracked plan
+        moves on by them."""
+        if samples <= 0:
+            return
+        if self.mode == Mode.SWING_UP:
+            self.swing_up.missed(samples)
+        if self.mode != Mode.BALANCE:
             return
         dt = self.balance.dt
         samples = min(samples, int(round(1.0 / dt)))  # beyond a second nothing is held anyway

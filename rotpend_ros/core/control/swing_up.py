@@ -80,6 +80,10 @@ class SwingUpLaw(ABC):
     def fell(self) -> None:
         """Called when a catch was lost (balance fell back to swing-up)."""
 
+    def missed(self, samples: int) -> None:
+        """Called when ``samples`` samples went by unseen (a host stall) during swing-up: a
+        law with a time base moves on by them (default: nothing to move)."""
+
     def forget(self) -> None:
         """Called on enable: drop what earlier attempts learnt (default: nothing to drop)."""
 

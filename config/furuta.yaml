@@ -30,11 +30,27 @@
       k_a: 1.0                  # A/V: ASSUMED, paper 001 gives no value for the amplifier gain
       current_limit: 10.0       # A: ASSUMED
       voltage_limit: 10.0       # V: command range of the amplifier input
+    # The default controller is config/controllers/multi_model.yaml's (score: doc/results):
+    # the planned swing-up, a Kalman-filtered balance whose LQR gains hold +-30 % of every
+    # plant and actuator parameter and up to two more samples of delay, and a stiff arm once
+    # settled.  The scheme of paper 001 stays comparable as controllers/energy_lqr.yaml.
     controller:
-      q_weights: [5.0, 50.0, 0.1, 0.5]
+      observer: true
+      observer_coordinates: absolute
+      observer_engage_deg: 3.0
+      observer_input_noise: 2.0
+      balance_law: lqr
+      q_weights: [5.0, 50.0, 30.0, 1.0]
+      r_weight: 5.0
+      settled_q_weights: [200.0, 50.0, 30.0, 1.0]
+      design_uncertainty: 0.3   # the gains hold +-30 % of every parameter (robust_lqr.py)
+      design_delay_samples: 2   # and up to 2 samples of delay more than the timing's
       catch_arm_deceleration: 30.0  # rad/s^2: the arm reference brakes the catch's arm speed
     swing_up:
+      law: planned
       accel_limit: 45.0         # rad/s^2
-      adapt_step: 0.01          # J: E0 up after a swing turning short of the catch, down
-                                # after a pass over the top (Monte Carlo: README)
-      adapt_max: 0.04           # J, either way
+      adapt_step: 0.02          # J: E0 up after a swing turning short of the catch, down
+                                # after a pass over the top
+      adapt_max: 0.1            # J, either way
+      adapt_hysteresis_deg: 2.0
+      adapt_fall_factor: 2.0

@@ -1,4 +1,5 @@
-# 'observed' with integral action on the arm and a stiffer arm and pendulum (Furuta rig).
+# 'observed' with integral action on the arm and a stiffer arm and pendulum (Furuta rig;
+# every other key the rig's default sets set back).
 /**:
   ros__parameters:
     controller:
@@ -9,3 +10,13 @@
       balance_law: lqr_integral
       q_weights: [50.0, 200.0, 0.1, 0.5]
       arm_integral_weight: 20.0
+      settled_q_weights: [50.0, 200.0, 0.1, 0.5]  # = q_weights: no stiffer arm once settled
+      settled_return_rate: 0.5
+      design_uncertainty: 0.0
+      design_delay_samples: 0
+    swing_up:
+      law: energy_pfl
+      adapt_step: 0.01
+      adapt_max: 0.04
+      adapt_hysteresis_deg: 0.0
+      adapt_fall_factor: 1.0

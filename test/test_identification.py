@@ -418,3 +418,21 @@ def test_serial_rig_rod_parameters():
         assert fitted[key].value == pytest.approx(truth[key], rel=0.10), key
     assert fitted['plant.link1'].value == pytest.approx(cfg.values['plant.link1'], rel=0.10)
     assert fitted['plant.j0'].status == 'held'
+
+
+def test_friction_sweep_bounds_the_arm_by_feedback_on_a_stronger_rig():
+    """Legs of 2.5 rad in a 3 rad window on a rig with 30 % more torque and 30 % less arm
+    friction than the model: without the bound the braking distance (about 1 rad from 8 rad/s)
+    carries the arm out of its window; with it every leg brakes in time."""
+    cfg = RigConfig.from_file('config/furuta.yaml')
+    strong = cfg.with_values(actuator__k_a=1.3, plant__arm_coulomb=0.7 * 0.0368,
+                             plant__l21=0.76 * 0.1885)
+    limits = ex.ExperimentLimits(10.0, arm_window=3.0, rest_samples=20)
+    bounded = ex.FrictionSweep(cfg.rig(), limits, travel=2.5)
+    traj = ex.run_experiment(strong.plant_simulator(), bounded, 120.0)
+    assert bounded.status == ex.Status.DONE, bounded.message
+    assert np.max(np.abs(traj.q[:, 0])) < 0.95 * limits.arm_window
+    unbounded = ex.FrictionSweep(cfg.rig(), limits, travel=2.5)
+    unbounded.bound = math.inf
+    ex.run_experiment(strong.plant_simulator(), unbounded, 120.0)
+    assert unbounded.status == ex.Status.STOPPED and 'window' in unbounded.message

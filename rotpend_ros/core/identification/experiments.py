@@ -195,6 +195,7 @@ class _ArmHold:
         n = rig.n_dof
         inertia = rig.plant.mass_matrix(np.concatenate([[0.0], np.full(n - 1, math.pi)]))[0, 0]
         per_volt = rig.actuator.gains()[0]
+        self.inertia, self.per_volt = inertia, per_volt  # kg m^2, N m/V
         w = 2.0 * math.pi * bandwidth_hz
         self.kp = inertia * w * w / per_volt
         self.kd = 2.0 * 0.7 * w * inertia / per_volt
@@ -314,21 +315,35 @@ class FrictionSweep(Experiment):
     ramps the other way.  Fast legs also swing the pendulum out (centrifugal), which is what
     resolves the pendulum's transverse inertia; keep ``travel`` plus the braking distance
     (about 1 rad from 8 rad/s at 10 V on the Furuta) inside the window.
+
+    The arm is bounded by feedback on any rig: a leg also brakes once the arm's distance from
+    where the experiment started plus its stopping distance (rate^2 / 2 a, with ``a`` the base
+    model's deceleration at ``brake_volts`` times ``brake_margin``: a rig with half the
+    model's torque per inertia still stops in time) would pass ``bound`` of the arm window, so
+    legs that walk the arm outward, or a stronger or lighter rig than the model, stay inside.
     """
 
     name = 'friction_sweep'
 
     def __init__(self, rig: Rig, limits: ExperimentLimits, ramp_rate: float = 2.0,
                  travel: float | None = None, max_rate: float = 8.0, legs: int = 8,
-                 brake_bandwidth_hz: float = 2.0, brake_volts: float | None = None) -> None:
+                 brake_bandwidth_hz: float = 2.0, brake_volts: float | None = None,
+                 bound: float = 0.9, brake_margin: float = 0.5) -> None:
         super().__init__(limits)
         travel = 0.6 * limits.arm_window if travel is None else travel
         if not 0.0 < travel < limits.arm_window:
             raise ValueError(f'friction_sweep travel {travel} rad must lie inside the arm '
                              f'window {limits.arm_window} rad')
         self.ramp_rate, self.travel, self.max_rate, self.legs = ramp_rate, travel, max_rate, legs
-        self.brake = _ArmHold(rig, brake_bandwidth_hz).kd
+        if not (0.0 < bound <= 1.0 and 0.0 < brake_margin <= 1.0):
+            raise ValueError(f'friction_sweep bound {bound} and brake_margin {brake_margin} '
+                             'must lie in (0, 1]')
+        hold = _ArmHold(rig, brake_bandwidth_hz)
+        self.brake = hold.kd
         self.brake_volts = limits.voltage_limit if brake_volts is None else brake_volts
+        #: rad/s^2 the brake is counted on (the model's at brake_volts, times the margin)
+        self.deceleration = brake_margin * self.brake_volts * hold.per_volt / hold.inertia
+        self.bound = bound * limits.arm_window
         self._leg = 0
         self._leg_start = 0.0
         self._leg_arm = 0.0
@@ -349,8 +364,10 @@ class FrictionSweep(Experiment):
             return self._braking_volts(rate)
         direction = 1.0 if self._leg % 2 == 0 else -1.0
         volts = direction * self.ramp_rate * (t - self._leg_start)
+        stopping = rate * rate / (2.0 * self.deceleration) if direction * rate > 0.0 else 0.0
         if (direction * (arm - self._leg_arm) > self.travel or abs(rate) > self.max_rate
-                or abs(volts) >= self.limits.voltage_limit):
+                or abs(volts) >= self.limits.voltage_limit
+                or direction * (arm - self.arm_start) + stopping > self.bound):
             self._braking = True
             return self._braking_volts(rate)
         return volts

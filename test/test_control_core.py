@@ -21,7 +21,9 @@ CONFIG = REPO_CONFIG / 'furuta.yaml'
 
 @pytest.fixture(scope='module')
 def cfg_1khz():
-    return RigConfig.from_file(CONFIG, {'timing.sample_rate_hz': 1000.0})
+    """Paper 001's scheme (the energy swing-up, the LQR on the measured states) at 1 kHz."""
+    return RigConfig.from_files([CONFIG, REPO_CONFIG / 'controllers' / 'energy_lqr.yaml'],
+                                {'timing.sample_rate_hz': 1000.0})
 
 
 @pytest.mark.slow

@@ -227,7 +227,8 @@ def test_the_fast_controller_commands_what_the_reference_does(name):
     run = run_closed_loop(cfg.plant_simulator(x0, rig), reference, 3.0).arrays()
     ref, fast = cfg.controller_core(cfg.rig()), cfg.controller_core(cfg.rig())
     fast = FastSwitchingController.from_controller(fast)
-    assert type(fast.swing_up).__name__.startswith('Fast')
+    law = getattr(fast.swing_up, 'fallback', fast.swing_up)  # a planned law's energy fallback
+    assert type(law).__name__.startswith('Fast')
     for c in (ref, fast):
         c.enable(True)
     for measured in run['measured']:

@@ -9,7 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from plant_checks import assert_fast_law_commands_as_the_reference
-from rotpend_ros.core import score
+from rotpend_ros.core.score.cases import make_cases
+from rotpend_ros.core.score.presets import read_presets
+from rotpend_ros.core.score.runner import run_case
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control import planned_swing_up
 from rotpend_ros.core.control.planned_swing_up import (PlannedSwingUp, plan_furuta_swing_up,
@@ -77,10 +79,9 @@ def test_the_plan_is_read_back_from_disk(rig, params):
 
 def test_from_hanging_rest_within_2_deg_by_1_5_s_with_the_arm_at_rest(cfg):
     """Issue 10's nominal target, in the core simulation (score's `planned` controller)."""
-    presets = score.read_presets(config_file('controllers'))
-    case = score.make_cases(cfg.values, {'planned': presets['planned']}, [], 0, 0, 7.0,
-                            7.0)[0]
-    outcome = score.run_case(case)
+    presets = read_presets(config_file('controllers'))
+    case = make_cases(cfg.values, {'planned': presets['planned']}, [], 0, 0, 7.0, 7.0)[0]
+    outcome = run_case(case)
     p = outcome.performance
     assert p.success and p.settle_s <= 1.5, p
     assert p.arm_excursion_deg < 100.0  # the energy law's swing-up turns the arm by 225 deg

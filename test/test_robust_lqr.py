@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from repo_paths import CONFIG as REPO_CONFIG
-from rotpend_ros.core import score
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control import robust_lqr
 from rotpend_ros.core.control.lqr import LqrDesignError
@@ -16,6 +15,8 @@ from rotpend_ros.core.control.robust_lqr import (closed_loop_radii, design_rng,
                                                  sample_rigs,
                                                  UncertaintySet)
 from rotpend_ros.core.control.supervisor import Mode
+from rotpend_ros.core.score.cases import case_configs, case_seed
+from rotpend_ros.core.score.conditions import CONDITIONS, Disturbance
 
 pytestmark = pytest.mark.unit
 
@@ -83,15 +84,15 @@ def test_the_design_stream_and_the_score_draws_are_disjoint(cfg):
                      for s in range(100)}
     design_first = {float(design_rng(s).uniform()) for s in range(100)}
     for seed in range(10):
-        for cond in ('model +-20 %', 'model +-30 %'):
+        for cond in ('model_20', 'model_30'):
             for draw in range(100):
-                rng = np.random.default_rng(score.case_seed(seed, cond, draw))
+                rng = np.random.default_rng(case_seed(seed, CONDITIONS[cond].label, draw))
                 assert tuple(rng.bit_generator.state['state'].values()) not in design_states
                 assert float(rng.uniform()) not in design_first
     # and the model draws of score's case configs are not the design's
     values = dict(cfg.values)
-    _, plant = score.case_configs(values, {}, score.Disturbance(model_spread=0.2),
-                                  score.case_seed(0, 'model +-20 %', 0))
+    _, plant = case_configs(values, {}, Disturbance(model_spread=0.2),
+                            case_seed(0, CONDITIONS['model_20'].label, 0))
     mine = sample_rigs(cfg.rig(), 0.2, 1, design_rng(0))[0]
     assert plant.values['plant.m1'] != mine.plant.params.m1
 

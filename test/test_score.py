@@ -1,6 +1,7 @@
 """The score benchmark: metric definitions, the disturbance harness, the command line."""
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -11,9 +12,14 @@ from rotpend_ros.core.compiled.rig import FastRig
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.core.control.supervisor import Mode
-from rotpend_ros.core.score import (Case, case_configs, controller_overrides,
-                                    default_controllers, Disturbance, DisturbedSimulator,
-                                    make_cases, performance, read_presets, run_case, ScoreError)
+from rotpend_ros.core.score.cases import Case, case_configs, case_seed, make_cases
+from rotpend_ros.core.score.conditions import condition, CONDITIONS, Disturbance, label
+from rotpend_ros.core.score.disturbed import DisturbedSimulator
+from rotpend_ros.core.score.errors import ScoreError
+from rotpend_ros.core.score.metrics import performance
+from rotpend_ros.core.score.presets import (controller_overrides, default_controllers,
+                                            read_presets)
+from rotpend_ros.core.score.runner import run_case
 from rotpend_ros.tools import score as score_tool
 from rotpend_ros.ros.paths import config_file
 
@@ -21,6 +27,8 @@ pytestmark = pytest.mark.unit
 
 VALUES = read_params_file(config_file('furuta.yaml'))
 PRESETS = read_presets(config_file('controllers'))
+#: case_seed(0, 'model +-20 %', 0): the draws the published tables were made with
+MODEL_20_FIRST_SEED = 787602767
 
 
 def named(*names: str) -> dict:
@@ -234,7 +242,7 @@ def test_model_error_perturbs_the_plant_only_and_the_rate_reaches_the_design():
 
 def test_every_controller_meets_the_same_draws():
     cases = make_cases(VALUES, named('energy_lqr', 'smooth'),
-                       ['model +-20 %', 'delay +2 samples'], 3, 7, 8.0, 10.0)
+                       ['model_20', 'delay_2'], 3, 7, 8.0, 10.0)
     by = {}
     for c in cases:
         by.setdefault(c.controller, []).append((c.condition, c.draw, c.seed))
@@ -247,13 +255,32 @@ def test_benchmarks_of_other_seeds_or_other_condition_lists_share_no_draw():
         return {(c.condition, c.seed) for c in make_cases(VALUES, named('energy_lqr'), conditions,
                                                           100, seed, 8.0, 10.0)
                 if c.condition != 'nominal'}
-    model = seeds(0, ['model +-20 %'])
+    model = seeds(0, ['model_20'])
     assert len(model) == 100
     for other in (3, 7):
-        assert not {s for _, s in model} & {s for _, s in seeds(other, ['model +-20 %'])}
+        assert not {s for _, s in model} & {s for _, s in seeds(other, ['model_20'])}
     # the same draws whatever else runs
-    both = seeds(0, ['encoder noise 2 counts', 'model +-20 %'])
-    assert {(c, s) for c, s in both if c == 'model +-20 %'} == model
+    both = seeds(0, ['encoder_noise', 'model_20'])
+    assert {(c, s) for c, s in both if c == 'model_20'} == model
+
+
+def test_every_condition_has_a_name_a_shell_takes_and_a_label_for_the_tables():
+    assert list(CONDITIONS)[:5] == ['model_30', 'model_20', 'model_10', 'model_5',
+                                    'encoder_noise']
+    assert {'delay_2', 'rate_250', 'host_stalls'} <= set(CONDITIONS)
+    for name, row in CONDITIONS.items():
+        assert re.fullmatch(r'[a-z][a-z0-9_]*', name) and row.name == name
+        assert condition(name) is row and label(name) == row.label and row.label != name
+    assert label('nominal') == 'nominal'
+    assert len({row.label for row in CONDITIONS.values()}) == len(CONDITIONS)
+
+
+def test_a_conditions_draws_are_tagged_by_its_label():
+    """The seeds of a condition's draws come from its label, so the tables' draws are those
+    of the label (pinned: the first draw of model +-20 % at seed 0)."""
+    cases = make_cases(VALUES, named('energy_lqr'), ['model_20'], 2, 0, 1.0, 1.0)
+    assert [c.seed for c in cases[1:]] == [case_seed(0, 'model +-20 %', i) for i in range(2)]
+    assert cases[1].seed == MODEL_20_FIRST_SEED
 
 
 def test_unknown_names_are_refused():
@@ -261,6 +288,9 @@ def test_unknown_names_are_refused():
         controller_overrides('nope', PRESETS)
     with pytest.raises(ScoreError, match='unknown condition'):
         make_cases(VALUES, named('energy_lqr'), ['earthquake'], 1, 0, 1.0, 1.0)
+    with pytest.raises(ScoreError, match=r"'delay_4' \(closest: 'delay_\d'\); choose from "
+                       'model_30, model_20, '):
+        condition('delay_4')
 
 
 def test_double_rigs_run_their_configured_controller_and_refuse_a_furuta_design():
@@ -268,10 +298,10 @@ def test_double_rigs_run_their_configured_controller_and_refuse_a_furuta_design(
     with pytest.raises(ScoreError, match='weighs 4 states'):
         make_cases(values, named('robust'), [], 1, 0, 1.0, 1.0)
     assert default_controllers(PRESETS, values) == ['configured']
-    cases = make_cases(values, named('configured'), ['model +-10 %'], 2, 0, 1.0, 1.0)
+    cases = make_cases(values, named('configured'), ['model_10'], 2, 0, 1.0, 1.0)
     assert [(c.controller, c.condition) for c in cases] == [
-        ('configured', 'nominal'), ('configured', 'model +-10 %'),
-        ('configured', 'model +-10 %')]
+        ('configured', 'nominal'), ('configured', 'model_10'),
+        ('configured', 'model_10')]
     # A switch of the model (paper_inertia_terms) is not scaled by a model draw.
     cfg, plant_cfg = case_configs(values, PRESETS['configured'], Disturbance(model_spread=0.1), 3)
     assert plant_cfg.values['plant.paper_inertia_terms'] is False
@@ -281,7 +311,7 @@ def test_double_rigs_run_their_configured_controller_and_refuse_a_furuta_design(
 
 def test_score_of_a_double_rig_from_the_command_line(tmp_path, capsys):
     out = tmp_path / 's.json'
-    assert score_tool.main(['--config', 'double_serial', '--condition', 'model +-5 %',
+    assert score_tool.main(['--config', 'double_serial', '--condition', 'model_5',
                             '--draws', '1', '--duration', '3', '--nominal-duration', '3',
                             '--workers', '1', '--out', str(out)]) == 0
     text = capsys.readouterr().out
@@ -293,6 +323,9 @@ def test_score_of_a_double_rig_from_the_command_line(tmp_path, capsys):
     (['--config', 'no_such_rig'], "unknown rig 'no_such_rig'"),
     (['--controller', 'no_such_law'], "unknown controller 'no_such_law'"),
     (['--draws', '0'], '--draws must be at least 1'),
+    (['--condition', 'model20'], "unknown condition 'model20' (closest: 'model_20')"),
+    (['--condition', 'model +-20 %'], "unknown condition 'model +-20 %'"),
+    (['--controller', 'robst'], "unknown controller 'robst' (closest: 'robust')"),
 ])
 def test_score_refuses_bad_names_with_a_message(args, message, capsys, tmp_path):
     assert score_tool.main(args + ['--out', str(tmp_path / 's.json')]) == 1

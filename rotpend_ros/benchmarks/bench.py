@@ -40,6 +40,7 @@ from rotpend_ros.core.compiled.control import FastSwitchingController
 from rotpend_ros.core.compiled.loop import run_closed_loop_fast
 from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched
 from rotpend_ros.core.compiled.rig import FastRig
+from rotpend_ros.core.studies.executor import Executor
 from rotpend_ros.core.studies.montecarlo import monte_carlo
 from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import SOURCE_ROOT
@@ -118,7 +119,8 @@ def core_figures(quick: bool, config_dir: Path) -> dict[str, Any]:
     cfg = RigConfig.from_file(config_dir / 'furuta.yaml')
     draws, seconds = (10, 2.0) if quick else (100, 10.0)
     start = time.perf_counter()
-    monte_carlo(cfg, draws=2 if not quick else 1, duration=seconds, workers=1)
+    monte_carlo(cfg, draws=2 if not quick else 1, duration=seconds,
+                executor=Executor(workers=1, progress=False))
     ref_wall = (time.perf_counter() - start) / (2 if not quick else 1)
     start = time.perf_counter()
     monte_carlo_batched(cfg, draws=draws, duration=seconds)

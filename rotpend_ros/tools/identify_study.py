@@ -21,6 +21,7 @@ import numpy as np
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.study import MEASURED, OFF_MODEL, run_study, StudyRow
+from rotpend_ros.core.studies import executor as study_executor
 from rotpend_ros.ros.paths import config_file
 
 DEFAULT_CONFIG = config_file('furuta.yaml')
@@ -78,11 +79,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='identify_study', description=__doc__.splitlines()[0])
     ap.add_argument('--config', type=Path, default=DEFAULT_CONFIG)
     ap.add_argument('--seeds', type=int, default=20)
-    ap.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1))
+    study_executor.add_arguments(ap, workers=min(2, os.cpu_count() or 1))
     ap.add_argument('--json', action='store_true')
     a = ap.parse_args(argv)
     cfg = RigConfig.from_file(str(a.config))
-    rows = run_study(cfg, range(a.seeds), a.workers)
+    rows = run_study(cfg, range(a.seeds), study_executor.from_arguments(a))
     print('\n'.join(table(cfg, rows[0])))
     print(f'nominal YAML:    {outcome([r.nominal_settle_s for r in rows])}')
     print(f'identified YAML: {outcome([r.identified_settle_s for r in rows])}')

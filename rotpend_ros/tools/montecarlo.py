@@ -10,6 +10,7 @@ import numpy as np
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.compiled.montecarlo import monte_carlo_batched
+from rotpend_ros.core.studies import executor as study_executor
 from rotpend_ros.core.studies.montecarlo import monte_carlo, success_rate, succeeded
 
 
@@ -22,17 +23,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--rate', type=float, default=1000.0, help='sample rate, Hz')
     ap.add_argument('--duration', type=float, default=13.0, help='seconds per draw')
-    ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--batched', action='store_true',
                     help='all draws stepped together in one process (rotpend_ros.core.compiled): '
                     'the same draws, compiled plants, controllers on floats')
+    study_executor.add_arguments(ap)
     a = ap.parse_args(argv)
+    executor = study_executor.from_arguments(a)
+    if a.batched and executor.scheduler:
+        ap.error('--batched steps every draw in this process: it takes no scheduler '
+                 f'(--scheduler or ${study_executor.SCHEDULER_ENV})')
     cfg = RigConfig.from_file(a.config, {'timing.sample_rate_hz': a.rate})
     start = time.perf_counter()
     if a.batched:
         results = monte_carlo_batched(cfg, a.draws, a.spread, a.seed, a.duration)
     else:
-        results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, a.workers)
+        results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, executor)
     wall = time.perf_counter() - start
     spec = success_rate(results, 3.0, a.duration)
     eventually = success_rate(results, a.duration - 5.0, a.duration)

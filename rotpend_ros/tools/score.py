@@ -15,9 +15,14 @@ from typing import Any, Sequence
 
 from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.score import (CONDITIONS, controller_overrides, default_controllers,
-                                    make_cases, Outcome, read_presets, run_cases, ScoreError,
-                                    success_table)
+from rotpend_ros.core.score.cases import make_cases
+from rotpend_ros.core.score.conditions import CONDITIONS, condition, NOMINAL
+from rotpend_ros.core.score.conditions import label as condition_label
+from rotpend_ros.core.score.errors import ScoreError
+from rotpend_ros.core.score.presets import (controller_overrides, default_controllers,
+                                            read_presets)
+from rotpend_ros.core.score.runner import Outcome, run_cases, success_table
+from rotpend_ros.core.studies import executor as study_executor
 from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import config_file
 
@@ -32,6 +37,9 @@ ROWS = (('success', 'success', '{}'), ('settle_s', 'within 2 deg and held from, 
         ('rms_pendulum_deg', 'steady RMS pendulum, deg', '{:.3f}'),
         ('arm_error_deg', 'steady RMS arm error, deg', '{:.2f}'),
         ('rms_volts', 'steady RMS command, V', '{:.3f}'))
+
+#: the figures of every run the JSON file lists (--out), draw for draw
+RUN_FIELDS = ('success', 'settle_s', 'balance_s', 'peak_volts', 'energy')
 
 
 def resolve_config(name: str) -> Path:
@@ -53,7 +61,7 @@ def _fmt(value: Any, form: str) -> str:
 def table(rig: str, outcomes: Sequence[Outcome], controllers: Sequence[str],
           conditions: Sequence[str], draws: int) -> str:
     """The leaderboard of one rig as aligned text."""
-    nominal = {o.controller: o.performance for o in outcomes if o.condition == 'nominal'}
+    nominal = {o.controller: o.performance for o in outcomes if o.condition == NOMINAL}
     rates = success_table(outcomes)
     width = max(len(label) for _, label, _ in ROWS) + 2
     lines = [f'## {rig}', ' ' * width + ''.join(f'{c:>12}' for c in controllers)]
@@ -61,9 +69,9 @@ def table(rig: str, outcomes: Sequence[Outcome], controllers: Sequence[str],
         lines.append(f'{label:<{width}}' + ''.join(
             f'{_fmt(getattr(nominal[c], key), form):>12}' for c in controllers))
     for cond in conditions:
-        n = draws if CONDITIONS[cond].random else 1
-        label = f'{cond} ({n} draw{"s" if n > 1 else ""}), %'
-        lines.append(f'{label:<{width}}' + ''.join(
+        n = draws if CONDITIONS[cond].disturbance.random else 1
+        row = f'{condition_label(cond)} ({n} draw{"s" if n > 1 else ""}), %'
+        lines.append(f'{row:<{width}}' + ''.join(
             f'{100.0 * rates[cond][c]:>12.0f}' for c in controllers))
     return '\n'.join(lines)
 
@@ -78,12 +86,13 @@ def plot(path: Path, results: dict[str, list[Outcome]],
     fig, axes = plt.subplots(len(results), 1, figsize=(10, 3.5 * len(results)), squeeze=False)
     for ax, (rig, outcomes) in zip(axes[:, 0], results.items()):
         rates = success_table(outcomes)
-        rows = ['nominal'] + list(conditions)
+        rows = [NOMINAL] + list(conditions)
         pos = np.arange(len(rows))
         w = 0.8 / max(1, len(controllers[rig]))
         for i, c in enumerate(controllers[rig]):
             ax.bar(pos + i * w, [100.0 * rates[r][c] for r in rows], w, label=c)
-        ax.set_xticks(pos + 0.4 - w / 2, rows, rotation=30, ha='right', fontsize=8)
+        ax.set_xticks(pos + 0.4 - w / 2, [condition_label(r) for r in rows], rotation=30,
+                      ha='right', fontsize=8)
         ax.set_ylabel('success, %')
         ax.set_ylim(0, 105)
         ax.set_title(rig)
@@ -103,23 +112,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--controller', action='append',
                     help='controller (repeatable; default: every preset written for the rig, '
                     'else configured): ' + ', '.join(presets))
-    ap.add_argument('--condition', action='append',
-                    # argparse %-formats help: the descriptions' own % signs doubled
+    ap.add_argument('--condition', action='append', metavar='NAME',
+                    # argparse %-formats help: the labels' own % signs doubled
                     help=('robustness condition (repeatable; default: all): '
-                          + '; '.join(CONDITIONS)).replace('%', '%%'))
+                          + '; '.join(f'{c.name} ({c.label})' for c in CONDITIONS.values())
+                          ).replace('%', '%%'))
     ap.add_argument('--draws', type=int, default=20, help='draws per random condition')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--duration', type=float, default=10.0, help='s per robustness run')
     ap.add_argument('--nominal-duration', type=float, default=10.0, help='s, nominal run')
-    ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--json', action='store_true', help='print the results as JSON on stdout')
     ap.add_argument('--out', type=Path, default=Path('out/score.json'),
                     help='JSON file (the PNG lands beside it)')
     ap.add_argument('--results', type=Path, help='also write the generated results page '
                     'score.md (and score.json) into this directory (make score: doc/results)')
+    study_executor.add_arguments(ap)
     a = ap.parse_args(argv)
     conditions = a.condition or list(CONDITIONS)
+    executor = study_executor.from_arguments(a)
     try:
+        for name in conditions:
+            condition(name)  # an unknown name stops here, before any rig is read
         if a.draws < 1:
             raise ScoreError(f'--draws must be at least 1, got {a.draws}')
         rigs, controllers = {}, {}
@@ -132,18 +145,24 @@ def main(argv: list[str] | None = None) -> int:
                 values, {n: controller_overrides(n, presets) for n in names}, conditions,
                 a.draws, a.seed, a.duration, a.nominal_duration)
         start = time.perf_counter()
-        results = {rig: run_cases(cases, a.workers) for rig, cases in rigs.items()}
+        results = {rig: run_cases(cases, executor) for rig, cases in rigs.items()}
     except (ScoreError, ConfigError) as err:
         print(f'score: {err}', file=sys.stderr)
         return 1
     wall = time.perf_counter() - start
     report = {'seed': a.seed, 'draws': a.draws, 'duration_s': a.duration, 'wall_s': wall,
               'rigs': {rig: {'nominal': {o.controller: o.performance.as_dict()
-                                         for o in outs if o.condition == 'nominal'},
+                                         for o in outs if o.condition == NOMINAL},
                              'success': success_table(outs)}
                        for rig, outs in results.items()}}
+    # every run, draw for draw (the out file only; the results page keeps the tables' figures)
+    runs = {rig: [[o.controller, o.condition, o.draw]
+                  + [getattr(o.performance, k) for k in RUN_FIELDS] for o in outs]
+            for rig, outs in results.items()}
+    fields = ['controller', 'condition', 'draw', *RUN_FIELDS]
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
+    a.out.write_text(json.dumps({**report, 'run_fields': fields, 'runs': runs}, indent=1)
+                     + '\n', encoding='utf-8')
     png = a.out.with_suffix('.png')
     plot(png, results, controllers, conditions)
     tables = [table(rig, outs, controllers[rig], conditions, a.draws)
@@ -158,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report))
     else:
         print(text)
-        print(f'({wall:.0f} s wall; JSON {a.out}, PNG {png})')
+        print(f'({wall:.0f} s wall on {executor.describe()}; JSON {a.out}, PNG {png})')
     return 0
 
 

@@ -8,7 +8,6 @@ config and on the identified one, so a table shows what identification buys.
 """
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -21,6 +20,7 @@ from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.identification.fit import identify
 from rotpend_ros.core.identification.recorded import IdentificationError, Trajectory
 from rotpend_ros.core.identification.validation import identified_config
+from rotpend_ros.core.studies.executor import Executor
 from rotpend_ros.core.studies.montecarlo import simulate
 
 #: what a real Furuta rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)
@@ -109,10 +109,9 @@ def _job(args: tuple[Mapping[str, Any], int]) -> StudyRow:
     return study_rig(*args)
 
 
-def run_study(cfg: RigConfig, seeds: range, workers: int = 2) -> list[StudyRow]:
-    """:func:`study_rig` for every seed, on ``workers`` processes."""
+def run_study(cfg: RigConfig, seeds: range, executor: Executor | None = None
+              ) -> list[StudyRow]:
+    """:func:`study_rig` for every seed, where ``executor`` says (default: two local
+    processes)."""
     jobs = [(dict(cfg.values), seed) for seed in seeds]
-    if workers <= 1:
-        return [_job(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_job, jobs))
+    return (executor or Executor()).map(_job, jobs, 'identify_study')

@@ -6,7 +6,6 @@ nominal model, as on a rig whose parameters were identified imperfectly.
 """
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -16,6 +15,7 @@ from rotpend_ros.core.config import ACTUATOR_TYPES, RigConfig
 from rotpend_ros.core.studies.metrics import BalanceSummary, summarise
 from rotpend_ros.core.schema import specs_of
 from rotpend_ros.core.studies.closed_loop import run_configured
+from rotpend_ros.core.studies.executor import Executor
 
 # Not physical properties of the rig: left at their nominal values.
 UNPERTURBED = {'plant.g', 'plant.coulomb_smoothing', 'plant.type', 'actuator.current_limit'}
@@ -56,15 +56,14 @@ def _run_draw(args: tuple[Mapping[str, Any], int, dict[str, float], float]) -> D
 
 
 def monte_carlo(cfg: RigConfig, draws: int = 50, spread: float = 0.2, seed: int = 0,
-                duration: float = 13.0, workers: int = 2) -> list[Draw]:
-    """Swing-up and balance of ``draws`` perturbed plants (seeded), ``duration`` s each."""
+                duration: float = 13.0, executor: Executor | None = None) -> list[Draw]:
+    """Swing-up and balance of ``draws`` perturbed plants (seeded), ``duration`` s each, where
+    ``executor`` says (default: two local processes).  The factors are drawn here, so a draw
+    is the same wherever it runs."""
     rng = np.random.default_rng(seed)
     jobs = [(dict(cfg.values), i, perturbed_values(cfg, rng, spread), duration)
             for i in range(draws)]
-    if workers <= 1:
-        return [_run_draw(job) for job in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_run_draw, jobs))
+    return (executor or Executor()).map(_run_draw, jobs, 'montecarlo')
 
 
 def succeeded(draw: Draw, settle_by_s: float, duration: float) -> bool:

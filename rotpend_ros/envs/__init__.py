@@ -7,9 +7,13 @@
     from rotpend_ros.envs.topic import TopicPendulumEnv  # over the topics (needs rclpy)
     env = TopicPendulumEnv('furuta', lockstep=True)
 
+    envs = gym.make_vec('rotpend_ros/Furuta-v0', num_envs=8, task='balance',
+                        vectorization_mode='vector_entry_point')  # plants stepped together
+
 Ids: ``rotpend_ros/Furuta-v0``, ``rotpend_ros/DoubleParallel-v0`` (paper 000's own weak motor),
 ``rotpend_ros/DoubleParallelStrong-v0``, ``rotpend_ros/DoubleSerial-v0``; keyword arguments are
-those of :class:`~rotpend_ros.envs.rotary.RotaryPendulumEnv`.
+those of :class:`~rotpend_ros.envs.rotary.RotaryPendulumEnv` (and ``num_envs`` for
+:class:`~rotpend_ros.envs.vector.RotaryPendulumVectorEnv`).
 """
 try:
     import gymnasium
@@ -19,6 +23,7 @@ except ImportError as err:  # an optional dependency: say which
 
 from rotpend_ros.envs.policy import ControllerPolicy
 from rotpend_ros.envs.rotary import RotaryPendulumEnv
+from rotpend_ros.envs.vector import RotaryPendulumVectorEnv
 
 #: gymnasium id -> rig config name
 RIGS = {'rotpend_ros/Furuta-v0': 'furuta',
@@ -29,6 +34,7 @@ RIGS = {'rotpend_ros/Furuta-v0': 'furuta',
 for _id, _rig in RIGS.items():
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point='rotpend_ros.envs.rotary:RotaryPendulumEnv',
+                           vector_entry_point='rotpend_ros.envs.vector:RotaryPendulumVectorEnv',
                            kwargs={'rig': _rig}, disable_env_checker=False)
 
-__all__ = ['ControllerPolicy', 'RotaryPendulumEnv', 'RIGS']
+__all__ = ['ControllerPolicy', 'RotaryPendulumEnv', 'RotaryPendulumVectorEnv', 'RIGS']

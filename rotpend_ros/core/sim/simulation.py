@@ -92,8 +92,20 @@ class PlantSimulator:
 
     def advance(self, volts: float) -> None:
         """Queue the (accepted) command for the latest sample and integrate one sample."""
+        applied = self.command(volts)
+        self.arrive(self.rig.step(self.x, applied, self.dt, self.substeps))
+
+    def command(self, volts: float) -> float:
+        """The first half of :meth:`advance`: queue ``volts`` (clamped, NaN/inf as 0 V) and
+        return the command applied over the coming sample, V (for a caller that integrates
+        many simulators at once)."""
         self._queue.append(self.rig.clamp(volts) if np.isfinite(volts) else 0.0)
         self.applied = self._queue.popleft()
-        self.x = self.rig.step(self.x, self.applied, self.dt, self.substeps)
+        return self.applied
+
+    def arrive(self, x: Array) -> None:
+        """The second half of :meth:`advance`: the plant reached ``x`` one sample on with the
+        command of :meth:`command` held."""
+        self.x = np.asarray(x, dtype=float)
         self.steps += 1
         self.t = self.steps * self.dt

@@ -211,7 +211,7 @@ class StampObserver:
     subscribers are depth 1).  Diagnostics are kept as (receive time, name, values).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, namespaces: Sequence[str] = ('',)) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
@@ -225,11 +225,21 @@ class StampObserver:
         self.node = Node('bench_observer', context=self.context)
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.lock = threading.Lock()
-        self.states: list[tuple[float, float]] = []
-        self.commands: list[float] = []
+        #: per rig namespace ('' the observer's own): (receive time, stamp) of each sample,
+        #: receive time of each command
+        self.streams: dict[str, tuple[list[tuple[float, float]], list[float]]] = {}
         self.diagnostics: list[tuple[float, str, dict[str, str]]] = []
-        self.node.create_subscription(JointState, JOINT_STATES, self._on_state, deep)
-        self.node.create_subscription(Float64, MOTOR_COMMAND, self._on_command, deep)
+        for ns in namespaces:
+            states: list[tuple[float, float]] = []
+            commands: list[float] = []
+            self.streams[ns] = (states, commands)
+            prefix = f'{ns.rstrip("/")}/' if ns else ''
+            self.node.create_subscription(JointState, prefix + JOINT_STATES,
+                                          lambda m, s=states: self._on_state(m, s), deep)
+            self.node.create_subscription(Float64, prefix + MOTOR_COMMAND,
+                                          lambda m, c=commands: self._on_command(c), deep)
+        # the first namespace's streams (the one rig of make bench)
+        self.states, self.commands = self.streams[namespaces[0]]
         self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, 50)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -241,14 +251,14 @@ class StampObserver:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def _on_state(self, msg: Any) -> None:
+    def _on_state(self, msg: Any, states: list[tuple[float, float]]) -> None:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self.lock:
-            self.states.append((time.monotonic(), stamp))
+            states.append((time.monotonic(), stamp))
 
-    def _on_command(self, msg: Any) -> None:
+    def _on_command(self, commands: list[float]) -> None:
         with self.lock:
-            self.commands.append(time.monotonic())
+            commands.append(time.monotonic())
 
     def _on_diag(self, msg: Any) -> None:
         now = time.monotonic()
@@ -300,20 +310,33 @@ def counter_rate(diagnostics: list[tuple[float, str, dict[str, str]]], name_part
 def observe(obs: StampObserver, procs: dict[str, int], rate: float, window: float,
             lockstep: bool = False) -> dict[str, Any]:
     """The loop's figures over the next ``window`` seconds, as ``obs`` sees the topics."""
-    period = 1.0 / rate
+    cpu, t0, t1 = cpu_window(procs, window)
+    return {'cpu_percent': cpu, **stream_figures(obs, '', rate, t0, t1, lockstep)}
+
+
+def cpu_window(procs: dict[str, int], window: float) -> tuple[dict[str, float], float, float]:
+    """Wait ``window`` s (the observer records meanwhile); CPU % of each process over it and
+    the window's monotonic start and end."""
     cpu0 = {name: cpu_seconds(pid) for name, pid in procs.items()}
     t0 = time.monotonic()
-    threading.Event().wait(window)  # the measurement window: the observer records meanwhile
+    threading.Event().wait(window)
     t1 = time.monotonic()
     cpu = {name: round(100.0 * (cpu_seconds(pid) - cpu0[name]) / (t1 - t0), 1)
            for name, pid in procs.items()}
+    return cpu, t0, t1
+
+
+def stream_figures(obs: StampObserver, namespace: str, rate: float, t0: float, t1: float,
+                   lockstep: bool = False) -> dict[str, Any]:
+    """The figures of one rig's topics (``namespace`` of ``obs``) between ``t0`` and ``t1``."""
+    period = 1.0 / rate
     with obs.lock:
-        states = np.asarray(obs.states).reshape(-1, 2)
-        crx = np.asarray(obs.commands)
+        states = np.asarray(obs.streams[namespace][0]).reshape(-1, 2)
+        crx = np.asarray(obs.streams[namespace][1])
     keep = (states[:, 0] >= t0) & (states[:, 0] <= t1)
     rx, stamps = states[keep, 0], states[keep, 1]
     crx = crx[(crx >= t0) & (crx <= t1)]
-    out: dict[str, Any] = {'cpu_percent': cpu, 'received': int(len(rx)), 'window': (t0, t1)}
+    out: dict[str, Any] = {'received': int(len(rx)), 'window': (t0, t1)}
     if len(rx) < 2:
         return out
     if lockstep:  # stamps are simulated time: samples advanced per wall second
@@ -332,6 +355,8 @@ def observe(obs: StampObserver, procs: dict[str, int], rate: float, window: floa
         'observed_round_trip': {k.replace('_us', '_ms'): None if v is None
                                 else round(v / 1e3, 3) for k, v in percentiles_us(trips).items()},
         'round_trips_ms': [round(t * 1e3, 4) for t in trips],
+        # samples due in the window whose command came back before the next sample
+        'on_time_percent': round(100.0 * len(trips) / (span / period + 1.0), 3),
     })
     return out
 

@@ -1,0 +1,192 @@
+"""`bench_rigs`: how many simulated rigs one host holds in real time.
+
+For N = 1, 2, 4, 8 ... (``--max``): N rigs, each simulator_node + controller_node in its own
+namespace (/rig0 ... /rigN-1, one DDS domain), the controllers enabled after a reset; then one
+observer (bench.py's StampObserver, one subscription per rig) records every rig's topics over
+the window.  Per N, from each simulator_node's own diagnostics: the worst rig's samples on
+time (the smaller of: samples not published late in a catch-up after a late tick, and
+commands received per sample), its round trip p50 / p99 (sample out to command in, the
+node's own); missing samples in the stamps the observer received; the CPU of all node
+processes.  It stops after the first N with a rig below ``--on-time`` % (99.9).
+Prints a table, writes JSON and, with ``--results``, doc/results/bench_rigs.md.  The figures
+mean something only on an otherwise idle machine: the load average is printed with them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+from rotpend_ros.benchmarks.bench import cpu_window, StampObserver, stream_figures
+from rotpend_ros.results import publish
+from rotpend_ros.testing.observer import Recorder
+from rotpend_ros.testing.processes import (default_domain_id, executable, installed_config,
+                                           NodeProcess, ros_env, wait_for)
+
+
+def start_rigs(install: Path, n: int, rate: float, env: dict[str, str], logs: Path
+               ) -> dict[str, NodeProcess]:
+    """simulator_node and controller_node of N Furuta rigs, one namespace each."""
+    config = installed_config(install, 'furuta')
+    procs = {}
+    for k in range(n):
+        for node in ('simulator_node', 'controller_node'):
+            procs[f'rig{k}/{node}'] = NodeProcess(
+                [str(executable(install, node)), '--ros-args', '-r', f'__ns:=/rig{k}',
+                 '--params-file', str(config), '-p', f'timing.sample_rate_hz:={rate}',
+                 '-p', 'controller.autostart:=false'], env, logs / f'rig{k}_{node}.log')
+    return procs
+
+
+def arm(namespace: str, domain: int) -> None:
+    """Reset the rig's simulator and enable its controller once commands flow."""
+    rec = Recorder(namespace=namespace, domain_id=domain)
+    try:
+        rec.wait_for(lambda r: len(r.data.command) > 10, 60.0, f'{namespace} commands flowing')
+        rec.reset_simulator()
+        rec.enable_controller(True)
+    finally:
+        rec.close()
+
+
+def node_figures(diagnostics: list[tuple[float, str, dict[str, str]]], namespace: str,
+                 t0: float, t1: float) -> dict[str, Any]:
+    """The rig's simulator_node's own view over the window, from its diagnostics (about 1 Hz,
+    the first and the last report around the window): samples, those on time (not published
+    late in a catch-up after a late tick), commands received per sample, its round trip p50 /
+    p99."""
+    name = f'{namespace}/simulator_node'
+    points = [v for at, n, v in diagnostics if n == name and t0 - 1.5 <= at <= t1 + 1.5]
+    if len(points) < 2:
+        return {}
+    first, last = points[0], points[-1]
+
+    def delta(key: str) -> float:
+        return float(last[key]) - float(first[key])
+    samples = delta('samples')
+    if samples <= 0:
+        return {}
+    late = delta('samples_caught_up')  # a tick k samples behind publishes k - 1 of them late
+    return {'samples': int(samples),
+            'on_time_percent': round(100.0 * (1.0 - late / samples), 3),
+            'answered_percent': round(100.0 * min(1.0, delta('commands_received') / samples), 3),
+            'round_trip_p50_ms': _number(last.get('round_trip_p50_ms')),
+            'round_trip_p99_ms': _number(last.get('round_trip_p99_ms'))}
+
+
+def _number(text: str | None) -> float | None:
+    try:
+        return float(text) if text is not None else None
+    except ValueError:
+        return None
+
+
+def measure(install: Path, n: int, rate: float, window: float, logs: Path) -> dict[str, Any]:
+    """N rigs started, armed and observed over ``window`` s; every process stopped after."""
+    domain = default_domain_id()
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    namespaces = [f'/rig{k}' for k in range(n)]
+    procs = start_rigs(install, n, rate, ros_env(install, domain), logs)
+    obs = None
+    try:
+        for ns in namespaces:
+            arm(ns, domain)
+        obs = StampObserver(namespaces)
+
+        def flowing() -> bool:
+            with obs.lock:
+                return all(len(states) >= 200 and len(commands) >= 200
+                           for states, commands in obs.streams.values())
+        if not wait_for(flowing, 60.0, 0.05):
+            raise TimeoutError(f'the observer saw fewer than 200 samples and commands of a rig '
+                               f'in 60 s ({n} rigs)')
+        cpu, t0, t1 = cpu_window({k: p.popen.pid for k, p in procs.items()}, window)
+        threading.Event().wait(1.5)  # the diagnostics that close the window
+        with obs.lock:
+            diagnostics = list(obs.diagnostics)
+        rigs = {ns: stream_figures(obs, ns, rate, t0, t1) for ns in namespaces}
+        nodes = {ns: node_figures(diagnostics, ns, t0, t1) for ns in namespaces}
+    finally:
+        codes = {name: p.stop() for name, p in procs.items()}
+        if obs is not None:
+            obs.close()
+
+    def worst(key: str, pick: Any, missing: float) -> float:
+        return pick(missing if r.get(key) is None else r[key] for r in nodes.values())
+    on_time = min(worst('on_time_percent', min, 0.0), worst('answered_percent', min, 0.0))
+    return {
+        'rigs': n,
+        'on_time_percent_worst': on_time,
+        'missing_percent_worst': max(r.get('missing_percent', 100.0) for r in rigs.values()),
+        'round_trip_p50_ms_worst': worst('round_trip_p50_ms', max, float('nan')),
+        'round_trip_p99_ms_worst': worst('round_trip_p99_ms', max, float('nan')),
+        'cpu_percent_total': round(sum(cpu.values()), 1),
+        'cpu_percent': cpu, 'exit_codes': codes,
+        'per_rig': {ns: {'node': nodes[ns],
+                         'observer': {k: v for k, v in r.items()
+                                      if k not in ('round_trips_ms', 'window')}}
+                    for ns, r in rigs.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure N = 1, 2, 4 ... until a rig misses the on-time share; print the table."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--install', type=Path, default=Path('.ws/install'),
+                    help='colcon install tree (make build)')
+    ap.add_argument('--rate', type=float, default=500.0, help='sample rate, Hz')
+    ap.add_argument('--window', type=float, default=10.0, help='measurement window, s')
+    ap.add_argument('--max', type=int, default=16, help='largest N tried')
+    ap.add_argument('--on-time', type=float, default=99.9,
+                    help='share of samples on time a rig must hold, %%')
+    ap.add_argument('--out', type=Path, default=Path('out/bench_rigs.json'))
+    ap.add_argument('--results', type=Path, help='also write bench_rigs.md/.json here')
+    a = ap.parse_args(argv)
+    try:
+        executable(a.install, 'simulator_node')
+    except FileNotFoundError as err:
+        print(f'bench_rigs: {err}', file=sys.stderr)
+        return 1
+    load = os.getloadavg()
+    rows: list[dict[str, Any]] = []
+    held = 0
+    with tempfile.TemporaryDirectory(prefix='bench_rigs_') as tmp:
+        n = 1
+        while n <= a.max:
+            row = measure(a.install.resolve(), n, a.rate, a.window, Path(tmp))
+            rows.append(row)
+            print(f'N={n}: {row["on_time_percent_worst"]:.2f} % on time', file=sys.stderr,
+                  flush=True)
+            if row['on_time_percent_worst'] < a.on_time:
+                break
+            held = n
+            n *= 2
+    lines = [f'{"N":>3}{"on time, worst rig %":>22}{"missing %":>11}{"rtt p50 ms":>12}'
+             f'{"rtt p99 ms":>12}{"CPU % (all)":>13}']
+    for r in rows:
+        lines.append(f'{r["rigs"]:>3}{r["on_time_percent_worst"]:>22.3f}'
+                     f'{r["missing_percent_worst"]:>11.2f}{r["round_trip_p50_ms_worst"]:>12.3f}'
+                     f'{r["round_trip_p99_ms_worst"]:>12.3f}{r["cpu_percent_total"]:>13.0f}')
+    lines += ['', f'largest N held at {a.rate:g} Hz with >= {a.on_time:g} % on time: {held}',
+              f'(load average before the run: {", ".join(f"{v:.2f}" for v in load)})']
+    text = '\n'.join(lines)
+    report = {'rate_hz': a.rate, 'window_s': a.window, 'on_time_required_percent': a.on_time,
+              'largest_held': held, 'load_average_before': load, 'rows': rows}
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
+    print(text)
+    if a.results:
+        page = publish(a.results, 'bench_rigs', 'Simulated rigs per host (bench_rigs)',
+                       'bench_rigs ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+                       report, text)
+        print(f'results page {page}', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -71,3 +71,27 @@ def publish(directory: str | Path, name: str, title: str, command: str,
     path = directory / f'{name}.md'
     path.write_text(page, encoding='utf-8')
     return path
+
+
+def add_arguments(parser: Any, name: str) -> None:
+    """A benchmark's ``--out`` (its JSON, default out/<name>.json) and ``--results`` (also the
+    page: a directory, doc/results for the docs) options, as :func:`finish` takes them."""
+    parser.add_argument('--out', type=Path, default=Path(f'out/{name}.json'),
+                        help='JSON file of the figures')
+    parser.add_argument('--results', type=Path,
+                        help=f'also write the page {name}.md (and {name}.json) here')
+
+
+def finish(out: Path, results: Path | None, name: str, title: str,
+           argv: list[str] | None, report: dict[str, Any], table: str) -> None:
+    """A benchmark's last step: the report as JSON at ``out``, the table on stdout, and with
+    ``results`` (a directory) the page :func:`publish` writes, its path on stderr; the page's
+    command is ``name`` with ``argv`` (None: this process's arguments)."""
+    import sys
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
+    print(table)
+    if results:
+        args = argv if argv is not None else sys.argv[1:]
+        page = publish(results, name, title, ' '.join([name, *args]), report, table)
+        print(f'results page {page}', file=sys.stderr)

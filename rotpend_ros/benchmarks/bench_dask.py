@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rotpend_ros.results import publish
+from rotpend_ros import results
 from rotpend_ros.testing.dask_cluster import DaskCluster
 from rotpend_ros.testing.processes import ros_env
 
@@ -64,8 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=10.0, help='s per robustness run')
     ap.add_argument('--kill-at', type=float, default=0.3,
                     help='fraction of the draws done when a worker is killed')
-    ap.add_argument('--out', type=Path, default=Path('out/bench_dask.json'))
-    ap.add_argument('--results', type=Path, help='also write bench_dask.md/.json here')
+    results.add_arguments(ap, 'bench_dask')
     a = ap.parse_args(argv)
     args = ['--draws', str(a.draws), '--duration', str(a.duration),
             '--nominal-duration', str(a.duration)]
@@ -108,14 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     report = {'args': args, 'runs_per_study': cases, 'speedup_2_over_1': one / two,
               'runs': {name: {k: v for k, v in r.items() if k != 'report'}
                        for name, r in runs.items()}}
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
-    print(text)
-    if a.results:
-        page = publish(a.results, 'bench_dask', 'Studies on a Dask cluster (bench_dask)',
-                       'bench_dask ' + ' '.join(argv if argv is not None else sys.argv[1:]),
-                       report, text)
-        print(f'results page {page}', file=sys.stderr)
+    results.finish(a.out, a.results, 'bench_dask', 'Studies on a Dask cluster (bench_dask)',
+                   argv, report, text)
     return 0 if all(r['same_json'] for r in runs.values()) else 1
 
 

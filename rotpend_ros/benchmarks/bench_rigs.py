@@ -14,7 +14,6 @@ mean something only on an otherwise idle machine: the load average is printed wi
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -23,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.benchmarks.bench import cpu_window, StampObserver, stream_figures
-from rotpend_ros.results import publish
+from rotpend_ros import results
 from rotpend_ros.testing.observer import Recorder
 from rotpend_ros.testing.processes import (default_domain_id, executable, installed_config,
                                            NodeProcess, ros_env, wait_for)
@@ -144,8 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--max', type=int, default=16, help='largest N tried')
     ap.add_argument('--on-time', type=float, default=99.9,
                     help='share of samples on time a rig must hold, %%')
-    ap.add_argument('--out', type=Path, default=Path('out/bench_rigs.json'))
-    ap.add_argument('--results', type=Path, help='also write bench_rigs.md/.json here')
+    results.add_arguments(ap, 'bench_rigs')
     a = ap.parse_args(argv)
     try:
         executable(a.install, 'simulator_node')
@@ -177,14 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     text = '\n'.join(lines)
     report = {'rate_hz': a.rate, 'window_s': a.window, 'on_time_required_percent': a.on_time,
               'largest_held': held, 'load_average_before': load, 'rows': rows}
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
-    print(text)
-    if a.results:
-        page = publish(a.results, 'bench_rigs', 'Simulated rigs per host (bench_rigs)',
-                       'bench_rigs ' + ' '.join(argv if argv is not None else sys.argv[1:]),
-                       report, text)
-        print(f'results page {page}', file=sys.stderr)
+    results.finish(a.out, a.results, 'bench_rigs', 'Simulated rigs per host (bench_rigs)',
+                   argv, report, text)
     return 0
 
 

@@ -9,16 +9,14 @@ wall time.  Prints a table, writes JSON and, with ``--results``, doc/results/ben
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from rotpend_ros.envs import RotaryPendulumEnv, RotaryPendulumVectorEnv
-from rotpend_ros.results import publish
+from rotpend_ros import results
 
 
 def rate(step: Callable[[np.ndarray], None], actions: np.ndarray) -> float:
@@ -57,8 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--envs', type=int, action='append', help='N (repeatable; default 1 4 16 '
                     '64)')
     ap.add_argument('--steps', type=int, default=400, help='steps per measurement')
-    ap.add_argument('--out', type=Path, default=Path('out/bench_vector.json'))
-    ap.add_argument('--results', type=Path, help='also write bench_vector.md/.json here')
+    results.add_arguments(ap, 'bench_vector')
     a = ap.parse_args(argv)
     rows: dict[str, dict[str, Any]] = {}
     lines = [f'{"rig":<16}{"N":>5}{"vector, steps/s":>18}{"N single, steps/s":>20}'
@@ -72,14 +69,8 @@ def main(argv: list[str] | None = None) -> int:
             print(lines[-1], file=sys.stderr, flush=True)
     text = '\n'.join(lines)
     report = {'steps': a.steps, 'rows': rows}
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
-    print(text)
-    if a.results:
-        page = publish(a.results, 'bench_vector', 'Vector environments (bench_vector)',
-                       'bench_vector ' + ' '.join(argv if argv is not None else sys.argv[1:]),
-                       report, text)
-        print(f'results page {page}', file=sys.stderr)
+    results.finish(a.out, a.results, 'bench_vector', 'Vector environments (bench_vector)',
+                   argv, report, text)
     return 0
 
 

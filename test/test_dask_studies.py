@@ -10,7 +10,8 @@ from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.score.cases import make_cases
 from rotpend_ros.core.score.presets import read_presets
 from rotpend_ros.core.score.runner import run_cases
-from rotpend_ros.core.studies.executor import Executor, Progress, SCHEDULER_ENV
+from rotpend_ros.core.studies.executor import Executor, ExecutorError, Progress, SCHEDULER_ENV
+from rotpend_ros.testing.dask_cluster import free_port
 from rotpend_ros.core.studies.montecarlo import monte_carlo
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.ros.paths import config_file
@@ -85,6 +86,19 @@ def test_a_local_cluster_gives_the_local_pools_json(tmp_path, monkeypatch):
         return data
     assert report('dask.json') == report('local.json')
     assert len(report('local.json')['runs']['furuta']) == 3
+
+
+@pytest.mark.process  # the client's platform query runs `uname`
+def test_a_scheduler_out_of_reach_is_a_one_line_error(tmp_path, capsys):
+    port = free_port()  # nothing listens there
+    address = f'tcp://127.0.0.1:{port}'
+    with pytest.raises(ExecutorError, match=f"cannot reach the Dask scheduler '{address}'"):
+        Executor(scheduler=address, connect_timeout_s=1.0).map(abs, [1])
+    assert score_tool.main(['--scheduler', address, '--connect-timeout', '1', '--controller',
+                            'robust', '--condition', 'model_5', '--draws', '1',
+                            '--out', str(tmp_path / 's.json')]) == 1
+    err = capsys.readouterr().err
+    assert 'score: cannot reach the Dask scheduler' in err and 'Traceback' not in err
 
 
 @pytest.fixture(scope='module')

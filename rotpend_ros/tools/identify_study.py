@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Sequence
 
@@ -83,7 +84,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--json', action='store_true')
     a = ap.parse_args(argv)
     cfg = RigConfig.from_file(str(a.config))
-    rows = run_study(cfg, range(a.seeds), study_executor.from_arguments(a))
+    try:
+        rows = run_study(cfg, range(a.seeds), study_executor.from_arguments(a))
+    except study_executor.ExecutorError as err:
+        print(f'identify_study: {err}', file=sys.stderr)
+        return 1
     print('\n'.join(table(cfg, rows[0])))
     print(f'nominal YAML:    {outcome([r.nominal_settle_s for r in rows])}')
     print(f'identified YAML: {outcome([r.identified_settle_s for r in rows])}')

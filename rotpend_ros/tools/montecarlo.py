@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -37,7 +38,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.batched:
         results = monte_carlo_batched(cfg, a.draws, a.spread, a.seed, a.duration)
     else:
-        results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, executor)
+        try:
+            results = monte_carlo(cfg, a.draws, a.spread, a.seed, a.duration, executor)
+        except study_executor.ExecutorError as err:
+            print(f'montecarlo: {err}', file=sys.stderr)
+            return 1
     wall = time.perf_counter() - start
     spec = success_rate(results, 3.0, a.duration)
     eventually = success_rate(results, a.duration - 5.0, a.duration)

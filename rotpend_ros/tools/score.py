@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                 a.draws, a.seed, a.duration, a.nominal_duration)
         start = time.perf_counter()
         results = {rig: run_cases(cases, executor) for rig, cases in rigs.items()}
-    except (ScoreError, ConfigError) as err:
+    except (ScoreError, ConfigError, study_executor.ExecutorError) as err:
         print(f'score: {err}', file=sys.stderr)
         return 1
     wall = time.perf_counter() - start

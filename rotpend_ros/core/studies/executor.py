@@ -27,6 +27,10 @@ J = TypeVar('J')
 R = TypeVar('R')
 
 
+class ExecutorError(RuntimeError):
+    """The cluster named cannot be reached; the message names its address."""
+
+
 class Progress:
     """Draws done / total, rate and ETA on a stream, at most every ``interval_s`` and at the end.
 
@@ -83,12 +87,15 @@ class Executor:
         besides, as the scheduler's ``allowed-failures`` permits).
     progress : bool
         Report draws done, rate and ETA on stderr.
+    connect_timeout_s : float
+        Longest wait for the scheduler to answer, s.
     """
 
     workers: int = 2
     scheduler: str | None = None
     retries: int = 3
     progress: bool = True
+    connect_timeout_s: float = 30.0
 
     def describe(self) -> str:
         """Where the draws run, for a report."""
@@ -122,7 +129,12 @@ class Executor:
         from distributed import as_completed as dask_completed, Client  # only when asked for
         # Keys of this run alone: the scheduler never hands back another run's results.
         run = f'{name}-{uuid.uuid4().hex[:12]}'
-        with Client(self.scheduler, timeout='30s') as client:
+        try:
+            client = Client(self.scheduler, timeout=f'{self.connect_timeout_s}s')
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ExecutorError(f'cannot reach the Dask scheduler {self.scheduler!r} '
+                                f'(--scheduler or ${SCHEDULER_ENV}): {err}') from None
+        with client:
             futures = client.map(fn, jobs, key=[f'{run}-{i}' for i in range(len(jobs))],
                                  retries=self.retries)
             index = {f.key: i for i, f in enumerate(futures)}
@@ -152,7 +164,7 @@ def scheduler_address(given: str | None) -> str | None:
 
 def add_arguments(parser: argparse.ArgumentParser, workers: int = 2) -> None:
     """The options every study takes: ``--workers``, ``--scheduler``, ``--retries``,
-    ``--no-progress``."""
+    ``--connect-timeout``, ``--no-progress``."""
     group = parser.add_argument_group('where the draws run')
     group.add_argument('--workers', type=int, default=workers,
                        help=f'local processes without a scheduler (default {workers})')
@@ -161,6 +173,8 @@ def add_arguments(parser: argparse.ArgumentParser, workers: int = 2) -> None:
                        f'${SCHEDULER_ENV}, else the local processes)')
     group.add_argument('--retries', type=int, default=3,
                        help='times a cluster re-runs a draw that raised (default 3)')
+    group.add_argument('--connect-timeout', type=float, default=30.0, metavar='S',
+                       help='longest wait for the scheduler to answer, s (default 30)')
     group.add_argument('--no-progress', action='store_true',
                        help='no progress lines (draws done / total, rate, ETA) on stderr')
 
@@ -168,4 +182,5 @@ def add_arguments(parser: argparse.ArgumentParser, workers: int = 2) -> None:
 def from_arguments(args: argparse.Namespace) -> Executor:
     """The executor of a study's parsed :func:`add_arguments` options."""
     return Executor(workers=args.workers, scheduler=scheduler_address(args.scheduler),
-                    retries=args.retries, progress=not args.no_progress)
+                    retries=args.retries, progress=not args.no_progress,
+                    connect_timeout_s=args.connect_timeout)

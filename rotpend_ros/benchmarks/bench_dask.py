@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros import results
+from rotpend_ros.benchmarks.bench import cpu_seconds
 from rotpend_ros.testing.dask_cluster import DaskCluster
 from rotpend_ros.testing.processes import ros_env
 
@@ -26,13 +27,23 @@ from rotpend_ros.testing.processes import ros_env
 PROGRESS = re.compile(r'score: (\d+)/(\d+) draws')
 
 
-def score(args: list[str], out: Path, log: Path, scheduler: str | None = None,
-          kill: DaskCluster | None = None, kill_at: float = 0.3) -> dict[str, Any]:
-    """One ``score`` run; with ``kill``, SIGKILL its first worker once ``kill_at`` of the draws
-    are done.  Returns the process's wall time, the study's own (``score``'s ``wall_s``: the
-    draws, without the start-up), the JSON less its wall time, and when the kill landed."""
+def workers_cpu_s(cluster: DaskCluster | None) -> float:
+    """CPU seconds the cluster's running workers have used so far (0 without a cluster)."""
+    if cluster is None:
+        return 0.0
+    return sum(cpu_seconds(w.popen.pid) for w in cluster.workers if w.running)
+
+
+def score(args: list[str], out: Path, log: Path, cluster: DaskCluster | None = None,
+          kill: bool = False, kill_at: float = 0.3) -> dict[str, Any]:
+    """One ``score`` run, on ``cluster`` (None: the local pool of two processes); with ``kill``,
+    SIGKILL the cluster's first worker once ``kill_at`` of the draws are done.  Returns the
+    process's wall time, the study's own (``score``'s ``wall_s``: the draws, without the
+    start-up), the CPU seconds of the surviving workers over the run, the JSON less its wall
+    time, and when the kill landed."""
     command = [sys.executable, '-m', 'rotpend_ros.tools.score', *args, '--out', str(out)]
-    command += ['--scheduler', scheduler] if scheduler else ['--workers', '2']
+    command += ['--scheduler', cluster.address] if cluster else ['--workers', '2']
+    cpu0 = workers_cpu_s(cluster)
     start = time.perf_counter()
     killed_at = None
     with open(log, 'w') as err:
@@ -40,17 +51,20 @@ def score(args: list[str], out: Path, log: Path, scheduler: str | None = None,
                                 stderr=err)
         while proc.poll() is None:
             time.sleep(0.2)
-            if kill is not None and killed_at is None:
+            if kill and cluster is not None and killed_at is None:
                 done = [(int(a), int(b)) for a, b in PROGRESS.findall(log.read_text())]
                 if done and done[-1][0] >= kill_at * done[-1][1]:
-                    kill.kill_worker(0)
+                    cpu0 -= cpu_seconds(cluster.workers[0].popen.pid)  # its share is lost
+                    cluster.kill_worker(0)
                     killed_at = done[-1]
     wall = time.perf_counter() - start
+    cpu = workers_cpu_s(cluster) - cpu0
     if proc.returncode != 0:
         raise RuntimeError(f'score exited {proc.returncode}:\n{log.read_text()}')
     report = json.loads(out.read_text())
     study = report.pop('wall_s')
-    return {'wall_s': wall, 'study_s': study, 'report': report, 'killed_at': killed_at,
+    return {'wall_s': wall, 'study_s': study, 'workers_cpu_s': cpu, 'report': report,
+            'killed_at': killed_at,
             'killed_mid_run': bool(killed_at) and killed_at[0] < killed_at[1]}
 
 
@@ -81,12 +95,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f'{name}: {runs[name]["wall_s"]:.1f} s', file=sys.stderr, flush=True)
         run('local pool, 2 processes')
         with DaskCluster(work / 'one', workers=1) as cluster:
-            run('dask, 1 worker', scheduler=cluster.address)
+            run('dask, 1 worker', cluster=cluster)
         with DaskCluster(work / 'two', workers=2) as cluster:
-            run('dask, 2 workers', scheduler=cluster.address)
+            run('dask, 2 workers', cluster=cluster)
         with DaskCluster(work / 'kill', workers=2) as cluster:
-            run('dask, 2 workers, 1 SIGKILLed', scheduler=cluster.address, kill=cluster,
-                kill_at=a.kill_at)
+            run('dask, 2 workers, 1 SIGKILLed', cluster=cluster, kill=True, kill_at=a.kill_at)
     local = runs['local pool, 2 processes']['report']
     cases = sum(len(v) for v in local['runs'].values())
     rows = []
@@ -96,14 +109,17 @@ def main(argv: list[str] | None = None) -> int:
         if r['killed_at']:
             kill = f'  worker killed at {r["killed_at"][0]}/{r["killed_at"][1]} draws' + (
                 '' if r['killed_mid_run'] else ' (after the last: not mid-run)')
-        rows.append(f'{name:<32}{r["study_s"]:>9.1f}{r["wall_s"]:>11.1f}'
+        cpu = f'{r["workers_cpu_s"]:.1f}' if r['workers_cpu_s'] else '-'
+        rows.append(f'{name:<32}{r["study_s"]:>9.1f}{r["wall_s"]:>11.1f}{cpu:>13}'
                     f'{"yes" if r["same_json"] else "NO":>11}{kill}')
     one = runs['dask, 1 worker']['study_s']
     two = runs['dask, 2 workers']['study_s']
     text = '\n'.join([f'score {" ".join(args)}: {cases} runs', '',
-                      f'{"run":<32}{"draws, s":>9}{"process, s":>11}{"same JSON":>11}', *rows,
+                      f'{"run":<32}{"draws, s":>9}{"process, s":>11}{"worker CPU s":>13}'
+                      f'{"same JSON":>11}', *rows,
                       '', f'2 workers against 1 (draws): {one / two:.2f}x',
-                      '(draws: the study\'s own wall time; process: with the start-up)'])
+                      '(draws: the study\'s own wall time; process: with the start-up; worker '
+                      'CPU: of the workers that finished, their CPU time over the run)'])
     report = {'args': args, 'runs_per_study': cases, 'speedup_2_over_1': one / two,
               'runs': {name: {k: v for k, v in r.items() if k != 'report'}
                        for name, r in runs.items()}}

@@ -87,11 +87,9 @@ def finish(out: Path, results: Path | None, name: str, title: str,
     """A benchmark's last step: the report as JSON at ``out``, the table on stdout, and with
     ``results`` (a directory) the page :func:`publish` writes, its path on stderr; the page's
     command is ``name`` with ``argv`` (None: this process's arguments)."""
-    import sys
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
     print(table)
     if results:
-        args = argv if argv is not None else sys.argv[1:]
-        page = publish(results, name, title, ' '.join([name, *args]), report, table)
+        page = publish(results, name, title, command_line(name, argv), report, table)
         print(f'results page {page}', file=sys.stderr)

@@ -73,6 +73,24 @@ def publish(directory: str | Path, name: str, title: str, command: str,
     return path
 
 
+def add_load_arguments(parser: Any) -> None:
+    """``--max-load`` and ``--force`` of a real-time benchmark (see :func:`too_loaded`)."""
+    parser.add_argument('--max-load', type=float, default=1.5,
+                        help='1-minute load average above which nothing is measured')
+    parser.add_argument('--force', action='store_true', help='measure whatever the load')
+
+
+def too_loaded(name: str, max_load: float, force: bool) -> bool:
+    """True (and a line on stderr) when the 1-minute load average is above ``max_load`` and
+    not ``force``: two cores shared with other work give figures of the other work."""
+    load = round(os.getloadavg()[0], 2)
+    if load > max_load and not force:
+        print(f'{name}: not measured: load average {load} > {max_load} (other work shares '
+              'the cores; --force measures anyway)', file=sys.stderr)
+        return True
+    return False
+
+
 def add_arguments(parser: Any, name: str) -> None:
     """A benchmark's ``--out`` (its JSON, default out/<name>.json) and ``--results`` (also the
     page: a directory, doc/results for the docs) options, as :func:`finish` takes them."""

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from rotpend_ros.campaigns.stress import RT_MODES, run_stress
+from rotpend_ros.results import add_load_arguments, too_loaded
 from rotpend_ros.testing.processes import emit_report
 
 
@@ -57,18 +58,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--churn-period', type=float, default=1e6,
                         help='s between participants joining (default: one, at the start)')
     parser.add_argument('--rt', choices=sorted(RT_MODES), default='all')
-    parser.add_argument('--max-load', type=float, default=1.5,
-                        help='1-minute load average above which nothing is measured')
-    parser.add_argument('--force', action='store_true', help='measure whatever the load')
+    add_load_arguments(parser)
     parser.add_argument('--json', help='write the report here too')
     parser.add_argument('--results', type=Path,
                         help='also write the results page bench_rig.md (and .json) here')
     parser.add_argument('--work-dir')
     args = parser.parse_args(argv)
     load = [round(v, 2) for v in os.getloadavg()]
-    if load[0] > args.max_load and not args.force:
-        print(f'bench_rig: not measured: load average {load[0]} > {args.max_load} (other work '
-              'shares the cores; --force measures anyway)', file=sys.stderr)
+    if too_loaded('bench_rig', args.max_load, args.force):
         return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='bench-rig-'))

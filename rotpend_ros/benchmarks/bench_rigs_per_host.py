@@ -1,4 +1,4 @@
-"""`bench_rigs`: how many simulated rigs one host holds in real time.
+"""`bench_rigs_per_host`: how many simulated rigs one host holds in real time.
 
 For N = 1, 2, 4, 8 ... (``--max``): N rigs, each simulator_node + controller_node in its own
 namespace (/rig0 ... /rigN-1, one DDS domain), the controllers enabled after a reset; then one
@@ -8,8 +8,9 @@ time (the smaller of: samples not published late in a catch-up after a late tick
 commands received per sample), its round trip p50 / p99 (sample out to command in, the
 node's own); missing samples in the stamps the observer received; the CPU of all node
 processes.  It stops after the first N with a rig below ``--on-time`` % (99.9).
-Prints a table, writes JSON and, with ``--results``, doc/results/bench_rigs.md.  The figures
-mean something only on an otherwise idle machine: the load average is printed with them.
+Prints a table, writes JSON and, with ``--results``, doc/results/bench_rigs_per_host.md.  The
+figures mean something only on an otherwise idle machine: with a 1-minute load average above
+``--max-load`` (1.5) nothing is measured (exit 2) unless ``--force``.
 """
 from __future__ import annotations
 
@@ -143,17 +144,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--max', type=int, default=16, help='largest N tried')
     ap.add_argument('--on-time', type=float, default=99.9,
                     help='share of samples on time a rig must hold, %%')
-    results.add_arguments(ap, 'bench_rigs')
+    results.add_arguments(ap, 'bench_rigs_per_host')
+    results.add_load_arguments(ap)
     a = ap.parse_args(argv)
+    if results.too_loaded('bench_rigs_per_host', a.max_load, a.force):
+        return 2
     try:
         executable(a.install, 'simulator_node')
     except FileNotFoundError as err:
-        print(f'bench_rigs: {err}', file=sys.stderr)
+        print(f'bench_rigs_per_host: {err}', file=sys.stderr)
         return 1
     load = os.getloadavg()
     rows: list[dict[str, Any]] = []
     held = 0
-    with tempfile.TemporaryDirectory(prefix='bench_rigs_') as tmp:
+    with tempfile.TemporaryDirectory(prefix='bench_rigs_per_host_') as tmp:
         n = 1
         while n <= a.max:
             row = measure(a.install.resolve(), n, a.rate, a.window, Path(tmp))
@@ -175,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     text = '\n'.join(lines)
     report = {'rate_hz': a.rate, 'window_s': a.window, 'on_time_required_percent': a.on_time,
               'largest_held': held, 'load_average_before': load, 'rows': rows}
-    results.finish(a.out, a.results, 'bench_rigs', 'Simulated rigs per host (bench_rigs)',
+    results.finish(a.out, a.results, 'bench_rigs_per_host',
+                   'Simulated rigs per host (bench_rigs_per_host)',
                    argv, report, text)
     return 0
 

@@ -97,7 +97,8 @@ def test_once_settled_the_balance_takes_the_settled_gains_and_a_slow_arm_return(
         assert fast.update(near, dt) == pytest.approx(want, rel=1e-9, abs=1e-9)
     assert core.settled and fast.settled
     # the switch restarted the reference at the arm, ramping at settled_return_rate
-    assert core.arm_reference == pytest.approx(0.3 - 100 * 0.1 * dt, abs=1e-9)
+    rate = core.params.settled_return_rate
+    assert rate > 0 and core.arm_reference == pytest.approx(0.3 - 100 * rate * dt, abs=1e-9)
     core.update(np.array([0.0, math.radians(40.0), 0.0, 0.0]), dt)  # fell
     core.update(np.array([0.0, math.radians(5.0), 0.0, 0.0]), dt)  # caught again
     assert core.mode == Mode.BALANCE and not core.settled

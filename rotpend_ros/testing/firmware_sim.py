@@ -461,9 +461,13 @@ class FirmwareRig:
             state = np.concatenate([sample.position, sample.velocity])
             self.core.on_command(self.controller.update(state, self.dt), now)
             self._send(self.core.next_command())
-        elif self.host_enabled or fb.status & Status.ENABLED:
-            # A fault, or the device drives while the host is disarmed: disable at once.
-            self._send(self.core.next_command())
+        else:
+            # The controller answers every sample, 0 V while the rig does not drive: the live
+            # commander the driver's enable asks for.
+            self.core.on_command(0.0, now)
+            if self.host_enabled or fb.status & Status.ENABLED:
+                # A fault, or the device drives while the host is disarmed: disable at once.
+                self._send(self.core.next_command())
 
     def run_for(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
         """Step for ``seconds`` of simulated time or until ``until()``; True if it held."""

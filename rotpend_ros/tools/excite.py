@@ -236,6 +236,11 @@ def start(node: ExciteNode, executor: Any, discovery_s: float = 2.0,
                 'first, an experiment must be the only source of commands')
     if node.count_publishers(JOINT_STATES) == 0:
         return 'no joint_states publisher: start simulator_node or driver_node first'
+    # The driver arms only for a live commander: our answers to its samples must flow first.
+    while node.samples < 5 and time.monotonic() - start_t < timeout_s:
+        executor.spin_once(timeout_sec=0.05)
+    if node.samples < 5:
+        return f'no joint_states sample within {timeout_s:g} s: is the rig running?'
     return ''
 
 

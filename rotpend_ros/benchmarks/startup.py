@@ -5,7 +5,7 @@
         [--fresh-build] [--late-board 10] [--json out.json] [--results doc/results]
 
 Rows (each node started as ``ros2 run`` starts it: the installed executable, the rig's params
-file; an observer already on the domain, so the figure is the node's own start plus its
+file; a fresh observer already on the domain, so the figure is the node's own start plus its
 discovery, as a user's ``ros2 topic echo`` sees it):
 - simulator_node: spawn to the first joint_states;
 - controller_node, a simulator running: spawn to its first motor_command;
@@ -76,17 +76,29 @@ def _self_reported(proc: NodeProcess) -> float | None:
     return float(found.group(1)) if found else None
 
 
+def _observer(domain: int) -> Recorder:
+    """A fresh observer per start (as a user's ``ros2 topic echo``: one that saw the previous
+    start's participant waits for its discovery to forget it), up before the node starts."""
+    observer = Recorder(domain_id=domain)
+    time.sleep(OBSERVER_UP_S)
+    return observer
+
+
+#: the observer's own participant announced before the timed start, s
+OBSERVER_UP_S = 1.0
+
+
 def time_simulator(install: Path, domain: int, work: Path, runs: int) -> dict[str, Any]:
     """spawn -> first joint_states of simulator_node, ``runs`` times."""
     out = []
-    with Recorder(domain_id=domain) as observer:
-        for k in range(runs):
+    for k in range(runs):
+        with _observer(domain + k) as observer:
             t0 = time.monotonic()
-            proc = _node(install, 'simulator_node', domain, work / f'sim{k}.log')
+            proc = _node(install, 'simulator_node', domain + k, work / f'sim{k}.log')
             try:
-                out.append((_first(observer, _samples, 30.0, t0), None))
+                first = _first(observer, _samples, 30.0, t0)
                 wait_for(lambda: _self_reported(proc) is not None, 5.0)
-                out[-1] = (out[-1][0], _self_reported(proc))
+                out.append((first, _self_reported(proc)))
             finally:
                 proc.stop()
     return _row('simulator_node: first joint_states', out)
@@ -95,13 +107,13 @@ def time_simulator(install: Path, domain: int, work: Path, runs: int) -> dict[st
 def time_controller(install: Path, domain: int, work: Path, runs: int) -> dict[str, Any]:
     """spawn -> first motor_command of controller_node, a simulator running."""
     out = []
-    sim = _node(install, 'simulator_node', domain, work / 'sim_for_controller.log')
-    try:
-        with Recorder(domain_id=domain) as observer:
-            observer.wait_for(lambda r: len(r.data.state_t) > 10, 30.0, 'joint_states')
-            for k in range(runs):
+    for k in range(runs):
+        sim = _node(install, 'simulator_node', domain + k, work / f'sim_for_controller{k}.log')
+        try:
+            with _observer(domain + k) as observer:
+                observer.wait_for(lambda r: len(r.data.state_t) > 10, 30.0, 'joint_states')
                 t0 = time.monotonic()
-                proc = _node(install, 'controller_node', domain, work / f'ctl{k}.log',
+                proc = _node(install, 'controller_node', domain + k, work / f'ctl{k}.log',
                              'controller.autostart:=false')
                 try:
                     first = _first(observer, _commands, 30.0, t0)
@@ -109,28 +121,27 @@ def time_controller(install: Path, domain: int, work: Path, runs: int) -> dict[s
                     out.append((first, _self_reported(proc)))
                 finally:
                     proc.stop()
-    finally:
-        sim.stop()
+        finally:
+            sim.stop()
     return _row('controller_node: first motor_command', out)
 
 
 def time_driver(domain: int, work: Path, runs: int) -> dict[str, Any]:
     """spawn -> first joint_states of driver_node, the emulated board running."""
     out = []
-    with Recorder(domain_id=domain) as observer:
-        for k in range(runs):
-            rig = EmulatedRig(EmulatedRigSetup(via='serial', controller=False),
-                              work / f'driver{k}', domain)
-            try:
-                rig.start(nodes=False)
-                time.sleep(1.0)  # the board streams before the driver starts
+    for k in range(runs):
+        rig = EmulatedRig(EmulatedRigSetup(via='serial', controller=False),
+                          work / f'driver{k}', domain + k)
+        try:
+            rig.start(nodes=False)
+            with _observer(domain + k) as observer:  # its wait: the board streams meanwhile
                 t0 = time.monotonic()
                 proc = rig.start_driver()
                 first = _first(observer, _samples, 30.0, t0)
                 wait_for(lambda: _self_reported(proc) is not None, 5.0)
                 out.append((first, _self_reported(proc)))
-            finally:
-                rig.close()
+        finally:
+            rig.close()
     return _row('driver_node: first joint_states', out)
 
 

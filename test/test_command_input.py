@@ -238,3 +238,36 @@ def test_the_generated_ros2_control_block_sends_commands_the_rig_accepts(rig_nam
                                                            msg['position'], msg['velocity'])
     x = cfg.initial_state()
     assert rig.torque(x, volts) == pytest.approx(tau, rel=1e-12)
+
+
+def packed_command_cdr(names, effort):
+    """A sensor_msgs/JointState as the topic-based system packs it (efforts only), as CDR."""
+    import struct
+    body = bytearray(struct.pack('<iI', 0, 0))
+
+    def u32(value):
+        body.extend(b'\x00' * (-len(body) % 4))
+        body.extend(struct.pack('<I', value))
+    u32(1)
+    body.append(0)  # frame_id ''
+    u32(len(names))
+    for name in names:
+        u32(len(name) + 1)
+        body.extend(name.encode() + b'\x00')
+    for values in ([], [], effort):
+        u32(len(values))
+        if values:
+            body.extend(b'\x00' * (-len(body) % 8))
+            body.extend(struct.pack(f'<{len(values)}d', *values))
+    return b'\x00\x01\x00\x00' + bytes(body)
+
+
+def test_a_serialised_command_is_decoded_and_undecodable_bytes_are_refused_and_counted():
+    inputs = inputs_of(FURUTA, 'joint_commands')
+    volts = inputs.serialised_joint_command(packed_command_cdr(['arm', 'pendulum'], [0.1]))
+    assert volts is not None and volts == inputs.joint_command(['arm', 'pendulum'], [0.1])
+    assert inputs.serialised_joint_command(b'\x00\x01\x00\x00\x10\x00') is None
+    c = inputs.counters
+    assert c.joint_commands_received == 3 and c.joint_commands_malformed == 1
+    assert c.joint_commands_accepted == 2
+    assert any('refused' in text for text in inputs.take_warnings(0.0))

@@ -88,19 +88,27 @@ def _observer(domain: int) -> Recorder:
 OBSERVER_UP_S = 1.0
 
 
+def _timed_start(observer: Recorder, spawn: Callable[[], NodeProcess],
+                 seen: Callable[[Recorder], int]) -> tuple[float | None, float | None]:
+    """Spawn a node: (s to the first message ``seen`` counts, its own 'up' figure); the node
+    is stopped after."""
+    t0 = time.monotonic()
+    proc = spawn()
+    try:
+        first = _first(observer, seen, 30.0, t0)
+        wait_for(lambda: _self_reported(proc) is not None, 5.0)
+        return first, _self_reported(proc)
+    finally:
+        proc.stop()
+
+
 def time_simulator(install: Path, domain: int, work: Path, runs: int) -> dict[str, Any]:
     """spawn -> first joint_states of simulator_node, ``runs`` times."""
     out = []
     for k in range(runs):
         with _observer(domain + k) as observer:
-            t0 = time.monotonic()
-            proc = _node(install, 'simulator_node', domain + k, work / f'sim{k}.log')
-            try:
-                first = _first(observer, _samples, 30.0, t0)
-                wait_for(lambda: _self_reported(proc) is not None, 5.0)
-                out.append((first, _self_reported(proc)))
-            finally:
-                proc.stop()
+            out.append(_timed_start(observer, lambda: _node(
+                install, 'simulator_node', domain + k, work / f'sim{k}.log'), _samples))
     return _row('simulator_node: first joint_states', out)
 
 
@@ -112,15 +120,9 @@ def time_controller(install: Path, domain: int, work: Path, runs: int) -> dict[s
         try:
             with _observer(domain + k) as observer:
                 observer.wait_for(lambda r: len(r.data.state_t) > 10, 30.0, 'joint_states')
-                t0 = time.monotonic()
-                proc = _node(install, 'controller_node', domain + k, work / f'ctl{k}.log',
-                             'controller.autostart:=false')
-                try:
-                    first = _first(observer, _commands, 30.0, t0)
-                    wait_for(lambda: _self_reported(proc) is not None, 5.0)
-                    out.append((first, _self_reported(proc)))
-                finally:
-                    proc.stop()
+                out.append(_timed_start(observer, lambda: _node(
+                    install, 'controller_node', domain + k, work / f'ctl{k}.log',
+                    'controller.autostart:=false'), _commands))
         finally:
             sim.stop()
     return _row('controller_node: first motor_command', out)
@@ -135,11 +137,7 @@ def time_driver(domain: int, work: Path, runs: int) -> dict[str, Any]:
         try:
             rig.start(nodes=False)
             with _observer(domain + k) as observer:  # its wait: the board streams meanwhile
-                t0 = time.monotonic()
-                proc = rig.start_driver()
-                first = _first(observer, _samples, 30.0, t0)
-                wait_for(lambda: _self_reported(proc) is not None, 5.0)
-                out.append((first, _self_reported(proc)))
+                out.append(_timed_start(observer, rig.start_driver, _samples))
         finally:
             rig.close()
     return _row('driver_node: first joint_states', out)

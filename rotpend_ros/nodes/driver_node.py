@@ -24,8 +24,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from rotpend_ros.core.topics import HARDWARE_STATE, JOINT_STATES
-from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64_or_nan,
-                                           JointStateEncoder)
+from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
@@ -230,13 +229,8 @@ class DriverNode(LifecycleNode):
     def on_joint_commands(self, data: bytes) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
         loop = self.loop
-        try:
-            msg = decode_joint_state(data)
-        except CdrError as err:
-            volts = self.inputs.malformed_joint_command(str(err))
-        else:
-            volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                              loop.arm_rate() if loop is not None else 0.0)
+        volts = self.inputs.serialised_joint_command(
+            data, loop.arm_rate() if loop is not None else 0.0)
         self.forward(volts, 'joint_commands (arm effort, in volts)', volts)
 
     def forward(self, volts: float | None, source: str, received: float | None) -> None:

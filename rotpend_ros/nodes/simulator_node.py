@@ -15,8 +15,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from rotpend_ros.core.topics import CLOCK, HARDWARE_STATE, JOINT_STATES
-from rotpend_ros.core.messages.cdr import (CdrError, decode_joint_state, float64_or_nan,
-                                           JointStateEncoder)
+from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
 from rotpend_ros.core.node_forms import node_rig
 from rotpend_ros.core.sim.lockstep import SimulatorLoop
 from rotpend_ros.core.sim.simulation import Sample
@@ -102,13 +101,7 @@ class SimulatorNode(Node):
 
     def on_joint_commands(self, data: bytes) -> None:
         """ros2_control's JointState command: the arm effort as volts, when active."""
-        try:
-            msg = decode_joint_state(data)
-        except CdrError as err:
-            volts = self.inputs.malformed_joint_command(str(err))
-        else:
-            volts = self.inputs.joint_command(msg.name, msg.effort, msg.position, msg.velocity,
-                                              self.loop.arm_rate)
+        volts = self.inputs.serialised_joint_command(data, self.loop.arm_rate)
         self.apply(volts, 'joint_commands (arm effort, in volts)', volts)
 
     def on_impulse(self, msg: Float64) -> None:

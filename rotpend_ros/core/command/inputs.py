@@ -28,6 +28,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Sequence
 
+from rotpend_ros.core.messages.cdr import CdrError, decode_joint_state
 from rotpend_ros.core.model.actuators import Actuator
 from rotpend_ros.core.schema import ConfigError, spec
 
@@ -198,12 +199,18 @@ class CommandInputs:
         self.counters.joint_commands_accepted += 1
         return volts
 
-    def malformed_joint_command(self, why: str) -> None:
-        """A JointState command that does not decode (``why``): counted and refused."""
-        self.counters.joint_commands_received += 1
-        self.counters.joint_commands_malformed += 1
-        self._refuse('malformed', f'JointState command on {self.params.joint_commands_topic!r}'
-                                  f' refused: {why}')
+    def serialised_joint_command(self, data: bytes, arm_rate: float = 0.0) -> float | None:
+        """:meth:`joint_command` of a serialised sensor_msgs/JointState; bytes that do not
+        decode are counted as malformed and refused (None), with the decoder's reason."""
+        try:
+            msg = decode_joint_state(data)
+        except CdrError as err:
+            self.counters.joint_commands_received += 1
+            self.counters.joint_commands_malformed += 1
+            self._refuse('malformed', f'JointState command on '
+                                      f'{self.params.joint_commands_topic!r} refused: {err}')
+            return None
+        return self.joint_command(msg.name, msg.effort, msg.position, msg.velocity, arm_rate)
 
     def take_warnings(self, now: float) -> list[str]:
         """Warnings due at ``now`` (s): at most one per kind per WARN_PERIOD_S, each with the

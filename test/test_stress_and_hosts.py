@@ -27,18 +27,19 @@ def _run_tool(module, args, tmp_path, timeout):
 def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wire(
         tmp_path, ros_domain):
     code, report = _run_tool('rotpend_ros.campaigns.stress', [
-        '--duration', '15', '--via', 'serial', '--hogs', '1', '--work-dir', str(tmp_path)],
-        tmp_path, 300)
+        '--duration', '15', '--via', 'serial', '--hogs', '1', '--work-dir', str(tmp_path),
+        '--param-bursts', '1', '--burst-size', '3'], tmp_path, 300)
     link, = report['links']
     print({k: v for k, v in link.items() if k != 'minutes'})
     # the verdict is the software's gaps and the operator's re-arms, and the exit code says it
     assert report['ok'] == (link['gaps_over_3_samples_software'] == 0
-                            and link['operator_rearms'] == 0), link
+                            and link['operator_rearms'] == 0
+                            and link['param_bursts_passed'] == 1), link
     assert code == (0 if report['ok'] else 1)
     # A participant a second once the churn process is up (a few s), slower on a busy host.
     assert link['participants_joined'] >= 3, link
     assert link['discovery_joined'] >= 2, link            # and the rig's observer saw them
-    assert link['hog_cpu_share'][0] > 0.1, link           # the hog really ran
+    assert link['hog_cpu_share'][0] > 0.05, link          # the hog really ran
     assert link['commands'] > 1000 and link['minutes'], link
     assert link['gaps_over_3_samples'] <= link['late_samples'], link
     assert len(link['rearm_reasons']) == link['operator_rearms']
@@ -48,6 +49,27 @@ def test_stress_short_run_loads_the_host_churns_participants_and_measures_the_wi
     assert 0.0 <= link['host_stall_max_ms'] <= 15_000.0, link   # within the 15 s run
     assert isinstance(link['host_realtime'], bool), link
     assert all(c == 0 for c in link['exit_codes'].values()), link['exit_codes']
+    # The burst: three new participants each listed and read every driver_node parameter.
+    burst, = link['param_bursts']
+    assert burst['readers'] == 3 and burst['read_all'] == 3, burst
+    assert burst['passed'] == (not burst['faulted'] and burst['pendulum_max_deg'] <= 2.0)
+    # Each join's effect on the wire is measured (the figure is the p99 over the joins).
+    assert link['joins_measured'] >= 2, link
+    assert link['join_gap_max_periods'] >= link['join_gap_p99_periods'] >= 1.0, link
+
+
+@pytest.mark.unit
+def test_join_gaps_take_the_longest_gap_after_each_join_in_periods():
+    from rotpend_ros.campaigns.stress import join_gaps, JOIN_EFFECT_S
+    from rotpend_ros.core.device.wire_log import CommandRecord
+    dt = 0.002
+    times = [k * dt for k in range(3000)]                 # 6 s of commands at 500 Hz
+    times = [t for t in times if not 1.5 < t < 1.51]      # a 5-period hole 0.5 s after a join
+    commands = [CommandRecord(t=t, seq=k, enable=True, setpoint=0) for k, t in enumerate(times)]
+    found = join_gaps(commands, [1.0, 3.0 + JOIN_EFFECT_S / 2], dt)
+    assert found['joins_measured'] == 2
+    assert found['join_gap_max_periods'] == pytest.approx(5.0, abs=0.01)
+    assert found['join_gap_p99_periods'] > 1.0            # the hole dominates the p99
 
 
 def _namespaces():

@@ -1,7 +1,8 @@
-"""The stress run (issue 11 section 0): ``python -m rotpend_ros.campaigns.stress [--duration S]
+"""The stress run: ``python -m rotpend_ros.campaigns.stress [--duration S]
 [--via serial,can] [--rt all|driver|none] [--hogs N] [--churn-period S] [--io thread,process]
-[--rate HZ] [--json FILE]`` (``make stress``, ``STRESS_S=``, default 300 s per link; ``--io``:
-each link once per ``driver.io`` mode, in turn).
+[--param-bursts N] [--burst-size 20] [--rate HZ] [--json FILE]`` (``make stress``,
+``STRESS_S=``, default 300 s per link; ``--io``: each link once per ``driver.io`` mode, in
+turn).
 
 Per link, one after the other: device_emulator + driver_node + controller_node balancing,
 then for ``--duration`` s a CPU hog per core (busy Python loops at normal priority) and a
@@ -13,6 +14,14 @@ side (the emulator's wire log): gaps between driving Commands longer than 3 samp
 an operator would, and counted), overruns, its round trip; the hogs' CPU.
 A wake-up probe per CPU (tools/host_latency.py) runs beside the rig, and each gap over 3
 samples is charged to the host (a stall of the machine itself explains it) or to the software.
+Per participant that joined: the longest device-side gap in the JOIN_EFFECT_S after it, in
+sample periods (its p99 over the joins is the figure).
+
+``--param-bursts N``: N times in the window, evenly spaced, ``--burst-size`` processes start at
+once, each a new participant that lists driver_node's parameters and reads them all (what
+``ros2 param dump`` does) and leaves; a burst counts as passed when every reader got its
+values, the driver latched no fault from its start to BURST_EFFECT_S after its last reader
+ended, and the pendulum stayed within 2 deg of upright over that window.
 
 ``--rt``: ``all`` runs the driver's I/O thread at SCHED_FIFO 40, the rest of the driver process
 at 35 and the controller process at 30 (``chrt``); ``driver`` the driver only; ``none``
@@ -32,6 +41,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.device.wire_log import CommandRecord
 from rotpend_ros.core.measure.host_latency import split_gaps
@@ -50,6 +61,72 @@ DEVICE_RT = 40  # the emulator and its bridge: the board and its cable, not the 
 PROBE_SETTLE_S = 2.0  # the host probes' start-up (imports, mlockall) is not part of the window
 JOIN_WINDOW_S = 0.2  # a gap that begins this soon after a participant joined is charged to it
 GAP_LIMIT_SAMPLES = 3  # the goal: no device-side gap between driving Commands beyond this
+JOIN_EFFECT_S = 2.0  # a participant's discovery traffic is over within this of its join
+BURST_EFFECT_S = 1.0  # a burst's window runs on this long after its last reader ended
+BURST_READER_TIMEOUT_S = 60.0  # a reader that has not read within this failed
+
+
+def read_parameters(domain: int, node_name: str) -> int:
+    """One ``ros2 param dump``-like participant: join the domain, list ``node_name``'s
+    parameters, read them all, leave. Prints how many it read; 0 when it read them all."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from rotpend_ros.ros.dds import default_to_udp
+    default_to_udp()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node(f'stress_param_reader_{os.getpid()}', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = AsyncParameterClient(node, node_name)
+    deadline = time.monotonic() + BURST_READER_TIMEOUT_S
+
+    def wait(future: Any) -> Any:
+        executor.spin_until_future_complete(future, max(0.1, deadline - time.monotonic()))
+        return future.result() if future.done() else None
+
+    read = 0
+    try:
+        if client.wait_for_services(BURST_READER_TIMEOUT_S):
+            listed = wait(client.list_parameters())
+            names = list(listed.result.names) if listed is not None else []
+            values = wait(client.get_parameters(names)) if names else None
+            read = len(values.values) if values is not None else 0
+            ok = bool(names) and read == len(names)
+        else:
+            names, ok = [], False
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    print(f'read {read} of {len(names)} parameters', flush=True)
+    return 0 if ok else 1
+
+
+def param_burst(domain: int, size: int, work: Path, index: int) -> dict[str, Any]:
+    """``size`` parameter readers of driver_node at once; (start, end, readers that read
+    everything). Blocks until the last one ended."""
+    env = ros_env(None, domain)
+    logs = [work / f'burst{index}_{k}.log' for k in range(size)]
+    began = time.monotonic()
+    procs = []
+    for log in logs:
+        with open(log, 'wb') as out:
+            procs.append(subprocess.Popen(
+                [sys.executable, '-m', 'rotpend_ros.campaigns.stress', '--read-parameters',
+                 str(domain)], env=env, stdout=out, stderr=subprocess.STDOUT,
+                start_new_session=True))
+    codes = []
+    for proc in procs:
+        try:
+            codes.append(proc.wait(BURST_READER_TIMEOUT_S + 30.0))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            codes.append(proc.wait())
+    return {'began': began, 'ended': time.monotonic(), 'readers': size,
+            'read_all': sum(code == 0 for code in codes)}
 
 
 def churn(domain: int, period_s: float) -> int:
@@ -169,9 +246,11 @@ def rig_process_of(driver_pid: int) -> int | None:
 def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s: float,
                 work: Path, domain: int, config: str, say: Any = print,
                 executor: str = 'events', io: str = 'thread',
-                rate: float | None = None) -> dict[str, Any]:
+                rate: float | None = None, param_bursts: int = 0,
+                burst_size: int = 20) -> dict[str, Any]:
     """One link under load (``io``: driver.io; ``rate``: timing.sample_rate_hz of every
-    process, None: the config's); returns its figures."""
+    process, None: the config's; ``param_bursts`` bursts of ``burst_size`` parameter readers
+    in the window); returns its figures."""
     driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
     extra = {'timing.sample_rate_hz': rate} if rate else {}
     dt = RigConfig.from_file(config, extra).dt
@@ -201,7 +280,18 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
             say(f'{via}: balancing; {hogs} hog(s) and a participant every {churn_period_s} s '
                 f'for {duration_s:.0f} s (rt {rt})')
-            while time.monotonic() < t0 + duration_s:
+            burst_at = [t0 + duration_s * (k + 0.5) / param_bursts
+                        for k in range(param_bursts)]
+            bursts: list[dict[str, Any]] = []
+            bursting: Any = None
+            while time.monotonic() < t0 + duration_s or bursting is not None:
+                if bursting is None and burst_at and time.monotonic() >= burst_at[0]:
+                    burst_at.pop(0)
+                    bursting = _BurstThread(domain, burst_size, work / f'{via}_{io}',
+                                            len(bursts), rig.diag().get('faults'))
+                if bursting is not None and bursting.done(BURST_EFFECT_S):
+                    bursts.append(bursting.result(rig.diag().get('faults')))
+                    bursting = None
                 rig.keep_armed()
                 graph.poll(time.monotonic() - t0, graph_names(rig.obs))
                 time.sleep(0.25)  # the operator's polling period
@@ -218,6 +308,12 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
     finally:
         codes = rig.close()
         rig.obs.close()
+    for burst in bursts:
+        window = [p for t, p in zip(rx, pend) if burst['began'] <= t <= burst['window_end']]
+        burst['pendulum_max_deg'] = round(max((abs(p) for p in window), default=float('nan')),
+                                          2)
+        burst['passed'] = (burst['read_all'] == burst['readers'] and not burst['faulted']
+                           and bool(window) and burst['pendulum_max_deg'] <= 2.0)
     minutes = wire_minutes(rig.tail.commands, t0, t1, dt)
     whole = wire_minutes(rig.tail.commands, t0, t1, dt, minute_s=1e9)[0]
     balance = balance_report(rx, pend, [t0], t1, hold_s=0.0)
@@ -235,7 +331,50 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
         'round_trip_p99_ms': diag.get('round_trip_p99_ms'),
         'discovery_joined': events['joined'], 'discovery_left': events['left'],
         **loaded, 'cpu_share': cpu, 'minutes': minutes, 'exit_codes': codes,
+        'param_bursts': [{k: (round(v - t0, 2) if k in ('began', 'ended', 'window_end') else v)
+                          for k, v in b.items()} for b in bursts],
+        'param_bursts_passed': sum(b['passed'] for b in bursts),
+        **join_gaps(rig.tail.commands, loaded['join_times'], dt),
         **host_figures(rig.tail.commands, t0, t1, dt, host, loaded['join_times'])}
+
+
+class _BurstThread:
+    """A parameter burst run beside the operator's loop (which keeps the rig armed)."""
+
+    def __init__(self, domain: int, size: int, work: Path, index: int,
+                 faults_before: str | None) -> None:
+        import threading
+        self.faults_before = faults_before
+        self._result: dict[str, Any] = {}
+        self._thread = threading.Thread(
+            target=lambda: self._result.update(param_burst(domain, size, work, index)),
+            daemon=True)
+        self._thread.start()
+
+    def done(self, after_s: float) -> bool:
+        """The readers ended ``after_s`` ago or more."""
+        return (not self._thread.is_alive()
+                and time.monotonic() >= self._result['ended'] + after_s)
+
+    def result(self, faults_after: str | None) -> dict[str, Any]:
+        """The burst's figures; ``faulted``: the driver's fault count moved over it."""
+        return {**self._result, 'window_end': self._result['ended'] + BURST_EFFECT_S,
+                'faulted': faults_after != self.faults_before}
+
+
+def join_gaps(commands: list[CommandRecord], join_times: list[float],
+              dt: float) -> dict[str, Any]:
+    """Per participant that joined, the longest device-side gap between driving Commands in
+    the JOIN_EFFECT_S after it, in sample periods; their p99 and maximum."""
+    times = np.array([c.t for c in commands if c.enable])
+    worst = []
+    for joined in join_times:
+        inside = times[(times >= joined) & (times <= joined + JOIN_EFFECT_S)]
+        if inside.size > 1:
+            worst.append(float(np.max(np.diff(inside))) / dt)
+    return {'join_gap_p99_periods': round(float(np.percentile(worst, 99)), 2) if worst else None,
+            'join_gap_max_periods': round(max(worst), 2) if worst else None,
+            'joins_measured': len(worst)}
 
 
 def host_figures(commands: list[CommandRecord], t0: float, t1: float, dt: float,
@@ -264,23 +403,28 @@ def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
                churn_period_s: float, work: Path,
                config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml'),
                say: Any = print, executor: str = 'events', ios: tuple[str, ...] = ('thread',),
-               rate: float | None = None) -> dict[str, Any]:
+               rate: float | None = None, param_bursts: int = 0,
+               burst_size: int = 20) -> dict[str, Any]:
     """Every link in turn, each in every driver.io mode of ``ios``; the report."""
     domain = default_domain_id()
     links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say,
-                         executor, io, rate) for via in vias for io in ios]
+                         executor, io, rate, param_bursts, burst_size)
+             for via in vias for io in ios]
     return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'executor': executor,
             'rate_hz': rate, 'links': links,
             'load_average': list(os.getloadavg()), 'work_dir': str(work),
             'ok': all(link['gaps_over_3_samples_software'] == 0
-                      and link['operator_rearms'] == 0 for link in links)}
+                      and link['operator_rearms'] == 0
+                      and link['param_bursts_passed'] == len(link['param_bursts'])
+                      for link in links)}
 
 
 def table(report: dict[str, Any]) -> str:
     """The README's rows: one per link."""
     rows = ['| link | io | rt | gaps > 3 samples: all / host / software | host stalls > 3 '
-            'samples (longest) | late | gap max | balance held | re-arms | joined / seen | hogs '
-            'CPU |', '|---|---|---|---|---|---|---|---|---|---|---|']
+            'samples (longest) | late | gap max | gap after a join p99 / max | param bursts '
+            'passed | balance held | re-arms | joined / seen | hogs CPU |',
+            '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for link in report['links']:
         rows.append(
             f"| {link['via']} | {link.get('io', 'thread')} | {link['rt']} | "
@@ -288,10 +432,17 @@ def table(report: dict[str, Any]) -> str:
             f"{link['gaps_over_3_samples_host']} / {link['gaps_over_3_samples_software']} | "
             f"{link['host_stalls_over_3_samples']} ({link['host_stall_max_ms']:.1f} ms) | "
             f"{link['late_samples']} | {link['gap_max_ms']:.1f} ms | "
+            f"{_periods(link['join_gap_p99_periods'])} / "
+            f"{_periods(link['join_gap_max_periods'])} | "
+            f"{link['param_bursts_passed']} of {len(link['param_bursts'])} | "
             f"{link['balance_held_pct']:.1f} % | {link['operator_rearms']} | "
             f"{link['participants_joined']} / {link['discovery_joined']} | "
             f"{', '.join(f'{s:.2f}' for s in link['hog_cpu_share'])} |")
     return '\n'.join(rows)
+
+
+def _periods(value: float | None) -> str:
+    return 'none' if value is None else f'{value:.1f} periods'
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -310,12 +461,18 @@ def main(argv: list[str] | None = None) -> int:
                         help='driver.io modes, comma-separated, each link in each (thread, '
                         'process)')
     parser.add_argument('--rate', type=float, help='timing.sample_rate_hz of every process')
+    parser.add_argument('--param-bursts', type=int, default=0,
+                        help='bursts of parameter readers of driver_node in the window')
+    parser.add_argument('--burst-size', type=int, default=20, help='readers per burst')
     parser.add_argument('--json', help='write the report here too')
     parser.add_argument('--work-dir')
     parser.add_argument('--churn-domain', type=int, help=argparse.SUPPRESS)
+    parser.add_argument('--read-parameters', type=int, metavar='DOMAIN', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.churn_domain is not None:
         return churn(args.churn_domain, args.churn_period)
+    if args.read_parameters is not None:
+        return read_parameters(args.read_parameters, '/driver_node')
     vias = tuple(v.strip() for v in args.via.split(','))
     if set(vias) - {'serial', 'can'} or not vias:
         parser.error(f'--via: use serial and/or can, got {args.via!r}')
@@ -324,10 +481,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--io: use thread and/or process, got {args.io!r}')
     if args.duration < 5.0 or args.churn_period <= 0.1 or args.hogs < 0:
         parser.error('need --duration >= 5 s, --churn-period > 0.1 s and --hogs >= 0')
+    if args.param_bursts < 0 or args.burst_size < 1:
+        parser.error('need --param-bursts >= 0 and --burst-size >= 1')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     work = Path(args.work_dir or tempfile.mkdtemp(prefix='stress-'))
     report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work,
-                        executor=args.executor, ios=ios, rate=args.rate)
+                        executor=args.executor, ios=ios, rate=args.rate,
+                        param_bursts=args.param_bursts, burst_size=args.burst_size)
     print(table(report))
     emit_report(report, args.json)
     return 0 if report['ok'] else 1

@@ -100,7 +100,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(_domain(DOMAIN_BAND - 1)))
 def host_stalls(tmp_path):
     """The host's own stalls over the test (tools/host_latency.StallMeter: one SCHED_FIFO 99
     probe per CPU): a test that bounds a latency on the wire allows the software's bound plus
-    the time the host stalled inside the interval (issue 11 section 0: this VM is descheduled
+    the time the host stalled inside the interval (this VM is descheduled
     for up to ~100 ms, and a 2 ms-period promise cannot hold through that)."""
     from rotpend_ros.benchmarks.host_latency import StallMeter
     meter = StallMeter(tmp_path / 'host_probes')

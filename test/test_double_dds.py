@@ -13,7 +13,7 @@ from test_nodes_dds import DETERMINISTIC, start, swing_up_over_dds
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.dds]
 
-# issue 3: parallel pendulum 1 at 5 deg with pendulum 2 hanging; serial both rods at 3 deg.
+# parallel pendulum 1 at 5 deg with pendulum 2 hanging; serial both rods at 3 deg.
 # The parallel rig runs with the stronger motor: paper 000's own cannot balance within its
 # voltage limit (analyze reports it).
 TILTS = {

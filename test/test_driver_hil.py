@@ -115,8 +115,8 @@ def diag_is(observer, key, value):
     return observer.driver_diag().get(key) == value
 
 
-# A test that is not about the faults a stall of this shared host trips (TIMING_FAULTS; issue 11
-# section 0: the VM is descheduled for up to ~100 ms) clears one and arms again, and says so.
+# A test that is not about the faults a stall of this shared host trips (TIMING_FAULTS; the
+# VM is descheduled for up to ~100 ms) clears one and arms again, and says so.
 
 
 def enable(observer, attempts=3):

@@ -1,4 +1,4 @@
-"""The fault campaign (issue 11 section 2): the evaluation of device-side command logs with
+"""The fault campaign: the evaluation of device-side command logs with
 known answers, the seeded schedule, the emulator's over-current fault, and the campaign itself
 at 3 injections per kind over serial (emulator + driver + controller processes)."""
 import json

@@ -1,4 +1,4 @@
-"""Identification core (issue 8 sections 2-3), without ROS.
+"""Identification core, without ROS.
 
 A Furuta plant whose parameters are off from config/furuta.yaml by 10-30 % each (seeded) is
 simulated by the core simulator with the contract's sensing (2048-count encoders, the velocity
@@ -27,7 +27,7 @@ pytestmark = pytest.mark.slow  # identification studies: seconds of simulation e
 
 CONFIGS = ('config/furuta.yaml', 'config/double_parallel.yaml', 'config/double_serial.yaml',
            'config/double_parallel_strong.yaml')
-#: what the rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)
+#: what the rig differs in from config/furuta.yaml (each off by 10-30 %)
 OFF_MODEL = ('plant.m2', 'plant.l21', 'plant.i2x', 'plant.i2z', 'plant.i1z', 'actuator.k_a',
              'plant.arm_coulomb', 'plant.motor_coulomb', 'plant.pendulum_viscous',
              'plant.pendulum_coulomb')
@@ -126,7 +126,7 @@ def test_furuta_parameters_within_tolerance_of_the_truth(furuta_rig):
     assert fitted['plant.arm_coulomb'].value == pytest.approx(arm_coulomb, rel=0.2)
     assert fitted['plant.motor_coulomb'].status == 'held'
     # The tiny pendulum friction (0.07 % of the gravity torque), from the energy rows of the
-    # decay: its interval covers the truth, Coulomb within 20 % (issue 8).
+    # decay: its interval covers the truth, Coulomb within 20 %.
     for key in ('plant.pendulum_viscous', 'plant.pendulum_coulomb'):
         e = fitted[key]
         assert e.status == 'fitted' and e.low < truth[key] < e.high, (key, e)

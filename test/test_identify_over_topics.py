@@ -69,7 +69,7 @@ def at_rest(observer):
 def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, truth_file):
     path, truth, measured = truth_file
     # A new DDS participant joining (each excite run) stalls driver_node's I/O for about
-    # 0.33 s on this machine (issue 11 section 0, not yet fixed): timeouts above that here.
+    # 0.33 s on this machine in the thread mode: timeouts above that here.
     # At the hardware-path tests' rate (hil_rate.py): at 500 Hz this rig and the excite runs
     # kept both CPUs 80-90 % busy, and the host's stalls tripped the device's 100 ms
     # watchdog in five runs of five one afternoon.

@@ -78,7 +78,8 @@ def test_the_plan_is_read_back_from_disk(rig, params):
 
 
 def test_from_hanging_rest_within_2_deg_by_1_5_s_with_the_arm_at_rest(cfg):
-    """Issue 10's nominal target, in the core simulation (score's `planned` controller)."""
+    """The nominal target of doc/controllers.md, in the core simulation (score's `planned`
+    controller)."""
     presets = read_presets(config_file('controllers'))
     case = make_cases(cfg.values, {'planned': presets['planned']}, [], 0, 0, 7.0, 7.0)[0]
     outcome = run_case(case)

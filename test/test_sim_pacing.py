@@ -1,4 +1,4 @@
-"""simulator_node in real time keeps plant time and stamps together under load (issue 9).
+"""simulator_node in real time keeps plant time and stamps together under load.
 
 Every joint_states sample is stamped with the wall time its plant time was due (core
 sim/lockstep.py: absolute deadlines; a late tick integrates the samples it missed).  So with

@@ -1,4 +1,4 @@
-"""The soak (issue 11 section 1): its pure figures on synthetic data with known answers."""
+"""The soak: its pure figures on synthetic data with known answers."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""The fault campaign (issue 11 section 2): ``python -m rotpend_ros.campaigns.faults [--per-kind N]
+"""The fault campaign: ``python -m rotpend_ros.campaigns.faults [--per-kind N]
 [--seed S] [--via serial|can] [--json FILE]`` (``make faults``).
 
 Starts device_emulator + driver_node + controller_node (tools/hil.py), arms the driver, and

@@ -1,4 +1,4 @@
-"""The soak (issue 11 section 1): ``python -m rotpend_ros.campaigns.soak [--duration S] [--seed S]
+"""The soak: ``python -m rotpend_ros.campaigns.soak [--duration S] [--seed S]
 [--rigs hil_serial,sim] [--json FILE] [--plot PNG]`` (``make soak``, ``SOAK_S=``, default
 1800 s).
 

@@ -1,4 +1,4 @@
-"""Two hosts over DDS (issue 11 section 3): ``python -m rotpend_ros.campaigns.two_hosts [--via
+"""Two hosts over DDS: ``python -m rotpend_ros.campaigns.two_hosts [--via
 serial|can] [--hold S] [--outage-ms MS] [--json FILE]`` (``make two-hosts``; root).
 
 Makes two network namespaces joined by a veth pair (tools/netns.py; removed at the end) and

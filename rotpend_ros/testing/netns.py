@@ -1,4 +1,4 @@
-"""Two network namespaces joined by a veth pair: two "hosts" on one machine (issue 11 section 3).
+"""Two network namespaces joined by a veth pair: two "hosts" on one machine.
 
 Made with iproute2 (``ip netns`` / ``ip link``), which needs root (or CAP_NET_ADMIN and a
 writable /run/netns). Traffic stays inside the pair: neither namespace has a route out. Each

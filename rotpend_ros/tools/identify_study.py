@@ -40,7 +40,7 @@ def table(cfg: RigConfig, row: StudyRow) -> list[str]:
 
 
 def tolerance(key: str) -> float:
-    """Relative tolerance of ``key`` (issue 8): rigid-body and drive 5 %, friction 20 %."""
+    """Relative tolerance of ``key``: rigid-body and drive 5 %, friction 20 %."""
     return 0.2 if 'coulomb' in key.lower() or 'viscous' in key.lower() else 0.05
 
 

@@ -1,10 +1,10 @@
 """Balance LQR with integral action on the arm: the arm returns to its zero against friction.
 
 A proportional LQR holds the arm against Coulomb friction only where its arm stiffness
-exceeds the friction torque, so the arm parks degrees away from its reference (issue 10: -10
-deg 3 s after the catch).  Integrating the arm error removes that offset.  The integral state
-is one more row of the (delay-augmented) discrete design model, so one Riccati solve gives all
-gains: z_(k+1) = z_k + dt (th_k - th_ref).
+exceeds the friction torque, so the arm parks degrees away from its reference (the
+proportional design: -10 deg 3 s after the catch).  Integrating the arm error removes that
+offset.  The integral state is one more row of the (delay-augmented) discrete design model,
+so one Riccati solve gives all gains: z_(k+1) = z_k + dt (th_k - th_ref).
 """
 from __future__ import annotations
 

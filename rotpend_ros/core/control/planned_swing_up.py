@@ -2,7 +2,7 @@
 
 The energy law (:class:`PflEnergySwingUp`) delivers the pendulum to the catch with the arm
 turning at about 6.5 rad/s; stopping that arm takes the balance about a second of pendulum lean
-(README, issue 10), so the pendulum is within 2 deg only 0.9 s after the catch.  A plan can
+(doc/controllers.md), so the pendulum is within 2 deg only 0.9 s after the catch.  A plan can
 arrive with the arm at rest instead:
 
 1. :func:`plan_furuta_swing_up` solves for the minimum-effort voltage profile, ``|V|`` <=

@@ -1,4 +1,4 @@
-"""Identification of a rig's parameters from recorded runs (issue 8).
+"""Identification of a rig's parameters from recorded runs.
 
 The excitation experiments, trajectories, the regressor, the fit, validation, the YAML writer
 and the study.

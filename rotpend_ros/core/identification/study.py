@@ -23,7 +23,7 @@ from rotpend_ros.core.identification.validation import identified_config
 from rotpend_ros.core.studies.executor import Executor
 from rotpend_ros.core.studies.montecarlo import simulate
 
-#: what a real Furuta rig differs in from config/furuta.yaml (issue 8: each off by 10-30 %)
+#: what a real Furuta rig differs in from config/furuta.yaml (each off by 10-30 %)
 OFF_MODEL = ('plant.m2', 'plant.l21', 'plant.i2x', 'plant.i2z', 'plant.i1z', 'actuator.k_a',
              'plant.arm_coulomb', 'plant.motor_coulomb', 'plant.pendulum_viscous',
              'plant.pendulum_coulomb')

@@ -49,7 +49,7 @@ class FaultKind:
     description: str
 
 
-#: every kind issue 11 names, in table order
+#: every fault kind the campaign injects, in table order
 KINDS: tuple[FaultKind, ...] = (
     FaultKind('frozen_encoder', True, 'the pendulum counter stops changing (broken encoder)'),
     FaultKind('muted_device', True, 'the device sends no Feedback (commands still received)'),
@@ -116,7 +116,7 @@ class ScheduleParams:
     hold_s : tuple of float
         Injection duration, s.
     rate : tuple of float
-        Corrupted-frame and noise rates (issue 11: 5-50 %).
+        Corrupted-frame and noise rates (5-50 %).
     """
 
     delay_s: tuple[float, float] = (0.2, 1.5)

@@ -1,4 +1,4 @@
-"""The soak's pure part (issue 11 section 1): the seeded disturbances, the device-side wire
+"""The soak's pure part: the seeded disturbances, the device-side wire
 figures per minute, balance held between disturbances and the recoveries, resource growth.
 
 Times are host monotonic seconds; the wire figures come from the emulator's log of the

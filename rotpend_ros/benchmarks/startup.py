@@ -13,9 +13,10 @@ discovery, as a user's ``ros2 topic echo`` sees it):
   configure: link open, calibration on the first device frame);
 - fresh build (``--fresh-build``): ``colcon build`` into an empty workspace, then the
   simulator's first joint_states on its first start;
-- late board (``--late-board N``): N starts of driver_node + controller_node with autostart and
-  the board started 3 s after them; a start counts when no fault was latched before the first
-  enable and the rig balanced after the controller's and the driver's enable.
+- late board (``--late-board N``; ``--io thread,process``: N starts per driver.io mode): N
+  starts of driver_node + controller_node with autostart and the board started 3 s after
+  them; a start counts when no fault was latched before the first enable and the rig
+  balanced after the controller's and the driver's enable.
 Each node also prints how long its start took ('up X s after the process start'); the table
 shows both.
 """
@@ -160,14 +161,17 @@ def fresh_build(domain: int, work: Path) -> dict[str, Any]:
     return row
 
 
-def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0) -> dict[str, Any]:
-    """``starts`` autostart starts of driver + controller with the board ``delay_s`` late."""
+def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0,
+               io: str = 'thread') -> dict[str, Any]:
+    """``starts`` autostart starts of driver + controller with the board ``delay_s`` late
+    (``io``: driver.io)."""
     clean = balanced = 0
     notes = []
     with Recorder(domain_id=domain) as observer:
         for k in range(starts):
             observer.forget()
-            setup = EmulatedRigSetup(via='serial', params={'driver.configure_retry_s': 0.5})
+            setup = EmulatedRigSetup(via='serial', params={'driver.configure_retry_s': 0.5,
+                                                           'driver.io': io})
             rig = EmulatedRig(setup, work / f'late{k}', domain)
             try:
                 rig.start(device=False)
@@ -181,7 +185,8 @@ def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0) -> di
                     notes.append(f'start {k + 1}: {observer.driver_diag().get("fault_reason")}')
             finally:
                 rig.close()
-    return {'name': f'autostart, board {delay_s:g} s late: clean starts / balanced',
+    return {'name': f'autostart, board {delay_s:g} s late, driver.io {io}: clean starts / '
+            'balanced',
             'starts': starts, 'clean': clean, 'balanced': balanced, 'notes': notes}
 
 
@@ -221,6 +226,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help='also colcon build into an empty workspace and time the first start')
     ap.add_argument('--late-board', type=int, default=0, metavar='N',
                     help='also N autostart starts with the board started late')
+    ap.add_argument('--io', default='thread',
+                    help='driver.io of the late-board starts: thread, process or both '
+                    '(thread,process: N starts each)')
     ap.add_argument('--json', type=Path, help='write the rows here')
     ap.add_argument('--results', type=Path, help='write the results page startup.md here')
     a = ap.parse_args(argv)
@@ -232,8 +240,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time_driver(domain, work, a.runs)]
         if a.fresh_build:
             rows.append(fresh_build(domain, work / 'fresh'))
-        if a.late_board:
-            rows.append(late_board(domain, work, a.late_board))
+        for io in (a.io.split(',') if a.late_board else ()):
+            rows.append(late_board(domain, work / io, a.late_board, io=io.strip()))
     text = table(rows)
     print(text)
     report = {'rows': rows}

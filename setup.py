@@ -36,6 +36,7 @@ EXECUTABLES = {
     'two_hosts': 'rotpend_ros.campaigns.two_hosts:main',
     'host_latency': 'rotpend_ros.benchmarks.host_latency:main',
     'live': 'rotpend_ros.nodes.live_node:main',
+    'rigs_node': 'rotpend_ros.nodes.rigs_node:main',
 }
 
 

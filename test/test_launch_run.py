@@ -239,3 +239,33 @@ def test_view_without_its_packages_stops_before_any_node(launch_api, monkeypatch
                                           r'started'):
         run(name, view='true')
     assert run(name, view='false')[0], 'without view it starts its nodes'
+
+
+def started_actions(name, **given):
+    """Every action the launch file's OpaqueFunction returns for ``given``."""
+    description = runpy.run_path(f'launch/{name}')['generate_launch_description']()
+    actions = description.args[0]
+    context = {a.args[0]: a.kwargs['default_value'] for a in actions
+               if a.kwargs.get('description') is not None}
+    context.update(given)
+    opaque = next(a for a in actions if 'function' in a.kwargs)
+    return opaque.kwargs['function'](context)
+
+
+def test_sim_rigs_are_a_pair_per_namespace_or_one_rigs_node(launch_api):
+    pairs = started_actions('sim.launch.py', rigs='2', namespace='lab', rate='500')
+    assert [(a.kwargs['namespace'], a.kwargs['executable']) for a in pairs] == [
+        ('/lab/rig0', 'simulator_node'), ('/lab/rig0', 'controller_node'),
+        ('/lab/rig1', 'simulator_node'), ('/lab/rig1', 'controller_node')]
+    (one,) = started_actions('sim.launch.py', rigs='2', namespace='lab', rate='500',
+                             one_process='true')
+    assert one.kwargs['executable'] == 'rigs_node'
+    assert one.kwargs['arguments'] == ['/lab/rig0', '/lab/rig1']
+    assert 'namespace' not in one.kwargs and 'name' not in one.kwargs  # would rename every node
+    assert one.kwargs['parameters'] == pairs[0].kwargs['parameters']
+    (alone,) = started_actions('sim.launch.py', one_process='true')
+    assert alone.kwargs['arguments'] == ['/']
+    with pytest.raises(ConfigError, match="launch argument 'view' takes one rig"):
+        started_actions('sim.launch.py', rigs='2', view='true')
+    with pytest.raises(ConfigError, match="launch argument 'rigs'"):
+        started_actions('sim.launch.py', rigs='none')

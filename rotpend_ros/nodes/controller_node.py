@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -35,8 +36,8 @@ SECTIONS = ('plant', 'actuator', 'timing', 'controller', 'swing_up')
 class ControllerNode(Node):
     """Event-driven: one motor_command per joint_states message."""
 
-    def __init__(self) -> None:
-        super().__init__('controller_node')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('controller_node', **node_options)
         self.cfg = declare_config(self, SECTIONS)
         self.core = node_controller(self.cfg)
         self.joints = JointMap(self.cfg.plant().joint_names)

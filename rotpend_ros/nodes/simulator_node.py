@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -33,8 +34,8 @@ SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'simulator', 'io')
 class SimulatorNode(Node):
     """Publishes joint_states per sample; applies motor_command (real-time or lockstep)."""
 
-    def __init__(self) -> None:
-        super().__init__('simulator_node')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('simulator_node', **node_options)
         self.cfg = declare_config(self, SECTIONS)
         self.params = self.cfg.simulator()
         self.sim = self.cfg.plant_simulator(rig=node_rig(self.cfg))

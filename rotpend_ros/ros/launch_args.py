@@ -163,3 +163,25 @@ def required_node_exit(name: str) -> Any:
                                'run without it, so the launch stops everything')
         return [Shutdown(reason=f'{name} exited')]
     return on_exit
+
+
+def rig_namespaces(namespace: str, rigs: str) -> list[str]:
+    """The namespaces of ``rigs`` simulated rigs under ``namespace`` (launch arguments).
+
+    One rig is ``namespace`` itself; N > 1 are ``<namespace>/rig0`` ... ``rig<N-1>``.
+
+    Raises
+    ------
+    ConfigError
+        ``rigs`` is not a whole number of at least 1, naming the launch argument.
+    """
+    try:
+        count = int(rigs)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise ConfigError(f"launch argument 'rigs': {rigs!r} is not a whole number >= 1")
+    if count == 1:
+        return [namespace]
+    base = namespace.strip('/')
+    return [f'/{base}/rig{k}' if base else f'/rig{k}' for k in range(count)]

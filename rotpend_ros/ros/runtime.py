@@ -72,10 +72,17 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
     The node's ``safe_stop()`` (zero output) runs on every exit path, and the process then
     ends without the interpreter's teardown (:func:`exit_without_teardown`).
     """
+    return run_nodes(lambda: [make_node()], args, lambda nodes: executor_kind(nodes[0]))
+
+
+def run_nodes(make_nodes: Callable[[], list[Node]], args: Iterable[str] | None = None,
+              executor_kind: Callable[[list[Node]], str] = lambda nodes: 'events') -> int:
+    """:func:`run` for several nodes in one process: one context (one DDS participant), one
+    executor spinning them all; each node's ``safe_stop()`` on every exit path."""
     default_to_udp()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
-    node = None
+    nodes: list[Node] = []
     executor = None
     code = 0
     try:
@@ -88,32 +95,36 @@ def run(make_node: Callable[[], Node], args: Iterable[str] | None = None,
         # alone is cheap; the collection is what costs).
         gc.collect()
         gc.freeze()
-        node = make_node()
+        nodes = make_nodes()
         gc.freeze()
-        kind = executor_kind(node)
+        kind = executor_kind(nodes)
         executor = make_executor(kind)
-        describe = getattr(node, 'describe', None)
         age = process_age_s()
-        node.get_logger().info(f'started: {describe() + ", " if describe else ""}'
-                               f'{kind} executor'
-                               + (f'; up {age:.2f} s after the process start' if age else ''))
-        executor.add_node(node)
-        spin_until_stopped(executor, node, stop)
+        for node in nodes:
+            describe = getattr(node, 'describe', None)
+            node.get_logger().info(f'started: {describe() + ", " if describe else ""}'
+                                   f'{kind} executor'
+                                   + (f'; up {age:.2f} s after the process start' if age
+                                      else ''))
+            executor.add_node(node)
+        spin_until_stopped(executor, nodes[0], stop)
     except ConfigError as err:
         print(f'[{sys.argv[0]}] invalid parameters: {err}', file=sys.stderr, flush=True)
         code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in nodes:
             safe_stop = getattr(node, 'safe_stop', None)
             if safe_stop is not None:
                 safe_stop()
-            # Out of the executor before its handles go: destroying a node an EventsExecutor
-            # still holds aborted driver_node once in ~20 shutdowns (malloc_consolidate).
-            if executor is not None:
+        # Out of the executor before its handles go: destroying a node an EventsExecutor
+        # still holds aborted driver_node once in ~20 shutdowns (malloc_consolidate).
+        if executor is not None:
+            for node in nodes:
                 executor.remove_node(node)
-                executor.shutdown()
+            executor.shutdown()
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     exit_without_teardown(code)

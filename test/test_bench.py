@@ -21,7 +21,7 @@ def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_dom
     assert done.returncode == 0, done.stdout + done.stderr
     text = done.stdout
     for row in ('baseline@1000', 'sim@1000', 'lockstep@1000: ', 'furuta@1000 fast',
-                'Monte-Carlo (furuta'):
+                'Monte-Carlo (furuta', 'simulated rigs per host', 'one_process: largest N'):
         assert row in text
     results = json.loads(out.read_text())
     assert set(results['paths']) == {'baseline@1000', 'sim@1000', 'lockstep@1000'}
@@ -33,6 +33,10 @@ def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_dom
         assert set(r['cpu_percent']) >= ({'ping', 'pong'} if key.startswith('baseline')
                                          else {'simulator_node', 'controller_node'})
     assert results['paths']['lockstep@1000']['samples_per_s'] > 0
+    rigs = results['rigs_per_host']  # quick: N = 1 in one rigs_node
+    (row,) = rigs['modes']['one_process']['rows']
+    assert row['rigs'] == 1 and row['processes'] == 1 and row['exit_codes'] == {'rigs_node': 0}
+    assert row['per_rig']['/rig0']['node']['samples'] > 0
     core = results['core']
     assert core['furuta@1000']['fast']['simulator_sample']['p50_us'] > 0
     assert core['montecarlo']['batched_draws'] == 10

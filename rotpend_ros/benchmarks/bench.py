@@ -8,7 +8,10 @@ One run measures, on this machine and under its current load (printed):
 * device_emulator <-> driver_node <-> controller_node over a serial pty and over slcan;
 * the core without ROS: controller update, simulator sample, closed-loop real-time factor and
   Monte-Carlo draws/s, reference models against rotpend_ros.core.compiled side by side;
-* the wire-protocol figures of tools/bench_wire.py (full run only).
+* the wire-protocol figures of tools/bench_wire.py (full run only);
+* simulated rigs per host at 500 Hz (bench_rigs_per_host's sweep): N = 1, 2, 4 ... up to the
+  first N a rig holds less than 99.9 % of its samples on time, a process per node and every
+  rig in one rigs_node process (``--quick``: N = 1, one rigs_node, a 2 s window).
 
 Every process path is observed by one in-process subscriber (tools/recorder.py) over the same
 window: rate, missing and late samples and period jitter from the joint_states stamps, round
@@ -497,6 +500,22 @@ def params_at_rate(source: Path | Sequence[Path], rate: float, out: Path) -> Pat
     return out
 
 
+def rigs_per_host(install: Path, quick: bool, logs: Path) -> dict[str, Any]:
+    """The rigs-per-host row: bench_rigs_per_host's sweep at 500 Hz (quick: N = 1 in one
+    rigs_node over 2 s), or the error that stopped it."""
+    from rotpend_ros.benchmarks import bench_rigs_per_host  # it imports this module
+    started = time.monotonic()
+    try:
+        out = bench_rigs_per_host.sweep(
+            install, ('one_process',) if quick else bench_rigs_per_host.MODES, 500.0,
+            2.0 if quick else 10.0, 1 if quick else 16, 99.9, logs)
+    except (TimeoutError, RuntimeError, OSError) as err:
+        print(f'bench: rigs per host: {err}', file=sys.stderr)
+        out = {'error': str(err)}
+    out['elapsed_s'] = round(time.monotonic() - started, 1)
+    return out
+
+
 def inner_figures(out: dict[str, Any], node: str, counter: str) -> dict[str, Any]:
     """The node's own round trip (its last diagnostics) and sample rate (its counter)."""
     diagnostics = out.pop('diagnostics')
@@ -568,6 +587,12 @@ def _print_table(results: dict[str, Any]) -> None:
             bound = 1e3 / inner if inner else None
             print(f"{key}: {r['samples_per_s']} samples/s; baseline bound 1/p50 = "
                   f"{bound and round(bound)} samples/s ({ratio(r['samples_per_s'], bound)})")
+    rigs = results.get('rigs_per_host')
+    if rigs is not None:
+        from rotpend_ros.benchmarks import bench_rigs_per_host
+        print('simulated rigs per host (bench_rigs_per_host):')
+        print(f"not measured: {rigs['error']}" if 'error' in rigs
+              else bench_rigs_per_host.table(rigs))
     core = results.get('core', {})
     print(f"{'core (no ROS)':28s} {'ctl p50 us':>10s} {'ctl p99 us':>10s} {'sim p50 us':>10s} "
           f"{'sim p99 us':>10s} {'x real time':>11s}")
@@ -671,6 +696,7 @@ def main(argv: list[str] | None = None) -> int:
                         print(f'bench: {name}@{rate:g}: {err}', file=sys.stderr)
                         runs[f'{name}@{rate:g}'] = {'error': str(err)}
             results['paths'] = runs
+            results['rigs_per_host'] = rigs_per_host(install, a.quick, Path(tmp))
     results['paths_elapsed_s'] = round(time.monotonic() - started, 1)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(results, indent=1))  # kept should the core part fail

@@ -1,16 +1,20 @@
 """Train a balance policy for a rig with stable-baselines3 on the vector environment.
 
-stable-baselines3 is an optional dependency (it brings PyTorch) and not in requirements.txt:
+stable-baselines3 is an optional dependency (it brings PyTorch) and not in requirements.txt;
+requirements-sb3.txt pins it and says how to install it in .venv-sb3 beside the project's
+environment:
 
-    .venv/bin/pip install stable-baselines3
-    .venv/bin/python doc/examples/train_balance_sb3.py --rig furuta --envs 8 --steps 200000
+    .venv-sb3/bin/python doc/examples/train_balance_sb3.py --rig furuta --envs 8 --steps 200000
+    .venv-sb3/bin/python -m rotpend_ros.tools.score --policy out/balance_sac.zip \
+        --start balance --controller configured
 
 The N sub-environments of ``rotpend_ros.envs.RotaryPendulumVectorEnv`` (plants stepped by one
 compiled call; the same dynamics as N single environments) are handed to SAC through a small
 adapter to stable-baselines3's own VecEnv interface (SB3 does not take a gymnasium.vector
 environment).  The task is ``balance`` with a 10 % model draw at every reset; at the end the
 policy runs ``--eval`` episodes on a single environment and the success rate (every pendulum
-within 2 deg of the target for the last 2 s) is printed; the policy is saved to ``--out``.
+within 2 deg of the target for the last 2 s) is printed; the policy is saved to ``--out``
+(``.zip``), which ``score --policy`` scores like any controller from a balance start.
 """
 from __future__ import annotations
 

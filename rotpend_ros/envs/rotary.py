@@ -37,14 +37,13 @@ import yaml
 from gymnasium import spaces
 
 from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.policy import observation, RATE_LIMIT
 from rotpend_ros.core.wrapping import wrap_angle
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.studies.montecarlo import perturbed_values
 from rotpend_ros.core.sim.simulation import PlantSimulator
 from rotpend_ros.ros.paths import config_file
 
-#: bound of the rate observations, rad/s
-RATE_LIMIT = 100.0
 TASKS = ('swing_up', 'balance')
 
 
@@ -228,10 +227,8 @@ class RotaryPendulumEnv(gym.Env):
     def _encode(self, position: np.ndarray, velocity: np.ndarray, delayed: bool
                 ) -> np.ndarray:
         # With a one-sample delay the last action is applied over the coming interval.
-        pending = self.pending if delayed else 0.0
-        return np.concatenate([np.sin(position), np.cos(position),
-                               np.clip(velocity, -RATE_LIMIT, RATE_LIMIT),
-                               [pending / self.voltage_limit]]).astype(np.float32)
+        return observation(position, velocity, self.pending if delayed else 0.0,
+                           self.voltage_limit)
 
     def _observation(self) -> np.ndarray:
         s = self.sim.sample()

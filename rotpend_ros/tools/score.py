@@ -1,8 +1,15 @@
 """`score`: leaderboard of controllers per rig: nominal performance and a robustness table.
 
-Each controller (a preset: config/controllers/<name>.yaml, config overrides; or configured) runs
-from hanging rest on the nominal model, then over seeded draws of every robustness condition;
-the same draw meets every controller.  Prints the table, writes JSON and one PNG.
+Each controller (a preset: config/controllers/<name>.yaml, config overrides; or configured) and
+each policy (``--policy``: a file of a policy trained on the gym environments, scored under its
+file's stem) runs from hanging rest on the nominal model, then over seeded draws of every
+robustness condition; the same draw meets every controller.  A balance-only policy is scored
+with ``--start balance``: every run of the table then starts at rest with the pendulums
+``--balance-start-deg`` from upright, and the table says so.  Prints the table, writes JSON and
+one PNG.
+
+A policy file is a linear policy (``.npz``: core/control/policy.LinearPolicy) or a
+stable-baselines3 model (``.zip``, optional dependency: envs/sb3.py).
 """
 from __future__ import annotations
 
@@ -15,7 +22,8 @@ from typing import Any, Sequence
 
 from rotpend_ros.core.config import read_params_file
 from rotpend_ros.core.schema import ConfigError
-from rotpend_ros.core.score.cases import make_cases
+from rotpend_ros.core.control.policy import LinearPolicy, PolicyError
+from rotpend_ros.core.score.cases import balance_start, make_cases
 from rotpend_ros.core.score.conditions import CONDITIONS, condition, NOMINAL
 from rotpend_ros.core.score.conditions import label as condition_label
 from rotpend_ros.core.score.errors import ScoreError
@@ -54,17 +62,43 @@ def resolve_config(name: str) -> Path:
     raise ScoreError(f'unknown rig {name!r}: no such file, and not a shipped config ({known})')
 
 
+def load_policy(path: Path) -> Any:
+    """The policy of a file: a linear policy (.npz) or a stable-baselines3 model (.zip).
+
+    Raises
+    ------
+    PolicyError
+        Another suffix, or a file that cannot be read (named).
+    """
+    if path.suffix == '.npz':
+        return LinearPolicy.load(path)
+    if path.suffix == '.zip':
+        from rotpend_ros.envs.sb3 import SB3Policy  # optional dependency
+        return SB3Policy(path).check()
+    raise PolicyError(f'policy {path}: a policy file is .npz (a linear policy) or .zip '
+                      '(a stable-baselines3 model)')
+
+
+def start_text(start: str, offset_deg: float) -> str:
+    """The table's line on where the runs start."""
+    if start == 'balance':
+        return (f'start: at rest, every pendulum {offset_deg:g} deg from upright (balance only, '
+                'no swing-up)')
+    return 'start: hanging at rest (swing-up, then balance)'
+
+
 def _fmt(value: Any, form: str) -> str:
     return '-' if value is None else form.format(value)
 
 
 def table(rig: str, outcomes: Sequence[Outcome], controllers: Sequence[str],
-          conditions: Sequence[str], draws: int) -> str:
-    """The leaderboard of one rig as aligned text."""
+          conditions: Sequence[str], draws: int, start: str = '') -> str:
+    """The leaderboard of one rig as aligned text (``start``: a line on where runs start)."""
     nominal = {o.controller: o.performance for o in outcomes if o.condition == NOMINAL}
     rates = success_table(outcomes)
     width = max(len(label) for _, label, _ in ROWS) + 2
-    lines = [f'## {rig}', ' ' * width + ''.join(f'{c:>12}' for c in controllers)]
+    lines = [f'## {rig}'] + ([start] if start else []) + [
+        ' ' * width + ''.join(f'{c:>12}' for c in controllers)]
     for key, label, form in ROWS:
         lines.append(f'{label:<{width}}' + ''.join(
             f'{_fmt(getattr(nominal[c], key), form):>12}' for c in controllers))
@@ -117,6 +151,14 @@ def main(argv: list[str] | None = None) -> int:
                     help=('robustness condition (repeatable; default: all): '
                           + '; '.join(f'{c.name} ({c.label})' for c in CONDITIONS.values())
                           ).replace('%', '%%'))
+    ap.add_argument('--policy', action='append', type=Path, metavar='FILE',
+                    help='a trained policy scored like a controller, named after the file '
+                    '(repeatable): .npz linear policy or .zip stable-baselines3 model')
+    ap.add_argument('--start', choices=['hanging', 'balance'], default='hanging',
+                    help='where every run starts: hanging at rest (swing-up; default) or near '
+                    'upright (balance only: what a balance policy needs)')
+    ap.add_argument('--balance-start-deg', type=float, default=3.0,
+                    help='--start balance: every pendulum this far from upright, deg')
     ap.add_argument('--draws', type=int, default=20, help='draws per random condition')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--duration', type=float, default=10.0, help='s per robustness run')
@@ -135,22 +177,33 @@ def main(argv: list[str] | None = None) -> int:
             condition(name)  # an unknown name stops here, before any rig is read
         if a.draws < 1:
             raise ScoreError(f'--draws must be at least 1, got {a.draws}')
+        policies = {path.stem: load_policy(path) for path in a.policy or []}
+        balance_only = sorted(n for n, p in policies.items()
+                              if getattr(p, 'task', 'balance') == 'balance')
+        if balance_only and a.start != 'balance':
+            raise ScoreError(f'policy {balance_only[0]!r} balances only (task balance): add '
+                             '--start balance (every run then starts near upright)')
         rigs, controllers = {}, {}
         for name in a.config or ['furuta']:
             path = resolve_config(name)
             values = read_params_file(path)
+            if a.start == 'balance':
+                values = balance_start(values, a.balance_start_deg)
             names = a.controller or default_controllers(presets, values)
-            controllers[path.stem] = names
+            controllers[path.stem] = names + list(policies)
             rigs[path.stem] = make_cases(
                 values, {n: controller_overrides(n, presets) for n in names}, conditions,
-                a.draws, a.seed, a.duration, a.nominal_duration)
+                a.draws, a.seed, a.duration, a.nominal_duration, policies)
         start = time.perf_counter()
         results = {rig: run_cases(cases, executor) for rig, cases in rigs.items()}
-    except (ScoreError, ConfigError, study_executor.ExecutorError) as err:
+    except (ScoreError, ConfigError, PolicyError, study_executor.ExecutorError) as err:
         print(f'score: {err}', file=sys.stderr)
         return 1
     wall = time.perf_counter() - start
     report = {'seed': a.seed, 'draws': a.draws, 'duration_s': a.duration, 'wall_s': wall,
+              'start': start_text(a.start, a.balance_start_deg),
+              'policies': {name: str(path) for name, path in
+                           zip(policies, a.policy or [])},
               'rigs': {rig: {'nominal': {o.controller: o.performance.as_dict()
                                          for o in outs if o.condition == NOMINAL},
                              'success': success_table(outs)}
@@ -165,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
                      + '\n', encoding='utf-8')
     png = a.out.with_suffix('.png')
     plot(png, results, controllers, conditions)
-    tables = [table(rig, outs, controllers[rig], conditions, a.draws)
+    tables = [table(rig, outs, controllers[rig], conditions, a.draws,
+                    start_text(a.start, a.balance_start_deg))
               for rig, outs in results.items()]
     text = '\n\n'.join(tables)
     if a.results:

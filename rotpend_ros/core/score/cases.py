@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.score.conditions import condition, Disturbance, NOMINAL
+from rotpend_ros.core.score.errors import ScoreError
 from rotpend_ros.core.score.presets import check_controller
 from rotpend_ros.core.studies.montecarlo import perturbed_values
 
@@ -20,7 +21,9 @@ class Case:
     """One simulated run: a rig config (flat values), a controller, a disturbance, a draw.
 
     ``condition`` is the condition's name (:data:`~rotpend_ros.core.score.conditions.NOMINAL`
-    for the nominal run).
+    for the nominal run).  ``policy`` (a picklable callable, observation -> action) runs
+    instead of the configured controller
+    (:class:`~rotpend_ros.core.control.policy.PolicyController`).
     """
 
     values: Mapping[str, Any]
@@ -32,6 +35,7 @@ class Case:
     seed: int
     duration: float
     keep_trace: bool = False
+    policy: Callable[[np.ndarray], Any] | None = None
 
 
 def case_configs(values: Mapping[str, Any], overrides: Mapping[str, Any], d: Disturbance,
@@ -67,27 +71,45 @@ def case_seed(seed: int, tag: str, draw: int) -> int:
 
 def make_cases(values: Mapping[str, Any], controllers: Mapping[str, Mapping[str, Any]],
                conditions: Sequence[str], draws: int, seed: int, duration: float,
-               nominal_duration: float) -> list[Case]:
-    """Every case of a benchmark: per controller (name -> overrides) the nominal run, then
-    ``draws`` draws of each condition (by name; one draw for a deterministic condition).
-    Draw ``i`` of a condition gets the same seed for every controller, so controllers meet the
-    same plants and noise.
+               nominal_duration: float,
+               policies: Mapping[str, Callable[[np.ndarray], Any]] | None = None) -> list[Case]:
+    """Every case of a benchmark: per controller (name -> overrides) and per policy (name ->
+    callable, after the controllers) the nominal run, then ``draws`` draws of each condition
+    (by name; one draw for a deterministic condition).  Draw ``i`` of a condition gets the
+    same seed for every controller and policy, so all meet the same plants and noise.
 
     Raises
     ------
     ScoreError
-        A controller does not fit the rig, or a condition is unknown (the closest named).
+        A controller does not fit the rig, a policy has a controller's name, or a condition
+        is unknown (the closest named).
     """
     for name, overrides in controllers.items():
         check_controller(name, overrides, values)
+    runners: list[tuple[str, Mapping[str, Any], Any]] = [
+        (name, overrides, None) for name, overrides in controllers.items()]
+    for name, policy in (policies or {}).items():
+        if name in controllers:
+            raise ScoreError(f'policy {name!r} has the name of a controller of the run: '
+                             'rename its file')
+        runners.append((name, {}, policy))
     rows = [condition(c) for c in conditions]
     cases = []
-    for name, overrides in controllers.items():
+    for name, overrides, policy in runners:
         cases.append(Case(values, name, overrides, NOMINAL, Disturbance(), 0, seed,
-                          nominal_duration, keep_trace=True))
+                          nominal_duration, keep_trace=True, policy=policy))
         for row in rows:
             d = row.disturbance
             for i in range(draws if d.random else 1):
                 cases.append(Case(values, name, overrides, row.name, d, i,
-                                  case_seed(seed, row.label, i), duration))
+                                  case_seed(seed, row.label, i), duration, policy=policy))
     return cases
+
+
+def balance_start(values: Mapping[str, Any], offset_deg: float) -> dict[str, Any]:
+    """``values`` with the simulator starting at rest near the balance equilibrium: the arm at
+    0 and every pendulum ``offset_deg`` from its target (a balance-only benchmark)."""
+    cfg = RigConfig(dict(values))
+    target = cfg.target() + math.radians(offset_deg)
+    return {**values, 'simulator.initial_state': [0.0, *map(float, target),
+                                                  *([0.0] * (1 + len(target)))]}

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from rotpend_ros.core.compiled.control import FastSwitchingController
+from rotpend_ros.core.control.policy import PolicyController
 from rotpend_ros.core.score.cases import Case, case_configs
 from rotpend_ros.core.score.disturbed import DisturbedSimulator
 from rotpend_ros.core.score.metrics import performance, Performance
@@ -29,9 +30,14 @@ class Outcome:
 def run_case(case: Case) -> Outcome:
     """Simulate one case from hanging rest and score it (a pure function of the case)."""
     cfg, plant_cfg = case_configs(case.values, case.overrides, case.disturbance, case.seed)
-    rig = cfg.rig()
-    # The per-sample law on floats (the same commands as the reference, test/test_fast.py).
-    controller = FastSwitchingController.from_controller(cfg.controller_core(rig))
+    controller: FastSwitchingController | PolicyController
+    if case.policy is not None:
+        controller = PolicyController(case.policy, cfg.n_dof,
+                                      float(cfg.values['actuator.voltage_limit']),
+                                      cfg.timing().command_delay_samples > 0)
+    else:
+        # The per-sample law on floats (the same commands as the reference, test/test_fast.py).
+        controller = FastSwitchingController.from_controller(cfg.controller_core(cfg.rig()))
     controller.enable(True)
     timing = cfg.timing()
     sim = DisturbedSimulator(plant_cfg.rig(), plant_cfg.sensing(), cfg.dt, cfg.initial_state(),

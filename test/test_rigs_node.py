@@ -72,10 +72,13 @@ def test_two_rigs_in_one_process_balance_on_their_own_namespaced_topics(
                 DIAGNOSTICS} <= publishers
         codes = [p.stop() for p in solo]
         assert codes == [0, 0], [p.output() for p in solo]
-        for rec in recorders:
-            rec.wait_for(lambda r: balanced(r, 2.0), 20.0, 'the rig balanced for 2 s')
+        for ns, rec in zip(('/rig0', '/rig1'), recorders):
+            rec.wait_for(lambda r: balanced(r, 2.0), 20.0, f'{ns} balanced for 2 s')
             assert rec.data.names == ['arm', 'pendulum']
-            assert len(rec.data.command) > 500
+            # the rig's own count of the commands it took (the observer is best effort)
+            rec.wait_for(lambda r: float(r.diagnostics_of(f'{ns}/simulator_node').get(
+                'commands_received', 0)) >= 500, 10.0,
+                f"{ns} took 500 commands ({rec.diagnostics_of(f'{ns}/simulator_node')})")
         diagnostics = rec0.data.diagnostics
         for ns in ('/rig0', '/rig1'):
             for name in NODES:

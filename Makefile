@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts docs startup bench-rig bench-live
+	firmware-deps faults soak stress two-hosts docs startup bench-rig bench-live bench-rigs
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -108,6 +108,15 @@ BENCH_LIVE_ARGS ?=
 bench-live: build
 	$(BIN)/python -m rotpend_ros.benchmarks.bench_live --install $(WS)/install --results doc/results \
 	  $(BENCH_LIVE_ARGS)
+
+# Simulated rigs per host at 500 Hz (rotpend_ros/benchmarks/bench_rigs_per_host.py): N = 1, 2, 4 ...
+# a process per node and all in one rigs_node, each up to its first N below 99.9 % on time; the
+# page doc/results/bench_rigs_per_host.md. Measures only below a load average of 1.5
+# (BENCH_RIGS_ARGS=--force measures anyway; --mode processes|one_process for one mode).
+BENCH_RIGS_ARGS ?=
+bench-rigs: build
+	$(BIN)/python -m rotpend_ros.benchmarks.bench_rigs_per_host --install $(WS)/install \
+	  --results doc/results $(BENCH_RIGS_ARGS)
 
 # `make record OUT=run.mcap DURATION=30` (DURATION empty: until Ctrl-C); ROS_DOMAIN_ID and
 # RECORD_ARGS (e.g. "--topics extra --ros-args -r __ns:=/rig1") as for the nodes.

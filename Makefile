@@ -173,7 +173,7 @@ STRESS_ARGS ?=
 stress: venv
 	mkdir -p out
 	$(BIN)/python -m rotpend_ros.campaigns.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
-	  --json out/stress.json $(STRESS_ARGS)
+	  --json out/stress.json --results doc/results $(STRESS_ARGS)
 
 # Two hosts over DDS (rotpend_ros/campaigns/two_hosts.py; root): the emulator + driver in
 # one network namespace, the controller in another, joined by a veth pair the run makes and

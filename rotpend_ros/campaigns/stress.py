@@ -465,6 +465,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='bursts of parameter readers of driver_node in the window')
     parser.add_argument('--burst-size', type=int, default=20, help='readers per burst')
     parser.add_argument('--json', help='write the report here too')
+    parser.add_argument('--results', type=Path,
+                        help='also write the generated page stress.md (and its JSON) here')
     parser.add_argument('--work-dir')
     parser.add_argument('--churn-domain', type=int, help=argparse.SUPPRESS)
     parser.add_argument('--read-parameters', type=int, metavar='DOMAIN', help=argparse.SUPPRESS)
@@ -488,7 +490,17 @@ def main(argv: list[str] | None = None) -> int:
     report = run_stress(vias, args.rt, args.duration, args.hogs, args.churn_period, work,
                         executor=args.executor, ios=ios, rate=args.rate,
                         param_bursts=args.param_bursts, burst_size=args.burst_size)
-    print(table(report))
+    text = table(report)
+    print(text)
+    if args.results:
+        from rotpend_ros.results import command_line, publish
+        summary = {k: v for k, v in report.items() if k != 'links'}
+        summary['links'] = [{k: v for k, v in link.items() if k not in ('minutes', 'join_times')}
+                            for link in report['links']]
+        page = publish(args.results, 'stress',
+                       'Stress: a loaded host and a busy DDS domain (make stress)',
+                       command_line('stress', argv), summary, text)
+        print(f'results page {page}')
     emit_report(report, args.json)
     return 0 if report['ok'] else 1
 

@@ -43,6 +43,8 @@
       q_weights: [5.0, 50.0, 30.0, 1.0]
       r_weight: 5.0
       settled_q_weights: [200.0, 50.0, 30.0, 1.0]
+      settled_blend_s: 2.0      # the stiff arm blended in over 2 s (a switch at once leaned
+                                # off-model plants' pendulums beyond 2 deg)
       design_uncertainty: 0.3   # the gains hold +-30 % of every parameter (robust_lqr.py)
       design_delay_samples: 2   # and up to 2 samples of delay more than the timing's
       catch_arm_deceleration: 30.0  # rad/s^2: the arm reference brakes the catch's arm speed

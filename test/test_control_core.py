@@ -105,6 +105,32 @@ def test_once_settled_the_balance_takes_the_settled_gains_and_a_slow_arm_return(
 
 
 @pytest.mark.slow
+def test_the_settled_gains_are_blended_in_over_settled_blend_s(cfg_1khz):
+    cfg = cfg_1khz.with_values(controller__settled_q_weights=[200.0, 50.0, 30.0, 1.0],
+                               controller__settled_after_s=0.1, controller__settled_blend_s=0.2,
+                               controller__observer=False)
+    core = cfg.controller_core()
+    catch, settled = core.balance, core.settled_balance
+    core.enable(True)
+    near, dt = np.array([0.0, math.radians(1.0), 0.0, 0.0]), cfg.dt
+    laws, blended = [], core._blended
+
+    def spy(dt):  # the law each settled sample's command used
+        laws.append(blended(dt))
+        return laws[-1]
+    core._blended = spy
+    for _ in range(400):
+        core.update(near, dt)
+    # the switch after 0.1 s; half-way through the 0.2 s blend, the mean of the two designs
+    middle = laws[99]
+    assert middle.k_state == pytest.approx(0.5 * (catch.k_state + settled.k_state), rel=2e-2)
+    assert middle.k_delay == pytest.approx(0.5 * (catch.k_delay + settled.k_delay), rel=2e-2)
+    first = catch.k_state + (settled.k_state - catch.k_state) * dt / 0.2  # one sample in
+    assert laws[0].k_state == pytest.approx(first, rel=1e-9)
+    assert laws[-1] is settled  # the blend over: the settled design itself
+
+
+@pytest.mark.slow
 def test_swing_up_law_from_paper_eq22_also_swings_up():
     cfg = RigConfig.from_file(CONFIG, {'swing_up.law': 'energy_volts'})
     a = run_configured(cfg, 8.0)

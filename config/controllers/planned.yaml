@@ -16,6 +16,7 @@
       q_weights: [5.0, 50.0, 30.0, 1.0]
       r_weight: 5.0
       settled_q_weights: [200.0, 50.0, 30.0, 1.0]
+      settled_blend_s: 0.0
       design_uncertainty: 0.0   # the nominal design
       design_delay_samples: 0
     swing_up:

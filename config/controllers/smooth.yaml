@@ -11,6 +11,7 @@
       q_weights: [50.0, 200.0, 0.1, 0.5]
       arm_integral_weight: 20.0
       settled_q_weights: [50.0, 200.0, 0.1, 0.5]  # = q_weights: no stiffer arm once settled
+      settled_blend_s: 0.0
       settled_return_rate: 0.5
       design_uncertainty: 0.0
       design_delay_samples: 0

@@ -4,6 +4,7 @@ Modes follow the contract's controller/mode topic: idle, swing_up, balance, faul
 """
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass, field
@@ -89,6 +90,10 @@ class SupervisorParams:
         1e4, read_only=False))
     settled_deg: float = field(default=2.0, metadata=spec(
         'see settled_after_s', 'deg', 0.0, 90.0, read_only=False))
+    settled_blend_s: float = field(default=0.0, metadata=spec(
+        'from the switch to controller.settled_q_weights the gains go linearly from the '
+        "catch's to the settled design's over this time (0: at once)", 's', 0.0, 1e4,
+        read_only=False))
     settled_return_rate: float = field(default=0.1, metadata=spec(
         'from the switch to controller.settled_q_weights the arm reference starts at the arm '
         'and ramps to zero at this rate (a stiffer arm asked to jump leans the pendulum)',
@@ -126,6 +131,7 @@ class SwitchingController:
         self.settled_balance = settled_balance
         self.settled_samples = 0
         self.settled = False
+        self.blend_samples = 0
         self.observer = observer
         self.arm_friction_volts = arm_friction_volts
         self.swing_up = swing_up
@@ -262,11 +268,14 @@ class SwitchingController:
     def _balance_law_for(self, x: Array, dt: float) -> 'LqrDesign | IntegralLqr':
         """The balance gains for this sample (advancing the settling count): the catch's, or
         once settled (every pendulum within settled_deg for settled_after_s) the settled
-        design's, latched until the next catch."""
+        design's, latched until the next catch; with ``settled_blend_s`` > 0 the gains go
+        from the catch's to the settled design's linearly over that time (a stiffer arm
+        switched in at once stopped an arm still moving and leaned an off-model plant's
+        pendulum by 2.3 deg, beyond the 2 deg hold)."""
         if self.settled_balance is None:
             return self.balance
         if self.settled:
-            return self.settled_balance
+            return self._blended(dt)
         inside = float(np.max(np.abs(self.pendulum_errors(x)))) < math.radians(
             self.params.settled_deg)
         self.settled_samples = self.settled_samples + 1 if inside else 0
@@ -275,7 +284,24 @@ class SwitchingController:
         self.settled = True
         # The switch: the arm reference from where the arm is, ramped at its own rate.
         self.arm_reference, self.arm_reference_rate = float(x[0]), 0.0
-        return self.settled_balance
+        self.blend_samples = 0
+        return self._blended(dt)
+
+    def _blended(self, dt: float) -> 'LqrDesign | IntegralLqr':
+        """The settled design, or while blending a convex mix of its gains and the catch's."""
+        blend = self.params.settled_blend_s
+        settled = self.settled_balance
+        if blend <= 0.0 or not isinstance(settled, LqrDesign) or \
+                not isinstance(self.balance, LqrDesign):
+            return settled
+        self.blend_samples += 1
+        s = min(1.0, self.blend_samples * dt / blend)
+        if s >= 1.0:
+            return settled
+        catch = self.balance
+        return dataclasses.replace(settled,
+                                   k_state=(1.0 - s) * catch.k_state + s * settled.k_state,
+                                   k_delay=(1.0 - s) * catch.k_delay + s * settled.k_delay)
 
     def _balance_command(self, x: Array, dt: float) -> float:
         law = self._balance_law_for(x, dt)

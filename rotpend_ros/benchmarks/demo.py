@@ -44,6 +44,7 @@ class DemoOptions:
     record: Path | None = None
     results: Path | None = None
     command: str = 'demo'
+    in_loop: bool = False
 
 
 def parse(argv: list[str] | None) -> DemoOptions:
@@ -58,6 +59,9 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     '+ driver_node + controller_node on a pty pair (can: slcan); firmware: '
                     'the reference firmware under simavr in place of device_emulator')
     ap.add_argument('--lockstep', action='store_true', help='simulator in lockstep mode')
+    ap.add_argument('--in-loop', action='store_true',
+                    help='serial, can, firmware: no controller_node; the rig process runs the '
+                    'controller (driver.io process, driver.control in_loop)')
     ap.add_argument('--rate', type=float, help='sample rate override, Hz')
     ap.add_argument('--hold', type=float, default=5.0,
                     help='seconds to stay balanced before stopping')
@@ -72,11 +76,13 @@ def parse(argv: list[str] | None) -> DemoOptions:
                     'demo_<plant>_<via>.md (and .json) into this directory (make demo: '
                     'doc/results)')
     a = ap.parse_args(argv)
+    if a.in_loop and a.via == 'sim':
+        ap.error('--in-loop needs a driver: --via serial, can or firmware')
     install = a.install.resolve()
     config = a.config.resolve() if a.config else installed_config(install, a.plant)
     return DemoOptions(install, config, a.via, a.lockstep, a.rate, a.hold, a.timeout,
                        a.plot, a.log_dir, a.param, a.record, a.results,
-                       command_line('demo', argv))
+                       command_line('demo', argv), a.in_loop)
 
 
 def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
@@ -121,7 +127,8 @@ def run_demo(opts: DemoOptions) -> dict:
         procs = start_nodes(opts, env)
     else:
         procs = start_demo_processes(opts.install, opts.config, opts.via, env, opts.log_dir,
-                                     list(opts.extra))
+                                     list(opts.extra), in_loop=opts.in_loop,
+                                     rate_hz=opts.rate_hz)
     recorder = start_recorder(opts, env) if opts.record else None
     rec = Recorder()
     codes: list[int] = []
@@ -211,6 +218,7 @@ def summarise_recording(d: object, start: float, target: np.ndarray, opts: DemoO
     rate = float(sim.get('sample_rate_hz', 'nan'))
     return {
         'plant': cfg.plant_type, 'via': opts.via, 'lockstep': opts.lockstep,
+        'in_loop': opts.in_loop,
         'balanced': s.balanced,
         'time_to_balance_s': s.time_to_balance_s,
         'time_to_settle_s': s.time_to_settle_s,
@@ -245,14 +253,16 @@ def report(summary: dict, d: object, start: float, opts: DemoOptions, cfg: RigCo
             ('state-to-command round trip p50 / p99 (ms)',
              f"{summary['round_trip_p50_ms']} / {summary['round_trip_p99_ms']}")]
     head = (f"rotpend_ros demo: {summary['plant']} via {summary['via']}"
-            f"{' (lockstep)' if summary['lockstep'] else ''}")
+            f"{' (lockstep)' if summary['lockstep'] else ''}"
+            f"{' (in-loop law, no controller_node)' if summary.get('in_loop') else ''}")
     print(head)
     for name, value in rows:
         print(f'  {name:44s} {value}')
     if opts.results:
         from rotpend_ros.results import publish
         name = f"demo_{summary['plant']}_{summary['via']}" + (
-            '_lockstep' if summary['lockstep'] else '')
+            '_lockstep' if summary['lockstep'] else '') + (
+            '_in_loop' if summary.get('in_loop') else '')
         text = '\n'.join([head] + [f'  {n:44s} {v}' for n, v in rows])
         print(f"  results page {publish(opts.results, name, head, opts.command, summary, text)}")
     firmware = summary.get('firmware')

@@ -218,6 +218,10 @@ CROSS_RULES: tuple[CrossRule, ...] = (
               lambda hard, driver: hard < driver, '{first} must be below {second}',
               'the controller must fault and zero its output before the driver trips its '
               'latched arm-limit fault, the last line of defence', drives_hardware),
+    CrossRule('driver.control', 'driver.io',
+              lambda control, io: control != 'in_loop' or io == 'process',
+              "{first} 'in_loop' needs {second} 'process'",
+              'the control law runs in the rig process, which only driver.io process starts'),
     _one_sample_rule('driver.watchdog_timeout', 'a motor_command'),
     _one_sample_rule('driver.stale_timeout', 'a device frame'),
     CrossRule('driver.calibration_rest_s', 'driver.connect_timeout',

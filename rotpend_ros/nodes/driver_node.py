@@ -5,6 +5,11 @@ I/O thread, disarmed, so the device hears a keep-alive in every state from confi
 activate publishes joint_states and accepts motor_command, enable and clear_fault; deactivate
 disarms (zero output) and stops publishing; cleanup stops the thread and closes the link.
 ``driver.autostart`` (default true) does configure + activate at start.
+
+``driver.control: in_loop`` (with ``driver.io: process``): the rig process runs the controller
+of the ``controller`` and ``swing_up`` sections (declared here then) on each sample; this node
+serves the controller's ``enable``, publishes the law's motor_command and controller/mode as
+telemetry, forwards parameter changes of those sections and refuses others' commands.
 """
 from __future__ import annotations
 
@@ -16,15 +21,19 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 
-from rotpend_ros.core.topics import HARDWARE_STATE, JOINT_STATES
-from rotpend_ros.core.messages.cdr import float64_or_nan, JointStateEncoder
+from rotpend_ros.core.topics import CONTROLLER_MODE, HARDWARE_STATE, JOINT_STATES, MOTOR_COMMAND
+from rotpend_ros.core.messages.cdr import encode_float64, float64_or_nan, JointStateEncoder
+from rotpend_ros.core.config import RigConfig
+from rotpend_ros.core.control.lqr import LqrDesignError
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver_loop import DriverLoop, set_realtime
@@ -35,12 +44,19 @@ from rotpend_ros.core.stats import LateShare
 from rotpend_ros.core.link.transport import TransportError
 from rotpend_ros.ros.contract import DIAGNOSTICS_TOPIC, LATCHED_QOS, SENSOR_QOS, STATE_PUB_QOS
 from rotpend_ros.ros.diagnostics import diagnostic, hardware_id, rig_text
-from rotpend_ros.ros.commander import CommanderInputs
+from rotpend_ros.ros.commander import CommanderInputs, InLoopRefusals
 from rotpend_ros.ros.log import log_crossing, CommandWarnings, Throttle
 from rotpend_ros.ros.parameters import declare_config
 from rotpend_ros.ros.runtime import run
 
 SECTIONS = ('plant', 'actuator', 'timing', 'sensing', 'driver', 'io')
+#: declared too with driver.control in_loop: the law's (controller_node's own sections)
+LAW_SECTIONS = ('controller', 'swing_up')
+
+
+def sections_of(cfg: RigConfig) -> tuple[str, ...]:
+    """The parameter sections driver_node declares for ``cfg``."""
+    return SECTIONS + (LAW_SECTIONS if cfg.values['driver.control'] == 'in_loop' else ())
 
 
 class DriverNode(LifecycleNode):
@@ -48,8 +64,9 @@ class DriverNode(LifecycleNode):
 
     def __init__(self) -> None:
         super().__init__('driver_node')
-        self.cfg = declare_config(self, SECTIONS)
+        self.cfg = declare_config(self, sections_of)
         self.params: DriverParams = self.cfg.section(DriverParams, 'driver')
+        self.in_loop = self.params.control == 'in_loop'
         self.names = list(self.cfg.plant().joint_names)
         self.link_spec = LinkSpec.from_params(self.params, len(self.names))
         self.cfg.driver_core()  # ConfigError now, not at configure
@@ -74,12 +91,15 @@ class DriverNode(LifecycleNode):
         self.hardware_state = ''
         self.hardware_lock = threading.Lock()
         self.state_cdr = JointStateEncoder(self.names)
-        # Off the executor, each command with its publisher (one commander): a command goes
-        # to the device from the reader thread the moment it arrives.
-        self.commands = CommanderInputs(self, self.inputs.params.joint_commands_topic,
-                                        self.inputs.params.command_input,
-                                        self.inputs.params.commander_hold_s,
-                                        self.on_command, self.on_joint_commands)
+        if self.in_loop:
+            self.start_law_face()
+        else:
+            # Off the executor, each command with its publisher (one commander): a command
+            # goes to the device from the reader thread the moment it arrives.
+            self.commands = CommanderInputs(self, self.inputs.params.joint_commands_topic,
+                                            self.inputs.params.command_input,
+                                            self.inputs.params.commander_hold_s,
+                                            self.on_command, self.on_joint_commands)
         self.create_service(SetBool, '~/enable', self.on_enable)
         self.create_service(Trigger, '~/clear_fault', self.on_clear_fault)
         self.create_service(Trigger, '~/calibrate', self.on_calibrate)
@@ -89,6 +109,76 @@ class DriverNode(LifecycleNode):
         self.create_timer(0.1, self.publish_hardware_state,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.publish_hardware_state()
+
+    # --- the in-loop law's face (driver.control in_loop) -----------------------------------
+    def start_law_face(self) -> None:
+        """The controller's topics, its enable and its parameters, for the rig's law."""
+        self.law_mode = ''
+        self.law_pub = self.create_publisher(Float64, MOTOR_COMMAND, SENSOR_QOS)
+        self.mode_pub = self.create_publisher(String, CONTROLLER_MODE, LATCHED_QOS)
+        self.law_lock = threading.Lock()
+        self.commands = InLoopRefusals(self, self.inputs.params.joint_commands_topic)
+        self.create_service(SetBool, 'enable', self.on_law_enable)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+    def publish_law(self, volts: float, mode: str) -> None:
+        """The law's set-point for a sample (motor_command, when active) and its mode
+        (controller/mode, latched, when it changed), from the ring's record."""
+        if self.active:
+            try:
+                self.law_pub.publish(encode_float64(volts))
+            except RCLError:
+                return  # the context is shutting down
+        with self.law_lock:
+            if mode == self.law_mode:
+                return
+            was, self.law_mode = self.law_mode, mode
+        if was:
+            log = self.get_logger().error if mode == 'fault' else self.get_logger().info
+            log(f'in-loop law: mode {was} -> {mode}')
+        try:
+            self.mode_pub.publish(String(data=mode))
+        except RCLError:
+            pass
+
+    def on_law_enable(self, request: SetBool.Request, response: SetBool.Response
+                      ) -> SetBool.Response:
+        """The controller's enable for the in-loop law: swing-up (clears its fault) or
+        idle."""
+        loop = self.loop
+        if loop is None:
+            response.success, response.message = False, 'driver not configured'
+        else:
+            response.success, response.message = loop.law_enable(request.data)
+        self._log_service('in-loop law ' + ('enable' if request.data else 'disable'), response)
+        return response
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Changes of the law's sections: the controller rebuilt and validated here, then
+        given to the rig's law (its running state kept); refused with the reason otherwise."""
+        from rotpend_ros.core.node_forms import node_controller  # in_loop only
+        changes = {p.name: (list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY
+                            else p.value) for p in params}
+        if not any(name.split('.')[0] in LAW_SECTIONS for name in changes):
+            return SetParametersResult(successful=True)
+        values = dict(self.cfg.values)
+        values.update(changes)
+        try:
+            cfg = RigConfig(values)
+            controller = node_controller(cfg)
+        except (ConfigError, LqrDesignError) as err:
+            self.get_logger().warning(f'parameter change refused: {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        loop = self.loop
+        if loop is not None:
+            ok, text = loop.retune(controller)
+            if not ok:
+                self.get_logger().warning(f'parameter change refused by the rig process: {text}')
+                return SetParametersResult(successful=False, reason=text)
+        self.cfg = cfg  # and the next configure builds the law from it
+        self.get_logger().info('in-loop law parameters set: ' + ', '.join(
+            f'{name} = {value!r}' for name, value in changes.items()))
+        return SetParametersResult(successful=True)
 
     def describe(self) -> str:
         """Start-up text: rig, rate, transport, lifecycle state."""

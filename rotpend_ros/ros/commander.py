@@ -138,3 +138,66 @@ class CommanderInputs:
     def stop(self) -> None:
         """Stop reading (before the node is destroyed)."""
         self.reader.stop()
+
+
+class InLoopRefusals:
+    """driver.control in_loop: the rig's in-loop law commands it, so every motor_command and
+    joint_commands message but driver_node's own telemetry is refused, counted and (once per
+    publisher, with its node's name) reported; the same interface as CommanderInputs.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        driver_node (its own motor_command publisher is the telemetry).
+    joint_commands_topic : str
+        io.joint_commands_topic.
+    """
+
+    def __init__(self, node: Node, joint_commands_topic: str) -> None:
+        self.node = node
+        self.lock = threading.Lock()
+        self.own: set[bytes] = set()
+        self.warned: set[bytes] = set()
+        self.first_refused: dict[bytes, float] = {}
+        self.refused = 0
+        self.reader = CommandReader(node, [
+            (Float64, MOTOR_COMMAND, COMMAND_QOS,
+             lambda messages: self._take(MOTOR_COMMAND, messages)),
+            (JointState, joint_commands_topic, COMMAND_QOS,
+             lambda messages: self._take(joint_commands_topic, messages)),
+        ]).start()
+
+    def _take(self, topic: str, messages: list[tuple[bytes, bytes]]) -> None:
+        now = time.monotonic()
+        me = self.node.get_fully_qualified_name()
+        for _, gid in messages:
+            if gid in self.own:
+                continue
+            name = '' if gid in self.warned else publishers_by_gid(self.node, topic).get(gid, '')
+            if name == me:
+                self.own.add(gid)  # this node's telemetry (its publisher is local: known)
+                continue
+            with self.lock:
+                self.refused += 1
+            if gid in self.warned:
+                continue
+            first = self.first_refused.setdefault(gid, now)
+            if (not name or '_UNKNOWN_' in name) and now - first < NAME_WAIT_S:
+                continue
+            self.warned.add(gid)
+            self.node.get_logger().warning(
+                f'{topic} from {name or f"the publisher {gid.hex()}"} refused: the in-loop law '
+                'commands this rig (driver.control in_loop)')
+
+    def hand_over(self) -> None:
+        """Nothing to hand over: the in-loop law is the one commander."""
+
+    def report(self) -> dict[str, object]:
+        """Diagnostics values: the commander and the commands refused."""
+        with self.lock:
+            return {'commander': 'in-loop law (driver.control in_loop)',
+                    'commands_from_other_publishers': self.refused, 'commander_handovers': 0}
+
+    def stop(self) -> None:
+        """Stop reading (before the node is destroyed)."""
+        self.reader.stop()

@@ -3,7 +3,7 @@ that rejects unknown keys (rclpy itself ignores them)."""
 from __future__ import annotations
 
 import array
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -46,8 +46,10 @@ def descriptor(s: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def declare_config(node: Node, sections: Sequence[str]) -> RigConfig:
-    """Validate all overrides against the schema and declare this node's sections.
+def declare_config(node: Node, sections: Sequence[str] | Callable[[RigConfig], Sequence[str]]
+                   ) -> RigConfig:
+    """Validate all overrides against the schema and declare this node's sections
+    (``sections`` may depend on the values: a callable of the validated RigConfig).
 
     Raises
     ------
@@ -55,6 +57,8 @@ def declare_config(node: Node, sections: Sequence[str]) -> RigConfig:
         Unknown key or invalid value (the message names the key and the allowed range).
     """
     cfg = RigConfig(override_values(node))
+    if callable(sections):
+        sections = sections(cfg)
     resolved = cfg.resolved_values()
     for s in cfg.specs:
         if s.name.split('.')[0] in sections:

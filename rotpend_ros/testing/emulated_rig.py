@@ -339,6 +339,9 @@ class BalanceRun:
         Monotonic time of the last enable, s.
     rearmed_after : list of str
         The timing faults cleared, each followed by enable again.
+    rearm_windows : list of (float, float)
+        For each of them, the monotonic interval from its enable to its fault's report (a
+        caller with host probes judges whether the host stalled inside it).
     refused : str
         The driver's answer when it refused to arm ('' when it armed).
     """
@@ -346,6 +349,7 @@ class BalanceRun:
     began: float | None = None
     enabled_at: float = 0.0
     rearmed_after: list[str] = field(default_factory=list)
+    rearm_windows: list[tuple[float, float]] = field(default_factory=list)
     refused: str = ''
 
 
@@ -371,6 +375,7 @@ def arm_and_balance(observer: Any, hold_s: float, timeout_s: float,
         if run.began is not None or attempt == rearms or not reason.startswith(TIMING_FAULTS):
             return run
         run.rearmed_after.append(reason)
+        run.rearm_windows.append((run.enabled_at, time.monotonic()))
         observer.clear_fault()
     return run
 
@@ -503,11 +508,14 @@ class _BridgeStopper:
 
 
 def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, str],
-                         log_dir: Path, ros_params: Sequence[str], rt_priority: int = 40
-                         ) -> list[Any]:
+                         log_dir: Path, ros_params: Sequence[str], rt_priority: int = 40,
+                         in_loop: bool = False, rate_hz: float | None = None) -> list[Any]:
     """Start pty bridge, device_emulator, driver_node and controller_node from an install
     tree (what ``ros2 run`` starts); returns them in the order to stop them (each has
-    ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`."""
+    ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`. ``in_loop``:
+    no controller_node, driver_node with ``driver.io: process`` and ``driver.control:
+    in_loop`` (the law in the rig process; driver_node serves its enable); ``rate_hz``: the
+    sample rate of the device and the nodes."""
     from rotpend_ros.testing.processes import NodeProcess, executable
     if via == 'firmware':  # the firmware sources are not installed: build from the tree
         from rotpend_ros.testing.firmware_sim import build, firmware_settings
@@ -525,6 +533,10 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
                   f'driver.can_channel:={host}']
     base = ['--ros-args', '--params-file', str(config)]
     params = ['controller.autostart:=false', *ros_params]  # the controller's own executor
+    device_params = []
+    if rate_hz:
+        params.append(f'timing.sample_rate_hz:={rate_hz}')
+        device_params.append(f'--param=timing.sample_rate_hz={rate_hz}')
     log_dir.mkdir(parents=True, exist_ok=True)
     if via == 'firmware':  # the reference firmware under simavr instead of the emulator
         source_env = {**env, 'PYTHONPATH': os.pathsep.join(
@@ -535,12 +547,17 @@ def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, s
     else:
         emulator = NodeProcess([str(executable(install, 'device_emulator')), '--config',
                                 str(config), *link, '--rt-priority', str(rt_priority),
-                                '--log', str(log_dir / f'wire_{via}.log')], env,
+                                '--log', str(log_dir / f'wire_{via}.log'), *device_params],
+                               env,
                                log_dir / 'device_emulator.log')
     driver_params = [*params, *driver, f'driver.rt_priority:={rt_priority}']
+    if in_loop:
+        driver_params += ['driver.io:=process', 'driver.control:=in_loop']
     driver_args = [*base, *sum((['-p', p] for p in driver_params), [])]
     driver_node = NodeProcess([str(executable(install, 'driver_node')), *driver_args], env,
                               log_dir / 'driver_node.log')
+    if in_loop:
+        return [driver_node, emulator, _BridgeStopper(bridge)]
     controller = NodeProcess([str(executable(install, 'controller_node')), *base,
                               *sum((['-p', p] for p in params), [])], env,
                              log_dir / 'controller_node.log')

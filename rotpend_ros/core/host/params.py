@@ -63,6 +63,13 @@ class DriverParams(WireParams):
         'process (a rig process without rclpy, SCHED_FIFO at rt_priority or 40, exchanging '
         'samples and commands with driver_node through shared memory: doc/hardware.md)',
         choices=('thread', 'process')))
+    control: str = field(default='topic', metadata=spec(
+        'who computes the set-points: topic (motor_command from controller_node over DDS) or '
+        'in_loop (the rig process runs the configured controller section\'s law on each '
+        'sample and sends its set-point in the same period; driver_node serves enable, '
+        'publishes motor_command and controller/mode as telemetry and refuses other '
+        'publishers\' commands; needs driver.io process: doc/hardware.md)',
+        choices=('topic', 'in_loop')))
     executor: str = field(default='events', metadata=spec(
         'rclpy executor of the node (the I/O has its own thread)',
         choices=('single_threaded', 'events')))

@@ -9,7 +9,7 @@ native little-endian, 8-byte aligned; doc/hardware.md "The rig process's shared 
 * the slots (:class:`Slot`, one seqlock each): ``command`` (driver_node's latest set-point in
   volts with its own count), ``request`` / ``reply`` (enable, clear_fault, calibrate and their
   answers), ``heartbeat`` (driver_node's count and clock), ``status`` (the rig's counters as
-  JSON text);
+  JSON text), ``law`` (a pickled controller for the in-loop law's new gains);
 * the ring (:data:`RECORD` x capacity): samples and events, record ``k`` in slot
   ``k % capacity``.
 
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 MAGIC = b'RPRIG01'
-VERSION = 1
+VERSION = 2
 MAX_JOINTS = 3
 TEXT_BYTES = 192
 STATUS_BYTES = 16384
@@ -52,14 +52,19 @@ EVENT_NAMES = {EV_READY: 'ready', EV_START_FAILED: 'start_failed', EV_FAULT: 'fa
                EV_WARNING: 'warning', EV_STOPPED: 'stopped'}
 #: the driver's state in a SAMPLE's ``code`` (DriverCore.state when the sample was taken)
 STATES = ('disarmed', 'armed', 'fault')
-#: request ops (REQUEST ``op``)
+#: request ops (REQUEST ``op``); the LAW ones for driver.control in_loop: the controller's
+#: enable / disable, and new gains (the controller pickled in the ``law`` slot)
 OP_ENABLE, OP_DISABLE, OP_CLEAR_FAULT, OP_CALIBRATE = 1, 2, 3, 4
+OP_LAW_ENABLE, OP_LAW_DISABLE, OP_LAW_RETUNE = 5, 6, 7
+#: bytes of the ``law`` slot (a pickled controller: about 60 kB for furuta.yaml's)
+LAW_BYTES = 1 << 20
 
 HEADER = np.dtype([('magic', 'S8'), ('version', '<u4'), ('capacity', '<u4'),
                    ('written', '<u8')], align=True)
-#: one ring record: a sample (host_t, device_t, n joints) or an event (code, text)
+#: one ring record: a sample (host_t, device_t, n joints; with the in-loop law, the
+#: set-point it sent for the sample, V, and its mode, MODES index + 1) or an event (code, text)
 RECORD = np.dtype([('seq', '<u8'), ('kind', '<u4'), ('code', '<u4'), ('host_t', '<f8'),
-                   ('device_t', '<f8'), ('n', '<u4'), ('pad', '<u4'),
+                   ('device_t', '<f8'), ('command', '<f8'), ('n', '<u4'), ('mode', '<u4'),
                    ('position', '<f8', (MAX_JOINTS,)), ('velocity', '<f8', (MAX_JOINTS,)),
                    ('effort', '<f8', (MAX_JOINTS,)), ('text', f'S{TEXT_BYTES}')], align=True)
 #: driver_node's latest command: ``count`` grows by one per command
@@ -72,10 +77,13 @@ REPLY = np.dtype([('seq', '<u8'), ('id', '<u8'), ('ok', '<u4'), ('pad', '<u4'),
 HEARTBEAT = np.dtype([('seq', '<u8'), ('count', '<u8'), ('host_t', '<f8')], align=True)
 STATUS = np.dtype([('seq', '<u8'), ('length', '<u4'), ('pad', '<u4'),
                    ('text', f'S{STATUS_BYTES}')], align=True)
+#: driver_node's latest controller for the in-loop law (pickled), read on OP_LAW_RETUNE
+LAW = np.dtype([('seq', '<u8'), ('length', '<u4'), ('pad', '<u4'), ('data', f'S{LAW_BYTES}')],
+               align=True)
 #: segments this process created (attach must not untrack them)
 _CREATED_HERE: set[str] = set()
 SLOTS = (('command', COMMAND), ('request', REQUEST), ('reply', REPLY),
-         ('heartbeat', HEARTBEAT), ('status', STATUS))
+         ('heartbeat', HEARTBEAT), ('status', STATUS), ('law', LAW))
 
 
 def struct_format(dtype: np.dtype) -> str:
@@ -168,7 +176,7 @@ class RigShm:
     header : numpy.ndarray
         One :data:`HEADER` record.
     slots : dict
-        Name -> :class:`Slot` (command, request, reply, heartbeat, status).
+        Name -> :class:`Slot` (command, request, reply, heartbeat, status, law).
     records : numpy.ndarray
         The ring, :data:`RECORD` x capacity.
     owner : bool
@@ -261,7 +269,8 @@ class RingWriter:
         self.written = int(self.written_view[0])
 
     def push(self, kind: int, code: int = 0, host_t: float = 0.0, device_t: float = 0.0,
-             position: Any = (), velocity: Any = (), effort: Any = (), text: str = '') -> int:
+             position: Any = (), velocity: Any = (), effort: Any = (), text: str = '',
+             command: float = 0.0, mode: int = 0) -> int:
         """Publish one record; returns its number ``k``."""
         k = self.written
         at = self.base + (k % self.capacity) * RECORD.itemsize
@@ -269,8 +278,8 @@ class RingWriter:
         pad = (0.0,) * (MAX_JOINTS - n)
         # odd first: a reader of the record this one replaces sees the change
         _SEQ.pack_into(self.buf, at, 2 * k + 1)
-        _BODY.pack_into(self.buf, at + _SEQ.size, kind, code, host_t, device_t, n, 0,
-                        *position, *pad, *velocity, *pad, *effort, *pad,
+        _BODY.pack_into(self.buf, at + _SEQ.size, kind, code, host_t, device_t, command, n,
+                        mode, *position, *pad, *velocity, *pad, *effort, *pad,
                         text.encode('utf-8', 'replace')[:TEXT_BYTES])
         _SEQ.pack_into(self.buf, at, 2 * k + 2)
         self.written = k + 1
@@ -278,10 +287,12 @@ class RingWriter:
         return k
 
     def sample(self, host_t: float, device_t: float, position: Any, velocity: Any,
-               effort: Any, state: int = 0) -> int:
+               effort: Any, state: int = 0, command: float = 0.0, mode: int = 0) -> int:
         """Publish one sample (angles rad, rates rad/s, efforts N m, times s; ``state`` the
-        index of the driver's state in STATES)."""
-        return self.push(SAMPLE, state, host_t, device_t, position, velocity, effort)
+        index of the driver's state in STATES; ``command`` V and ``mode`` the in-loop law's,
+        mode 0 when there is none)."""
+        return self.push(SAMPLE, state, host_t, device_t, position, velocity, effort,
+                         command=command, mode=mode)
 
     def event(self, code: int, text: str, host_t: float = 0.0) -> int:
         """Publish one event (an ``EV_*`` code and its text, cut to TEXT_BYTES)."""
@@ -332,9 +343,9 @@ class RingReader:
                 self.lost += 1
                 continue
             out.append({'seq': v[0], 'kind': v[1], 'code': v[2], 'host_t': v[3],
-                        'device_t': v[4], 'n': v[5], 'position': v[7:7 + m],
-                        'velocity': v[7 + m:7 + 2 * m], 'effort': v[7 + 2 * m:7 + 3 * m],
-                        'text': v[7 + 3 * m]})
+                        'device_t': v[4], 'command': v[5], 'n': v[6], 'mode': v[7],
+                        'position': v[8:8 + m], 'velocity': v[8 + m:8 + 2 * m],
+                        'effort': v[8 + 2 * m:8 + 3 * m], 'text': v[8 + 3 * m]})
         self.taken += len(out)
         self.next = max(self.next, end)
         return out
@@ -357,6 +368,21 @@ def write_status(slot: Slot, report: dict[str, Any]) -> None:
     """The rig's counters as JSON into the status slot (cut at STATUS_BYTES)."""
     data = json.dumps(report, default=str).encode()[:STATUS_BYTES]
     slot.write(length=len(data), text=data)
+
+
+def write_law(slot: Slot, data: bytes) -> None:
+    """A pickled controller into the law slot (ValueError beyond LAW_BYTES)."""
+    if len(data) > LAW_BYTES:
+        raise ValueError(f'controller of {len(data)} bytes: the law slot holds {LAW_BYTES}')
+    slot.write(length=len(data), data=data)
+
+
+def read_law(slot: Slot) -> bytes | None:
+    """The law slot's bytes, or None (empty, or a write in progress)."""
+    copy = slot.read()
+    if copy is None or int(copy['length']) == 0:
+        return None
+    return bytes(copy['data'])[:int(copy['length'])]
 
 
 def read_status(slot: Slot) -> dict[str, Any] | None:

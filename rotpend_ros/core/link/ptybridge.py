@@ -59,8 +59,12 @@ class PtyBridge:
         Directory for the device symlinks ``a`` and ``b``; a private temporary one if None
         (removed on close).
     buffer_limit : int
-        Bytes held per direction when a reader falls behind; beyond it bytes are dropped and
-        counted in :attr:`bytes_dropped`, as on a cable without flow control.
+        Bytes held per direction when a reader falls behind (or has not opened its end yet);
+        beyond it the oldest bytes are dropped and counted in :attr:`bytes_dropped`, as on a
+        cable without flow control, so a reader that opens its end late (its open flushes the
+        pty) gets the most recent bytes, contiguous with what follows: never a burst of
+        frames seconds older than the next (which a driver's continuity check would take for
+        a lost device, unwrap_lost).
     """
 
     def __init__(self, link_dir: str | None = None, buffer_limit: int = 65536) -> None:
@@ -213,9 +217,11 @@ class PtyBridge:
         if target is None:
             self.bytes_dropped += len(data)
             return
-        room = max(0, self.buffer_limit - len(target.pending))
-        target.pending += data[:room]
-        self.bytes_dropped += max(0, len(data) - room)
+        target.pending += data
+        excess = len(target.pending) - self.buffer_limit
+        if excess > 0:
+            del target.pending[:excess]  # the oldest: see buffer_limit
+            self.bytes_dropped += excess
         self._flush(target)
 
     def _flush(self, target: _Side) -> None:

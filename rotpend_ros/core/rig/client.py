@@ -14,6 +14,12 @@ A rig process that exits or is killed latches a ``rig_process`` fault here at on
 wakes the reader): ``error`` hears of it, :meth:`report` says ``fault``, and the board's own
 watchdog zeroes the amplifier. Commands go to the command slot (non-blocking);
 enable / clear_fault / calibrate are requests answered by the rig within a period.
+
+With ``driver.control: in_loop`` the controller (core/node_forms.node_controller of the same
+values: what controller_node would run) goes to the rig process in the set-up pickle; each
+sample's set-point and the law's mode come back in the ring and go to ``on_law``;
+:meth:`RigClient.law_enable` and :meth:`RigClient.retune` are the controller's enable and its
+parameter changes (validated and built here, pickled to the ``law`` slot).
 """
 from __future__ import annotations
 
@@ -38,6 +44,7 @@ from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.host.driver import DriverSample
 from rotpend_ros.core.host.driver_loop import LoopStats, set_realtime
 from rotpend_ros.core.host.faults import DriverCounters
+from rotpend_ros.core.rig.in_loop import MODES
 from rotpend_ros.core.rig.process import EXIT_CODES
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.transport import TransportError
@@ -49,6 +56,15 @@ REQUEST_TIMEOUT = 1.0
 #: the fault this side latches when the rig process ends
 RIG_FAULT = 'rig_process'
 log = logging.getLogger(__name__)
+
+
+def law_controller(cfg: RigConfig) -> Any:
+    """The controller the in-loop law runs: controller_node's (node_forms.node_controller)
+    for the same values, enabled as controller_node starts (``controller.autostart``)."""
+    from rotpend_ros.core.node_forms import node_controller  # the controllers: in_loop only
+    controller = node_controller(cfg)
+    controller.enable(cfg.controller().autostart)
+    return controller
 
 
 class RigMirror:
@@ -84,19 +100,29 @@ class RigClient:
         Ring records (4096: 4 s at 1 kHz).
     python : str
         Interpreter to run the rig process with.
+    on_law : callable or None
+        ``on_law(volts, mode)``, in the reader thread after ``on_sample``, with the in-loop
+        law's set-point for the sample (V) and its mode (one of in_loop.MODES); only with
+        ``driver.control: in_loop``.
     """
 
     def __init__(self, values: Mapping[str, Any], on_sample: Callable[[DriverSample], None],
                  warn: Callable[[str], None] = log.warning,
                  error: Callable[[str], None] = log.error, capacity: int = 4096,
-                 python: str = sys.executable) -> None:
+                 python: str = sys.executable,
+                 on_law: Callable[[float, str], None] | None = None) -> None:
         cfg = RigConfig(values)
         self.params: DriverParams = cfg.section(DriverParams, 'driver')
         self.link = LinkSpec.from_params(self.params, cfg.n_dof)
         core = cfg.driver_core(16 if self.link.kind == 'serial' else 8)
         self.voltage_limit = core.voltage_limit
-        self.setup = pickle.dumps((core, self.link, float(cfg.dt)))
+        self.in_loop = self.params.control == 'in_loop'
+        controller = law_controller(cfg) if self.in_loop else None
+        self.setup = pickle.dumps((core, self.link, float(cfg.dt), controller))
         self.on_sample, self.warn, self.error = on_sample, warn, error
+        self.on_law = on_law
+        #: the in-loop law's mode as the latest sample carried it ('' without a law)
+        self.law_mode = ''
         self.capacity, self.python = capacity, python
         self.core = RigMirror()
         self.mem: ring.RigShm | None = None
@@ -106,7 +132,7 @@ class RigClient:
         self.stderr_tail: deque[str] = deque(maxlen=20)
         self.fault_reason = ''
         self.lock = threading.Lock()
-        self._request_lock = threading.Lock()
+        self._request_lock = threading.RLock()  # a retune holds it over its request
         self._fds: list[int] = []
         self._thread: threading.Thread | None = None
         self._beat_thread: threading.Thread | None = None
@@ -272,6 +298,11 @@ class RigClient:
                 self.core.state = ring.STATES[int(record['code'])]
             self.counts['ring_samples'] += 1
             self.on_sample(sample)
+            mode = int(record['mode'])
+            if mode:
+                self.law_mode = MODES[mode - 1]
+                if self.on_law is not None:
+                    self.on_law(float(record['command']), self.law_mode)
             return
         self.counts['ring_events'] += 1
         code, text = int(record['code']), ring.record_text(record)
@@ -359,6 +390,23 @@ class RigClient:
     def calibrate(self) -> tuple[bool, str]:
         """Recalibrate on the next device frame (the rig's answer)."""
         return self.request(ring.OP_CALIBRATE)
+
+    def law_enable(self, on: bool) -> tuple[bool, str]:
+        """The in-loop law's enable (swing-up) or disable (idle): the rig's answer."""
+        if not self.in_loop:
+            return False, 'no control law in the rig process (driver.control topic)'
+        return self.request(ring.OP_LAW_ENABLE if on else ring.OP_LAW_DISABLE)
+
+    def retune(self, controller: Any) -> tuple[bool, str]:
+        """Give the in-loop law the gains and laws of ``controller`` (built from validated
+        parameters: :func:`law_controller`), its running state kept; the rig's answer."""
+        if not self.in_loop:
+            return False, 'no control law in the rig process (driver.control topic)'
+        with self._request_lock:
+            if self.mem is None:
+                return False, 'rig process not running'
+            ring.write_law(self.mem.slots['law'], pickle.dumps(controller))
+            return self.request(ring.OP_LAW_RETUNE)
 
     def zero(self) -> None:
         """Disarm: the rig puts a zero Command on the wire (never raises)."""

@@ -13,6 +13,10 @@ make it wait for the parent:
 * the parent's commands and requests arrive in the ``command`` and ``request`` slots; a write
   to the ``command`` eventfd wakes this process's command thread, which hands them to the loop
   (a set-point is sent the moment it arrives, as in the thread mode);
+* with ``driver.control: in_loop`` the configured controller's law (core/rig/in_loop.py) runs
+  in the I/O thread on each sample and its set-point goes on the wire in the same period; the
+  ring's sample carries the set-point and the law's mode (driver_node's telemetry), and
+  requests enable or disable the law or give it new gains (the ``law`` slot);
 * the main thread supervises on absolute deadlines (clock_nanosleep, TIMER_ABSTIME): the
   parent's heartbeat (armed and silent for ``driver.watchdog_timeout`` less one supervisor
   period: fault, zero output),
@@ -23,9 +27,12 @@ Start-up: SCHED_FIFO (``driver.rt_priority``, 40 when it is 0), mlockall and a f
 garbage collector are tried before the threads start; whatever is not permitted is named in one
 warning line. The parameters arrive validated: the parent pickles the DriverCore and LinkSpec it
 built from them (this process imports no schema, no controller, no scipy: 27 MB resident, not
-340). A start that fails (a set-up it cannot read, a port that cannot be opened, a board that
-does not answer within ``driver.connect_timeout``) writes a ``start_failed`` event with its
-reason, prints it on stderr and exits non-zero. Exit codes: :data:`EXIT_CODES`.
+340). The in-loop law arrives pickled beside them; its modules (the controllers, scipy, numba
+for the compiled kernels) come with it, and the kernels are loaded before the loop starts:
+doc/hardware.md gives the resident size and the start time that costs. A start that fails (a
+set-up it cannot read, a port that cannot be opened, a board that does not answer within
+``driver.connect_timeout``) writes a ``start_failed`` event with its reason, prints it on
+stderr and exits non-zero. Exit codes: :data:`EXIT_CODES`.
 """
 from __future__ import annotations
 
@@ -49,6 +56,7 @@ from rotpend_ros.core.host.faults import Fault
 from rotpend_ros.core.host.params import DriverParams
 from rotpend_ros.core.link.spec import LinkSpec
 from rotpend_ros.core.link.transport import TransportError
+from rotpend_ros.core.rig.in_loop import InLoopLaw
 
 #: the rig's SCHED_FIFO priority when driver.rt_priority is 0
 DEFAULT_PRIORITY = 40
@@ -111,11 +119,14 @@ class RigRunner:
         eventfds: to wake the parent, to be woken by it.
     parent_pid : int
         The process that started this one.
+    law : InLoopLaw or None
+        The in-loop law (driver.control in_loop), None for set-points from the parent.
     """
 
     def __init__(self, mem: ring.RigShm, core: DriverCore, link: LinkSpec, dt: float,
-                 notify_fd: int, command_fd: int, parent_pid: int) -> None:
-        self.mem, self.link = mem, link
+                 notify_fd: int, command_fd: int, parent_pid: int,
+                 law: InLoopLaw | None = None) -> None:
+        self.mem, self.link, self.law = mem, link, law
         self.notify_fd, self.command_fd, self.parent_pid = notify_fd, command_fd, parent_pid
         self.writer = ring.RingWriter(mem)
         self.ring_lock = threading.Lock()  # the ring's one producer: I/O and command threads
@@ -127,7 +138,8 @@ class RigRunner:
         self.why = ''
         self.rt_warning = ''
         self.counters = {'commands_taken': 0, 'requests_served': 0, 'heartbeat_faults': 0,
-                         'supervise_cycles': 0, 'supervise_overruns': 0}
+                         'supervise_cycles': 0, 'supervise_overruns': 0,
+                         'commands_refused_in_loop': 0}
         self.supervise_late_max = 0.0
         #: the supervisor's period, s
         self.supervise_period = max(0.001, min(0.005, self.params.watchdog_timeout / 10))
@@ -143,10 +155,17 @@ class RigRunner:
         ring.notify(self.notify_fd)
 
     def on_sample(self, sample: DriverSample) -> None:
-        state = ring.STATES.index(self.loop.core.state)
+        """Into the ring; with the in-loop law, its set-point for the sample first (on the
+        wire in this period, feeding the command watchdog as a controller's commands do)."""
+        state = self.loop.core.state
+        command, mode = 0.0, 0
+        if self.law is not None:
+            command = self.loop.command(self.law.step(sample.position, sample.velocity,
+                                                      sample.device_t, state))
+            mode = self.law.mode_code()
         with self.ring_lock:
             self.writer.sample(sample.host_t, sample.device_t, sample.position, sample.velocity,
-                               sample.effort, state)
+                               sample.effort, ring.STATES.index(state), command, mode)
         ring.notify(self.notify_fd)
 
     def warn(self, text: str) -> None:
@@ -196,6 +215,9 @@ class RigRunner:
         if copy is None or int(copy['count']) == self._command_count:
             return
         self._command_count = int(copy['count'])
+        if self.law is not None:  # the law commands this rig
+            self.counters['commands_refused_in_loop'] += 1
+            return
         self.counters['commands_taken'] += 1
         self.loop.command(float(copy['volts']))
 
@@ -218,11 +240,31 @@ class RigRunner:
             ok, text = self.loop.clear_fault()
         elif op == ring.OP_CALIBRATE:
             ok, text = self.loop.calibrate()
+        elif op in (ring.OP_LAW_ENABLE, ring.OP_LAW_DISABLE, ring.OP_LAW_RETUNE):
+            ok, text = self.law_request(op)
         else:
             ok, text = False, f'unknown request {op}'
         self.counters['requests_served'] += 1
         self.mem.slots['reply'].write(id=self._request_id, ok=int(ok),
                                       text=text.encode()[:ring.TEXT_BYTES])
+
+    def law_request(self, op: int) -> tuple[bool, str]:
+        """The in-loop law's enable, disable or new gains (the controller in the law slot)."""
+        if self.law is None:
+            return False, 'no control law in this rig process (driver.control topic)'
+        if op == ring.OP_LAW_RETUNE:
+            data = ring.read_law(self.mem.slots['law'])
+            try:
+                new = pickle.loads(data) if data else None  # the parent: a trusted stream
+            except (pickle.UnpicklingError, EOFError, TypeError, ValueError,
+                    AttributeError) as err:
+                return False, f'unreadable controller: {err}'
+            if new is None or type(new) is not type(self.law.controller):
+                return False, f'no controller of type {type(self.law.controller).__name__} ' \
+                              'in the law slot'
+            self.law.retune(new)
+            return True, f'gains set (mode {self.law.mode})'
+        return True, f'mode {self.law.enable(op == ring.OP_LAW_ENABLE)}'
 
     # --- the main thread ---------------------------------------------------------------------
     def supervise(self) -> None:
@@ -276,6 +318,8 @@ class RigRunner:
     def report(self) -> dict[str, Any]:
         """The loop's counters and this process's own."""
         out = self.loop.report()
+        if self.law is not None:
+            out.update(self.law.report())
         times = os.times()
         out.update({f'rig_{k}': v for k, v in self.counters.items()})
         out.update({'rig_pid': os.getpid(), 'rig_cpu_s': round(times.user + times.system, 4),
@@ -304,19 +348,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def read_setup(stream: Any) -> tuple[DriverCore, LinkSpec, float]:
-    """The parent's pickle of (DriverCore, LinkSpec, dt): the parameters it validated, so
-    this process imports neither the schema nor the controllers (tens of MB of scipy, 2 s).
+def read_setup(stream: Any) -> tuple[DriverCore, LinkSpec, float, Any]:
+    """The parent's pickle of (DriverCore, LinkSpec, dt, controller or None): the
+    parameters it validated, so this process imports neither the schema nor, with no
+    controller (driver.control topic), the controllers (tens of MB of scipy, 2 s).
     ValueError if it is something else."""
     try:
-        core, link, dt = pickle.load(stream)  # the parent, same user: a trusted stream
-    except (pickle.UnpicklingError, EOFError, TypeError, ValueError, AttributeError) as err:
+        core, link, dt, controller = pickle.load(stream)  # the parent: a trusted stream
+    except (pickle.UnpicklingError, EOFError, TypeError, ValueError, AttributeError,
+            ImportError) as err:
         raise ValueError(f'unreadable set-up from the parent: {err}') from err
+    if controller is not None and not callable(getattr(controller, 'update', None)):
+        raise ValueError(f'set-up controller {type(controller)} has no update(x, dt)')
     if not (isinstance(core, DriverCore) and isinstance(link, LinkSpec)
             and isinstance(dt, float) and dt > 0):
         raise ValueError(f'set-up is not (DriverCore, LinkSpec, dt > 0): {type(core)}, '
                          f'{type(link)}, {dt!r}')
-    return core, link, dt
+    return core, link, dt, controller
+
+
+def warm_law(law: InLoopLaw) -> None:
+    """Load the compiled kernels now (numba's cache), not on the first sample."""
+    from rotpend_ros.core.compiled import kernels  # imported by the law's unpickling already
+    kernels.warm_up()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -335,9 +389,12 @@ def main(argv: list[str] | None = None) -> int:
     started = False
     try:
         try:
-            core, link, dt = read_setup(sys.stdin.buffer)
+            core, link, dt, controller = read_setup(sys.stdin.buffer)
+            law = None if controller is None else InLoopLaw(controller, dt)
+            if law is not None:
+                warm_law(law)
             rig = RigRunner(mem, core, link, dt, args.notify_fd, args.command_fd,
-                            args.parent_pid)
+                            args.parent_pid, law)
         except (ValueError, OSError) as err:
             return _start_failed(mem, args.notify_fd, EXIT_CONFIG, f'parameters: {err}')
 

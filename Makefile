@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: venv build demo test test-fast lint bench clean montecarlo score record firmware \
-	firmware-deps faults soak stress two-hosts docs startup bench-rig bench-live bench-rigs
+	firmware-deps faults soak stress kill two-hosts docs startup bench-rig bench-live bench-rigs
 
 # The stamp depends on requirements.txt, so a changed pin refreshes the environment.
 $(VENV)/.stamp: requirements.txt
@@ -174,6 +174,15 @@ stress: venv
 	mkdir -p out
 	$(BIN)/python -m rotpend_ros.campaigns.stress --duration $(STRESS_S) --rt $(STRESS_RT) \
 	  --json out/stress.json --results doc/results $(STRESS_ARGS)
+
+# SIGKILL safety (rotpend_ros/campaigns/kill.py): driver_node and the rig process (driver.io
+# process) each SIGKILLed KILL_TRIALS times while balancing; the zero at the device and
+# driver_node's report of a dead rig against their bounds; a page in doc/results.
+KILL_TRIALS ?= 20
+KILL_ARGS ?=
+kill: build
+	$(BIN)/python -m rotpend_ros.campaigns.kill --trials $(KILL_TRIALS) --results doc/results \
+	  $(KILL_ARGS)
 
 # Two hosts over DDS (rotpend_ros/campaigns/two_hosts.py; root): the emulator + driver in
 # one network namespace, the controller in another, joined by a veth pair the run makes and

@@ -3,12 +3,15 @@ driver_node with the rig process running the controller's law at 1 kHz, no contr
 The law swings the pendulum up and balances it once the controller's enable (served by
 driver_node) and the driver's enable are called; driver_node publishes the law's motor_command
 and controller/mode as telemetry, refuses another publisher's commands (counted), forwards a
-valid gain change and refuses an invalid one with its reason."""
+valid gain change and refuses an invalid one with its reason. A default-QoS subscriber (reliable,
+``create_subscription(JointState, 'joint_states', cb, 10)`` as RViz and robot_state_publisher
+make) receives driver_node's joint_states in the process mode."""
 import time
 
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
 
 from rotpend_ros.testing.emulated_rig import (EmulatedRig, EmulatedRigSetup, wait_balanced,
                                               wait_driver_ready)
@@ -33,6 +36,9 @@ def set_parameter(observer, name, value):  # noqa: F811
 def test_in_loop_law_at_1khz_swings_up_and_balances_over_serial(
         tmp_path, domain, observer, host_stalls):  # noqa: F811
     setup = EmulatedRigSetup(via='serial', params=IN_LOOP, controller=False)
+    default_qos = []
+    observer.node.create_subscription(JointState, 'joint_states',
+                                      lambda msg: default_qos.append(msg.name), 10)
     rig = EmulatedRig(setup, tmp_path, domain).start()
     try:
         ready, cleared = wait_driver_ready(observer, 60.0, commands=20)
@@ -76,6 +82,9 @@ def test_in_loop_law_at_1khz_swings_up_and_balances_over_serial(
               f'{diag["round_trip_p50_ms"]} ms p99 {diag["round_trip_p99_ms"]} ms, overruns '
               f'{diag["overruns"]} of {diag["cycles"]} cycles, feedback {on_time}, host '
               f'stalled {host_stalls.within(began, time.monotonic()) * 1e3:.1f} ms')
+
+        assert len(default_qos) > 100 and default_qos[-1] == ['arm', 'pendulum'], \
+            len(default_qos)
 
         # the driver disarmed: the law goes idle until its own enable (controller_node's rule)
         assert observer.enable_driver(False).success

@@ -1,10 +1,10 @@
 """SIGKILL safety on the process path, CI-sized (campaigns/kill.py, ``make kill`` runs 20 of
 each): the emulated board and driver_node with ``driver.io: process`` balancing with the
 in-loop law at the rig's configured 500 Hz with the real 50 ms watchdog; twice each while
-balancing, driver_node SIGKILLed (zero at the device within watchdog_timeout + 1 period, the rig process gone) and
-the rig process SIGKILLed (driver_node reports the fault within 0.1 s, the board's watchdog
-zeroes). A re-arm after a timing fault is allowed only where the host probes measured a stall
-in its window; each is printed."""
+balancing, driver_node SIGKILLed (zero at the device within watchdog_timeout + 1 period, the
+rig process gone) and the rig process SIGKILLed (driver_node reports the fault within 0.1 s,
+the board's watchdog zeroes). A re-arm after a timing fault is allowed only where the host
+probes measured a stall in its window; each is printed."""
 import pytest
 
 from rotpend_ros.campaigns.kill import run, table

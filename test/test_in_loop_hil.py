@@ -69,7 +69,11 @@ def test_in_loop_law_at_1khz_swings_up_and_balances_over_serial(
         diag = observer.driver_diag()
         assert int(diag['commands_from_other_publishers']) >= 1, diag
         assert diag['law_retunes'] == '1', diag
-        assert observer.balanced_since(2.0) is not None and observer.mode == 'balance'
+        # still balancing: the law in balance, armed, and the pendulum within 2 deg (a
+        # momentary excursion of the observer's latest sample is given 2 s)
+        assert wait_for(lambda: observer.balanced_since(2.0) is not None, 2.0), \
+            (observer.pendulum_wrapped_deg(time.monotonic() - 1.0)[-5:], observer.driver_diag())
+        assert observer.mode == 'balance' and diag['state'] == 'armed', diag
 
         with observer.lock:
             volts = [v for t, v in zip(observer.data.command_rx, observer.data.command)

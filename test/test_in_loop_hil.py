@@ -64,11 +64,11 @@ def test_in_loop_law_at_1khz_swings_up_and_balances_over_serial(
         assert set_parameter(observer, 'controller.arm_return_rate', 0.05).successful
         bad = set_parameter(observer, 'controller.fall_deg', 1.0)
         assert not bad.successful and 'catch_deg' in bad.reason, bad.reason
-        t_set = time.monotonic()
-        assert wait_for(lambda: observer.driver_diag_after(t_set) or None, 3.0)
+        t_set = time.monotonic()  # the rig's counters reach the 1 Hz diagnostics at 5 Hz
+        assert wait_for(lambda: observer.driver_diag_after(t_set).get('law_retunes') == '1',
+                        3.5), observer.driver_diag()
         diag = observer.driver_diag()
         assert int(diag['commands_from_other_publishers']) >= 1, diag
-        assert diag['law_retunes'] == '1', diag
         # still balancing: the law in balance, armed, and the pendulum within 2 deg (a
         # momentary excursion of the observer's latest sample is given 2 s)
         assert wait_for(lambda: observer.balanced_since(2.0) is not None, 2.0), \

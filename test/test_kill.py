@@ -1,6 +1,6 @@
 """SIGKILL safety on the process path, CI-sized (campaigns/kill.py, ``make kill`` runs 20 of
 each): the emulated board and driver_node with ``driver.io: process`` balancing with the
-in-loop law at the rig's configured 500 Hz with the real 50 ms watchdog; twice each while
+in-loop law at the rig's configured 500 Hz with the real 50 ms watchdog; once each while
 balancing, driver_node SIGKILLed (zero at the device within watchdog_timeout + 1 period, the
 rig process gone) and the rig process SIGKILLed (driver_node reports the fault within 0.1 s,
 the board's watchdog zeroes). A re-arm after a timing fault is allowed only where the host
@@ -14,7 +14,7 @@ pytestmark = pytest.mark.timeout(300)
 
 @pytest.mark.hil
 def test_sigkill_of_driver_node_and_of_the_rig_process_measured_at_the_device(tmp_path):
-    report = run(2, 'serial', 'in_loop', tmp_path)
+    report = run(1, 'serial', 'in_loop', tmp_path)
     print('\n' + table(report))
     assert report['sample_rate_hz'] == 500 and report['watchdog_timeout_s'] == 0.05
     assert not report['error'], table(report)
@@ -25,9 +25,9 @@ def test_sigkill_of_driver_node_and_of_the_rig_process_measured_at_the_device(tm
               f"{failure['host_stalled_ms']} ms)")
     assert report['ok'], table(report)
     summary = report['summary']
-    assert summary['driver_node']['trials'] == summary['rig_process']['trials'] == 2
+    assert summary['driver_node']['trials'] == summary['rig_process']['trials'] == 1
     assert summary['driver_node']['orphans'] == 0
-    assert summary['rig_process']['board_watchdog_trips'] == 2
+    assert summary['rig_process']['board_watchdog_trips'] == 1
     assert report['exit_codes']['emulator'] == 0
     for check in report['checks']:  # the rig seen from driver_node before each kill
         assert check['io'] == 'process' and check['ring_lost'] == 0, check

@@ -247,21 +247,29 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
                 work: Path, domain: int, config: str, say: Any = print,
                 executor: str = 'events', io: str = 'thread',
                 rate: float | None = None, param_bursts: int = 0,
-                burst_size: int = 20) -> dict[str, Any]:
-    """One link under load (``io``: driver.io; ``rate``: timing.sample_rate_hz of every
-    process, None: the config's; ``param_bursts`` bursts of ``burst_size`` parameter readers
-    in the window); returns its figures."""
+                burst_size: int = 20, control: str = 'topic') -> dict[str, Any]:
+    """One link under load (``io``: driver.io; ``control``: driver.control, in_loop runs the
+    law in the rig process and starts no controller_node; ``rate``: timing.sample_rate_hz of
+    every process, None: the config's; ``param_bursts`` bursts of ``burst_size`` parameter
+    readers in the window); returns its figures."""
     driver_rt, driver_process_rt, controller_rt = RT_MODES[rt]
     extra = {'timing.sample_rate_hz': rate} if rate else {}
     dt = RigConfig.from_file(config, extra).dt
+    in_loop = control == 'in_loop'
+    if in_loop:
+        extra['driver.control'] = 'in_loop'
     setup = EmulatedRigSetup(via=via, config=config, rt_priority=driver_rt, device_rt=DEVICE_RT,
                              driver_process_rt=driver_process_rt, controller_rt=controller_rt,
                              params={'controller.executor': executor,
-                                     'driver.executor': executor, 'driver.io': io, **extra})
-    rig = HilSoakRig(config, work / f'{via}_{io}', domain, setup=setup)
+                                     'driver.executor': executor, 'driver.io': io, **extra},
+                             controller=not in_loop)
+    mode = f'{io}_in_loop' if in_loop else io
+    rig = HilSoakRig(config, work / f'{via}_{mode}', domain, setup=setup)
     rig.name = via
     try:
         rig.start()
+        if in_loop:  # the law waits for its own enable, as controller_node does
+            rig.obs.enable_controller(True)
         deadline = time.monotonic() + 90.0
         while wait_balanced(rig.obs, 1.0, 2.0) is None:
             if time.monotonic() > deadline:
@@ -273,8 +281,8 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
         rig_pid = rig_process_of(pids['driver'])
         if rig_pid is not None:
             pids['rig_process'] = rig_pid
-        with (Load(hogs, domain, churn_period_s, work / f'{via}_{io}') as load,
-              HostProbes(work / f'{via}_{io}' / 'probes') as probes):
+        with (Load(hogs, domain, churn_period_s, work / f'{via}_{mode}') as load,
+              HostProbes(work / f'{via}_{mode}' / 'probes') as probes):
             time.sleep(PROBE_SETTLE_S)
             t0 = time.monotonic()
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
@@ -287,7 +295,7 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
             while time.monotonic() < t0 + duration_s or bursting is not None:
                 if bursting is None and burst_at and time.monotonic() >= burst_at[0]:
                     burst_at.pop(0)
-                    bursting = _BurstThread(domain, burst_size, work / f'{via}_{io}',
+                    bursting = _BurstThread(domain, burst_size, work / f'{via}_{mode}',
                                             len(bursts), rig.diag().get('faults'))
                 if bursting is not None and bursting.done(BURST_EFFECT_S):
                     bursts.append(bursting.result(rig.diag().get('faults')))
@@ -319,7 +327,8 @@ def stress_link(via: str, rt: str, duration_s: float, hogs: int, churn_period_s:
     balance = balance_report(rx, pend, [t0], t1, hold_s=0.0)
     events = graph.summary()
     return {
-        'via': via, 'io': io, 'rt': rt, 'duration_s': round(t1 - t0, 1), 'sample_period_s': dt,
+        'via': via, 'io': io, 'control': control, 'rt': rt, 'duration_s': round(t1 - t0, 1),
+        'sample_period_s': dt,
         'on_time_pct': round(100.0 * (1.0 - whole['missed'] * dt / (t1 - t0)), 3),
         'gaps_over_3_samples': whole['over_3'], 'late_samples': whole['late'],
         'missed_samples': whole['missed'], 'gap_max_ms': whole['gap_max_ms'],
@@ -405,11 +414,14 @@ def run_stress(vias: tuple[str, ...], rt: str, duration_s: float, hogs: int,
                say: Any = print, executor: str = 'events', ios: tuple[str, ...] = ('thread',),
                rate: float | None = None, param_bursts: int = 0,
                burst_size: int = 20) -> dict[str, Any]:
-    """Every link in turn, each in every driver.io mode of ``ios``; the report."""
+    """Every link in turn, each in every mode of ``ios`` (thread, process: driver.io with
+    the topic loop; in_loop: the process with the law in it); the report."""
     domain = default_domain_id()
     links = [stress_link(via, rt, duration_s, hogs, churn_period_s, work, domain, config, say,
-                         executor, io, rate, param_bursts, burst_size)
-             for via in vias for io in ios]
+                         executor, 'process' if mode == 'in_loop' else mode, rate,
+                         param_bursts, burst_size,
+                         'in_loop' if mode == 'in_loop' else 'topic')
+             for via in vias for mode in ios]
     return {'rt': rt, 'hogs': hogs, 'churn_period_s': churn_period_s, 'executor': executor,
             'rate_hz': rate, 'links': links,
             'load_average': list(os.getloadavg()), 'work_dir': str(work),
@@ -426,8 +438,10 @@ def table(report: dict[str, Any]) -> str:
             'passed | balance held | re-arms | joined / seen | hogs CPU |',
             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for link in report['links']:
+        io = link.get('io', 'thread')
         rows.append(
-            f"| {link['via']} | {link.get('io', 'thread')} | {link['rt']} | "
+            f"| {link['via']} | {io + (' in_loop' if link.get('control') == 'in_loop' else '')}"
+            f" | {link['rt']} | "
             f"{link['gaps_over_3_samples']} / "
             f"{link['gaps_over_3_samples_host']} / {link['gaps_over_3_samples_software']} | "
             f"{link['host_stalls_over_3_samples']} ({link['host_stall_max_ms']:.1f} ms) | "
@@ -458,8 +472,8 @@ def main(argv: list[str] | None = None) -> int:
                         default='events',
                         help="the driver's and the controller's rclpy executor")
     parser.add_argument('--io', default='thread',
-                        help='driver.io modes, comma-separated, each link in each (thread, '
-                        'process)')
+                        help='modes, comma-separated, each link in each: thread, process '
+                        '(driver.io, the topic loop), in_loop (the process with the law in it)')
     parser.add_argument('--rate', type=float, help='timing.sample_rate_hz of every process')
     parser.add_argument('--param-bursts', type=int, default=0,
                         help='bursts of parameter readers of driver_node in the window')
@@ -479,8 +493,8 @@ def main(argv: list[str] | None = None) -> int:
     if set(vias) - {'serial', 'can'} or not vias:
         parser.error(f'--via: use serial and/or can, got {args.via!r}')
     ios = tuple(v.strip() for v in args.io.split(','))
-    if set(ios) - {'thread', 'process'} or not ios:
-        parser.error(f'--io: use thread and/or process, got {args.io!r}')
+    if set(ios) - {'thread', 'process', 'in_loop'} or not ios:
+        parser.error(f'--io: use thread, process and/or in_loop, got {args.io!r}')
     if args.duration < 5.0 or args.churn_period <= 0.1 or args.hogs < 0:
         parser.error('need --duration >= 5 s, --churn-period > 0.1 s and --hogs >= 0')
     if args.param_bursts < 0 or args.burst_size < 1:

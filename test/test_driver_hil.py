@@ -55,7 +55,7 @@ def start_rig(tmp_path, domain, observer, via, **kwargs):
     rig = EmulatedRig(setup, tmp_path, domain).start()
     # With a controller: wait for its commands, not only its latched mode (published while it
     # starts): a driver armed before the controller's subscription has matched trips the
-    # command watchdog (once in CI, 0.2 s after enable), as hil.arm_demo also waits. A timing
+    # command watchdog (once in CI, 0.2 s after enable), as arm_rig also waits. A timing
     # fault a stall of this shared machine latched while the participants joined is cleared,
     # so the test measures what it injects, and said in the output.
     ready, cleared = wait_driver_ready(observer, 60.0, 20 if setup.controller else 0)

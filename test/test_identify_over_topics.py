@@ -99,7 +99,7 @@ def test_identify_through_the_hardware_path_then_balance(tmp_path, ros_domain, t
                               '--out', str(out)]) == 0
         # The pendulum's friction from the decay envelope (lost samples left out swing by swing).
         assert_identified(out, truth)
-        # Arm only once the new controller's commands flow (as hil.arm_demo does; the excite
+        # Arm only once the new controller's commands flow (as arm_rig does; the excite
         # runs' commands are already in the observer): its latched mode can arrive before its
         # participant has matched the driver's, and the driver's 1 s watchdog then trips.
         seen = len(observer.data.command)

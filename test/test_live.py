@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rotpend_ros.benchmarks.bench import StampObserver
 from rotpend_ros.core.config import RigConfig, urdf_for
 from rotpend_ros.core.messages.msgdef import header_stamp_ns
 from rotpend_ros.core.model.kinematics import urdf_joints
@@ -61,8 +60,9 @@ def test_live_serves_the_running_rig_to_foxglove_viewers(installed, ros_domain, 
     live = procs[2]
     viewers = []
     # The rig's own samples are those an rclpy subscriber with a deep queue sees (the
-    # simulator skips samples itself after a stall: the viewers cannot get those).
-    rig = StampObserver()
+    # simulator skips samples itself after a stall: the viewers cannot get those); it arms
+    # the rig too, as make demo does.
+    rig = Recorder(depth=1000, executor='events')
     try:
         line = wait_for(lambda: re.search(r'Foxglove WebSocket on (ws://[\d.]+:\d+)',
                                           live.output()), 30.0)
@@ -87,23 +87,22 @@ def test_live_serves_the_running_rig_to_foxglove_viewers(installed, ros_domain, 
 
         # Swing-up: the controller is enabled as make demo does; the viewer sees every mode.
         try:
-            with Recorder() as rec:
-                rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
-                # live has the controller's latched mode: the swing-up starts after that
-                slow.wait_for(lambda v: v.received('/controller/mode'), 20.0, 'the mode')
-                rec.reset_simulator()
-                rec.enable_controller(True)
-                a.wait_for(lambda v: len(v.received('/joint_states')) > 100, 10.0,
-                           'joint_states')
-                rig.wait_flowing(1, 10.0)
-                n0 = {v: len(v.received('/joint_states')) for v in (a, b)}
-                a.wait_for(lambda v: len(v.received('/joint_states')) > n0[a] + 1000, 10.0,
-                           '1000 samples')
-                last = max(header_stamp_ns(m.payload) for m in a.received('/joint_states'))
-                assert wait_for(lambda: rig.states[-1][1] >= last * 1e-9 - 1e-6, 10.0), \
-                    'the observer has the window\'s last samples too'
-                with rig.lock:
-                    published = np.unique([stamp for _, stamp in rig.states])
+            rig.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
+            # live has the controller's latched mode: the swing-up starts after that
+            slow.wait_for(lambda v: v.received('/controller/mode'), 20.0, 'the mode')
+            rig.reset_simulator()
+            rig.enable_controller(True)
+            a.wait_for(lambda v: len(v.received('/joint_states')) > 100, 10.0,
+                       'joint_states')
+            rig.wait_flowing(1, 10.0)
+            n0 = {v: len(v.received('/joint_states')) for v in (a, b)}
+            a.wait_for(lambda v: len(v.received('/joint_states')) > n0[a] + 1000, 10.0,
+                       '1000 samples')
+            last = max(header_stamp_ns(m.payload) for m in a.received('/joint_states'))
+            assert wait_for(lambda: rig.data.state_t[-1] >= last * 1e-9 - 1e-6, 10.0), \
+                'the observer has the window\'s last samples too'
+            with rig.lock:
+                published = np.unique(rig.data.state_t)
         finally:
             rig.close()
             rig = None

@@ -13,9 +13,11 @@ One run measures, on this machine and under its current load (printed):
   first N a rig holds less than 99.9 % of its samples on time, a process per node and every
   rig in one rigs_node process (``--quick``: N = 1, one rigs_node, a 2 s window).
 
-Every process path is observed by one in-process subscriber (tools/recorder.py) over the same
-window: rate, missing and late samples and period jitter from the joint_states stamps, round
-trip as command receive minus state receive; CPU % per process from /proc.  Prints a table
+Every process path is started by testing/emulated_rig.EmulatedRig (the baseline by itself)
+and observed by one in-process subscriber (testing/observer.Recorder: deep best-effort
+queues, the EventsExecutor, the diagnostics history) over the same window: rate, missing
+and late samples and period jitter from the joint_states stamps, round trip as command
+receive minus state receive; CPU % per process from /proc.  Prints a table
 and writes JSON and a PNG of the round-trip distributions.  Nothing is asserted: the figures
 are for ratios measured in one run (the machine is shared).
 """
@@ -32,11 +34,11 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TYPE_CHECKING
 
 import numpy as np
 
-from rotpend_ros.core.topics import DIAGNOSTICS, JOINT_STATES, MOTOR_COMMAND
+from rotpend_ros.core.topics import JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.compiled import kernels
 from rotpend_ros.core.compiled.control import FastSwitchingController
@@ -47,6 +49,9 @@ from rotpend_ros.core.studies.executor import Executor
 from rotpend_ros.core.studies.montecarlo import monte_carlo
 from rotpend_ros.results import command_line, publish
 from rotpend_ros.ros.paths import SOURCE_ROOT
+
+if TYPE_CHECKING:  # rclpy only where a process path runs (--no-ros: the core figures alone)
+    from rotpend_ros.testing.observer import Recorder
 
 RIGS = ('furuta', 'double_parallel_strong', 'double_serial')
 RATES = (500.0, 1000.0)
@@ -206,94 +211,6 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
-class StampObserver:
-    """Receive times and stamps of joint_states and motor_command, with deep queues.
-
-    Its own Context and an EventsExecutor thread; best effort, depth 1000, so the observer
-    loses no message that reached it even when the machine is busy (the loop's own
-    subscribers are depth 1).  Diagnostics are kept as (receive time, name, values).
-    """
-
-    def __init__(self, namespaces: Sequence[str] = ('',)) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.node import Node
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64
-
-        from rclpy.experimental import EventsExecutor
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('bench_observer', context=self.context)
-        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.lock = threading.Lock()
-        #: per rig namespace ('' the observer's own): (receive time, stamp) of each sample,
-        #: receive time of each command
-        self.streams: dict[str, tuple[list[tuple[float, float]], list[float]]] = {}
-        self.diagnostics: list[tuple[float, str, dict[str, str]]] = []
-        for ns in namespaces:
-            states: list[tuple[float, float]] = []
-            commands: list[float] = []
-            self.streams[ns] = (states, commands)
-            prefix = f'{ns.rstrip("/")}/' if ns else ''
-            self.node.create_subscription(JointState, prefix + JOINT_STATES,
-                                          lambda m, s=states: self._on_state(m, s), deep)
-            self.node.create_subscription(Float64, prefix + MOTOR_COMMAND,
-                                          lambda m, c=commands: self._on_command(c), deep)
-        # the first namespace's streams (the one rig of make bench)
-        self.states, self.commands = self.streams[namespaces[0]]
-        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, 50)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def _on_state(self, msg: Any, states: list[tuple[float, float]]) -> None:
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        with self.lock:
-            states.append((time.monotonic(), stamp))
-
-    def _on_command(self, commands: list[float]) -> None:
-        with self.lock:
-            commands.append(time.monotonic())
-
-    def _on_diag(self, msg: Any) -> None:
-        now = time.monotonic()
-        with self.lock:
-            for status in msg.status:
-                self.diagnostics.append((now, status.name,
-                                         {kv.key: kv.value for kv in status.values}))
-
-    def wait_flowing(self, count: int, timeout_s: float) -> None:
-        """Until this observer has received ``count`` samples and commands since the call."""
-        with self.lock:
-            start = len(self.states), len(self.commands)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            with self.lock:
-                if (len(self.states) - start[0] >= count
-                        and len(self.commands) - start[1] >= count):
-                    return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'the observer saw fewer than {count} samples and commands '
-                                   f'in {timeout_s} s')
-            self._stop.wait(0.05)
-
-    def close(self) -> None:
-        """Stop the thread, destroy the node, shut the context down."""
-        self._stop.set()
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
-
-
 def counter_rate(diagnostics: list[tuple[float, str, dict[str, str]]], name_part: str,
                  key: str, t0: float, t1: float) -> float | None:
     """Rate (1/s) of a node's own diagnostic counter ``key`` between ``t0`` and ``t1``; the
@@ -310,11 +227,12 @@ def counter_rate(diagnostics: list[tuple[float, str, dict[str, str]]], name_part
     return round((points[-1][1] - points[0][1]) / (points[-1][0] - points[0][0]), 1)
 
 
-def observe(obs: StampObserver, procs: dict[str, int], rate: float, window: float,
+def observe(obs: Recorder, procs: dict[str, int], rate: float, window: float,
             lockstep: bool = False) -> dict[str, Any]:
     """The loop's figures over the next ``window`` seconds, as ``obs`` sees the topics."""
     cpu, t0, t1 = cpu_window(procs, window)
-    return {'cpu_percent': cpu, **stream_figures(obs, '', rate, t0, t1, lockstep)}
+    return {'cpu_percent': cpu, **stream_figures(obs, obs.namespaces[0], rate, t0, t1,
+                                                 lockstep)}
 
 
 def cpu_window(procs: dict[str, int], window: float) -> tuple[dict[str, float], float, float]:
@@ -329,15 +247,16 @@ def cpu_window(procs: dict[str, int], window: float) -> tuple[dict[str, float], 
     return cpu, t0, t1
 
 
-def stream_figures(obs: StampObserver, namespace: str, rate: float, t0: float, t1: float,
+def stream_figures(obs: Recorder, namespace: str, rate: float, t0: float, t1: float,
                    lockstep: bool = False) -> dict[str, Any]:
     """The figures of one rig's topics (``namespace`` of ``obs``) between ``t0`` and ``t1``."""
     period = 1.0 / rate
     with obs.lock:
-        states = np.asarray(obs.streams[namespace][0]).reshape(-1, 2)
-        crx = np.asarray(obs.streams[namespace][1])
-    keep = (states[:, 0] >= t0) & (states[:, 0] <= t1)
-    rx, stamps = states[keep, 0], states[keep, 1]
+        seen = obs.recordings[namespace]
+        rx, stamps = np.asarray(seen.state_rx), np.asarray(seen.state_t)
+        crx = np.asarray(seen.command_rx)
+    keep = (rx >= t0) & (rx <= t1)
+    rx, stamps = rx[keep], stamps[keep]
     crx = crx[(crx >= t0) & (crx <= t1)]
     out: dict[str, Any] = {'received': int(len(rx)), 'window': (t0, t1)}
     if len(rx) < 2:
@@ -393,47 +312,49 @@ class Paths:
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         return ros_env(self.install, self.domain)
 
-    def _run(self, start: Callable[[dict[str, str]], dict[str, Any]], arm: Callable[[Any], Any],
-             rate: float, lockstep: bool = False) -> dict[str, Any]:
+    def _run(self, start: Callable[[dict[str, str]], Any], rate: float,
+             lockstep: bool = False, attempts: int = 1) -> tuple[dict[str, Any], Any]:
+        """``start(env)`` gives the started processes (an EmulatedRig, or the baseline's
+        :class:`PingPong`: ``children``, ``arm(observer, attempts=)``, ``close()``); one
+        observer arms it (services) as make demo does and records the window. Returns the
+        figures and the stopped rig."""
         from rotpend_ros.testing.observer import Recorder
         env = self._env()
-        obs = StampObserver()
-        rec = Recorder()  # arms the loop (services) as make demo does
-        procs = start(env)
+        obs = Recorder(domain_id=self.domain, depth=1000, executor='events',
+                       diagnostics_history=True)
+        rig = start(env)
         try:
-            arm(rec)
+            rig.arm(obs, attempts=attempts)
             obs.wait_flowing(200, 30.0)
-            result = observe(obs, {k: p.popen.pid for k, p in procs.items()
-                                   if hasattr(p, 'popen')}, rate, self.window, lockstep)
+            result = observe(obs, {k: p.popen.pid for k, p in rig.children.items()}, rate,
+                             self.window, lockstep)
             with obs.lock:
-                result['diagnostics'] = list(obs.diagnostics)
+                result['diagnostics'] = list(obs.data.diagnostics_history)
         finally:
-            codes = {name: p.stop() for name, p in procs.items()}
-            rec.close()
+            codes = rig.close()
             obs.close()
         result['exit_codes'] = codes
-        return result
+        return result, rig
 
-    def _node(self, name: str, env: dict[str, str], params: Sequence[str]) -> Any:
-        from rotpend_ros.testing.processes import NodeProcess, executable
-        args = ['--ros-args', '--params-file', str(self.config)]
-        for p in params:
-            args += ['-p', p]
-        return NodeProcess([str(executable(self.install, name)), *args], env,
-                           self.log_dir / f'{name}.log')
+    def _rig(self, name: str, setup: Any) -> Any:
+        """An EmulatedRig of ``setup`` started from the install tree."""
+        from rotpend_ros.testing.emulated_rig import EmulatedRig
+        setup.install = str(self.install)
+        return EmulatedRig(setup, self.log_dir / name, self.domain).start()
 
     def baseline(self, rate: float) -> dict[str, Any]:
         """The bare two-process ping-pong."""
         from rotpend_ros.testing.processes import NodeProcess
         trips_file = self.log_dir / f'ping_{rate:g}.json'
 
-        def start(env: dict[str, str]) -> dict[str, Any]:
+        def start(env: dict[str, str]) -> PingPong:
             me = [sys.executable, '-m', 'rotpend_ros.benchmarks.bench', '--role']
-            return {'pong': NodeProcess([*me, 'pong'], env, self.log_dir / 'pong.log'),
-                    'ping': NodeProcess([*me, 'ping', '--rate', str(rate), '--trips',
-                                         str(trips_file)], env, self.log_dir / 'ping.log')}
+            return PingPong({
+                'pong': NodeProcess([*me, 'pong'], env, self.log_dir / 'pong.log'),
+                'ping': NodeProcess([*me, 'ping', '--rate', str(rate), '--trips',
+                                     str(trips_file)], env, self.log_dir / 'ping.log')})
 
-        out = self._run(start, lambda rec: None, rate)
+        out, _ = self._run(start, rate)
         out.pop('diagnostics')
         t0, t1 = out['window']
         saved = json.loads(trips_file.read_text()) if trips_file.exists() else {}
@@ -450,42 +371,46 @@ class Paths:
                   ) -> dict[str, Any]:
         """simulator_node + controller_node (the controller enabled after a reset);
         ``compiled`` False: both nodes on the reference models (the before of core/compiled)."""
-        params = [f'timing.sample_rate_hz:={rate}', 'controller.autostart:=false']
+        from rotpend_ros.testing.emulated_rig import EmulatedRigSetup
+        params: dict[str, Any] = {'timing.sample_rate_hz': rate, 'controller.autostart': False}
         if lockstep:
-            params.append('simulator.lockstep:=true')
+            params['simulator.lockstep'] = True
         if not compiled:
-            params += ['simulator.compiled:=false', 'controller.compiled:=false']
-
-        def start(env: dict[str, str]) -> dict[str, Any]:
-            return {n: self._node(n, env, params) for n in ('simulator_node', 'controller_node')}
-
-        def arm(rec: Any) -> None:
-            rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
-            rec.reset_simulator()
-            rec.enable_controller(True)
-
-        out = self._run(start, arm, rate, lockstep)
+            params.update({'simulator.compiled': False, 'controller.compiled': False})
+        setup = EmulatedRigSetup(via='sim', config=str(self.config), params=params)
+        out, _ = self._run(lambda env: self._rig(f'sim_{rate:g}', setup), rate, lockstep)
         return inner_figures(out, 'simulator_node', 'samples')
 
     def driver(self, via: str, rate: float) -> dict[str, Any]:
         """device_emulator + driver_node + controller_node over a pty pair."""
-        from rotpend_ros.testing.emulated_rig import (arm_demo, hil_summary,
-                                                      start_demo_processes)
-        names = ('controller_node', 'driver_node', 'device_emulator', 'bridge')
-
+        from rotpend_ros.testing.emulated_rig import EmulatedRigSetup, hil_summary
         # The device paces the loop and reads only the params file: the rate goes in there.
         config = params_at_rate(self.config, rate, self.log_dir / f'{via}_{rate:g}.yaml')
-
-        def start(env: dict[str, str]) -> dict[str, Any]:
-            procs = start_demo_processes(self.install, config, via, env, self.log_dir, [])
-            return dict(zip(names, procs))
-
+        setup = EmulatedRigSetup(via=via, config=str(config),
+                                 params={'controller.autostart': False})
         # a fault a loaded machine latched meanwhile is cleared and the arming tried again
-        out = self._run(start, lambda rec: arm_demo(rec, attempts=3), rate)
+        out, rig = self._run(lambda env: self._rig(f'{via}_{rate:g}', setup), rate,
+                             attempts=3)
         latest = {name: v for _, name, v in out['diagnostics']}
         out = inner_figures(out, 'driver_node', 'feedback_received')
-        out['device'] = hil_summary(latest, self.log_dir, '', via)
+        out['device'] = hil_summary(latest, rig)
         return out
+
+
+class PingPong:
+    """The baseline's two processes as :meth:`Paths._run` takes a rig: nothing to arm (the
+    pinger starts at once)."""
+
+    def __init__(self, children: dict[str, Any]) -> None:
+        self.children = children
+
+    def arm(self, observer: Any, attempts: int = 1) -> str:
+        """Nothing: the loop runs from the start."""
+        return ''
+
+    def close(self) -> dict[str, int]:
+        """Stop both; their exit codes."""
+        return {name: p.stop() for name, p in self.children.items()}
 
 
 def params_at_rate(source: Path | Sequence[Path], rate: float, out: Path) -> Path:

@@ -1,19 +1,19 @@
 """`bench_rigs_per_host`: how many simulated rigs one host holds in real time.
 
 For N = 1, 2, 4, 8 ... (``--max``): N rigs, each simulator_node + controller_node in its own
-namespace (/rig0 ... /rigN-1, one DDS domain), in one of two modes (``--mode``, default both
-in one run): ``processes``, a process per node (sim.launch.py rigs:=N), and ``one_process``,
-every rig in one rigs_node process with one executor and one DDS participant (sim.launch.py
-rigs:=N one_process:=true).  The controllers are enabled after a reset; then one
-observer (bench.py's StampObserver, one subscription per rig) records every rig's topics over
-the window.  Per N, from each simulator_node's own diagnostics: the worst rig's samples on
-time (the smaller of: samples not published late in a catch-up after a late tick, and
-commands received per sample), its round trip p50 / p99 (sample out to command in, the
+namespace (/rig0 ... /rigN-1, one DDS domain), in one of two modes (``--mode``, default both in
+one run): ``processes``, a process per node (sim.launch.py rigs:=N), and ``one_process``, every
+rig in one rigs_node process with one executor and one DDS participant (sim.launch.py rigs:=N
+one_process:=true). The controllers are enabled after a reset; then one observer
+(testing/observer.Recorder: every rig's namespace, deep best-effort queues) records every rig's
+topics over the window. Per N, from each simulator_node's own diagnostics: the worst rig's
+samples on time (the smaller of: samples not published late in a catch-up after a late tick,
+and commands received per sample), its round trip p50 / p99 (sample out to command in, the
 node's own); missing samples in the stamps the observer received; the CPU of all node
-processes.  It stops after the first N with a rig below ``--on-time`` % (99.9).
-Prints a table, writes JSON and, with ``--results``, doc/results/bench_rigs_per_host.md.  The
-figures mean something only on an otherwise idle machine: with a 1-minute load average above
-``--max-load`` (1.5) nothing is measured (exit 2) unless ``--force``.
+processes. It stops after the first N with a rig below ``--on-time`` % (99.9). Prints a table,
+writes JSON and, with ``--results``, doc/results/bench_rigs_per_host.md. The figures mean
+something only on an otherwise idle machine: with a 1-minute load average above ``--max-load``
+(1.5) nothing is measured (exit 2) unless ``--force``.
 """
 from __future__ import annotations
 
@@ -25,11 +25,11 @@ import threading
 from pathlib import Path
 from typing import Any, Sequence
 
-from rotpend_ros.benchmarks.bench import cpu_window, StampObserver, stream_figures
+from rotpend_ros.benchmarks.bench import cpu_window, stream_figures
 from rotpend_ros import results
 from rotpend_ros.testing.observer import Recorder
 from rotpend_ros.testing.processes import (default_domain_id, executable, installed_config,
-                                           NodeProcess, ros_env, wait_for)
+                                           NodeProcess, ros_env)
 
 
 #: how the rigs are hosted: a process per node, or every rig in one rigs_node process
@@ -58,7 +58,7 @@ def start_rigs(install: Path, n: int, rate: float, env: dict[str, str], logs: Pa
 
 def arm(namespace: str, domain: int) -> None:
     """Reset the rig's simulator and enable its controller once commands flow."""
-    rec = Recorder(namespace=namespace, domain_id=domain)
+    rec = Recorder(namespace, domain_id=domain)
     try:
         rec.wait_for(lambda r: len(r.data.command) > 10, 60.0, f'{namespace} commands flowing')
         rec.reset_simulator()
@@ -112,19 +112,13 @@ def measure(install: Path, n: int, rate: float, window: float, logs: Path,
     try:
         for ns in namespaces:
             arm(ns, domain)
-        obs = StampObserver(namespaces)
-
-        def flowing() -> bool:
-            with obs.lock:
-                return all(len(states) >= 200 and len(commands) >= 200
-                           for states, commands in obs.streams.values())
-        if not wait_for(flowing, 60.0, 0.05):
-            raise TimeoutError(f'the observer saw fewer than 200 samples and commands of a rig '
-                               f'in 60 s ({n} rigs)')
+        obs = Recorder(namespaces, domain_id=domain, depth=1000, executor='events',
+                       diagnostics_history=True)
+        obs.wait_flowing(200, 60.0)
         cpu, t0, t1 = cpu_window({k: p.popen.pid for k, p in procs.items()}, window)
         threading.Event().wait(1.5)  # the diagnostics that close the window
         with obs.lock:
-            diagnostics = list(obs.diagnostics)
+            diagnostics = list(obs.data.diagnostics_history)
         rigs = {ns: stream_figures(obs, ns, rate, t0, t1) for ns in namespaces}
         nodes = {ns: node_figures(diagnostics, ns, t0, t1) for ns in namespaces}
     finally:

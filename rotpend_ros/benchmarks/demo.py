@@ -1,8 +1,10 @@
 """`make demo`: simulator and controller as separate processes, swing-up and balance over DDS.
 
 Starts the installed executables (what `ros2 run rotpend_ros ...` starts) with the plant's
-YAML, waits until the pendulum has been balanced for a while, stops both cleanly, prints a
-summary and writes a plot.  The last printed line is one JSON object for scripts.
+YAML (testing/emulated_rig.EmulatedRig: simulator_node + controller_node, or with ``--via``
+the hardware path over the emulated device or the simulated firmware), waits until the
+pendulum has been balanced for a while, stops the processes cleanly, prints a summary and
+writes a plot.  The last printed line is one JSON object for scripts.
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from rotpend_ros.core.topics import CONTROLLER_MODE, JOINT_STATES, MOTOR_COMMAND
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.studies.metrics import summarise
 from rotpend_ros.core.wrapping import wrap_angle
-from rotpend_ros.testing.emulated_rig import arm_demo, hil_summary, start_demo_processes
+from rotpend_ros.testing.emulated_rig import EmulatedRig, EmulatedRigSetup, hil_summary
 from rotpend_ros.results import command_line
 from rotpend_ros.testing.processes import (NodeProcess, default_domain_id, executable,
                                            installed_config, ros_env)
@@ -85,28 +87,21 @@ def parse(argv: list[str] | None) -> DemoOptions:
                        command_line('demo', argv), a.in_loop)
 
 
-def node_args(opts: DemoOptions, autostart: bool) -> list[str]:
-    """--ros-args shared by the nodes."""
-    args = ['--ros-args', '--params-file', str(opts.config)]
-    params = list(opts.extra)
-    if opts.lockstep:
-        params.append('simulator.lockstep:=true')
+def rig_setup(opts: DemoOptions) -> EmulatedRigSetup:
+    """The processes of the chosen path from the install tree, the controller disabled until
+    the run starts; ``--rate`` for every process (the device too), ``--lockstep`` the
+    simulator's; ``--in-loop``: no controller_node, the law in the rig process (driver.io
+    process, driver.control in_loop; driver_node serves its enable)."""
+    params: dict[str, object] = dict(p.split(':=', 1) for p in opts.extra)
+    if opts.via == 'sim' and opts.lockstep:
+        params['simulator.lockstep'] = True
     if opts.rate_hz:
-        params.append(f'timing.sample_rate_hz:={opts.rate_hz}')
-    params.append(f'controller.autostart:={str(autostart).lower()}')
-    for p in params:
-        args += ['-p', p]
-    return args
-
-
-def start_nodes(opts: DemoOptions, env: dict[str, str]) -> list[NodeProcess]:
-    """The processes of the chosen path, controller disabled until the run starts."""
-    procs = []
-    for name in ('simulator_node', 'controller_node'):
-        procs.append(NodeProcess([str(executable(opts.install, name))]
-                                 + node_args(opts, autostart=False), env,
-                                 opts.log_dir / f'{name}.log'))
-    return procs
+        params['timing.sample_rate_hz'] = opts.rate_hz
+    params['controller.autostart'] = False
+    if opts.in_loop:
+        params.update({'driver.io': 'process', 'driver.control': 'in_loop'})
+    return EmulatedRigSetup(via=opts.via, config=str(opts.config), install=str(opts.install),
+                            params=params, controller=not opts.in_loop)
 
 
 def run_demo(opts: DemoOptions) -> dict:
@@ -123,26 +118,16 @@ def run_demo(opts: DemoOptions) -> dict:
         overrides['timing.sample_rate_hz'] = opts.rate_hz
     cfg = RigConfig.from_file(opts.config, overrides)
     target = cfg.target()
-    if opts.via == 'sim':
-        procs = start_nodes(opts, env)
-    else:
-        procs = start_demo_processes(opts.install, opts.config, opts.via, env, opts.log_dir,
-                                     list(opts.extra), in_loop=opts.in_loop,
-                                     rate_hz=opts.rate_hz)
+    rig = EmulatedRig(rig_setup(opts), opts.log_dir, domain).start()
     recorder = start_recorder(opts, env) if opts.record else None
     rec = Recorder()
-    codes: list[int] = []
+    codes: dict[str, int] = {}
     start = time.monotonic()
     cleared = ''
     try:
         if recorder is not None:
             rec.wait_for(lambda r: recording(r, recorder), 30.0, 'the recorder receiving')
-        if opts.via == 'sim':
-            rec.wait_for(lambda r: len(r.data.command) > 10, 30.0, 'commands flowing')
-            rec.reset_simulator()
-            rec.enable_controller(True)
-        else:
-            cleared = arm_demo(rec)
+        cleared = rig.arm(rec)
         start = time.monotonic()
         rec.wait_for(lambda r: balanced_for(r, target, opts.settle_hold_s, start),
                      opts.timeout_s, 'balance')
@@ -154,8 +139,7 @@ def run_demo(opts: DemoOptions) -> dict:
         with rec.lock:
             diagnostics = dict(rec.data.diagnostics)
             data = copy.deepcopy(rec.data)
-        for p in procs:
-            codes.append(p.stop())
+        codes = rig.close()
         record_code = recorder.stop() if recorder is not None else None
         rec.close()
     summary = summarise_recording(data, start, target, opts, diagnostics, cfg)
@@ -166,7 +150,7 @@ def run_demo(opts: DemoOptions) -> dict:
         print('\n'.join(ln for ln in recorder.output().splitlines()
                         if not ln.startswith('recording ')))
     if opts.via != 'sim':
-        summary.update(hil_summary(diagnostics, opts.log_dir, cleared, opts.via))
+        summary.update(hil_summary(diagnostics, rig, cleared))
     report(summary, data, start, opts, cfg)
     return summary
 

@@ -1,15 +1,21 @@
-"""Hardware-in-the-loop over emulated hardware: device_emulator + driver_node (+ controller_node)
-as processes on a pty null-modem (serial, or CAN through slcan) or on a CAN bus such as
-udp_multicast.  The processes are testing/processes.NodeProcess; the observer that records the
-topics and calls the services is testing/observer.Recorder. Arming is one rule for all:
+"""The one way to start a rig as processes: a simulated one (simulator_node + controller_node)
+or the hardware path over emulated hardware (device_emulator, or the reference firmware under
+simavr, + driver_node + controller_node) on a pty null-modem (serial, or CAN through slcan) or
+on a CAN bus such as udp_multicast; from the source tree (``python -m``) or from a colcon
+install tree (its executables: what ``ros2 run`` starts).  The processes are
+testing/processes.NodeProcess; the observer that records the topics and calls the services is
+testing/observer.Recorder. Arming is one rule for all (:meth:`EmulatedRig.arm`): a simulated
+rig is reset and its controller enabled once its commands flow; a hardware-path one waits in
 :func:`wait_driver_ready` (up, disarmed, commands flowing; a timing fault of a start on a
-shared host cleared), then the controller's enable, then the driver's (:func:`arm_demo`,
+shared host cleared), then the controller's enable, then the driver's (:func:`arm_rig`,
 :func:`arm_and_balance`).
 
-Used by the hardware-path tests, the campaigns and ``demo --via serial|can|firmware``.
+Used by the tests, the campaigns and the benchmarks (``demo --via sim|serial|can|firmware``,
+``bench``, ``bench_rigs_per_host``, ``startup``).
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -17,12 +23,20 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from rotpend_ros.core.device.wire_log import CommandRecord, read_wire_log
-from rotpend_ros.testing.processes import (default_domain_id, NodeProcess, ros_env, SOURCE_ROOT,
-                                           wait_for)
+from rotpend_ros.testing.processes import (default_domain_id, executable, NodeProcess, ros_env,
+                                           SOURCE_ROOT, wait_for)
 from rotpend_ros.tools.pty_bridge import BridgeProcess
+
+#: the links a rig can run on: the simulator, or a device on a link
+VIAS = ('sim', 'serial', 'can', 'udp_multicast', 'firmware')
+#: executable (``ros2 run`` name) -> module (``python -m``) of each child
+MODULES = {'simulator_node': 'rotpend_ros.nodes.simulator_node',
+           'controller_node': 'rotpend_ros.nodes.controller_node',
+           'driver_node': 'rotpend_ros.nodes.driver_node',
+           'device_emulator': 'rotpend_ros.tools.device_emulator'}
 
 
 @dataclass
@@ -32,12 +46,20 @@ class EmulatedRigSetup:
     Attributes
     ----------
     via : str
-        'serial' (pty pair), 'can' (slcan over a pty pair) or 'udp_multicast' (needs a private
-        network namespace: README, "Test tiers").
+        'sim' (simulator_node in place of the device and the driver), 'serial' (pty pair),
+        'can' (slcan over a pty pair), 'udp_multicast' (needs a private network namespace:
+        testing page) or 'firmware' (the reference firmware under simavr on a serial pty
+        pair, in place of device_emulator: testing/firmware_sim.py).
     config : str
         Rig params file.
+    install : str or None
+        A colcon install base (``.ws/install``) whose executables run, as ``ros2 run`` starts
+        them; None: ``python -m`` from the source tree.
+    namespace : str
+        The rig's namespace (``-r __ns:=...`` for the nodes; '' the root).
     params : dict
-        Extra ``-p key:=value`` for the driver and controller (``--param`` for the emulator).
+        Extra ``-p key:=value`` for the nodes (the driver.* keys for the driver only) and
+        ``--param`` for the emulator (the firmware takes only the params file).
     emulator_args : list of str
         Extra device_emulator options (fault injection).
     controller : bool
@@ -67,6 +89,8 @@ class EmulatedRigSetup:
 
     via: str = 'serial'
     config: str = str(SOURCE_ROOT / 'config' / 'furuta.yaml')
+    install: str | None = None
+    namespace: str = ''
     params: dict[str, Any] = field(default_factory=dict)
     emulator_args: list[str] = field(default_factory=list)
     controller: bool = True
@@ -78,6 +102,10 @@ class EmulatedRigSetup:
     device_rt: int | None = None
     netns: dict[str, str] = field(default_factory=dict)
     env: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.via not in VIAS:
+            raise ValueError(f'EmulatedRigSetup: via {self.via!r}; use one of {", ".join(VIAS)}')
 
     @property
     def device_priority(self) -> int:
@@ -100,7 +128,8 @@ def _ros_value(value: Any) -> str:
 
 
 class EmulatedRig:
-    """Emulator, driver and controller processes on one link; a context manager.
+    """A rig's processes (device or simulator, driver, controller) on one link; a context
+    manager.
 
     Parameters
     ----------
@@ -116,33 +145,34 @@ class EmulatedRig:
         self.setup = setup
         self.work_dir = Path(work_dir)
         self.work_dir.mkdir(parents=True, exist_ok=True)
-        self.env = ros_env(None, domain_id, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                                             **setup.env})
+        install = Path(setup.install) if setup.install else None
+        self.env = ros_env(install, domain_id, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                                                **setup.env})
         self.wire_log = self.work_dir / 'wire.log'
         self.bridge: BridgeProcess | None = None
         self.children: dict[str, NodeProcess] = {}
 
     # --- links -------------------------------------------------------------------------------
     def _link_params(self) -> tuple[dict[str, Any], list[str]]:
-        """Driver parameters and emulator options of the chosen link."""
+        """Driver parameters and device options of the chosen link."""
         via = self.setup.via
-        if via in ('serial', 'can'):
+        if via == 'sim':
+            return {}, []
+        if via in ('serial', 'can', 'firmware'):
             self.bridge = BridgeProcess(self.env, self.setup.device_priority)
             host, device = self.bridge.paths
-        if via == 'serial':
+        if via in ('serial', 'firmware'):
             return ({'driver.transport': 'serial', 'driver.port': host},
                     ['--transport', 'serial', '--port', device])
         if via == 'can':
             return ({'driver.transport': 'can', 'driver.can_interface': 'slcan',
                      'driver.can_channel': host},
                     ['--transport', 'can', '--interface', 'slcan', '--channel', device])
-        if via == 'udp_multicast':
-            group = self.setup.multicast_group  # python-can's default port on both ends
-            return ({'driver.transport': 'can', 'driver.can_interface': 'udp_multicast',
-                     'driver.can_channel': group, 'driver.can_bitrate': 0},
-                    ['--transport', 'can', '--interface', 'udp_multicast', '--channel', group,
-                     '--bitrate', '0'])
-        raise ValueError(f'unknown link {via!r}; use serial, can or udp_multicast')
+        group = self.setup.multicast_group  # udp_multicast: python-can's default port
+        return ({'driver.transport': 'can', 'driver.can_interface': 'udp_multicast',
+                 'driver.can_channel': group, 'driver.can_bitrate': 0},
+                ['--transport', 'can', '--interface', 'udp_multicast', '--channel', group,
+                 '--bitrate', '0'])
 
     def emulator_params(self) -> list[str]:
         """``--param k=v`` of the setup's params: the device keeps the rig's rate
@@ -150,50 +180,84 @@ class EmulatedRig:
         return [f'--param={key}={_ros_value(value)}' for key, value in self.setup.params.items()]
 
     def ros_args(self, params: dict[str, Any]) -> list[str]:
-        """``--ros-args --params-file CONFIG -p k:=v ...``"""
-        out = ['--ros-args', '--params-file', self.setup.config]
+        """``--ros-args [-r __ns:=NS] --params-file CONFIG -p k:=v ...``"""
+        out = ['--ros-args']
+        if self.setup.namespace:
+            out += ['-r', f'__ns:={self.setup.namespace}']
+        out += ['--params-file', self.setup.config]
         for key, value in params.items():
             out += ['-p', f'{key}:={_ros_value(value)}']
         return out
 
+    def _program(self, name: str) -> list[str]:
+        """How to start executable ``name``: the install tree's, or ``python -m``."""
+        if self.setup.install:
+            return [str(executable(Path(self.setup.install), name))]
+        return [sys.executable, '-m', MODULES[name]]
+
     # --- processes ---------------------------------------------------------------------------
     def start(self, device: bool = True, nodes: bool = True) -> EmulatedRig:
-        """Start the emulator, then the driver (and the controller); ``device`` False: the
-        emulator later by :meth:`start_device` (a board powered late); ``nodes`` False: the
-        link and the board only, the nodes later by :meth:`start_driver` (a timed start)."""
-        driver_params, self._emulator_link = self._link_params()
-        self._driver_params = {**driver_params, 'driver.rt_priority': self.setup.rt_priority,
-                               **self.setup.params}
-        if device:
-            self.start_device()
-        if nodes:
-            self.start_driver()
-            if self.setup.controller:
-                self.start_controller()
+        """Start the device (the emulator, the firmware, or with via 'sim' simulator_node),
+        then the driver (and the controller); ``device`` False: the device later by
+        :meth:`start_device` (a board powered late); ``nodes`` False: the link and the device
+        only, the nodes later by :meth:`start_driver` (a timed start)."""
+        try:
+            driver_params, self._device_link = self._link_params()
+            self._driver_params = {**driver_params, 'driver.rt_priority': self.setup.rt_priority,
+                                   **self.setup.params}
+            if device:
+                self.start_device()
+            if nodes:
+                if self.setup.via != 'sim':
+                    self.start_driver()
+                if self.setup.controller:
+                    self.start_controller()
+        except BaseException:  # what started is stopped: a failed start leaves no process
+            self.close()
+            raise
         return self
 
     def start_device(self) -> NodeProcess:
-        """Start the emulated board on the link of :meth:`start`."""
-        child = self._start('emulator', [
-            sys.executable, '-m', 'rotpend_ros.tools.device_emulator', '--config',
-            self.setup.emulator_config or self.setup.config,
-            *self._emulator_link, '--log', str(self.wire_log), '--control-stdin',
+        """Start the device on the link of :meth:`start`: the emulated board ('emulator'),
+        the firmware under simavr ('firmware') or simulator_node ('simulator')."""
+        via, config = self.setup.via, self.setup.emulator_config or self.setup.config
+        if via == 'sim':
+            return self._start('simulator', [*self._program('simulator_node'),
+                                             *self.ros_args(self._node_params())])
+        if via == 'firmware':
+            return self._start_firmware(config)
+        return self._start('emulator', [
+            *self._program('device_emulator'), '--config', config, *self._device_link,
+            '--log', str(self.wire_log), '--control-stdin',
             '--rt-priority', str(self.setup.device_priority), *self.emulator_params(),
             *self.setup.emulator_args],
             stdin=True)
-        self.children['emulator'] = child
-        return child
+
+    def _start_firmware(self, config: str) -> NodeProcess:
+        """The reference firmware under simavr behind the device end (built from the source
+        tree: the firmware sources are not installed); FirmwareSimError when it cannot be
+        built."""
+        from rotpend_ros.core.config import RigConfig
+        from rotpend_ros.testing.firmware_sim import build, firmware_settings
+        build(SOURCE_ROOT / 'build' / 'firmware', **firmware_settings(RigConfig.from_file(config)))
+        env = {**self.env, 'PYTHONPATH': os.pathsep.join(
+            p for p in (str(SOURCE_ROOT), self.env.get('PYTHONPATH')) if p)}
+        port = self._device_link[self._device_link.index('--port') + 1]
+        return self._start('firmware', [sys.executable, '-m', 'rotpend_ros.testing.firmware_sim',
+                                        '--serve', port, '--config', config], env=env)
 
     def start_driver(self) -> NodeProcess:
         """(Re)start driver_node on the link of :meth:`start` (a restart after it exited)."""
         prefix = chrt_prefix(self.setup.driver_process_rt)
-        child = self._start('driver', [*prefix, sys.executable, '-m',
-                                       'rotpend_ros.nodes.driver_node',
-                                       *self.ros_args(self._driver_params)])
-        self.children['driver'] = child
-        return child
+        return self._start('driver', [*prefix, *self._program('driver_node'),
+                                      *self.ros_args(self._driver_params)])
 
-    def _start(self, name: str, command: list[str], stdin: bool = False) -> NodeProcess:
+    def _node_params(self) -> dict[str, Any]:
+        """The setup's params but the driver's."""
+        return {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
+
+    def _start(self, name: str, command: list[str], stdin: bool = False,
+               env: dict[str, str] | None = None) -> NodeProcess:
         log, n = self.work_dir / f'{name}.log', 0
         while name in self.children and log.exists():  # a restart keeps the earlier log
             n += 1
@@ -201,19 +265,17 @@ class EmulatedRig:
         namespace = self.setup.netns.get(name)
         if namespace:
             command = ['ip', 'netns', 'exec', namespace, *command]
-        return NodeProcess(command, self.env, log, stdin=stdin)
+        child = NodeProcess(command, env or self.env, log, stdin=stdin)
+        self.children[name] = child
+        return child
 
     def start_controller(self, config: str | None = None) -> NodeProcess:
         """(Re)start controller_node (on ``config``, default the setup's)."""
-        ctl = {k: v for k, v in self.setup.params.items() if not k.startswith('driver.')}
         prefix = chrt_prefix(self.setup.controller_rt)
-        args = self.ros_args(ctl)
+        args = self.ros_args(self._node_params())
         if config is not None:
             args[args.index('--params-file') + 1] = str(config)
-        child = self._start('controller', [*prefix, sys.executable, '-m',
-                                           'rotpend_ros.nodes.controller_node', *args])
-        self.children['controller'] = child
-        return child
+        return self._start('controller', [*prefix, *self._program('controller_node'), *args])
 
     def __enter__(self) -> EmulatedRig:
         return self.start()
@@ -222,9 +284,10 @@ class EmulatedRig:
         self.close()
 
     def close(self) -> dict[str, int]:
-        """Stop every child (controller, driver, then emulator) and the bridge."""
+        """Stop every child (controller, driver, then the device) and the bridge; their exit
+        codes by name."""
         codes = {}
-        for name in ('controller', 'driver', 'emulator'):
+        for name in ('controller', 'driver', 'simulator', 'emulator', 'firmware'):
             child = self.children.get(name)
             if child is not None:
                 codes[name] = child.stop(signal.SIGTERM)
@@ -232,6 +295,31 @@ class EmulatedRig:
             self.bridge.close()
             self.bridge = None
         return codes
+
+    def pids(self) -> dict[str, int]:
+        """Process id of every child by name (CPU figures from /proc)."""
+        return {name: child.popen.pid for name, child in self.children.items()}
+
+    def arm(self, observer: Any, timeout_s: float = 30.0, attempts: int = 1) -> str:
+        """Arm the rig through ``observer`` (a Recorder in its namespace), as an operator
+        would: a simulated rig is reset and its controller enabled once its commands flow; a
+        hardware-path rig by :func:`arm_rig`. Returns a note ('' or the faults cleared)."""
+        if self.setup.via != 'sim':
+            return arm_rig(observer, timeout_s, attempts)
+        observer.wait_for(lambda r: len(r.data.command) > 10, timeout_s, 'commands flowing')
+        observer.reset_simulator()
+        observer.enable_controller(True)
+        return ''
+
+    def device_summary(self) -> dict[str, Any]:
+        """The device's exit summary (the last JSON line of its log: the emulator's, or the
+        simulated firmware's), {} when it printed none (still running, or the simulator)."""
+        child = self.children.get('emulator') or self.children.get('firmware')
+        lines = child.output().splitlines() if child is not None else []
+        for line in reversed(lines):
+            if line.startswith('{') and 'samples' in line:
+                return json.loads(line)
+        return {}
 
     def commands(self) -> list[CommandRecord]:
         """Commands the device received so far, with their arrival times."""
@@ -364,8 +452,7 @@ def arm_and_balance(observer: Any, hold_s: float, timeout_s: float,
     from rotpend_ros.core.host.faults import TIMING_FAULTS
     run = BalanceRun()
     for attempt in range(1 + rearms):
-        observer.enable_controller(True)
-        answer = observer.enable_driver(True)
+        answer = enable_rig(observer)
         run.enabled_at = time.monotonic()
         if not answer.success:
             run.refused = answer.message
@@ -420,6 +507,58 @@ def wait_driver_ready(observer: Any, timeout_s: float, commands: int = 0,
     return False, cleared
 
 
+def enable_rig(observer: Any) -> Any:
+    """Enable the controller, then arm the driver; the driver's answer (SetBool)."""
+    observer.enable_controller(True)
+    return observer.enable_driver(True)
+
+
+def arm_rig(observer: Any, timeout_s: float = 30.0, attempts: int = 1) -> str:
+    """Wait for the driver (:func:`wait_driver_ready`: commands flowing, a timing fault of the
+    start cleared), then :func:`enable_rig`; a refusal (a fault a stall of a loaded machine
+    latched meanwhile) is cleared and the arming tried again, ``attempts`` in all. Returns a
+    note ('' or the faults that were cleared); TimeoutError when it did not arm."""
+    ready, cleared = wait_driver_ready(observer, timeout_s, commands=10)
+    if not ready:
+        raise TimeoutError(f'driver_node not ready to arm: {observer.driver_diag()}')
+    for attempt in range(attempts):
+        answer = enable_rig(observer)
+        if answer.success:
+            return '; '.join(cleared)
+        if attempt + 1 < attempts:
+            cleared.append(answer.message)
+            observer.clear_fault()
+    raise TimeoutError(f'driver refused to arm: {answer.message}')
+
+
+#: the device's exit-summary keys :func:`hil_summary` reports, and the firmware's own besides
+DEVICE_KEYS = ('samples', 'commands', 'heartbeats', 'watchdog_trips', 'overruns',
+               'pendulum_wrapped_deg')
+FIRMWARE_KEYS = ('simulated_s', 'wall_s', 'real_time_factor',
+                 'upright_within_2deg_for_1s_at_simulated_s', 'rx_overflows', 'crc_errors',
+                 'refused_commands')
+
+
+def hil_summary(diagnostics: dict[str, dict[str, str]], rig: EmulatedRig,
+                cleared: str = '') -> dict[str, Any]:
+    """Driver counters (its last diagnostics) and the device's exit summary (``rig`` closed):
+    the emulator's ('emulator'), or the simulated firmware's ('firmware')."""
+    driver = next((v for k, v in diagnostics.items() if k.endswith('driver_node')), {})
+    keys = ('state', 'fault_reason', 'link', 'feedback_received', 'commands_received',
+            'commands_sent', 'commands_rejected', 'commands_clamped', 'faults', 'overruns',
+            'late_max_s', 'command_gap_max_s', 'feedback_gap_max_s', 'link_decode_errors',
+            'seq_dropped')
+    out: dict[str, Any] = {'driver': {k: driver.get(k) for k in keys}}
+    if cleared:
+        out['fault_cleared_before_enable'] = cleared
+    device = rig.device_summary()
+    if device:
+        firmware = rig.setup.via == 'firmware'
+        out['firmware' if firmware else 'emulator'] = {
+            k: device.get(k) for k in (*DEVICE_KEYS, *(FIRMWARE_KEYS if firmware else ()))}
+    return out
+
+
 def run_swing_up(via: str, work_dir: Path, domain_id: int, hold_s: float = 3.0,
                  timeout_s: float = 60.0, params: dict[str, Any] | None = None,
                  rt_priority: int = 40) -> dict[str, Any]:
@@ -467,7 +606,6 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m rotpend_ros.testing.emulated_rig --via serial|can|udp_multicast``: one
     swing-up over emulated hardware; the last stdout line is JSON."""
     import argparse
-    import json
     import tempfile
     parser = argparse.ArgumentParser(description=main.__doc__.split('\n')[0])
     parser.add_argument('--via', choices=('serial', 'can', 'udp_multicast'), default='serial')
@@ -492,124 +630,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-
-
-# --- the demo's HIL path (installed executables) ---------------------------------------------
-
-class _BridgeStopper:
-    """Adapts a BridgeProcess to the demo's ``stop() -> exit code`` list."""
-
-    def __init__(self, bridge: BridgeProcess) -> None:
-        self.bridge = bridge
-
-    def stop(self) -> int:
-        self.bridge.close()
-        return self.bridge.popen.returncode or 0
-
-
-def start_demo_processes(install: Path, config: Path, via: str, env: dict[str, str],
-                         log_dir: Path, ros_params: Sequence[str], rt_priority: int = 40,
-                         in_loop: bool = False, rate_hz: float | None = None) -> list[Any]:
-    """Start pty bridge, device_emulator, driver_node and controller_node from an install
-    tree (what ``ros2 run`` starts); returns them in the order to stop them (each has
-    ``stop() -> int``). The controller starts disabled; see :func:`arm_demo`. ``in_loop``:
-    no controller_node, driver_node with ``driver.io: process`` and ``driver.control:
-    in_loop`` (the law in the rig process; driver_node serves its enable); ``rate_hz``: the
-    sample rate of the device and the nodes."""
-    from rotpend_ros.testing.processes import NodeProcess, executable
-    if via == 'firmware':  # the firmware sources are not installed: build from the tree
-        from rotpend_ros.testing.firmware_sim import build, firmware_settings
-        from rotpend_ros.core.config import RigConfig
-        build(SOURCE_ROOT / 'build' / 'firmware',
-              **firmware_settings(RigConfig.from_file(config)))
-    bridge = BridgeProcess(env, rt_priority)
-    host, device = bridge.paths
-    if via in ('serial', 'firmware'):
-        link = ['--transport', 'serial', '--port', device]
-        driver = ['driver.transport:=serial', f'driver.port:={host}']
-    else:
-        link = ['--transport', 'can', '--interface', 'slcan', '--channel', device]
-        driver = ['driver.transport:=can', 'driver.can_interface:=slcan',
-                  f'driver.can_channel:={host}']
-    base = ['--ros-args', '--params-file', str(config)]
-    params = ['controller.autostart:=false', *ros_params]  # the controller's own executor
-    device_params = []
-    if rate_hz:
-        params.append(f'timing.sample_rate_hz:={rate_hz}')
-        device_params.append(f'--param=timing.sample_rate_hz={rate_hz}')
-    log_dir.mkdir(parents=True, exist_ok=True)
-    if via == 'firmware':  # the reference firmware under simavr instead of the emulator
-        source_env = {**env, 'PYTHONPATH': os.pathsep.join(
-            p for p in (str(SOURCE_ROOT), env.get('PYTHONPATH')) if p)}
-        emulator = NodeProcess([sys.executable, '-m', 'rotpend_ros.testing.firmware_sim',
-                                '--serve', device, '--config', str(config)], source_env,
-                               log_dir / 'firmware_device.log')
-    else:
-        emulator = NodeProcess([str(executable(install, 'device_emulator')), '--config',
-                                str(config), *link, '--rt-priority', str(rt_priority),
-                                '--log', str(log_dir / f'wire_{via}.log'), *device_params],
-                               env,
-                               log_dir / 'device_emulator.log')
-    driver_params = [*params, *driver, f'driver.rt_priority:={rt_priority}']
-    if in_loop:
-        driver_params += ['driver.io:=process', 'driver.control:=in_loop']
-    driver_args = [*base, *sum((['-p', p] for p in driver_params), [])]
-    driver_node = NodeProcess([str(executable(install, 'driver_node')), *driver_args], env,
-                              log_dir / 'driver_node.log')
-    if in_loop:
-        return [driver_node, emulator, _BridgeStopper(bridge)]
-    controller = NodeProcess([str(executable(install, 'controller_node')), *base,
-                              *sum((['-p', p] for p in params), [])], env,
-                             log_dir / 'controller_node.log')
-    return [controller, driver_node, emulator, _BridgeStopper(bridge)]
-
-
-def arm_demo(recorder: Any, timeout_s: float = 30.0, attempts: int = 1) -> str:
-    """Wait for the driver (:func:`wait_driver_ready`: commands flowing, a timing fault of the
-    start cleared), enable the controller, then arm the driver; a refusal (a fault a stall of
-    a loaded machine latched meanwhile) is cleared and the arming tried again, ``attempts``
-    in all. Returns a note ('' or the faults that were cleared)."""
-    ready, cleared = wait_driver_ready(recorder, timeout_s, commands=10)
-    if not ready:
-        raise TimeoutError(f'driver_node not ready to arm: {recorder.driver_diag()}')
-    for attempt in range(attempts):
-        recorder.enable_controller(True)
-        answer = recorder.enable_driver(True)
-        if answer.success:
-            return '; '.join(cleared)
-        if attempt + 1 < attempts:
-            cleared.append(answer.message)
-            recorder.clear_fault()
-    raise TimeoutError(f'driver refused to arm: {answer.message}')
-
-
-def hil_summary(diagnostics: dict[str, dict[str, str]], log_dir: Path,
-                cleared: str = '', via: str = 'serial') -> dict[str, Any]:
-    """Driver counters (last diagnostics) and the device's exit summary for the demo: the
-    emulator's, or with ``via`` 'firmware' the simulated firmware's."""
-    import json
-    driver = next((v for k, v in diagnostics.items() if k.endswith('driver_node')), {})
-    keys = ('state', 'fault_reason', 'link', 'feedback_received', 'commands_received',
-            'commands_sent', 'commands_rejected', 'commands_clamped', 'faults', 'overruns',
-            'late_max_s', 'command_gap_max_s', 'feedback_gap_max_s', 'link_decode_errors',
-            'seq_dropped')
-    out: dict[str, Any] = {'driver': {k: driver.get(k) for k in keys}}
-    if cleared:
-        out['fault_cleared_before_enable'] = cleared
-    for name, key, extra in (('device_emulator.log', 'emulator', ()),
-                             ('firmware_device.log', 'firmware', (
-                                 'simulated_s', 'wall_s', 'real_time_factor',
-                                 'upright_within_2deg_for_1s_at_simulated_s', 'rx_overflows',
-                                 'crc_errors', 'refused_commands'))):
-        path = log_dir / name
-        if (key == 'firmware') != (via == 'firmware'):
-            continue
-        lines = path.read_text(errors='replace').splitlines() if path.exists() else []
-        for line in reversed(lines):
-            if line.startswith('{') and 'samples' in line:
-                emu = json.loads(line)
-                out[key] = {k: emu.get(k) for k in (
-                    'samples', 'commands', 'heartbeats', 'watchdog_trips', 'overruns',
-                    'pendulum_wrapped_deg', *extra)}
-                break
-    return out

@@ -31,7 +31,7 @@ def test_bench_quick_prints_the_table_and_writes_json_and_png(installed, ros_dom
         assert r['inner_round_trip']['p50_ms'] > 0
         assert all(code == 0 for code in r['exit_codes'].values()), r['exit_codes']
         assert set(r['cpu_percent']) >= ({'ping', 'pong'} if key.startswith('baseline')
-                                         else {'simulator_node', 'controller_node'})
+                                         else {'simulator', 'controller'})
     assert results['paths']['lockstep@1000']['samples_per_s'] > 0
     rigs = results['rigs_per_host']  # quick: N = 1 in one rigs_node
     (row,) = rigs['modes']['one_process']['rows']

@@ -87,6 +87,8 @@ class Recorder:
         self.namespaces = [namespaces] if isinstance(namespaces, str) else list(namespaces)
         if not self.namespaces:
             raise ValueError('Recorder: namespaces is empty; give at least one')
+        if executor not in ('single_threaded', 'events'):
+            raise ValueError(f'Recorder: executor {executor!r}: use single_threaded or events')
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('rotpend_recorder', namespace=self.namespaces[0], context=self.context)
@@ -113,8 +115,6 @@ class Recorder:
             n.create_subscription(String, _topic(ns, CONTROLLER_MODE),
                                   lambda m, ns=ns: self._on_mode(ns, m), LATCHED_QOS)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
-        if executor not in ('single_threaded', 'events'):
-            raise ValueError(f'Recorder: executor {executor!r}: use single_threaded or events')
         if executor == 'events':
             from rclpy.experimental import EventsExecutor
             self.executor = EventsExecutor(context=self.context)

@@ -1,8 +1,8 @@
 """The one process harness: child processes, their environment, the ROS domain id, waiting.
 
 Starts the installed executables (or ``python -m`` modules of the source tree) as processes,
-the way `ros2 run` does (there is no ros2 launch here).  Used by `make demo`, tools/hil.py and
-the process-level tests; the observer node that records their topics is tools/recorder.py.
+the way `ros2 run` does.  A rig's processes are started by testing/emulated_rig.EmulatedRig on
+top of these; the observer node that records their topics is testing/observer.Recorder.
 """
 from __future__ import annotations
 

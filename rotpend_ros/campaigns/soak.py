@@ -32,8 +32,7 @@ from rotpend_ros.core.wrapping import wrap_deg
 from rotpend_ros.campaigns.faults import WireTail
 from rotpend_ros.testing.emulated_rig import (EmulatedRig, EmulatedRigSetup, wait_balanced,
                                               wait_driver_ready)
-from rotpend_ros.testing.processes import (default_domain_id, emit_report, NodeProcess, ros_env,
-                                           SOURCE_ROOT, wait_for)
+from rotpend_ros.testing.processes import default_domain_id, emit_report, SOURCE_ROOT, wait_for
 
 OFF_S = 3.0  # a restart: the driver disarmed this long (the pendulum falls), then enabled
 
@@ -130,20 +129,17 @@ class SimSoakRig:
     def __init__(self, config: str, work: Path, domain: int) -> None:
         from rotpend_ros.testing.observer import Recorder
         self.obs = Recorder(domain_id=domain)
-        self.config, self.work, self.domain = config, Path(work), domain
-        self.children: dict[str, NodeProcess] = {}
+        self.work = Path(work)
+        self.rig = EmulatedRig(EmulatedRigSetup(via='sim', config=config, params={
+            'controller.executor': 'events'}), self.work, domain)
         self._pub = None
 
+    @property
+    def children(self) -> dict[str, Any]:
+        return self.rig.children
+
     def start(self) -> None:
-        env = ros_env(None, self.domain)
-        args = ['--ros-args', '--params-file', self.config, '-p',
-                'controller.executor:=events']
-        self.work.mkdir(parents=True, exist_ok=True)
-        for name, module in (('simulator', 'simulator_node'),
-                             ('controller', 'controller_node')):
-            self.children[name] = NodeProcess(
-                [sys.executable, '-m', f'rotpend_ros.nodes.{module}', *args], env,
-                self.work / f'{name}.log')
+        self.rig.start()
         if not wait_for(lambda: self.obs.mode and self.obs.diagnostics_of('simulator_node'),
                         60.0):
             raise RuntimeError(f'{self.name} did not come up (logs in {self.work})')
@@ -169,7 +165,7 @@ class SimSoakRig:
         self.obs.enable_controller(True)
 
     def close(self) -> dict[str, int]:
-        return {name: child.stop() for name, child in reversed(list(self.children.items()))}
+        return self.rig.close()
 
 
 def graph_names(obs: Any) -> list[str]:

@@ -38,20 +38,20 @@ from rotpend_ros.ros.paths import SOURCE_ROOT
 from rotpend_ros.testing.emulated_rig import (arm_and_balance, EmulatedRig, EmulatedRigSetup,
                                               wait_driver_ready)
 from rotpend_ros.testing.observer import Recorder
-from rotpend_ros.testing.processes import (default_domain_id, executable, installed_config,
-                                           NodeProcess, ros_env, wait_for)
+from rotpend_ros.testing.processes import (default_domain_id, installed_config, NodeProcess,
+                                           wait_for)
 
 #: the issue's figures: a warm start within this, s; the first start after a build
 WARM_BOUND_S, FRESH_BOUND_S = 2.0, 3.0
 _UP = re.compile(r'up (\d+\.\d+) s after the process start')
 
 
-def _node(install: Path, name: str, domain: int, log: Path, *params: str) -> NodeProcess:
-    args = [str(executable(install, name)), '--ros-args', '--params-file',
-            str(installed_config(install, 'furuta'))]
-    for p in params:
-        args += ['-p', p]
-    return NodeProcess(args, ros_env(install, domain), log)
+def _rig(install: Path, domain: int, work: Path, **params: Any) -> EmulatedRig:
+    """A simulated rig from the install tree (the rig's params file, the children started one
+    by one: ``start_device`` the simulator, ``start_controller``)."""
+    setup = EmulatedRigSetup(via='sim', config=str(installed_config(install, 'furuta')),
+                             install=str(install), params=params)
+    return EmulatedRig(setup, work, domain).start(device=False, nodes=False)
 
 
 def _first(observer: Recorder, seen: Callable[[Recorder], int], timeout_s: float,
@@ -107,9 +107,12 @@ def time_simulator(install: Path, domain: int, work: Path, runs: int) -> dict[st
     """spawn -> first joint_states of simulator_node, ``runs`` times."""
     out = []
     for k in range(runs):
-        with _observer(domain + k) as observer:
-            out.append(_timed_start(observer, lambda: _node(
-                install, 'simulator_node', domain + k, work / f'sim{k}.log'), _samples))
+        rig = _rig(install, domain + k, work / f'sim{k}')
+        try:
+            with _observer(domain + k) as observer:
+                out.append(_timed_start(observer, rig.start_device, _samples))
+        finally:
+            rig.close()
     return _row('simulator_node: first joint_states', out)
 
 
@@ -117,23 +120,23 @@ def time_controller(install: Path, domain: int, work: Path, runs: int) -> dict[s
     """spawn -> first motor_command of controller_node, a simulator running."""
     out = []
     for k in range(runs):
-        sim = _node(install, 'simulator_node', domain + k, work / f'sim_for_controller{k}.log')
+        rig = _rig(install, domain + k, work / f'controller{k}',
+                   **{'controller.autostart': False})
         try:
+            rig.start_device()
             with _observer(domain + k) as observer:
                 observer.wait_for(lambda r: len(r.data.state_t) > 10, 30.0, 'joint_states')
-                out.append(_timed_start(observer, lambda: _node(
-                    install, 'controller_node', domain + k, work / f'ctl{k}.log',
-                    'controller.autostart:=false'), _commands))
+                out.append(_timed_start(observer, rig.start_controller, _commands))
         finally:
-            sim.stop()
+            rig.close()
     return _row('controller_node: first motor_command', out)
 
 
-def time_driver(domain: int, work: Path, runs: int) -> dict[str, Any]:
+def time_driver(install: Path, domain: int, work: Path, runs: int) -> dict[str, Any]:
     """spawn -> first joint_states of driver_node, the emulated board running."""
     out = []
     for k in range(runs):
-        rig = EmulatedRig(EmulatedRigSetup(via='serial', controller=False),
+        rig = EmulatedRig(EmulatedRigSetup(via='serial', controller=False, install=str(install)),
                           work / f'driver{k}', domain + k)
         try:
             rig.start(nodes=False)
@@ -161,7 +164,7 @@ def fresh_build(domain: int, work: Path) -> dict[str, Any]:
     return row
 
 
-def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0,
+def late_board(install: Path, domain: int, work: Path, starts: int, delay_s: float = 3.0,
                io: str = 'thread') -> dict[str, Any]:
     """``starts`` autostart starts of driver + controller with the board ``delay_s`` late
     (``io``: driver.io)."""
@@ -170,8 +173,8 @@ def late_board(domain: int, work: Path, starts: int, delay_s: float = 3.0,
     with Recorder(domain_id=domain) as observer:
         for k in range(starts):
             observer.forget()
-            setup = EmulatedRigSetup(via='serial', params={'driver.configure_retry_s': 0.5,
-                                                           'driver.io': io})
+            setup = EmulatedRigSetup(via='serial', install=str(install),
+                                     params={'driver.configure_retry_s': 0.5, 'driver.io': io})
             rig = EmulatedRig(setup, work / f'late{k}', domain)
             try:
                 rig.start(device=False)
@@ -237,11 +240,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         work = Path(tmp)
         rows = [time_simulator(install, domain, work, a.runs),
                 time_controller(install, domain, work, a.runs),
-                time_driver(domain, work, a.runs)]
+                time_driver(install, domain, work, a.runs)]
         if a.fresh_build:
             rows.append(fresh_build(domain, work / 'fresh'))
         for io in (a.io.split(',') if a.late_board else ()):
-            rows.append(late_board(domain, work / io, a.late_board, io=io.strip()))
+            rows.append(late_board(install, domain, work / io, a.late_board, io=io.strip()))
     text = table(rows)
     print(text)
     report = {'rows': rows}

@@ -55,7 +55,7 @@ def test_two_rigs_in_one_process_balance_on_their_own_namespaced_topics(
                          *params], env, tmp_path / f'{name}.log') for name in NODES]
     recorders = []
     try:
-        recorders = [Recorder(namespace=ns, domain_id=ros_domain) for ns in ('/rig0', '/rig1')]
+        recorders = [Recorder(ns, domain_id=ros_domain) for ns in ('/rig0', '/rig1')]
         rec0 = recorders[0]
         graphs = {}
 

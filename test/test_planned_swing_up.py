@@ -1,5 +1,6 @@
 """The Furuta rig's planned swing-up (swing_up.law: planned): the plan, its tracking, the
 fallback to the energy law, the supervisor's handover and the float form of the law."""
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -163,3 +164,23 @@ def test_the_fast_planned_law_commands_what_the_reference_does(cfg, rig):
     assert isinstance(fast.swing_up, PlannedSwingUp)
     assert isinstance(fast.swing_up.fallback, FastPflEnergySwingUp)
     assert_fast_law_commands_as_the_reference(ref, fast, run['measured'], cfg.dt)
+
+
+def test_a_rig_without_a_plan_swings_up_with_the_fallback_and_says_why(rig, params, cfg):
+    # 0.5 V for 0.3 s cannot lift the pendulum: the planner finds no trajectory, and the law
+    # (as on an identified rig the planner cannot solve for) swings up with its fallback.
+    hopeless = dataclasses.replace(params, plan_voltage=0.5, plan_duration=0.3,
+                                   plan_intervals=20)
+
+    def energy():
+        return PflEnergySwingUp(rig, 1, params.accel_gain, params.accel_limit,
+                                params.energy_offset, params.arm_kp, params.arm_kd)
+    law = PlannedSwingUp(rig, hopeless, energy())
+    law.prepare(cfg.dt)
+    law.warm_up()
+    assert 'swing-up planning failed' in law.plan_error
+    reference = energy()
+    reference.prepare(cfg.dt)
+    x = HANGING + np.array([0.0, 0.01, 0.0, 0.0])
+    assert law.command(x) == pytest.approx(reference.command(x))
+    assert law.phase == 'fallback'

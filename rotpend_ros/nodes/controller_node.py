@@ -40,6 +40,12 @@ class ControllerNode(Node):
         super().__init__('controller_node', **node_options)
         self.cfg = declare_config(self, SECTIONS)
         self.core = node_controller(self.cfg)
+        plan_error = getattr(self.core.swing_up, 'plan_error', '')
+        if plan_error:
+            self.get_logger().warning(
+                f'no swing-up plan for this rig ({plan_error}): every swing-up uses the '
+                'energy law; a longer swing_up.plan_duration or a higher plan_voltage may '
+                'give one')
         self.joints = JointMap(self.cfg.plant().joint_names)
         self.samples = 0
         self.bad_samples = 0

@@ -89,6 +89,9 @@ class PlannedSwingUp(SwingUpLaw):
         self.rig, self.params, self.fallback = rig, p, fallback
         self.dt: float | None = None
         self.lqr: TimeVaryingLqr | None = None
+        #: why this rig has no plan (the planner found none within plan_voltage in
+        #: plan_duration), '' while it has one: every swing-up is then the fallback's
+        self.plan_error = ''
         self.attempts = 0
         self.reset()
 
@@ -139,12 +142,18 @@ class PlannedSwingUp(SwingUpLaw):
 
     # --- the law ---------------------------------------------------------------------------
     def plan(self) -> None:
-        """Make (or load) the plan and its gains now instead of at the first tracked sample."""
+        """Make (or load) the plan and its gains now instead of at the first tracked sample;
+        a rig the planner finds no plan for (an identified or off-model one) swings up with
+        the fallback instead, the reason in :attr:`plan_error`."""
         if self.dt is None:
             raise RuntimeError('PlannedSwingUp.prepare(dt) was not called')
-        if self.lqr is None:
+        if self.lqr is None and not self.plan_error:
             dynamics = volts_dynamics(self.rig)
-            self.trajectory = plan_furuta_swing_up(self.rig, self.params)
+            try:
+                self.trajectory = plan_furuta_swing_up(self.rig, self.params)
+            except RuntimeError as err:  # the solver's verdict, not a bug: the rig is as it is
+                self.plan_error = str(err)
+                return
             self.x_ref, self.u_ref = self.trajectory.sample(dynamics, self.dt)
             self.lqr = furuta_tracking_lqr(self.rig, self.params, self.dt)
 
@@ -154,6 +163,9 @@ class PlannedSwingUp(SwingUpLaw):
             self.phase = 'fallback'
             return
         self.plan()
+        if self.lqr is None:  # no plan for this rig (plan_error)
+            self.phase = 'fallback'
+            return
         # The plan is invariant to the arm angle: it starts, and ends, where the arm is.
         self.phase, self.step, self.arm_offset = 'track', 0, float(x[0])
         self.previous = 0.0

@@ -5,7 +5,8 @@ One run measures, on this machine and under its current load (printed):
 * baseline: a minimal two-process rclpy ping-pong written here (JointState out, Float64 back,
   the loop's QoS, EventsExecutor, paced by a steady-clock rclpy timer like simulator_node);
 * simulator_node <-> controller_node in real time and in lockstep;
-* device_emulator <-> driver_node <-> controller_node over a serial pty and over slcan;
+* device_emulator <-> driver_node <-> controller_node over a serial pty and over slcan, with
+  driver.io thread and process (the rig process: a CPU row of its own);
 * the core without ROS: controller update, simulator sample, closed-loop real-time factor and
   Monte-Carlo draws/s, reference models against rotpend_ros.core.compiled side by side;
 * the wire-protocol figures of tools/bench_wire.py (full run only);
@@ -326,8 +327,13 @@ class Paths:
         try:
             rig.arm(obs, attempts=attempts)
             obs.wait_flowing(200, 30.0)
-            result = observe(obs, {k: p.popen.pid for k, p in rig.children.items()}, rate,
-                             self.window, lockstep)
+            pids = {k: p.popen.pid for k, p in rig.children.items()}
+            if 'driver' in pids:  # driver.io process: its rig process is a CPU of its own
+                from rotpend_ros.campaigns.stress import rig_process_of
+                rig_pid = rig_process_of(pids['driver'])
+                if rig_pid is not None:
+                    pids['rig_process'] = rig_pid
+            result = observe(obs, pids, rate, self.window, lockstep)
             with obs.lock:
                 result['diagnostics'] = list(obs.data.diagnostics_history)
         finally:
@@ -381,15 +387,16 @@ class Paths:
         out, _ = self._run(lambda env: self._rig(f'sim_{rate:g}', setup), rate, lockstep)
         return inner_figures(out, 'simulator_node', 'samples')
 
-    def driver(self, via: str, rate: float) -> dict[str, Any]:
-        """device_emulator + driver_node + controller_node over a pty pair."""
+    def driver(self, via: str, rate: float, io: str = 'thread') -> dict[str, Any]:
+        """device_emulator + driver_node + controller_node over a pty pair (``io``:
+        driver.io; process: the link in the rig process, its CPU a row of its own)."""
         from rotpend_ros.testing.emulated_rig import EmulatedRigSetup, hil_summary
         # The device paces the loop and reads only the params file: the rate goes in there.
         config = params_at_rate(self.config, rate, self.log_dir / f'{via}_{rate:g}.yaml')
         setup = EmulatedRigSetup(via=via, config=str(config),
-                                 params={'controller.autostart': False})
+                                 params={'controller.autostart': False, 'driver.io': io})
         # a fault a loaded machine latched meanwhile is cleared and the arming tried again
-        out, rig = self._run(lambda env: self._rig(f'{via}_{rate:g}', setup), rate,
+        out, rig = self._run(lambda env: self._rig(f'{via}_{io}_{rate:g}', setup), rate,
                              attempts=3)
         latest = {name: v for _, name, v in out['diagnostics']}
         out = inner_figures(out, 'driver_node', 'feedback_received')
@@ -611,8 +618,10 @@ def main(argv: list[str] | None = None) -> int:
                         ('sim', lambda: paths.simulator(rate))]
                 if not a.quick:  # the nodes on the reference models, in the same run
                     jobs.append(('sim_reference', lambda: paths.simulator(rate, compiled=False)))
-                jobs += [(via, lambda via=via: paths.driver(via, rate))
-                         for via in (() if a.quick else ('serial', 'can'))]
+                jobs += [(via if io == 'thread' else f'{via}_process',
+                          lambda via=via, io=io: paths.driver(via, rate, io))
+                         for via in (() if a.quick else ('serial', 'can'))
+                         for io in ('thread', 'process')]
                 jobs.append(('lockstep', lambda: paths.simulator(rate, lockstep=True)))
                 for name, job in jobs:
                     try:

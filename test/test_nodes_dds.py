@@ -50,7 +50,9 @@ def swing_up_over_dds(installed, domain, tmp_path, *params, config=None, target=
              start(installed, domain, 'controller_node', tmp_path,
                    'controller.autostart:=false', *params, config=config)]
     try:
-        with Recorder() as rec:
+        # deep queues on the EventsExecutor: in lockstep the loop outruns real time, and a
+        # depth-1 observer kept every other sample (the periods test below needs each one)
+        with Recorder(depth=1000, executor='events') as rec:
             rec.wait_for(lambda r: len(r.data.command) > 20 and r.data.modes, 60,
                          'commands flowing and the latched controller/mode')
             assert rec.data.modes[-1][1] == 'idle'

@@ -3,6 +3,7 @@ fallback to the energy law, the supervisor's handover and the float form of the 
 import dataclasses
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +16,9 @@ from rotpend_ros.core.score.presets import read_presets
 from rotpend_ros.core.score.runner import run_case
 from rotpend_ros.core.config import RigConfig
 from rotpend_ros.core.control import planned_swing_up
-from rotpend_ros.core.control.planned_swing_up import (PlannedSwingUp, plan_furuta_swing_up,
-                                                       volts_dynamics)
+from rotpend_ros.core.control.planned_swing_up import (PLAN_VERSION, PlannedSwingUp,
+                                                       plan_furuta_swing_up, volts_dynamics)
+from rotpend_ros.core.control.planning import cache_file, rig_key
 from rotpend_ros.core.control.swing_up import EnergySwingParams, PflEnergySwingUp
 from rotpend_ros.core.studies.closed_loop import run_closed_loop
 from rotpend_ros.ros.paths import config_file
@@ -26,19 +28,29 @@ pytestmark = pytest.mark.slow
 HANGING = np.array([0.0, math.pi, 0.0, 0.0])
 
 
-@pytest.fixture(scope='module', autouse=True)
-def plan_cache(tmp_path_factory):
-    """Plans are cached in memory and on disk: keep this module's in a fresh directory."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(planned_swing_up, '_PLANS', {})
-        mp.setattr(planned_swing_up, '_TRACKING', {})
-        mp.setenv('ROTPEND_CACHE_DIR', str(tmp_path_factory.mktemp('plans')))
-        yield
-
-
 @pytest.fixture(scope='module')
 def cfg():
     return RigConfig.from_file(config_file('furuta.yaml'), {'swing_up.law': 'planned'})
+
+
+@pytest.fixture(scope='module', autouse=True)
+def plan_cache(tmp_path_factory, cfg):
+    """Plans are cached in memory and on disk: keep this module's in a fresh directory. The
+    shipped rig's plan, which ``make build`` solved and cached (the solver's own test), is
+    copied in when the build left it: these tests check that plan, they need not solve it
+    again (a minute and a half of the suite's CPU); without it they solve it."""
+    p = cfg.section(EnergySwingParams, 'swing_up')
+    key = (PLAN_VERSION, rig_key(cfg.rig()), p.plan_duration, p.plan_intervals,
+           p.plan_voltage)
+    built = cache_file('furuta_swing_up', key)
+    fresh = tmp_path_factory.mktemp('plans')
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(planned_swing_up, '_PLANS', {})
+        mp.setattr(planned_swing_up, '_TRACKING', {})
+        mp.setenv('ROTPEND_CACHE_DIR', str(fresh))
+        if built.exists():
+            shutil.copy(built, cache_file('furuta_swing_up', key))
+        yield
 
 
 @pytest.fixture(scope='module')

@@ -1,5 +1,6 @@
 """driver.control in_loop over the hardware path: the emulated board on a pty (serial) and
-driver_node with the rig process running the controller's law at 1 kHz, no controller_node.
+driver_node with the rig process running the controller's law at the rig's 500 Hz, no
+controller_node (1 kHz: make demo VIA=serial DEMO_ARGS="--in-loop --rate 1000").
 The law swings the pendulum up and balances it once the controller's enable (served by
 driver_node) and the driver's enable are called; driver_node publishes the law's motor_command
 and controller/mode as telemetry, refuses another publisher's commands (counted), forwards a
@@ -19,7 +20,8 @@ from rotpend_ros.testing.processes import wait_for
 from test_driver_hil import domain, observer  # noqa: F401 (fixtures)
 
 pytestmark = pytest.mark.timeout(120)
-RATE_HZ = 1000
+# the configured rate: at 1 kHz a starved driver_node missed its 50 ms heartbeat in CI
+RATE_HZ = 500
 IN_LOOP = {'driver.io': 'process', 'driver.control': 'in_loop',
            'timing.sample_rate_hz': RATE_HZ}
 
@@ -33,7 +35,7 @@ def set_parameter(observer, name, value):  # noqa: F811
 
 
 @pytest.mark.hil
-def test_in_loop_law_at_1khz_swings_up_and_balances_over_serial(
+def test_in_loop_law_swings_up_and_balances_over_serial(
         tmp_path, domain, observer, host_stalls):  # noqa: F811
     setup = EmulatedRigSetup(via='serial', params=IN_LOOP, controller=False)
     default_qos = []

@@ -427,5 +427,17 @@ def _start_failed(mem: ring.RigShm, notify_fd: int, code: int, reason: str) -> i
     return code
 
 
+def exit_now(code: int) -> None:
+    """End the process with ``code`` once main() zeroed the output, closed the link and the
+    shared memory: no interpreter finalisation after that (one rig process in 20 SIGKILLs of
+    its parent zeroed, then hung in its exit on a futex with no other thread left)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass  # a closed pipe: nothing left to say there
+    os._exit(code)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    exit_now(main())
